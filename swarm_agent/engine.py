@@ -1,0 +1,460 @@
+"""The batched HFA engine: steps N agents per call.
+
+Each library behavior, once bound (a command names a behavior and its target bindings), is
+compiled into a tree of :class:`Node` s: one node per *use* of an HFA (the same child HFA bound
+two ways at two parent states is two nodes). A node keeps, for every agent of the runner, its
+current state, when it entered it, and the Done/Failed flags its children raised. A tick groups
+the agents inside a node by current state, so the number of behavior and classifier calls is
+bounded by the size of the HFA, not by N.
+
+Tick order (HiTAB): step the current state's behavior (recursing into a child HFA), then evaluate
+the current state's transition model on the node's features and move. Entering a child HFA
+resets it to Start; entering ``@done``/``@failed`` raises that flag in the parent and returns the
+HFA to Start; a node's flags clear whenever it changes state.
+
+Randomness (next-state sampling) comes from :func:`swarm_agent.rng.uniform`, keyed by agent,
+tick and node, so stepping agents together or one by one gives the same result.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from swarm_agent import rng
+from swarm_agent.context import BatchContext
+from swarm_agent.errors import HFAError, RegistryError, TargetError
+from swarm_agent.hfa import BUILTIN_FEATURES, DONE, FAILED, HFA, FeatureSpec, StateSpec
+from swarm_agent.learning.model import Model, model_from_arrays, sample_classes
+from swarm_agent.registry import AtomicBehavior, FeatureDef, Registry
+from swarm_agent.targets import TargetRef, TargetValues
+
+__all__ = ["BehaviorSource", "Node", "Runner", "group_by"]
+
+_ATOMIC, _CHILD, _IDLE, _DONE, _FAILED = range(5)
+MAX_DEPTH = 16
+
+
+class BehaviorSource(Protocol):
+    """Where trained behaviors come from (a :class:`~swarm_agent.library.Library`)."""
+
+    def get_hfa(self, name: str) -> HFA | None:
+        """The newest HFA called ``name``, or None."""
+        ...
+
+
+def group_by(values: np.ndarray, idx: np.ndarray) -> Iterator[tuple[int, np.ndarray]]:
+    """Yield ``(value, idx[values == value])`` for each distinct value, in ascending order."""
+    if len(idx) == 0:
+        return
+    if len(idx) == 1 or (values == values[0]).all():
+        yield int(values[0]), idx
+        return
+    order = np.argsort(values, kind="stable")
+    sv = values[order]
+    cuts = np.flatnonzero(np.diff(sv)) + 1
+    starts = np.concatenate(([0], cuts))
+    ends = np.concatenate((cuts, [len(sv)]))
+    for a, b in zip(starts, ends):
+        yield int(sv[a]), idx[order[a:b]]
+
+
+@dataclass(frozen=True, slots=True)
+class _Feature:
+    label: str
+    builtin: str  # "" for registry features
+    fdef: FeatureDef | None
+    targets: tuple[tuple[str, TargetRef], ...]
+    args: dict[str, Any]
+
+
+class _State:
+    __slots__ = ("args", "behavior", "child", "kind", "name", "targets")
+
+    def __init__(self, name: str, kind: int) -> None:
+        self.name = name
+        self.kind = kind
+        self.behavior: AtomicBehavior | None = None
+        self.child: Node | None = None
+        self.targets: tuple[tuple[str, TargetRef], ...] = ()
+        self.args: dict[str, Any] = {}
+
+
+class Node:
+    """One bound use of an HFA, with per-agent arrays over the runner's agents."""
+
+    def __init__(self, hfa: HFA, path: str, parent: Node | None, n: int) -> None:
+        self.hfa = hfa
+        self.path = path
+        self.parent = parent
+        self.stream = rng.stream_id(path)
+        self.states: list[_State] = []
+        self.features: list[_Feature] = []
+        self.models: list[Model | None] = [None] * len(hfa.states)
+        self.state = np.zeros(n, dtype=np.int64)
+        self.entered = np.zeros(n, dtype=np.int64)
+        self.done = np.zeros(n, dtype=bool)
+        self.failed = np.zeros(n, dtype=bool)
+        self.set_models(hfa)
+
+    def set_models(self, hfa: HFA) -> None:
+        """Install (new) fitted models; states without one stay put."""
+        self.hfa = hfa
+        models: list[Model | None] = []
+        for i in range(len(hfa.states)):
+            md = hfa.models[i] if i < len(hfa.models) else None
+            models.append(None if md is None else model_from_arrays(md))
+        self.models = models
+
+    def walk(self) -> Iterator[Node]:
+        """This node and every node below it."""
+        yield self
+        for st in self.states:
+            if st.child is not None:
+                yield from st.child.walk()
+
+
+class Runner:
+    """Runs commanded behaviors for the N agents of one context.
+
+    Args:
+        ctx: the domain context (its ``n`` agents are the runner's agents).
+        registry: the domain's atomic behaviors, features and targets.
+        library: where named HFAs come from.
+    """
+
+    def __init__(
+        self, ctx: BatchContext, registry: Registry, library: BehaviorSource | None = None
+    ) -> None:
+        self.ctx = ctx
+        self.registry = registry
+        self.library = library
+        n = ctx.n
+        self.roots: list[Node] = []
+        self._root_keys: dict[tuple[str, tuple[tuple[str, TargetRef], ...]], int] = {}
+        self.root_of = np.full(n, -1, dtype=np.int64)
+        self.done = np.zeros(n, dtype=bool)
+        self.failed = np.zeros(n, dtype=bool)
+        #: agents under manual control (training): their top-level HFA does not transition.
+        self.manual = np.zeros(n, dtype=bool)
+
+    # -- compiling ----------------------------------------------------------------------------
+    def _resolve_hfa(self, name: str) -> HFA | None:
+        return None if self.library is None else self.library.get_hfa(name)
+
+    def behavior_hfa(self, name: str) -> HFA:
+        """The HFA a command for ``name`` runs: a library HFA, or a one-state wrapper."""
+        if self.registry.has_behavior(name):
+            b = self.registry.get_behavior(name)
+            binds = tuple((p, TargetRef("param", name=p)) for p in b.params)
+            return HFA(
+                name=name,
+                params=tuple(b.params),
+                states=(StateSpec("start", name, bind=binds),),
+                doc=f"atomic behavior {name}",
+            )
+        hfa = self._resolve_hfa(name)
+        if hfa is None:
+            raise RegistryError(
+                f"unknown behavior {name!r}: not an atomic behavior of domain "
+                f"{self.registry.name!r} nor an HFA in the library"
+            )
+        return hfa
+
+    def compile(
+        self,
+        hfa: HFA,
+        bindings: Mapping[str, TargetRef],
+        *,
+        path: str,
+        parent: Node | None = None,
+        ancestry: tuple[str, ...] = (),
+    ) -> Node:
+        """Compile ``hfa`` with its parameter slots bound, recursively."""
+        if hfa.name in ancestry:
+            chain = " > ".join((*ancestry, hfa.name))
+            raise HFAError(f"HFA {hfa.name!r} contains itself: {chain}")
+        if len(ancestry) >= MAX_DEPTH:
+            raise HFAError(f"HFA nesting deeper than {MAX_DEPTH}: {' > '.join(ancestry)}")
+        missing = [p for p in hfa.params if p not in bindings]
+        if missing:
+            raise TargetError(f"behavior {hfa.name!r}: parameter(s) {missing} are not bound")
+        env = dict(bindings)
+        node = Node(hfa, path, parent, self.ctx.n)
+        anc = (*ancestry, hfa.name)
+        for i, s in enumerate(hfa.states):
+            node.states.append(self._compile_state(node, i, s, env, anc))
+        for f in hfa.features:
+            node.features.append(self._compile_feature(hfa, f, env))
+        return node
+
+    def _subst(
+        self, owner: str, binds: tuple[tuple[str, TargetRef], ...], env: Mapping[str, TargetRef]
+    ) -> tuple[tuple[str, TargetRef], ...]:
+        out = []
+        for k, t in binds:
+            if t.kind == "param":
+                if t.name not in env:
+                    raise TargetError(f"{owner}: slot {t.name} is not bound")
+                t = env[t.name]
+            elif t.kind == "ground":
+                self.registry.get_target(t.name)  # fail early on unknown names
+            out.append((k, t))
+        return tuple(out)
+
+    def _compile_state(
+        self, node: Node, i: int, s: StateSpec, env: Mapping[str, TargetRef], anc: tuple[str, ...]
+    ) -> _State:
+        where = f"{node.hfa.name}.{s.name}"
+        if s.behavior == "":
+            return _State(s.name, _IDLE)
+        if s.behavior == DONE:
+            return _State(s.name, _DONE)
+        if s.behavior == FAILED:
+            return _State(s.name, _FAILED)
+        targets = self._subst(where, s.bind, env)
+        if self.registry.has_behavior(s.behavior):
+            st = _State(s.name, _ATOMIC)
+            st.behavior = self.registry.get_behavior(s.behavior)
+            need = set(st.behavior.params)
+            have = {k for k, _ in targets}
+            if need - have:
+                raise TargetError(f"{where}: {s.behavior} needs target(s) {sorted(need - have)}")
+            if have - need:
+                raise TargetError(f"{where}: {s.behavior} takes no target(s) {sorted(have - need)}")
+            bad = {k for k, _ in s.args} - set(st.behavior.args)
+            if bad:
+                raise HFAError(f"{where}: {s.behavior} takes no argument(s) {sorted(bad)}")
+            st.targets = targets
+            st.args = dict(s.args)
+            return st
+        child = self._resolve_hfa(s.behavior)
+        if child is None:
+            raise RegistryError(
+                f"{where}: unknown behavior {s.behavior!r} (not atomic in domain "
+                f"{self.registry.name!r}, not in the library)"
+            )
+        st = _State(s.name, _CHILD)
+        st.child = self.compile(
+            child, dict(targets), path=f"{node.path}/{i}", parent=node, ancestry=anc
+        )
+        return st
+
+    def _compile_feature(self, hfa: HFA, f: FeatureSpec, env: Mapping[str, TargetRef]) -> _Feature:
+        targets = self._subst(f"{hfa.name}.feature {f.label}", f.bind, env)
+        if f.name in BUILTIN_FEATURES:
+            return _Feature(f.label, f.name, None, targets, dict(f.args))
+        fdef = self.registry.get_feature(f.name)
+        need = set(fdef.params)
+        have = {k for k, _ in targets}
+        if need != have:
+            raise TargetError(
+                f"{hfa.name}.feature {f.label}: {f.name} takes targets {sorted(need)}, "
+                f"bound {sorted(have)}"
+            )
+        return _Feature(f.label, "", fdef, targets, dict(f.args))
+
+    # -- commanding ---------------------------------------------------------------------------
+    def root_for(self, behavior: str, bindings: Mapping[str, TargetRef] | None = None) -> int:
+        """Index of the compiled root for (behavior, bindings), compiling it on first use."""
+        key = (behavior, tuple(sorted((bindings or {}).items(), key=lambda kv: kv[0])))
+        if key not in self._root_keys:
+            hfa = self.behavior_hfa(behavior)
+            node = self.compile(hfa, dict(bindings or {}), path=f"{behavior}#{len(self.roots)}")
+            self.roots.append(node)
+            self._root_keys[key] = len(self.roots) - 1
+        return self._root_keys[key]
+
+    def command(
+        self,
+        idx: np.ndarray | list[int],
+        behavior: str,
+        bindings: Mapping[str, TargetRef] | None = None,
+    ) -> None:
+        """Make agents ``idx`` run ``behavior`` from its Start state (a controller's command)."""
+        idx = np.asarray(idx, dtype=np.int64)
+        r = self.root_for(behavior, bindings)
+        self.stop(idx)
+        self.root_of[idx] = r
+        self.done[idx] = False
+        self.failed[idx] = False
+        self._enter(self.roots[r], idx, np.zeros(len(idx), dtype=np.int64))
+
+    def stop(self, idx: np.ndarray) -> None:
+        """Stop whatever agents ``idx`` run (exit hooks), leaving them idle."""
+        idx = np.asarray(idx, dtype=np.int64)
+        for r, sub in group_by(self.root_of[idx], idx):
+            if r >= 0:
+                self._exit(self.roots[r], sub)
+        self.root_of[idx] = -1
+
+    def refresh(self, hfa: HFA) -> None:
+        """Install new models of ``hfa`` in every compiled node that runs it (after a refit)."""
+        for root in self.roots:
+            for node in root.walk():
+                if node.hfa.name == hfa.name:
+                    node.set_models(hfa)
+
+    # -- stepping -----------------------------------------------------------------------------
+    def step(self, idx: np.ndarray | None = None) -> None:
+        """One tick for agents ``idx`` (default: all): behaviors, then transitions."""
+        idx = np.arange(self.ctx.n) if idx is None else np.asarray(idx, dtype=np.int64)
+        for r, sub in group_by(self.root_of[idx], idx):
+            if r >= 0:
+                self._step_node(self.roots[r], sub, is_root=True)
+
+    def _step_node(self, node: Node, idx: np.ndarray, *, is_root: bool = False) -> None:
+        cur = node.state[idx]
+        groups = list(group_by(cur, idx))
+        for s, sub in groups:
+            st = node.states[s]
+            if st.kind == _ATOMIC:
+                assert st.behavior is not None
+                st.behavior.step(self.ctx, sub, self._targets(st.targets, sub), st.args)
+            elif st.kind == _CHILD:
+                assert st.child is not None
+                self._step_node(st.child, sub)
+        for s, sub in groups:
+            model = node.models[s]
+            if model is None:
+                continue
+            if is_root:
+                sub = sub[~self.manual[sub]]
+                if len(sub) == 0:
+                    continue
+            x = self.features(node, sub)
+            nxt = sample_classes(model.predict_proba(x), self.ctx.uniform(sub, node.stream + s))
+            moving = nxt != s
+            if moving.any():
+                self.transition(node, sub[moving], nxt[moving])
+
+    def transition(self, node: Node, idx: np.ndarray, nxt: np.ndarray) -> None:
+        """Move agents ``idx`` of ``node`` to states ``nxt`` (exit, clear flags, enter)."""
+        for s, sub in group_by(node.state[idx], idx):
+            self._exit_state(node, s, sub)
+        node.done[idx] = False
+        node.failed[idx] = False
+        self._enter(node, idx, nxt)
+
+    def _enter(self, node: Node, idx: np.ndarray, nxt: np.ndarray) -> None:
+        node.state[idx] = nxt
+        node.entered[idx] = self.ctx.tick
+        for s, sub in group_by(nxt, idx):
+            st = node.states[s]
+            if st.kind == _ATOMIC:
+                assert st.behavior is not None
+                st.behavior.start(self.ctx, sub, self._targets(st.targets, sub), st.args)
+            elif st.kind == _CHILD:
+                assert st.child is not None
+                st.child.done[sub] = False
+                st.child.failed[sub] = False
+                self._enter(st.child, sub, np.zeros(len(sub), dtype=np.int64))
+            elif st.kind in (_DONE, _FAILED):
+                flag = "done" if st.kind == _DONE else "failed"
+                if node.parent is not None:
+                    getattr(node.parent, flag)[sub] = True
+                else:
+                    getattr(self, flag)[sub] = True
+                # the HFA returns to Start; the raised flag stays until the parent moves on
+                node.state[sub] = 0
+                self._enter_start(node, sub)
+
+    def _enter_start(self, node: Node, idx: np.ndarray) -> None:
+        st = node.states[0]
+        if st.kind == _ATOMIC:
+            assert st.behavior is not None
+            st.behavior.start(self.ctx, idx, self._targets(st.targets, idx), st.args)
+        elif st.kind == _CHILD:
+            assert st.child is not None
+            self._enter(st.child, idx, np.zeros(len(idx), dtype=np.int64))
+
+    def _exit_state(self, node: Node, s: int, idx: np.ndarray) -> None:
+        st = node.states[s]
+        if st.kind == _ATOMIC:
+            assert st.behavior is not None
+            st.behavior.stop(self.ctx, idx)
+        elif st.kind == _CHILD:
+            assert st.child is not None
+            self._exit(st.child, idx)
+
+    def _exit(self, node: Node, idx: np.ndarray) -> None:
+        for s, sub in group_by(node.state[idx], idx):
+            self._exit_state(node, s, sub)
+
+    # -- features and targets -----------------------------------------------------------------
+    def _targets(
+        self, targets: tuple[tuple[str, TargetRef], ...], idx: np.ndarray
+    ) -> dict[str, TargetValues]:
+        return {k: self.resolve(t, idx) for k, t in targets}
+
+    def resolve(self, t: TargetRef, idx: np.ndarray) -> TargetValues:
+        """Resolve a (ground, hier or self) target for agents ``idx``."""
+        if t.kind == "ground":
+            return self.registry.get_target(t.name).fn(self.ctx, idx, **dict(t.args))
+        if t.kind == "hier":
+            return self.ctx.resolve_hier(idx, t.level, t.subpath, t.select)
+        if t.kind == "self":
+            return TargetValues(
+                self.ctx.positions(idx), idx.astype(np.int64), np.ones(len(idx), dtype=bool)
+            )
+        raise TargetError(f"unbound parameter slot {t.name}")
+
+    def features(self, node: Node, idx: np.ndarray) -> np.ndarray:
+        """(len(idx), n_features) feature matrix of ``node`` for agents ``idx``."""
+        cols = []
+        for f in node.features:
+            if f.builtin == "@done":
+                cols.append(node.done[idx].astype(np.float64))
+            elif f.builtin == "@failed":
+                cols.append(node.failed[idx].astype(np.float64))
+            elif f.builtin == "@counter":
+                cols.append(self.ctx.counter[idx].astype(np.float64))
+            elif f.builtin == "@time":
+                cols.append((self.ctx.tick - node.entered[idx]).astype(np.float64))
+            else:
+                assert f.fdef is not None
+                v = f.fdef.fn(self.ctx, idx, self._targets(f.targets, idx), **f.args)
+                cols.append(np.asarray(v, dtype=np.float64))
+        if not cols:
+            return np.zeros((len(idx), 0))
+        return np.column_stack(cols)
+
+    # -- introspection ------------------------------------------------------------------------
+    def stack(self, i: int) -> list[str]:
+        """Agent ``i``'s behavior stack, top level first (behavior names and state names)."""
+        r = int(self.root_of[i])
+        if r < 0:
+            return []
+        out: list[str] = []
+        node: Node | None = self.roots[r]
+        out.append(self.roots[r].hfa.name)
+        while node is not None:
+            st = node.states[int(node.state[i])]
+            out.append(st.name)
+            node = st.child
+        return out
+
+    def current_behavior(self, idx: np.ndarray) -> list[str]:
+        """Name of the top-level behavior each agent of ``idx`` runs ("" if idle)."""
+        return ["" if r < 0 else self.roots[r].hfa.name for r in self.root_of[idx]]
+
+    def state_of(self, i: int) -> tuple[Node, int] | None:
+        """The top-level node and its current state index for agent ``i``."""
+        r = int(self.root_of[i])
+        if r < 0:
+            return None
+        node = self.roots[r]
+        return node, int(node.state[i])
+
+    def describe(self) -> dict[str, Any]:
+        """Compiled roots and how many agents run each."""
+        counts = np.bincount(self.root_of[self.root_of >= 0], minlength=len(self.roots))
+        return {
+            "roots": [
+                {"behavior": n.hfa.name, "path": n.path, "agents": int(c)}
+                for n, c in zip(self.roots, counts)
+            ]
+        }

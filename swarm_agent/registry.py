@@ -1,0 +1,274 @@
+"""Registries of atomic behaviors, features and ground targets, selected by name from data.
+
+A domain creates one :class:`Registry` and registers its parts with decorators::
+
+    FORAGE = Registry("forage")
+
+    @FORAGE.behavior("GoTo", params=("target",))
+    def go_to(ctx, idx, targets):            # step: write actuation for agents idx
+        ...
+
+    @FORAGE.feature("DistanceTo", kind=FeatureKind.CONTINUOUS, params=("target",))
+    def distance_to(ctx, idx, targets):      # -> (len(idx),) float64
+        ...
+
+    @FORAGE.target("ClosestFood")
+    def closest_food(ctx, idx, **args):      # -> TargetValues for agents idx
+        ...
+
+Everything is vectorized: one call handles every agent of ``idx`` (an int array into the
+context). Behaviors with per-agent state keep it in arrays on the context. A behavior that needs
+entry or exit hooks subclasses :class:`AtomicBehavior` (start / step / stop, py_trees style).
+Registries can be layered: ``Registry("mining", parent=BASE)`` sees ``BASE``'s entries.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from swarm_agent.errors import RegistryError
+from swarm_agent.learning.model import FeatureKind
+from swarm_agent.targets import Scalar, TargetValues
+
+__all__ = [
+    "AtomicBehavior",
+    "FeatureDef",
+    "FunctionBehavior",
+    "Registry",
+    "TargetDef",
+]
+
+Targets = Mapping[str, TargetValues]
+StepFn = Callable[[Any, np.ndarray, Targets], None]
+FeatureFn = Callable[..., np.ndarray]
+TargetFn = Callable[..., TargetValues]
+
+
+class AtomicBehavior:
+    """A hand-coded behavior over a batch of agents.
+
+    Lifecycle (all vectorized over ``idx``):
+        ``start``: the agents just entered this behavior's state.
+        ``step``: one tick of the behavior; write actuation into the context.
+        ``stop``: the agents are leaving the state.
+
+    Attributes:
+        name: registry name.
+        params: target parameter names the behavior takes (bound per HFA state).
+        args: names of scalar arguments it accepts (bound per HFA state, e.g. a radius).
+    """
+
+    name: str = ""
+    params: tuple[str, ...] = ()
+    args: tuple[str, ...] = ()
+    doc: str = ""
+
+    def start(
+        self, ctx: Any, idx: np.ndarray, targets: Targets, args: Mapping[str, Scalar]
+    ) -> None:
+        """Agents ``idx`` entered the state. Default: nothing."""
+
+    def step(self, ctx: Any, idx: np.ndarray, targets: Targets, args: Mapping[str, Scalar]) -> None:
+        """One tick for agents ``idx``."""
+        raise NotImplementedError
+
+    def stop(self, ctx: Any, idx: np.ndarray) -> None:
+        """Agents ``idx`` leave the state. Default: nothing."""
+
+
+class FunctionBehavior(AtomicBehavior):
+    """An atomic behavior made of a step function (and optional start/stop functions)."""
+
+    def __init__(
+        self,
+        name: str,
+        step: Callable[..., None],
+        *,
+        params: tuple[str, ...] = (),
+        args: tuple[str, ...] = (),
+        start: Callable[..., None] | None = None,
+        stop: Callable[..., None] | None = None,
+        doc: str = "",
+    ) -> None:
+        self.name = name
+        self.params = params
+        self.args = args
+        self._step = step
+        self._start = start
+        self._stop = stop
+        self.doc = doc or (step.__doc__ or "").strip().split("\n")[0]
+
+    def start(
+        self, ctx: Any, idx: np.ndarray, targets: Targets, args: Mapping[str, Scalar]
+    ) -> None:
+        if self._start is not None:
+            self._start(ctx, idx, targets, **args) if self.args else self._start(ctx, idx, targets)
+
+    def step(self, ctx: Any, idx: np.ndarray, targets: Targets, args: Mapping[str, Scalar]) -> None:
+        if self.args:
+            self._step(ctx, idx, targets, **args)
+        else:
+            self._step(ctx, idx, targets)
+
+    def stop(self, ctx: Any, idx: np.ndarray) -> None:
+        if self._stop is not None:
+            self._stop(ctx, idx)
+
+
+@dataclass(frozen=True, slots=True)
+class FeatureDef:
+    """A feature: a vectorized function of the agents' situation.
+
+    Attributes:
+        name: registry name.
+        fn: ``fn(ctx, idx, targets, **args) -> (len(idx),) float64``.
+        kind: categorical (booleans as 0/1), continuous, or toroidal (radians).
+        params: target parameter names.
+        args: names of scalar arguments.
+        doc: one line for the trainer's menu.
+    """
+
+    name: str
+    fn: FeatureFn
+    kind: FeatureKind
+    params: tuple[str, ...] = ()
+    args: tuple[str, ...] = ()
+    doc: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class TargetDef:
+    """A ground target resolver: ``fn(ctx, idx, **args) -> TargetValues``."""
+
+    name: str
+    fn: TargetFn
+    args: tuple[str, ...] = ()
+    doc: str = ""
+
+
+@dataclass
+class Registry:
+    """Named atomic behaviors, features and ground targets of one domain."""
+
+    name: str
+    parent: Registry | None = None
+    behaviors: dict[str, AtomicBehavior] = field(default_factory=dict)
+    features: dict[str, FeatureDef] = field(default_factory=dict)
+    targets: dict[str, TargetDef] = field(default_factory=dict)
+
+    # -- registration -------------------------------------------------------------------------
+    def add_behavior(self, b: AtomicBehavior) -> AtomicBehavior:
+        """Register an :class:`AtomicBehavior` instance."""
+        if not b.name:
+            raise RegistryError("behavior has no name")
+        if b.name in self.behaviors:
+            raise RegistryError(f"{self.name}: behavior {b.name!r} registered twice")
+        self.behaviors[b.name] = b
+        return b
+
+    def behavior(
+        self,
+        name: str,
+        *,
+        params: tuple[str, ...] = (),
+        args: tuple[str, ...] = (),
+        start: Callable[..., None] | None = None,
+        stop: Callable[..., None] | None = None,
+    ) -> Callable[[Callable[..., None]], Callable[..., None]]:
+        """Decorator registering a step function as an atomic behavior."""
+
+        def deco(fn: Callable[..., None]) -> Callable[..., None]:
+            self.add_behavior(
+                FunctionBehavior(name, fn, params=params, args=args, start=start, stop=stop)
+            )
+            return fn
+
+        return deco
+
+    def feature(
+        self,
+        name: str,
+        *,
+        kind: FeatureKind = FeatureKind.CONTINUOUS,
+        params: tuple[str, ...] = (),
+        args: tuple[str, ...] = (),
+    ) -> Callable[[FeatureFn], FeatureFn]:
+        """Decorator registering a feature function."""
+
+        def deco(fn: FeatureFn) -> FeatureFn:
+            if name in self.features:
+                raise RegistryError(f"{self.name}: feature {name!r} registered twice")
+            doc = (fn.__doc__ or "").strip().split("\n")[0]
+            self.features[name] = FeatureDef(name, fn, FeatureKind(kind), params, args, doc)
+            return fn
+
+        return deco
+
+    def target(self, name: str, *, args: tuple[str, ...] = ()) -> Callable[[TargetFn], TargetFn]:
+        """Decorator registering a ground target resolver."""
+
+        def deco(fn: TargetFn) -> TargetFn:
+            if name in self.targets:
+                raise RegistryError(f"{self.name}: target {name!r} registered twice")
+            doc = (fn.__doc__ or "").strip().split("\n")[0]
+            self.targets[name] = TargetDef(name, fn, args, doc)
+            return fn
+
+        return deco
+
+    # -- lookup -------------------------------------------------------------------------------
+    def _chain(self) -> Iterator[Registry]:
+        r: Registry | None = self
+        while r is not None:
+            yield r
+            r = r.parent
+
+    def get_behavior(self, name: str) -> AtomicBehavior:
+        """The atomic behavior called ``name``; :class:`RegistryError` if unknown."""
+        for r in self._chain():
+            if name in r.behaviors:
+                return r.behaviors[name]
+        raise RegistryError(
+            f"unknown behavior {name!r} in domain {self.name!r} "
+            f"(known: {', '.join(sorted(self.behavior_names())) or 'none'})"
+        )
+
+    def get_feature(self, name: str) -> FeatureDef:
+        """The feature called ``name``; :class:`RegistryError` if unknown."""
+        for r in self._chain():
+            if name in r.features:
+                return r.features[name]
+        raise RegistryError(
+            f"unknown feature {name!r} in domain {self.name!r} "
+            f"(known: {', '.join(sorted(self.feature_names())) or 'none'})"
+        )
+
+    def get_target(self, name: str) -> TargetDef:
+        """The ground target called ``name``; :class:`RegistryError` if unknown."""
+        for r in self._chain():
+            if name in r.targets:
+                return r.targets[name]
+        raise RegistryError(
+            f"unknown target {name!r} in domain {self.name!r} "
+            f"(known: {', '.join(sorted(self.target_names())) or 'none'})"
+        )
+
+    def has_behavior(self, name: str) -> bool:
+        """Whether an atomic behavior ``name`` exists in this registry chain."""
+        return any(name in r.behaviors for r in self._chain())
+
+    def behavior_names(self) -> set[str]:
+        """Every atomic behavior name visible from this registry."""
+        return {n for r in self._chain() for n in r.behaviors}
+
+    def feature_names(self) -> set[str]:
+        """Every feature name visible from this registry."""
+        return {n for r in self._chain() for n in r.features}
+
+    def target_names(self) -> set[str]:
+        """Every ground target name visible from this registry."""
+        return {n for r in self._chain() for n in r.targets}

@@ -1,0 +1,43 @@
+"""Counter-based random numbers: a pure function of (seed, agent, tick, stream).
+
+A shared sequential generator would make an agent's draws depend on which other agents were
+stepped in the same call. Hashing the coordinates instead gives every agent the same numbers
+whether it is stepped alone, in a batch, or in another process, which is what the determinism
+contract between batch and distributed runs needs.
+"""
+
+from __future__ import annotations
+
+import zlib
+
+import numpy as np
+
+__all__ = ["splitmix64", "stream_id", "uniform"]
+
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_GOLD = np.uint64(0x9E3779B97F4A7C15)
+
+
+def splitmix64(x: np.ndarray) -> np.ndarray:
+    """The splitmix64 finaliser, vectorized over a uint64 array."""
+    with np.errstate(over="ignore"):
+        z = x + _GOLD
+        z = (z ^ (z >> np.uint64(30))) * _M1
+        z = (z ^ (z >> np.uint64(27))) * _M2
+        return z ^ (z >> np.uint64(31))
+
+
+def stream_id(label: str) -> int:
+    """A stable 32-bit stream number for a label (e.g. a behavior name and HFA node path)."""
+    return zlib.crc32(label.encode("utf-8"))
+
+
+def uniform(seed: int, uid: np.ndarray, tick: int, stream: int) -> np.ndarray:
+    """Uniform floats in [0, 1), one per entry of ``uid``, reproducible from the coordinates."""
+    with np.errstate(over="ignore"):
+        base = splitmix64(np.array([seed & 0xFFFFFFFFFFFFFFFF], dtype=np.uint64))[0]
+        base = splitmix64(np.array([base ^ np.uint64(tick & 0xFFFFFFFFFFFFFFFF)]))[0]
+        base = splitmix64(np.array([base ^ np.uint64(stream & 0xFFFFFFFF)]))[0]
+        z = splitmix64(np.asarray(uid, dtype=np.uint64) ^ base)
+    return (z >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
