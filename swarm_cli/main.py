@@ -15,6 +15,7 @@ import sys
 SUBCOMMANDS: list[str] = [
     "swarm_cli.demo_cli",
     "controller_host.router",
+    "controller_host.scale_cli",
 ]
 
 

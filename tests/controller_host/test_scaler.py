@@ -65,7 +65,12 @@ def test_requirements_multiply_up(mining: HierarchySpec) -> None:
     assert req["Mining"][Mode.MIN] == {"infantry": 8, "shield": 4, "spotter": 4, "excavator": 1}
     assert req["Mining"][Mode.PREF] == {"infantry": 10, "shield": 5, "spotter": 5, "excavator": 1}
     assert req["Locating"][Mode.PREF] == {"infantry": 10, "shield": 5, "spotter": 8, "excavator": 1}
-    assert req["Locating"][Mode.MAX] == {"infantry": 18, "shield": 12, "spotter": 16, "excavator": 2}
+    assert req["Locating"][Mode.MAX] == {
+        "infantry": 18,
+        "shield": 12,
+        "spotter": 16,
+        "excavator": 2,
+    }
 
 
 # ----------------------------------------------------------------------------- Table 1
@@ -75,7 +80,13 @@ def test_requirements_multiply_up(mining: HierarchySpec) -> None:
 def test_table1_allocations_scale_to_n_mining_teams(mining: HierarchySpec, n: int) -> None:
     h = scale(mining, teams(n))
     counts = h.controller_counts()
-    assert counts == {"MultiMine": 1, "Locating": n, "Mining": n, "Defense": 4 * n, "Support": 4 * n}
+    assert counts == {
+        "MultiMine": 1,
+        "Locating": n,
+        "Mining": n,
+        "Defense": 4 * n,
+        "Support": 4 * n,
+    }
     assert h.allocated == teams(n)
     assert h.unallocated == {t: 0 for t in TEAM}
     check_bounds(h)
@@ -348,7 +359,9 @@ def ref_scale(spec: HierarchySpec, counts: dict[str, int]) -> Any:
 def shape_of(node: ControllerNode) -> Any:
     return (
         node.type,
-        tuple(g.size if g.kind == "agent" else tuple(map(shape_of, g.members)) for g in node.groups),
+        tuple(
+            g.size if g.kind == "agent" else tuple(map(shape_of, g.members)) for g in node.groups
+        ),
     )
 
 

@@ -15,7 +15,8 @@ FORAGE = REPO / "deploy" / "hierarchies" / "forage.toml"
 GOOD = """
 root = "Top"
 [controllers.Top]
-groups = [ { of = "Team", min = 1, pref = 2, max = 3 }, { of = "scout", min = 0, pref = 1, max = 1 } ]
+groups = [ { of = "Team", min = 1, pref = 2, max = 3 },
+           { of = "scout", min = 0, pref = 1, max = 1 } ]
 [controllers.Team]
 groups = [ { of = "worker", min = 1, pref = 2, max = 4 } ]
 """
@@ -92,7 +93,8 @@ def test_error_names_the_controller_and_group_index() -> None:
     text = """
 root = "Mining"
 [controllers.Mining]
-groups = [ { of = "excavator", min = 1, pref = 1, max = 1 }, { of = "x", min = 5, pref = 3, max = 6 } ]
+groups = [ { of = "excavator", min = 1, pref = 1, max = 1 },
+           { of = "x", min = 5, pref = 3, max = 6 } ]
 """
     with pytest.raises(SpecError, match=r"controllers\.Mining\.groups\[1\]: min 5 > pref 3"):
         parse_spec(text)
@@ -119,7 +121,7 @@ def test_rejects_self_containment() -> None:
 
 def test_rejects_unreachable_controller() -> None:
     text = GOOD + '[controllers.Lonely]\ngroups = [ { of = "x", min = 1, pref = 1, max = 1 } ]\n'
-    with pytest.raises(SpecError, match="controllers.Lonely: not reachable from root 'Top'"):
+    with pytest.raises(SpecError, match=r"controllers\.Lonely: not reachable from root 'Top'"):
         parse_spec(text)
 
 
