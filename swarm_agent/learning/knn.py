@@ -35,8 +35,8 @@ __all__ = ["MAX_KNN_CELLS", "MAX_KNN_SAMPLES", "KnnModel", "fit_knn"]
 #: Caps on a decoded document: samples, and samples x features.
 MAX_KNN_SAMPLES = 100_000
 MAX_KNN_CELLS = 4_000_000
-#: Distance work per chunk (query rows x samples), bounding peak memory at a few tens of MB.
-_CHUNK_CELLS = 1 << 21
+#: Distance cells per chunk (query rows x samples): small enough to stay in cache.
+_CHUNK_CELLS = 1 << 14
 
 _CAT = int(FeatureKind.CATEGORICAL)
 _CONT = int(FeatureKind.CONTINUOUS)
@@ -76,21 +76,27 @@ class KnnModel:
         out = np.empty(Q.shape[0], dtype=np.int64)
         step = max(1, _CHUNK_CELLS // max(n, 1))
         cols = [j for j in range(self.n_features) if self.weight[j] > 0.0]
+        # Continuous columns are pre-scaled so their term is a plain squared difference.
+        Xs = self.X * np.where(self.kinds == _CONT, self.weight, 1.0)
+        Qs = Q * np.where(self.kinds == _CONT, self.weight, 1.0)
+        nan_cols = {j for j in cols if np.isnan(Q[:, j]).any()}
         for s in range(0, Q.shape[0], step):
-            q = Q[s : s + step]
+            q = Qs[s : s + step]
             dist = np.zeros((q.shape[0], n))
             for j in cols:  # loop over features (few), vectorized over query rows x samples
-                diff = q[:, j, None] - self.X[None, :, j]
                 kind = self.kinds[j]
                 if kind == _CAT:
-                    term = (diff != 0.0).astype(np.float64)
+                    term = np.not_equal(q[:, j, None], Xs[None, :, j]).astype(np.float64)
                 else:
+                    term = np.subtract(q[:, j, None], Xs[None, :, j])
                     if kind == _TOR:
-                        diff = np.abs(diff)
-                        diff = np.minimum(diff, 2.0 * math.pi - diff)
-                    term = (diff * self.weight[j]) ** 2
-                # NaN query values fail no comparison and rank no sample above another.
-                term[np.isnan(q[:, j])] = 0.0
+                        np.abs(term, out=term)
+                        np.minimum(term, 2.0 * math.pi - term, out=term)
+                        term *= self.weight[j]
+                    term *= term
+                if j in nan_cols:
+                    # NaN query values fail no comparison and rank no sample above another.
+                    term[np.isnan(q[:, j])] = 0.0
                 dist += term
             out[s : s + step] = np.argmin(dist, axis=1)
         return out

@@ -332,7 +332,9 @@ def _cut_threshold(x: np.ndarray, lo: float, hi: float, dflt: np.ndarray) -> flo
     return t if lo <= t < hi else lo
 
 
-def _arc_bounds(x: np.ndarray, vals: np.ndarray, gi: int, gj: int, dflt: np.ndarray) -> tuple:
+def _arc_bounds(
+    x: np.ndarray, vals: np.ndarray, gi: int, gj: int, dflt: np.ndarray
+) -> tuple[float, float]:
     """(a, b) of the arc [a, b) holding groups gi+1..gj, with default-aware boundary placement."""
     G = vals.size
     pi = math.pi
@@ -395,12 +397,14 @@ def _best_split(
     x = X[:, best.feature]
     kind = int(kinds[best.feature])
     if kind == _CONT:
-        t = _cut_threshold(x, *best.payload, dflt)
+        lo, hi = best.payload
+        t = _cut_threshold(x, lo, hi, dflt)
         return best.feature, t, 0.0, x <= t
     if kind == _CAT:
         c = best.payload[0]
         return best.feature, c, 0.0, x == c
-    a, b = _arc_bounds(x, *best.payload, dflt)
+    vals, gi, gj = best.payload
+    a, b = _arc_bounds(x, vals, gi, gj, dflt)
     return best.feature, a, b, _arc_inside(x, a, b)
 
 

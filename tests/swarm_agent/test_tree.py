@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 
@@ -327,6 +328,33 @@ def test_round_trip_through_json_and_msgpack(
     Q = np.random.default_rng(seed ^ 1).normal(0, 5, (50, dims))
     Q[::7, 0] = np.nan
     np.testing.assert_array_equal(back.predict_proba(Q), m.predict_proba(Q))
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(1, 120),
+    dims=st.integers(1, 4),
+    k=st.integers(1, 4),
+    min_leaf=st.integers(1, 3),
+)
+def test_training_rows_reach_leaves_that_hold_their_labels(
+    seed: int, n: int, dims: int, k: int, min_leaf: int
+) -> None:
+    # Values rounded so ties and duplicates are common; defaults move cuts but never partitions.
+    rng = np.random.default_rng(seed)
+    kinds = [FeatureKind(int(v)) for v in rng.integers(0, 3, dims)]
+    spread = {CAT: lambda: rng.integers(0, 4, n), CONT: lambda: rng.normal(0, 1, n).round(1)}
+    X = np.column_stack([spread.get(kd, lambda: rng.uniform(-4, 4, n).round(1))() for kd in kinds])
+    y = rng.integers(0, k, n)
+    m = fit_tree(X, y, is_default=rng.random(n) < 0.5, kinds=kinds, n_classes=k, min_leaf=min_leaf)
+    # One-hot node "distributions" turn predict_proba into a leaf-index lookup.
+    marker = dataclasses.replace(m, n_classes=m.n_nodes, proba=np.eye(m.n_nodes))
+    leaf = marker.predict_proba(X).argmax(axis=1)
+    for node in np.unique(leaf):
+        counts = np.bincount(y[leaf == node], minlength=k)
+        np.testing.assert_allclose(m.proba[node], counts / counts.sum())
+        assert counts.sum() >= min_leaf or m.n_nodes == 1
 
 
 def _doc() -> dict:
