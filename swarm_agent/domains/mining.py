@@ -1,0 +1,787 @@
+"""The mining agents' vocabulary: atomic behaviors, features and ground targets (paper §6-7).
+
+Everything here is an atomic primitive over a :class:`~swarm_agent.domains.robot.RobotContext`;
+sequences such as "wander until within 150 of mined ore, then go there and attack" are what a
+trainer teaches as HFAs from these parts (see docs/mining.md for the vocabulary table).
+
+Conventions:
+
+* Motion behaviors write ``ctx.act.vel`` rows of ``idx`` only, never longer than ``ctx.speed``
+  (units per tick); goal-seeking ones ask for exactly the remaining displacement when it is shorter,
+  so they stop on the goal instead of oscillating. A behavior whose target is missing stands still.
+* Headings are world angles in radians; ``face`` NaN means "face along the velocity".
+* Features return float64 and are always finite, so trees can split on them: a distance to a
+  missing target is :data:`NO_TARGET_DISTANCE` (1e6), a bearing to one is :data:`NO_TARGET_BEARING`
+  (-pi, straight behind).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+
+import numpy as np
+
+from swarm_agent.domains.mining_types import ObjType
+from swarm_agent.domains.robot import RobotContext, closest_percept, count_percepts
+from swarm_agent.errors import TargetError
+from swarm_agent.hardware import Action, PerceptFlag
+from swarm_agent.learning.model import FeatureKind
+from swarm_agent.registry import Registry
+from swarm_agent.rng import stream_id
+from swarm_agent.targets import Scalar, TargetValues
+
+__all__ = ["MINING", "NO_TARGET_BEARING", "NO_TARGET_DISTANCE", "WANDER_STREAM"]
+
+MINING = Registry("mining")
+
+#: DistanceTo / RadiusError / ThreatDistance of a missing target: far beyond any world size.
+NO_TARGET_DISTANCE = 1e6
+#: BearingTo / OrientationError of a missing target: straight behind.
+NO_TARGET_BEARING = -math.pi
+#: Random stream of Wander's heading draws.
+WANDER_STREAM = stream_id("mining.Wander")
+
+_ORE = int(ObjType.ORE)
+_ARCHER = int(ObjType.ARCHER)
+_INFANTRY = int(ObjType.INFANTRY)
+_EXCAVATOR = int(ObjType.EXCAVATOR)
+_TWO_PI = 2.0 * math.pi
+
+
+# -- helpers ------------------------------------------------------------------------------------
+def _wrap(a: np.ndarray) -> np.ndarray:
+    """Angles to [-pi, pi)."""
+    return np.mod(np.asarray(a, dtype=np.float64) + math.pi, _TWO_PI) - math.pi
+
+
+def _tv(targets: Mapping[str, TargetValues], name: str, k: int) -> TargetValues:
+    tv = targets.get(name)
+    if tv is None:
+        raise TargetError(f"target parameter {name!r} is not bound")
+    if len(tv.valid) != k:
+        raise TargetError(f"target {name!r} has {len(tv.valid)} rows for {k} agents")
+    return tv
+
+
+def _rel(ctx: RobotContext, idx: np.ndarray, tv: TargetValues) -> tuple[np.ndarray, np.ndarray]:
+    """(k, 2) vector from each agent to its target (zeros where invalid) and (k,) distance."""
+    v = np.where(tv.valid[:, None], tv.pos - ctx.frame.pos[idx], 0.0)
+    v = np.nan_to_num(v, nan=0.0, posinf=0.0, neginf=0.0)
+    return v, np.hypot(v[:, 0], v[:, 1])
+
+
+def _unit(v: np.ndarray, d: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
+    """Unit vectors of v (rows with d == 0 get ``fallback``, default +x)."""
+    u = np.zeros_like(v)
+    ok = d > 1e-12
+    u[ok] = v[ok] / d[ok, None]
+    if fallback is None:
+        u[~ok] = (1.0, 0.0)
+    else:
+        u[~ok] = fallback[~ok]
+    return u
+
+
+def _move(ctx: RobotContext, idx: np.ndarray, disp: np.ndarray) -> None:
+    """Ask for displacement ``disp`` this tick, shortened to the agent's speed."""
+    d = np.hypot(disp[:, 0], disp[:, 1])
+    sp = ctx.speed[idx]
+    scale = np.where(d > sp, sp / np.maximum(d, 1e-12), 1.0)
+    ctx.act.vel[idx] = disp * scale[:, None]
+
+
+def _angle(v: np.ndarray) -> np.ndarray:
+    return _wrap(np.arctan2(v[:, 1], v[:, 0]))
+
+
+def _opt_bool(v: Scalar | None, name: str) -> bool | None:
+    if v is None:
+        return None
+    if isinstance(v, bool):
+        return v
+    if isinstance(v, int) and v in (0, 1):
+        return bool(v)
+    if isinstance(v, str) and v.lower() in ("true", "false"):
+        return v.lower() == "true"
+    raise TargetError(f"argument {name}={v!r} must be a boolean")
+
+
+def _has(flags: np.ndarray, bit: PerceptFlag) -> np.ndarray:
+    return (flags & int(bit)) != 0
+
+
+def _flag_match(flags: np.ndarray, bit: PerceptFlag, want: bool | None) -> np.ndarray:
+    if want is None:
+        return np.ones(len(flags), dtype=bool)
+    return _has(flags, bit) == want
+
+
+def _closest(
+    ctx: RobotContext, idx: np.ndarray, keep_fn: Callable[..., np.ndarray]
+) -> TargetValues:
+    """Closest perceived object per agent among those ``keep_fn(types, flags, observer_types)``."""
+    idx = np.asarray(idx, dtype=np.int64)
+    pc = ctx.percepts(idx)
+    f = ctx.frame
+    keep = keep_fn(f.p_type[pc.flat], f.p_flags[pc.flat], f.type[idx][pc.seg])
+    return ctx.percept_targets(idx, closest_percept(f, pc, keep))
+
+
+def _type_filter(ctx: RobotContext, type_: Scalar | None, types: np.ndarray) -> np.ndarray:
+    """Percepts of the named type; ``any`` (or none) means any agent, ``object`` anything."""
+    if type_ is None or type_ == "any":
+        return types != _ORE
+    if type_ == "object":
+        return np.ones(len(types), dtype=bool)
+    if isinstance(type_, bool) or not isinstance(type_, str | int):
+        raise TargetError(f"type={type_!r} must be a type name")
+    return types == ctx.type_code(type_)
+
+
+# -- ground targets -----------------------------------------------------------------------------
+@MINING.target("ClosestOre", args=("mined", "attached"))
+def closest_ore(
+    ctx: RobotContext, idx: np.ndarray, mined: Scalar | None = None, attached: Scalar | None = None
+) -> TargetValues:
+    """Closest perceived ore deposit; optional mined= / attached= booleans filter on its flags."""
+    m, a = _opt_bool(mined, "mined"), _opt_bool(attached, "attached")
+    return _closest(
+        ctx,
+        idx,
+        lambda t, fl, _o: (
+            (t == _ORE)
+            & _flag_match(fl, PerceptFlag.MINED, m)
+            & _flag_match(fl, PerceptFlag.ATTACHED, a)
+        ),
+    )
+
+
+@MINING.target("ClosestMinedOre")
+def closest_mined_ore(ctx: RobotContext, idx: np.ndarray) -> TargetValues:
+    """Closest perceived deposit that is being mined now."""
+    return closest_ore(ctx, idx, mined=True)
+
+
+@MINING.target("ClosestUnattachedOre")
+def closest_unattached_ore(ctx: RobotContext, idx: np.ndarray) -> TargetValues:
+    """Closest perceived deposit with no agent attached."""
+    return closest_ore(ctx, idx, attached=False)
+
+
+@MINING.target("ClosestAttachedOre")
+def closest_attached_ore(ctx: RobotContext, idx: np.ndarray) -> TargetValues:
+    """Closest perceived deposit with at least one agent attached."""
+    return closest_ore(ctx, idx, attached=True)
+
+
+@MINING.target("ClosestVisible", args=("type", "friend"))
+def closest_visible(
+    ctx: RobotContext, idx: np.ndarray, type: Scalar = "object", friend: Scalar | None = None
+) -> TargetValues:
+    """Closest perceived object of a type (name, 'any' agent or 'object'); friend= filters side."""
+    fr = _opt_bool(friend, "friend")
+    return _closest(
+        ctx,
+        idx,
+        lambda t, fl, _o: _type_filter(ctx, type, t) & _flag_match(fl, PerceptFlag.FRIEND, fr),
+    )
+
+
+@MINING.target("ClosestAgent", args=("type", "friend", "enabled"))
+def closest_agent(
+    ctx: RobotContext,
+    idx: np.ndarray,
+    type: Scalar = "any",
+    friend: Scalar | None = None,
+    enabled: Scalar | None = None,
+) -> TargetValues:
+    """Closest perceived agent of a type; enabled=true skips disabled ones."""
+    fr, en = _opt_bool(friend, "friend"), _opt_bool(enabled, "enabled")
+    en_want = None if not en else False  # enabled=true means "DISABLED bit not set"
+
+    def keep(t: np.ndarray, fl: np.ndarray, _o: np.ndarray) -> np.ndarray:
+        return (
+            _type_filter(ctx, type, t)
+            & (t != _ORE)
+            & _flag_match(fl, PerceptFlag.FRIEND, fr)
+            & _flag_match(fl, PerceptFlag.DISABLED, en_want)
+        )
+
+    return _closest(ctx, idx, keep)
+
+
+@MINING.target("ClosestArcher")
+def closest_archer(ctx: RobotContext, idx: np.ndarray) -> TargetValues:
+    """Closest perceived archer (disabled or not)."""
+    return _closest(ctx, idx, lambda t, _fl, _o: t == _ARCHER)
+
+
+def _threat_keep(t: np.ndarray, fl: np.ndarray, obs: np.ndarray) -> np.ndarray:
+    # an archer's threat is the infantry; everyone else's is the archers
+    want = np.where(obs == _ARCHER, _INFANTRY, _ARCHER)
+    return (t == want) & ~_has(fl, PerceptFlag.DISABLED)
+
+
+@MINING.target("ClosestThreat")
+def closest_threat(ctx: RobotContext, idx: np.ndarray) -> TargetValues:
+    """Closest enabled attacker of the other side (archers; infantry for an archer)."""
+    return _closest(ctx, idx, _threat_keep)
+
+
+@MINING.target("ClosestAttackable")
+def closest_attackable(ctx: RobotContext, idx: np.ndarray) -> TargetValues:
+    """Closest enabled agent it may attack (archers; infantry or excavators for an archer)."""
+
+    def keep(t: np.ndarray, fl: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        prey = np.where(obs == _ARCHER, (t == _INFANTRY) | (t == _EXCAVATOR), t == _ARCHER)
+        return prey & ~_has(fl, PerceptFlag.DISABLED)
+
+    return _closest(ctx, idx, keep)
+
+
+@MINING.target("ClosestSpotted")
+def closest_spotted(ctx: RobotContext, idx: np.ndarray) -> TargetValues:
+    """Closest enabled archer that a spotter of this agent's team spots now."""
+    return _closest(
+        ctx,
+        idx,
+        lambda t, fl, _o: (
+            (t == _ARCHER) & _has(fl, PerceptFlag.SPOTTED) & ~_has(fl, PerceptFlag.DISABLED)
+        ),
+    )
+
+
+@MINING.target("AttachedOre")
+def attached_ore(ctx: RobotContext, idx: np.ndarray) -> TargetValues:
+    """The deposit this agent is attached to, if it perceives it."""
+    idx = np.asarray(idx, dtype=np.int64)
+    pc = ctx.percepts(idx)
+    f = ctx.frame
+    keep = f.p_id[pc.flat] == f.attached[idx][pc.seg]
+    return ctx.percept_targets(idx, closest_percept(f, pc, keep))
+
+
+@MINING.target("Self")
+def self_(ctx: RobotContext, idx: np.ndarray) -> TargetValues:
+    """The agent itself."""
+    idx = np.asarray(idx, dtype=np.int64)
+    k = len(idx)
+    return TargetValues(ctx.frame.pos[idx].copy(), ctx.frame.ids[idx].copy(), np.ones(k, bool))
+
+
+@MINING.target("Home")
+def home(ctx: RobotContext, idx: np.ndarray) -> TargetValues:
+    """Where the agent started (its position in the first frame; the team's start square)."""
+    idx = np.asarray(idx, dtype=np.int64)
+    pos = ctx.home[idx].copy()
+    valid = np.isfinite(pos).all(axis=1)
+    return TargetValues(pos, np.full(len(idx), -1, dtype=np.int64), valid)
+
+
+# -- behaviors ----------------------------------------------------------------------------------
+def _stand(ctx: RobotContext, idx: np.ndarray) -> None:
+    ctx.act.vel[idx] = 0.0
+
+
+@MINING.behavior("Stop")
+def stop(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> None:
+    """Stand still and do nothing."""
+    _stand(ctx, idx)
+    ctx.act.face[idx] = np.nan
+    ctx.act.action[idx] = Action.NONE
+    ctx.act.target[idx] = -1
+
+
+def _wander_start(ctx: RobotContext, idx: np.ndarray, targets: object, **_: Scalar) -> None:
+    ctx.wander_next[idx] = ctx.tick  # a fresh heading on entry
+
+
+@MINING.behavior("Wander", args=("period", "margin"), start=_wander_start)
+def wander(
+    ctx: RobotContext,
+    idx: np.ndarray,
+    targets: Mapping[str, TargetValues],
+    period: Scalar = 50,
+    margin: Scalar = 10.0,
+) -> None:
+    """Random walk: a new seeded heading every `period` ticks, turning back at the walls."""
+    idx = np.asarray(idx, dtype=np.int64)
+    per = max(1, int(period))
+    due = (ctx.tick >= ctx.wander_next[idx]) | np.isnan(ctx.wander_heading[idx])
+    if due.any():
+        d_idx = idx[due]
+        ctx.wander_heading[d_idx] = ctx.uniform(d_idx, WANDER_STREAM) * _TWO_PI - math.pi
+        ctx.wander_next[d_idx] = ctx.tick + per
+    h = ctx.wander_heading[idx]
+    u = np.stack([np.cos(h), np.sin(h)], axis=1)
+    if ctx.world_size is not None:
+        p = ctx.frame.pos[idx]
+        mg = float(margin)
+        lo = (p < mg) & (u < 0)
+        hi = (p > np.asarray(ctx.world_size) - mg) & (u > 0)
+        flip = lo | hi
+        if flip.any():
+            u = np.where(flip, -u, u)
+            ctx.wander_heading[idx] = _angle(u)
+    ctx.act.vel[idx] = u * ctx.speed[idx, None]
+
+
+@MINING.behavior("GoTo", params=("target",))
+def go_to(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> None:
+    """Move straight to the target's position."""
+    v, _ = _rel(ctx, idx, _tv(targets, "target", len(idx)))
+    _move(ctx, idx, v)
+
+
+@MINING.behavior("MoveAway", params=("target",))
+def move_away(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> None:
+    """Move straight away from the target at full speed."""
+    tv = _tv(targets, "target", len(idx))
+    v, d = _rel(ctx, idx, tv)
+    u = -_unit(v, d) * tv.valid[:, None]
+    ctx.act.vel[idx] = u * ctx.speed[idx, None]
+
+
+@MINING.behavior("Follow", params=("target",), args=("distance",))
+def follow(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], distance: Scalar = 20.0
+) -> None:
+    """Close in until within `distance` of the target, then hold and face it."""
+    tv = _tv(targets, "target", len(idx))
+    v, d = _rel(ctx, idx, tv)
+    gap = np.maximum(d - float(distance), 0.0)
+    _move(ctx, idx, _unit(v, d) * gap[:, None])
+    ctx.act.face[idx] = np.where(tv.valid & (gap == 0.0) & (d > 0), _angle(v), np.nan)
+
+
+def _circle_point(v: np.ndarray, d: np.ndarray, radius: float) -> np.ndarray:
+    """Displacement from the agent to the nearest point of the circle around its target."""
+    return v + (-_unit(v, d)) * radius  # target + r * unit(self - target) - self
+
+
+@MINING.behavior("Realign", params=("target",), args=("radius",))
+def realign(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], radius: Scalar = 50.0
+) -> None:
+    """Move to `radius` from the target and face so that the target is on the right."""
+    tv = _tv(targets, "target", len(idx))
+    v, d = _rel(ctx, idx, tv)
+    _move(ctx, idx, _circle_point(v, d, float(radius)) * tv.valid[:, None])
+    ctx.act.face[idx] = np.where(tv.valid, _wrap(_angle(v) + math.pi / 2), np.nan)
+
+
+@MINING.behavior("StayOnCircle", params=("target",), args=("radius", "direction"))
+def stay_on_circle(
+    ctx: RobotContext,
+    idx: np.ndarray,
+    targets: Mapping[str, TargetValues],
+    radius: Scalar = 50.0,
+    direction: Scalar = -1,
+) -> None:
+    """Hold the nearest point at `radius`, facing along the circle (direction -1 = clockwise)."""
+    tv = _tv(targets, "target", len(idx))
+    v, d = _rel(ctx, idx, tv)
+    _move(ctx, idx, _circle_point(v, d, float(radius)) * tv.valid[:, None])
+    sgn = 1.0 if float(direction) >= 0 else -1.0
+    # radial angle (target -> self) plus a quarter turn in the direction of travel
+    ctx.act.face[idx] = np.where(tv.valid, _wrap(_angle(-v) + sgn * math.pi / 2), np.nan)
+
+
+@MINING.behavior("MoveAlongCircle", params=("target",), args=("radius", "direction"))
+def move_along_circle(
+    ctx: RobotContext,
+    idx: np.ndarray,
+    targets: Mapping[str, TargetValues],
+    radius: Scalar = 50.0,
+    direction: Scalar = -1,
+) -> None:
+    """Orbit the target at `radius` at full speed (direction -1: clockwise, target on the right)."""
+    tv = _tv(targets, "target", len(idx))
+    v, _ = _rel(ctx, idx, tv)
+    r = max(float(radius), 1e-6)
+    sgn = 1.0 if float(direction) >= 0 else -1.0
+    theta = _angle(-v) + sgn * ctx.speed[idx] / r
+    goal = np.stack([np.cos(theta), np.sin(theta)], axis=1) * r  # relative to the target
+    _move(ctx, idx, (v + goal) * tv.valid[:, None])
+
+
+@MINING.behavior("Face", params=("target",))
+def face(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> None:
+    """Stand and turn towards the target."""
+    tv = _tv(targets, "target", len(idx))
+    v, d = _rel(ctx, idx, tv)
+    _stand(ctx, idx)
+    ctx.act.face[idx] = np.where(tv.valid & (d > 0), _angle(v), np.nan)
+
+
+@MINING.behavior("FaceAway", params=("target",))
+def face_away(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> None:
+    """Stand and turn away from the target (e.g. face outwards from the excavator)."""
+    tv = _tv(targets, "target", len(idx))
+    v, d = _rel(ctx, idx, tv)
+    _stand(ctx, idx)
+    ctx.act.face[idx] = np.where(tv.valid & (d > 0), _wrap(_angle(v) + math.pi), np.nan)
+
+
+def _guard_point(
+    ctx: RobotContext, idx: np.ndarray, tv: TargetValues, th: TargetValues, dist: float, sign: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Displacement to the point `dist` from the target towards (+1) / away from (-1) the threat.
+
+    Without a threat the point is `dist` from the target on the agent's side (plain following).
+    """
+    v, d = _rel(ctx, idx, tv)  # self -> target
+    tt = np.nan_to_num(th.pos - tv.pos) * sign  # target -> threat (or away)
+    tt_d = np.hypot(tt[:, 0], tt[:, 1])
+    both = tv.valid & th.valid & (tt_d > 1e-12)
+    side = np.where(both[:, None], _unit(tt, tt_d), -_unit(v, d))
+    return (v + side * dist) * tv.valid[:, None], v
+
+
+@MINING.behavior("KeepBetween", params=("target", "threat"), args=("distance",))
+def keep_between(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], distance: Scalar = 10.0
+) -> None:
+    """Stand on the segment target-threat, `distance` from the target, facing the threat."""
+    k = len(idx)
+    tv, th = _tv(targets, "target", k), _tv(targets, "threat", k)
+    disp, _ = _guard_point(ctx, idx, tv, th, float(distance), 1.0)
+    _move(ctx, idx, disp)
+    to_threat = np.nan_to_num(th.pos - ctx.frame.pos[idx])
+    ctx.act.face[idx] = np.where(th.valid, _angle(to_threat), np.nan)
+
+
+@MINING.behavior("KeepBehind", params=("target", "threat"), args=("distance",))
+def keep_behind(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], distance: Scalar = 30.0
+) -> None:
+    """Follow the target, `distance` from it, with the target between the threat and me."""
+    k = len(idx)
+    tv, th = _tv(targets, "target", k), _tv(targets, "threat", k)
+    disp, v = _guard_point(ctx, idx, tv, th, float(distance), -1.0)
+    _move(ctx, idx, disp)
+    ctx.act.face[idx] = np.where(tv.valid, _angle(v), np.nan)
+
+
+@MINING.behavior("Shield", params=("target", "threat"), args=("distance",))
+def shield(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], distance: Scalar = 5.0
+) -> None:
+    """Keep between the target and the threat and shield the target while close enough."""
+    k = len(idx)
+    tv, th = _tv(targets, "target", k), _tv(targets, "threat", k)
+    disp, v = _guard_point(ctx, idx, tv, th, float(distance), 1.0)
+    _move(ctx, idx, disp)
+    d = np.hypot(v[:, 0], v[:, 1])
+    on = tv.valid & (d <= ctx.shield_radius[idx])
+    ctx.act.action[idx] = np.where(on, int(Action.SHIELD), int(Action.NONE))
+    ctx.act.target[idx] = np.where(on, tv.ident, -1)
+
+
+@MINING.behavior("Attack", params=("target",))
+def attack(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> None:
+    """Attack the target when in range (standing, facing it); otherwise close in."""
+    tv = _tv(targets, "target", len(idx))
+    v, d = _rel(ctx, idx, tv)
+    rng_ = ctx.attack_range[idx]
+    inr = tv.valid & (d <= rng_)
+    # approach to a little inside the range so small target motion keeps it in range
+    gap = np.where(inr, 0.0, np.maximum(d - 0.8 * rng_, 0.0))
+    _move(ctx, idx, _unit(v, d) * gap[:, None])
+    ctx.act.face[idx] = np.where(inr & (d > 0), _angle(v), np.nan)
+    ctx.act.action[idx] = np.where(inr, int(Action.ATTACK), int(Action.NONE))
+    ctx.act.target[idx] = np.where(inr, tv.ident, -1)
+
+
+@MINING.behavior("Attach", params=("target",))
+def attach(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> None:
+    """Go to the deposit and attach to it once within reach."""
+    tv = _tv(targets, "target", len(idx))
+    v, d = _rel(ctx, idx, tv)
+    near = tv.valid & (d <= ctx.reach[idx])
+    _move(ctx, idx, v * (~near)[:, None])
+    ctx.act.action[idx] = np.where(near, int(Action.ATTACH), int(Action.NONE))
+    ctx.act.target[idx] = np.where(near, tv.ident, -1)
+
+
+@MINING.behavior("Mine")
+def mine(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> None:
+    """Stand and mine the attached deposit."""
+    _stand(ctx, idx)
+    ctx.act.action[idx] = Action.MINE
+    ctx.act.target[idx] = ctx.frame.attached[idx]
+
+
+@MINING.behavior("Detach")
+def detach(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> None:
+    """Let go of the attached deposit."""
+    _stand(ctx, idx)
+    ctx.act.action[idx] = Action.DETACH
+    ctx.act.target[idx] = ctx.frame.attached[idx]
+
+
+@MINING.behavior("IncrementCounter")
+def increment_counter(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]
+) -> None:
+    """Add one to the agent's counter (and stand still)."""
+    _stand(ctx, idx)
+    ctx.counter[idx] += 1.0
+
+
+@MINING.behavior("ResetCounter")
+def reset_counter(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> None:
+    """Set the agent's counter to zero (and stand still)."""
+    _stand(ctx, idx)
+    ctx.counter[idx] = 0.0
+
+
+# -- features -----------------------------------------------------------------------------------
+def _dist(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], name: str = "target"
+) -> tuple[TargetValues, np.ndarray, np.ndarray]:
+    tv = _tv(targets, name, len(idx))
+    v, d = _rel(ctx, idx, tv)
+    return tv, v, np.where(tv.valid, d, NO_TARGET_DISTANCE)
+
+
+def _percept_of(ctx: RobotContext, idx: np.ndarray, tv: TargetValues) -> np.ndarray:
+    """Per agent, the index of its own observation of the target object (-1 if not perceived)."""
+    pc = ctx.percepts(idx)
+    ident = np.where(tv.valid, tv.ident, -1)[pc.seg]
+    keep = (ctx.frame.p_id[pc.flat] == ident) & (ident >= 0)
+    return closest_percept(ctx.frame, pc, keep)
+
+
+def _b(x: np.ndarray) -> np.ndarray:
+    return np.asarray(x, dtype=np.float64)
+
+
+@MINING.feature("DistanceTo", params=("target",))
+def distance_to(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+    """Distance to the target (1e6 when there is none)."""
+    return _dist(ctx, idx, targets)[2]
+
+
+@MINING.feature("BearingTo", kind=FeatureKind.TOROIDAL, params=("target",))
+def bearing_to(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+    """Angle of the target relative to the heading, [-pi, pi), + = left (-pi when none)."""
+    tv, v, d = _dist(ctx, idx, targets)
+    rel = _wrap(_angle(v) - ctx.frame.heading[idx])
+    return np.where(tv.valid, np.where(d > 0, rel, 0.0), NO_TARGET_BEARING)
+
+
+@MINING.feature("OrientationError", kind=FeatureKind.TOROIDAL, params=("target",))
+def orientation_error(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+    """Angle from the agent's right side to the target, [-pi, pi) (0 = Realign's pose)."""
+    tv, v, d = _dist(ctx, idx, targets)
+    rel = _wrap(_angle(v) - (ctx.frame.heading[idx] - math.pi / 2))
+    return np.where(tv.valid, np.where(d > 0, rel, 0.0), NO_TARGET_BEARING)
+
+
+@MINING.feature("Visible", kind=FeatureKind.CATEGORICAL, params=("target",))
+def visible(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+    """1 if the target exists for the agent now (a ground target: it is perceived)."""
+    return _b(_tv(targets, "target", len(idx)).valid)
+
+
+@MINING.feature(
+    "WithinDistance", kind=FeatureKind.CATEGORICAL, params=("target",), args=("distance",)
+)
+def within_distance(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], distance: Scalar = 10.0
+):
+    """1 if the target exists and is within `distance`."""
+    tv, _, d = _dist(ctx, idx, targets)
+    return _b(tv.valid & (d <= float(distance)))
+
+
+@MINING.feature("RadiusError", params=("target",), args=("radius",))
+def radius_error(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], radius: Scalar = 50.0
+):
+    """|distance to target - radius| (1e6 when there is no target)."""
+    tv, _, d = _dist(ctx, idx, targets)
+    return np.where(tv.valid, np.abs(d - float(radius)), NO_TARGET_DISTANCE)
+
+
+@MINING.feature("Perceives", kind=FeatureKind.CATEGORICAL, params=("target",))
+def perceives(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+    """1 if the agent's own sensors see the target object (e.g. a hierarchy target)."""
+    return _b(_percept_of(ctx, idx, _tv(targets, "target", len(idx))) >= 0)
+
+
+@MINING.feature("ClosestVisibleIsClosest", kind=FeatureKind.CATEGORICAL, params=("target",))
+def closest_visible_is_closest(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]
+):
+    """SpreadEvenly's stop rule; bind target = closest peer (Hier select=closest): 1 if seen."""
+    # the closest visible peer is the closest peer exactly when the closest peer is visible
+    return perceives(ctx, idx, targets)
+
+
+@MINING.feature("TargetDisabled", kind=FeatureKind.CATEGORICAL, params=("target",))
+def target_disabled(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+    """1 if the agent sees the target and it is disabled."""
+    best = _percept_of(ctx, idx, _tv(targets, "target", len(idx)))
+    fl = np.where(best >= 0, ctx.frame.p_flags[np.maximum(best, 0)] if len(best) else 0, 0)
+    return _b((best >= 0) & _has(np.asarray(fl, dtype=np.int64), PerceptFlag.DISABLED))
+
+
+@MINING.feature("Health")
+def health(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+    """Health as a fraction of maximum health."""
+    f = ctx.frame
+    mh = f.max_health[idx]
+    return np.where(mh > 0, f.health[idx] / np.where(mh > 0, mh, 1.0), 0.0).astype(np.float64)
+
+
+@MINING.feature("Disabled", kind=FeatureKind.CATEGORICAL)
+def disabled(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+    """1 while the agent is at zero health."""
+    return _b(ctx.frame.disabled[idx])
+
+
+@MINING.feature("Mining", kind=FeatureKind.CATEGORICAL)
+def mining(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+    """1 if the agent mined ore this tick."""
+    return _b(ctx.frame.mining[idx])
+
+
+@MINING.feature("Attached", kind=FeatureKind.CATEGORICAL)
+def attached(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+    """1 if the agent is attached to a deposit."""
+    return _b(ctx.frame.attached[idx] >= 0)
+
+
+@MINING.feature("AttachedOreMined", kind=FeatureKind.CATEGORICAL)
+def attached_ore_mined(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+    """1 if the deposit the agent is attached to is seen being mined (Seeker's 'mining began')."""
+    tv = attached_ore(ctx, idx)
+    best = _percept_of(ctx, idx, tv)
+    fl = ctx.frame.p_flags[np.maximum(best, 0)] if len(ctx.frame.p_flags) else np.zeros(len(idx))
+    return _b((best >= 0) & _has(np.asarray(fl, dtype=np.int64), PerceptFlag.MINED))
+
+
+@MINING.feature("CarryingOre", kind=FeatureKind.CATEGORICAL)
+def carrying_ore(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+    """1 once the agent has mined any ore."""
+    return _b(ctx.frame.ore[idx] > 0)
+
+
+@MINING.feature("Counter")
+def counter(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+    """The agent's counter (IncrementCounter / ResetCounter)."""
+    return ctx.counter[idx].astype(np.float64)
+
+
+@MINING.feature("NumVisible", args=("type", "friend"))
+def num_visible(
+    ctx: RobotContext,
+    idx: np.ndarray,
+    targets: Mapping[str, TargetValues],
+    type: Scalar = "object",
+    friend: Scalar | None = None,
+):
+    """How many objects of a type (name, 'any' agent, 'object') the agent perceives."""
+    fr = _opt_bool(friend, "friend")
+    pc = ctx.percepts(np.asarray(idx, dtype=np.int64))
+    f = ctx.frame
+    keep = _type_filter(ctx, type, f.p_type[pc.flat]) & _flag_match(
+        f.p_flags[pc.flat], PerceptFlag.FRIEND, fr
+    )
+    return count_percepts(pc, keep)
+
+
+@MINING.feature("MinedOreWithin", kind=FeatureKind.CATEGORICAL, args=("distance",))
+def mined_ore_within(
+    ctx: RobotContext,
+    idx: np.ndarray,
+    targets: Mapping[str, TargetValues],
+    distance: Scalar = 150.0,
+):
+    """1 if a deposit being mined is perceived within `distance` (the paper's 150-unit rules)."""
+    pc = ctx.percepts(np.asarray(idx, dtype=np.int64))
+    f = ctx.frame
+    fl = f.p_flags[pc.flat]
+    keep = (f.p_type[pc.flat] == _ORE) & _has(fl, PerceptFlag.MINED)
+    keep &= f.p_dist[pc.flat] <= float(distance)
+    return _b(count_percepts(pc, keep) > 0)
+
+
+@MINING.feature("ThreatDistance")
+def threat_distance(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+    """Distance to the closest enabled threat (see ClosestThreat; 1e6 when none is seen)."""
+    return _dist(ctx, idx, {"target": closest_threat(ctx, idx)})[2]
+
+
+def _ranked(seg: np.ndarray, key: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Order sorting by (seg, key) and each sorted entry's rank within its segment."""
+    order = np.lexsort((key, seg))
+    s = seg[order]
+    run_start = np.searchsorted(s, np.arange(k))
+    return order, np.arange(len(s)) - run_start[s]
+
+
+@MINING.feature("PeerDistanceBalance", args=("level", "subpath"))
+def peer_distance_balance(
+    ctx: RobotContext,
+    idx: np.ndarray,
+    targets: Mapping[str, TargetValues],
+    level: Scalar = 1,
+    subpath: Scalar = "0[*:1[*]]",
+):
+    """|d1 - d2| / (d1 + d2) over the two closest peers named by level/subpath (0 if < 2)."""
+    idx = np.asarray(idx, dtype=np.int64)
+    k = len(idx)
+    out = np.zeros(k)
+    ids, seg, pos = ctx.hier_members(idx, int(level), str(subpath))
+    if ids.size == 0:
+        return out
+    d = np.hypot(*(pos - ctx.frame.pos[idx][seg]).T)
+    order, rank = _ranked(seg, d, k)
+    s, ds = seg[order], d[order]
+    d1, d2 = np.full(k, np.nan), np.full(k, np.nan)
+    d1[s[rank == 0]] = ds[rank == 0]
+    d2[s[rank == 1]] = ds[rank == 1]
+    ok = np.isfinite(d2) & (d1 + d2 > 0)
+    out[ok] = np.abs(d1[ok] - d2[ok]) / (d1[ok] + d2[ok])
+    return out
+
+
+@MINING.feature("AngularGapImbalance", params=("target",), args=("level", "subpath"))
+def angular_gap_imbalance(
+    ctx: RobotContext,
+    idx: np.ndarray,
+    targets: Mapping[str, TargetValues],
+    level: Scalar = 1,
+    subpath: Scalar = "0[*:1[*]]",
+):
+    """Around the target, |gap ahead - gap behind| / (sum) to the neighbouring peers (0 = even)."""
+    idx = np.asarray(idx, dtype=np.int64)
+    k = len(idx)
+    tv = _tv(targets, "target", k)
+    out = np.zeros(k)
+    ids, seg, pos = ctx.hier_members(idx, int(level), str(subpath))
+    keep = tv.valid[seg]
+    ids, seg, pos = ids[keep], seg[keep], pos[keep]
+    if ids.size == 0:
+        return out
+    c = tv.pos[seg]
+    me = np.arctan2(*(ctx.frame.pos[idx][seg] - c)[:, ::-1].T)
+    them = np.arctan2(*(pos - c)[:, ::-1].T)
+    ccw = np.mod(them - me, _TWO_PI)  # counter-clockwise angle from me to each peer
+    order, _ = _ranked(seg, ccw, k)
+    s, a = seg[order], ccw[order]
+    first = np.ones(len(s), dtype=bool)
+    first[1:] = s[1:] != s[:-1]
+    last = np.ones(len(s), dtype=bool)
+    last[:-1] = s[1:] != s[:-1]
+    ahead, behind = np.zeros(k), np.zeros(k)
+    ahead[s[first]] = a[first]
+    behind[s[last]] = _TWO_PI - a[last]
+    tot = ahead + behind
+    ok = tot > 0
+    out[ok] = np.abs(ahead[ok] - behind[ok]) / tot[ok]
+    return out

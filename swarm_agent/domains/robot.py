@@ -1,0 +1,332 @@
+"""The context of physical (or simulated) robots: sensor frame in, actuator frame out.
+
+:class:`RobotContext` is what a robot domain's behaviors, features and target resolvers see. Each
+tick the runner hands it the newest :class:`~swarm_agent.hardware.SensorFrame` and the
+:class:`~swarm_agent.hardware.ActuatorFrame` to fill (``set_frame``); rows of both frames are the
+context's agents, so an index array ``idx`` addresses frame rows directly.
+
+Perception is CSR-shaped (observations sorted by observer row). :meth:`RobotContext.percepts`
+gathers the observations of any subset of rows as flat arrays plus a segment number per
+observation, and the module's helpers (:func:`closest_percept`, :func:`count_percepts`) reduce
+them per agent without a Python loop over agents.
+
+Targets with hierarchy context are resolved through two injected callables, because only the
+runner knows the hierarchy and, in distributed mode, where other agents are:
+
+* ``hier_resolver(ctx, idx, level, subpath) -> list`` of one int array of world ids per agent;
+* ``lookup(ids) -> (pos (m, 2), valid (m,))``: positions of named agents. The default reads the
+  sensor frame's own rows (batch mode, where every robot is a row); a distributed agent passes a
+  lookup over the states other agents publish.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from swarm_agent.context import BatchContext
+from swarm_agent.domains.mining_types import ObjType
+from swarm_agent.errors import TargetError
+from swarm_agent.hardware import ActuatorFrame, SensorFrame
+from swarm_agent.targets import SELECT_MODES, TargetValues
+
+__all__ = [
+    "HierResolver",
+    "Lookup",
+    "Percepts",
+    "RobotContext",
+    "closest_percept",
+    "count_percepts",
+    "make_frame",
+]
+
+HierResolver = Callable[[Any, np.ndarray, int, str], Sequence[np.ndarray]]
+Lookup = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+#: Mining type names by code; the default table because mining is the first robot domain.
+_DEFAULT_TYPE_NAMES = tuple(t.name.lower() for t in ObjType)
+
+
+def _per_agent(value: float | np.ndarray, n: int, name: str) -> np.ndarray:
+    a = np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)).copy()
+    if not np.all(np.isfinite(a)) or np.any(a < 0):
+        raise ValueError(f"{name} must be finite and >= 0 for every agent")
+    return a
+
+
+def make_frame(
+    pos: Sequence[Sequence[float]] | np.ndarray,
+    *,
+    percepts: Sequence[tuple[int, int, int, Sequence[float], int]] = (),
+    tick: int = 0,
+    **fields: Any,
+) -> SensorFrame:
+    """A :class:`SensorFrame` from plain values, for drivers and hand-built tests.
+
+    ``percepts`` are ``(observer_row, type, id, (dx, dy), flags)``; they are sorted by observer
+    and their distances computed. Other frame fields (``heading``, ``type``, ``ids``...) may be
+    given as keywords; the rest take :meth:`SensorFrame.empty` defaults.
+    """
+    p = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
+    frame = SensorFrame.empty(len(p))
+    frame.tick = int(tick)
+    frame.pos = p.copy()
+    for name, val in fields.items():
+        cur = getattr(frame, name)  # AttributeError names an unknown field
+        setattr(frame, name, np.asarray(val, dtype=cur.dtype).reshape(cur.shape))
+    rows = sorted(percepts, key=lambda r: r[0])
+    if rows:
+        rel = np.array([r[3] for r in rows], dtype=np.float64).reshape(-1, 2)
+        frame.p_owner = np.array([r[0] for r in rows], dtype=np.int64)
+        frame.p_type = np.array([r[1] for r in rows], dtype=np.int64)
+        frame.p_id = np.array([r[2] for r in rows], dtype=np.int64)
+        frame.p_rel = rel
+        frame.p_dist = np.hypot(rel[:, 0], rel[:, 1])
+        frame.p_flags = np.array([int(r[4]) for r in rows], dtype=np.int64)
+    return frame
+
+
+@dataclass(frozen=True, slots=True)
+class Percepts:
+    """The observations of a batch of k agents, flattened.
+
+    Attributes:
+        k: number of agents in the batch.
+        flat: (m,) indices into the frame's ``p_*`` arrays.
+        seg: (m,) position in the batch (0..k-1) of the observer of each entry, ascending.
+    """
+
+    k: int
+    flat: np.ndarray
+    seg: np.ndarray
+
+
+def closest_percept(
+    frame: SensorFrame, pc: Percepts, keep: np.ndarray, key: np.ndarray | None = None
+) -> np.ndarray:
+    """Per agent of the batch, the percept index minimising ``key`` among ``keep`` (-1 if none).
+
+    ``keep`` and ``key`` are (m,) over ``pc.flat``; ``key`` defaults to the percept distance.
+    Ties go to the smaller world id, so the choice never depends on the order of observations.
+    """
+    best = np.full(pc.k, -1, dtype=np.int64)
+    sel = pc.flat[keep]
+    if sel.size == 0:
+        return best
+    s = pc.seg[keep]
+    d = frame.p_dist[sel] if key is None else np.asarray(key)[keep]
+    order = np.lexsort((frame.p_id[sel], d, s))
+    s_sorted = s[order]
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = s_sorted[1:] != s_sorted[:-1]
+    best[s_sorted[first]] = sel[order][first]
+    return best
+
+
+def count_percepts(pc: Percepts, keep: np.ndarray) -> np.ndarray:
+    """(k,) number of kept observations per agent of the batch."""
+    return np.bincount(pc.seg[keep], minlength=pc.k).astype(np.float64)
+
+
+class RobotContext(BatchContext):
+    """Engine context over n robots described by one sensor frame per tick.
+
+    Attributes:
+        frame: the current :class:`SensorFrame` (rows are the context's agents).
+        act: the :class:`ActuatorFrame` behaviors write into (rows of ``idx`` only).
+        type_names: type name by type code (``type_names[code]``).
+        speed: (n,) cruise speed in units per tick; motion behaviors never ask for more.
+        attack_range: (n,) distance within which an attack lands.
+        reach: (n,) distance within which a robot can attach to a deposit.
+        shield_radius: (n,) distance within which a shield covers its protégé.
+        world_size: (width, height) when known, so random walks turn back at the walls.
+        home: (n, 2) each robot's position at the first frame it was seen in.
+        wander_heading: (n,) current random-walk heading (NaN before the first draw).
+        wander_next: (n,) tick at which the random walk draws a new heading.
+        hier_resolver: callable naming the agents a hierarchy-context target refers to.
+        lookup: callable giving positions of agents by world id.
+    """
+
+    def __init__(
+        self,
+        n: int,
+        *,
+        seed: int,
+        uid: np.ndarray | None = None,
+        type_names: Sequence[str] = _DEFAULT_TYPE_NAMES,
+        speed: float | np.ndarray = 1.0,
+        attack_range: float | np.ndarray = 20.0,
+        reach: float | np.ndarray = 5.0,
+        shield_radius: float | np.ndarray = 10.0,
+        world_size: tuple[float, float] | None = None,
+        hier_resolver: HierResolver | None = None,
+        lookup: Lookup | None = None,
+    ) -> None:
+        super().__init__(n, seed=seed, uid=uid)
+        self.type_names = tuple(type_names)
+        self._codes = {name: i for i, name in enumerate(self.type_names)}
+        self.speed = _per_agent(speed, self.n, "speed")
+        self.attack_range = _per_agent(attack_range, self.n, "attack_range")
+        self.reach = _per_agent(reach, self.n, "reach")
+        self.shield_radius = _per_agent(shield_radius, self.n, "shield_radius")
+        self.world_size = (
+            None if world_size is None else (float(world_size[0]), float(world_size[1]))
+        )
+        self.hier_resolver = hier_resolver
+        self.lookup = lookup
+        self.frame = SensorFrame.empty(self.n)
+        self.act = ActuatorFrame.zeros(self.n)
+        self.home = np.full((self.n, 2), np.nan)
+        self.wander_heading = np.full(self.n, np.nan)
+        self.wander_next = np.zeros(self.n, dtype=np.int64)
+        self._off = self.frame.percept_slices()
+        self._id_order: np.ndarray | None = None
+
+    # -- per tick ---------------------------------------------------------------------------
+    def set_frame(self, frame: SensorFrame, act: ActuatorFrame | None = None) -> None:
+        """Install this tick's readings (and optionally the actuator frame to fill).
+
+        Also sets ``tick`` from the frame and records ``home`` for robots seen for the first time.
+        """
+        if frame.n != self.n:
+            raise ValueError(f"sensor frame has {frame.n} rows, context has {self.n} agents")
+        if act is not None:
+            if len(act.vel) != self.n:
+                raise ValueError(f"actuator frame has {len(act.vel)} rows, context has {self.n}")
+            self.act = act
+        self.frame = frame
+        self.tick = int(frame.tick)
+        self._off = frame.percept_slices()
+        self._id_order = None
+        fresh = np.isnan(self.home[:, 0])
+        if fresh.any():
+            self.home[fresh] = frame.pos[fresh]
+
+    # -- names and ids ----------------------------------------------------------------------
+    def type_code(self, name: str | int) -> int:
+        """Type code of a type name (or a code, passed through); :class:`TargetError` if unknown."""
+        if isinstance(name, int) and not isinstance(name, bool):
+            if 0 <= name < len(self.type_names):
+                return name
+        elif isinstance(name, str) and name.lower() in self._codes:
+            return self._codes[name.lower()]
+        raise TargetError(f"unknown type {name!r} (known: {', '.join(self.type_names)})")
+
+    def rows_of(self, ids: np.ndarray) -> np.ndarray:
+        """Frame rows of world ids (-1 for ids that are not robots of this frame)."""
+        ids = np.asarray(ids, dtype=np.int64)
+        if self._id_order is None:
+            self._id_order = np.argsort(self.frame.ids, kind="stable")
+        order = self._id_order
+        sorted_ids = self.frame.ids[order]
+        if sorted_ids.size == 0:
+            return np.full(ids.shape, -1, dtype=np.int64)
+        j = np.clip(np.searchsorted(sorted_ids, ids), 0, len(order) - 1)
+        return np.where(sorted_ids[j] == ids, order[j], -1).astype(np.int64)
+
+    def frame_lookup(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions of robots of this frame by world id (the batch-mode ``lookup``)."""
+        rows = self.rows_of(ids)
+        valid = rows >= 0
+        pos = np.full((len(rows), 2), np.nan)
+        pos[valid] = self.frame.pos[rows[valid]]
+        return pos, valid
+
+    # -- perception -------------------------------------------------------------------------
+    def positions(self, idx: np.ndarray) -> np.ndarray:
+        """(k, 2) positions of agents ``idx`` from the frame."""
+        return self.frame.pos[idx]
+
+    def percepts(self, idx: np.ndarray) -> Percepts:
+        """The observations of agents ``idx`` as flat percept indices with batch segments."""
+        idx = np.asarray(idx, dtype=np.int64)
+        starts = self._off[idx]
+        lens = self._off[idx + 1] - starts
+        total = int(lens.sum())
+        seg = np.repeat(np.arange(len(idx), dtype=np.int64), lens)
+        # flat = start of the agent's run + position within the run
+        run_start = np.cumsum(lens) - lens
+        flat = np.arange(total, dtype=np.int64) - np.repeat(run_start - starts, lens)
+        return Percepts(len(idx), flat, seg)
+
+    def percept_targets(self, idx: np.ndarray, best: np.ndarray) -> TargetValues:
+        """TargetValues of chosen percepts (``best`` from :func:`closest_percept`, -1 = none)."""
+        tv = TargetValues.empty(len(idx))
+        ok = best >= 0
+        if ok.any():
+            b = best[ok]
+            tv.pos[ok] = self.frame.pos[np.asarray(idx)[ok]] + self.frame.p_rel[b]
+            tv.ident[ok] = self.frame.p_id[b]
+            tv.valid[ok] = True
+        return tv
+
+    # -- hierarchy context ------------------------------------------------------------------
+    def hier_members(
+        self, idx: np.ndarray, level: int, subpath: str
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The agents a hierarchy reference names, other than the asker, with known positions.
+
+        Returns ``(ids, seg, pos)``: world ids, batch segment of the asking agent (ascending), and
+        positions. Empty when no resolver is installed.
+        """
+        idx = np.asarray(idx, dtype=np.int64)
+        empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)))
+        if self.hier_resolver is None or len(idx) == 0:
+            return empty
+        lists = self.hier_resolver(self, idx, level, subpath)
+        if len(lists) != len(idx):
+            raise TargetError(f"hier_resolver returned {len(lists)} id lists for {len(idx)} agents")
+        lens = np.fromiter((len(a) for a in lists), dtype=np.int64, count=len(lists))
+        if lens.sum() == 0:
+            return empty
+        ids = np.concatenate([np.asarray(a, dtype=np.int64).ravel() for a in lists])
+        seg = np.repeat(np.arange(len(idx), dtype=np.int64), lens)
+        pos, valid = (self.lookup or self.frame_lookup)(ids)
+        pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
+        # a target is another agent: the asker is dropped from its own group
+        keep = np.asarray(valid, dtype=bool) & (ids != self.frame.ids[idx][seg])
+        keep &= np.isfinite(pos).all(axis=1)
+        return ids[keep], seg[keep], pos[keep]
+
+    def resolve_hier(self, idx: np.ndarray, level: int, subpath: str, select: str) -> TargetValues:
+        """One target per agent among the agents a hierarchy reference names (asker excluded).
+
+        ``select``: ``closest`` / ``farthest`` (by distance from the asker, ties to the smaller
+        id), ``first`` (first in the resolver's order) or ``centroid`` (mean position, ident -1).
+        """
+        if select not in SELECT_MODES:
+            raise TargetError(f"hier select {select!r} not in {SELECT_MODES}")
+        idx = np.asarray(idx, dtype=np.int64)
+        k = len(idx)
+        tv = TargetValues.empty(k)
+        ids, seg, pos = self.hier_members(idx, level, subpath)
+        if ids.size == 0:
+            return tv
+        if select == "centroid":
+            cnt = np.bincount(seg, minlength=k).astype(np.float64)
+            sums = np.zeros((k, 2))
+            np.add.at(sums, seg, pos)
+            ok = cnt > 0
+            tv.pos[ok] = sums[ok] / cnt[ok, None]
+            tv.valid[ok] = True
+            return tv
+        if select == "first":
+            order = np.arange(len(ids))
+        else:
+            d = np.linalg.norm(pos - self.frame.pos[idx][seg], axis=1)
+            order = np.lexsort((ids, d if select == "closest" else -d, seg))
+        s = seg[order]
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = s[1:] != s[:-1]
+        pick = order[first]
+        tv.pos[seg[pick]] = pos[pick]
+        tv.ident[seg[pick]] = ids[pick]
+        tv.valid[seg[pick]] = True
+        return tv
+
+    def describe(self) -> dict[str, Any]:
+        """A short description for logs."""
+        return {**super().describe(), "percepts": len(self.frame.p_owner)}
