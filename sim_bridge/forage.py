@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarm_agent.context import BatchContext
+from swarm_agent.hier_targets import HierResolver
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.registry import Registry
 from swarm_agent.targets import TargetValues
@@ -68,6 +69,13 @@ class ForageWorld(BatchContext):
         self.delivered = 0
         self.delivered_by = np.zeros(n, dtype=np.int64)
         self.wander_dir = np.zeros(n)
+        #: hierarchy-context targets, installed when the world runs under controllers
+        self.hier: HierResolver | None = None
+
+    def resolve_hier(self, idx: np.ndarray, level: int, subpath: str, select: str) -> TargetValues:
+        if self.hier is None:
+            return TargetValues.empty(len(idx))
+        return self.hier(idx, self.pos[idx], level, subpath, select)
 
     # -- world dynamics -----------------------------------------------------------------------
     def positions(self, idx: np.ndarray) -> np.ndarray:
@@ -101,14 +109,17 @@ class ForageWorld(BatchContext):
         self.want_mark[:] = False
         self.tick += 1
 
-    def closest_food(self, idx: np.ndarray, *, marked_only: bool = False) -> TargetValues:
-        """The closest visible food item of each agent."""
+    def closest_food(
+        self, idx: np.ndarray, *, marked_only: bool = False, unmarked_only: bool = False
+    ) -> TargetValues:
+        """The closest visible food item of each agent (marked food is known to everyone)."""
         d = np.linalg.norm(self.pos[idx, None, :] - self.food[None, :, :], axis=2)
         vision = np.where(self.kind[idx] == SCOUT, self.cfg.scout_vision, self.cfg.forager_vision)
         visible = d <= vision[:, None]
         if marked_only:
-            visible = visible | self.marked[None, :]  # marked food is known to everyone
-            visible &= self.marked[None, :]
+            visible = np.broadcast_to(self.marked[None, :], d.shape)
+        elif unmarked_only:
+            visible = visible & ~self.marked[None, :]
         d = np.where(visible, d, np.inf)
         j = np.argmin(d, axis=1)
         valid = np.isfinite(d[np.arange(len(idx)), j])
@@ -131,6 +142,12 @@ def _closest_food(ctx: ForageWorld, idx: np.ndarray) -> TargetValues:
 def _closest_marked(ctx: ForageWorld, idx: np.ndarray) -> TargetValues:
     """The closest food item a scout has marked (known to the whole team)."""
     return ctx.closest_food(idx, marked_only=True)
+
+
+@FORAGE.target("ClosestUnmarkedFood")
+def _closest_unmarked(ctx: ForageWorld, idx: np.ndarray) -> TargetValues:
+    """The closest visible food item nobody has marked yet."""
+    return ctx.closest_food(idx, unmarked_only=True)
 
 
 @FORAGE.target("Home")

@@ -23,11 +23,15 @@ from swarm_agent.targets import ground, param
 from swarm_agent.training import TrainingSession, samples_per_state
 
 __all__ = [
+    "KEEP",
     "EpisodeResult",
     "ForageReport",
     "demonstrate",
+    "drive",
     "evaluate",
+    "forage_decision",
     "forage_draft",
+    "goto_decision",
     "goto_draft",
     "run_forage_demo",
 ]
@@ -37,6 +41,7 @@ TASK_DELIVERIES = 15
 TASK_TICKS = 400
 ARRIVE = 1.0  # the trainer calls "arrived" within this distance
 KEEP = "keep"  # a decision meaning "press the current behavior's key again"
+FOOD = {"F": ground("ClosestFood")}
 
 
 def goto_draft() -> HFA:
@@ -58,13 +63,14 @@ def goto_draft() -> HFA:
 
 
 def forage_draft() -> HFA:
-    """Forage: go to food, pick it up, go home, drop it, repeat."""
+    """Forage(F): go to food F, pick it up, go home, drop it, repeat."""
     return HFA(
         name="Forage",
         agent_type="forager",
+        params=("F",),
         states=(
             StateSpec("start"),
-            StateSpec("to_food", "GoTo", bind=(("A", ground("ClosestFood")),)),
+            StateSpec("to_food", "GoTo", bind=(("A", param("F")),)),
             StateSpec("pick", "PickUp"),
             StateSpec("to_home", "GoTo", bind=(("A", ground("Home")),)),
             StateSpec("drop", "Drop"),
@@ -74,12 +80,12 @@ def forage_draft() -> HFA:
             FeatureSpec("carrying", "Carrying", FeatureKind.CATEGORICAL),
             FeatureSpec("time", "@time", FeatureKind.CONTINUOUS),
         ),
-        doc="Carry food home forever.",
+        doc="Carry food F home, forever.",
     )
 
 
 # -- the trainer's judgement: what a person would press, given what they see -----------------
-def _goto_decision(state: str, f: np.ndarray) -> str | None:
+def goto_decision(state: str, f: np.ndarray) -> str | None:
     if state == "start":
         return "move"
     if state == "move" and f[0] <= ARRIVE:
@@ -87,7 +93,7 @@ def _goto_decision(state: str, f: np.ndarray) -> str | None:
     return None
 
 
-def _forage_decision(state: str, f: np.ndarray) -> str | None:
+def forage_decision(state: str, f: np.ndarray) -> str | None:
     done, carrying, time = f
     if state == "start":
         return "to_food"
@@ -128,7 +134,7 @@ class EpisodeResult:
     success: bool
 
 
-def _drive(
+def drive(
     session: TrainingSession,
     world: ForageWorld,
     decide: Callable[[str, np.ndarray], str | None],
@@ -163,7 +169,7 @@ def demonstrate(seed: int = 0, *, log: Callable[[str], None] | None = None) -> L
     s = TrainingSession(runner, 0, goto_draft(), bindings={"A": ground("ClosestFood")})
     for _ in range(2):
         s.restart()
-        _drive(s, world, _goto_decision, 200, stop_on_done=True)
+        drive(s, world, goto_decision, 200, stop_on_done=True)
         world.pos[0] = world.rng.uniform(-15, 15, size=2)
     lib.put(s.fit())
     say(f"GoTo trained from {len(s.samples)} samples: {s.counts()}")
@@ -171,10 +177,10 @@ def demonstrate(seed: int = 0, *, log: Callable[[str], None] | None = None) -> L
     # Forage: one demonstration run of a few round trips, the trainer pressing keys.
     world = ForageWorld(1, seed=seed + 1)
     runner = Runner(world, FORAGE, lib)
-    s = TrainingSession(runner, 0, forage_draft())
-    _drive(s, world, _forage_decision, 100, stop_on_done=False)
+    s = TrainingSession(runner, 0, forage_draft(), bindings=FOOD)
+    drive(s, world, forage_decision, 100, stop_on_done=False)
     # The trainer snatches the food the agent is about to pick up, to show what to do then.
-    _drive(s, world, _forage_decision, 60, stop_on_done=False, snatch=True)
+    drive(s, world, forage_decision, 60, stop_on_done=False, snatch=True)
     hfa = s.fit()
     say(f"Forage trained from {len(s.samples)} samples: {s.counts()}")
     # Let it run; the trainer corrects where it errs (here: a pick-up whose item vanished).
@@ -193,7 +199,7 @@ def _episode(
     world = ForageWorld(TASK_FORAGERS, seed=10_000 + seed)
     runner = Runner(world, FORAGE, lib)
     idx = np.arange(TASK_FORAGERS)
-    runner.command(idx, "Forage")
+    runner.command(idx, "Forage", FOOD)
     if decide is not None:
         runner.manual[:] = True  # the demonstrator drives every agent by hand
     for t in range(TASK_TICKS):
@@ -215,7 +221,7 @@ def _episode(
 def evaluate(lib: Library, episodes: int = 20) -> tuple[list[EpisodeResult], list[EpisodeResult]]:
     """Run the learned Forage and the demonstrator on the same seeded episodes."""
     learned = [_episode(s, lib, None) for s in range(episodes)]
-    demo = [_episode(s, lib, _forage_decision) for s in range(episodes)]
+    demo = [_episode(s, lib, forage_decision) for s in range(episodes)]
     return learned, demo
 
 

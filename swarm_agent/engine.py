@@ -69,6 +69,7 @@ class _Feature:
     fdef: FeatureDef | None
     targets: tuple[tuple[str, TargetRef], ...]
     args: dict[str, Any]
+    spec: FeatureSpec
 
 
 class _State:
@@ -140,6 +141,7 @@ class Runner:
         self.failed = np.zeros(n, dtype=bool)
         #: agents under manual control (training): their top-level HFA does not transition.
         self.manual = np.zeros(n, dtype=bool)
+        self._loose: dict[FeatureSpec, _Feature] = {}
 
     # -- compiling ----------------------------------------------------------------------------
     def _resolve_hfa(self, name: str) -> HFA | None:
@@ -244,10 +246,12 @@ class Runner:
         return st
 
     def _compile_feature(self, hfa: HFA, f: FeatureSpec, env: Mapping[str, TargetRef]) -> _Feature:
-        targets = self._subst(f"{hfa.name}.feature {f.label}", f.bind, env)
         if f.name in BUILTIN_FEATURES:
-            return _Feature(f.label, f.name, None, targets, dict(f.args))
+            return _Feature(f.label, f.name, None, (), dict(f.args), f)
         fdef = self.registry.get_feature(f.name)
+        if fdef.passthrough:
+            return _Feature(f.label, "", fdef, (), dict(f.args), f)
+        targets = self._subst(f"{hfa.name}.feature {f.label}", f.bind, env)
         need = set(fdef.params)
         have = {k for k, _ in targets}
         if need != have:
@@ -255,7 +259,7 @@ class Runner:
                 f"{hfa.name}.feature {f.label}: {f.name} takes targets {sorted(need)}, "
                 f"bound {sorted(have)}"
             )
-        return _Feature(f.label, "", fdef, targets, dict(f.args))
+        return _Feature(f.label, "", fdef, targets, dict(f.args), f)
 
     # -- commanding ---------------------------------------------------------------------------
     def root_for(self, behavior: str, bindings: Mapping[str, TargetRef] | None = None) -> int:
@@ -404,23 +408,47 @@ class Runner:
 
     def features(self, node: Node, idx: np.ndarray) -> np.ndarray:
         """(len(idx), n_features) feature matrix of ``node`` for agents ``idx``."""
-        cols = []
-        for f in node.features:
-            if f.builtin == "@done":
-                cols.append(node.done[idx].astype(np.float64))
-            elif f.builtin == "@failed":
-                cols.append(node.failed[idx].astype(np.float64))
-            elif f.builtin == "@counter":
-                cols.append(self.ctx.counter[idx].astype(np.float64))
-            elif f.builtin == "@time":
-                cols.append((self.ctx.tick - node.entered[idx]).astype(np.float64))
-            else:
-                assert f.fdef is not None
-                v = f.fdef.fn(self.ctx, idx, self._targets(f.targets, idx), **f.args)
-                cols.append(np.asarray(v, dtype=np.float64))
-        if not cols:
+        if not node.features:
             return np.zeros((len(idx), 0))
-        return np.column_stack(cols)
+        cols: dict[str, np.ndarray] = {}
+        for f in node.features:
+            cols[f.label] = self._feature(f, node, idx, cols)
+        # Models need finite inputs; training sees exactly what running sees.
+        return np.nan_to_num(np.column_stack(list(cols.values())), nan=0.0, posinf=1e6, neginf=-1e6)
+
+    def _feature(
+        self, f: _Feature, node: Node | None, idx: np.ndarray, cols: Mapping[str, np.ndarray]
+    ) -> np.ndarray:
+        if f.builtin == "@done":
+            src = self.done if node is None else node.done
+            return src[idx].astype(np.float64)
+        if f.builtin == "@failed":
+            src = self.failed if node is None else node.failed
+            return src[idx].astype(np.float64)
+        if f.builtin == "@counter":
+            return self.ctx.counter[idx].astype(np.float64)
+        if f.builtin == "@time":
+            if node is None:
+                return np.zeros(len(idx))
+            return (self.ctx.tick - node.entered[idx]).astype(np.float64)
+        assert f.fdef is not None
+        if f.fdef.passthrough:
+            v = f.fdef.fn(self.ctx, idx, spec=f.spec, cols=cols)
+        else:
+            v = f.fdef.fn(self.ctx, idx, self._targets(f.targets, idx), **f.args)
+        return np.asarray(v, dtype=np.float64)
+
+    def feature_values(self, spec: FeatureSpec, idx: np.ndarray) -> np.ndarray:
+        """One feature, outside any HFA, for agents ``idx`` (what controllers ask of agents).
+
+        Built-in flags read the agents' top-level flags (``@done``: the commanded behavior
+        finished).
+        """
+        f = self._loose.get(spec)
+        if f is None:
+            holder = HFA(name="_loose", states=(StateSpec("start"),), features=(spec,))
+            f = self._loose[spec] = self._compile_feature(holder, spec, {})
+        return self._feature(f, None, np.asarray(idx, dtype=np.int64), {})
 
     # -- introspection ------------------------------------------------------------------------
     def stack(self, i: int) -> list[str]:

@@ -138,6 +138,10 @@ class FeatureDef:
     params: tuple[str, ...] = ()
     args: tuple[str, ...] = ()
     doc: str = ""
+    #: The feature reads its own spec instead of resolved targets: it is called as
+    #: ``fn(ctx, idx, spec=FeatureSpec, cols={label: values so far})`` (group and composite
+    #: features of controllers, whose bindings are meant for subordinates).
+    passthrough: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -196,6 +200,7 @@ class Registry:
         kind: FeatureKind = FeatureKind.CONTINUOUS,
         params: tuple[str, ...] = (),
         args: tuple[str, ...] = (),
+        passthrough: bool = False,
     ) -> Callable[[FeatureFn], FeatureFn]:
         """Decorator registering a feature function."""
 
@@ -203,7 +208,9 @@ class Registry:
             if name in self.features:
                 raise RegistryError(f"{self.name}: feature {name!r} registered twice")
             doc = (fn.__doc__ or "").strip().split("\n")[0]
-            self.features[name] = FeatureDef(name, fn, FeatureKind(kind), params, args, doc)
+            self.features[name] = FeatureDef(
+                name, fn, FeatureKind(kind), params, args, doc, passthrough
+            )
             return fn
 
         return deco

@@ -7,7 +7,7 @@ import json
 import time
 from typing import Any
 
-__all__ = ["register", "run_forage"]
+__all__ = ["register", "run_forage", "run_team"]
 
 
 def register(sub: Any) -> None:
@@ -30,6 +30,16 @@ def register(sub: Any) -> None:
     f.add_argument("--json", action="store_true", help="print one JSON object")
     f.add_argument("--save", metavar="DIR", help="save the trained library to DIR")
     f.set_defaults(func=run_forage)
+    t = dsub.add_parser(
+        "team",
+        help="scouts + foragers under a learned controller (joint behaviors, group features)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="example:\n  swarm demo team --episodes 20 --seed 0",
+    )
+    t.add_argument("--episodes", type=int, default=20, help="seeded evaluation episodes")
+    t.add_argument("--seed", type=int, default=0, help="seed of the demonstration")
+    t.add_argument("--json", action="store_true", help="print one JSON object")
+    t.set_defaults(func=run_team)
 
 
 def run_forage(args: argparse.Namespace) -> int:
@@ -81,4 +91,38 @@ def run_forage(args: argparse.Namespace) -> int:
     )
     if args.save:
         print(f"Library saved to {args.save}")
+    return 0
+
+
+def run_team(args: argparse.Namespace) -> int:
+    """Train the forage team bottom-up (agents, then the controller) and compare."""
+    from swarm_cli.forage_team import TASK_DELIVERIES, TASK_TICKS, run_team_demo
+
+    if args.episodes < 1:
+        print("swarm demo team: --episodes must be at least 1")
+        return 2
+    logs: list[str] = []
+    t0 = time.perf_counter()
+    rep = run_team_demo(args.seed, args.episodes, log=logs.append)
+    result = {
+        "task": f"4 foragers + 1 scout deliver {TASK_DELIVERIES} food in {TASK_TICKS} ticks",
+        "samples": rep.samples,
+        "learned_successes": sum(e.success for e in rep.learned),
+        "demonstrator_successes": sum(e.success for e in rep.demonstrator),
+        "learned_mean_ticks": sum(e.ticks for e in rep.learned) / len(rep.learned),
+        "demonstrator_mean_ticks": sum(e.ticks for e in rep.demonstrator) / len(rep.demonstrator),
+        "episodes": args.episodes,
+        "seconds": round(time.perf_counter() - t0, 2),
+    }
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    for line in logs:
+        print(f"  {line}")
+    print(
+        f"{result['task']}: learned controller {result['learned_successes']}/{args.episodes} "
+        f"(mean {result['learned_mean_ticks']:.0f} ticks), demonstrator "
+        f"{result['demonstrator_successes']}/{args.episodes} "
+        f"(mean {result['demonstrator_mean_ticks']:.0f} ticks)"
+    )
     return 0

@@ -1,0 +1,167 @@
+"""Batch-mode hierarchy runtime: every controller and agent of a scaled hierarchy in one process.
+
+One :class:`~swarm_agent.engine.Runner` per controller type (its rows are the controllers of
+that type) plus the agents' runner, wired as the hierarchy says. Each tick the controllers step
+top-down (a controller before its subordinates, so commands arrive without delay), then the
+agents. The distributed host runs the same controller runners, with subordinates reached over
+the network instead.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from controller_host.controllers import ControllerContext, ControllerRegistry, Subordinates
+from swarm_agent.engine import Runner
+from swarm_agent.errors import HFAError
+from swarm_agent.hfa import FeatureSpec
+from swarm_agent.hierarchy_path import HierarchyView, controller_id, iter_nodes
+from swarm_agent.library import Library
+from swarm_agent.registry import Registry
+from swarm_agent.targets import TargetRef
+
+__all__ = ["AgentRunnerSource", "ControllerRunnerSource", "HierarchyRuntime"]
+
+
+class AgentRunnerSource:
+    """Subordinates that are rows of an agent runner (batch mode)."""
+
+    def __init__(self, runner: Runner) -> None:
+        self.runner = runner
+
+    def feature(self, rows: np.ndarray, spec: FeatureSpec) -> np.ndarray:
+        if spec.name == "@behavior":
+            want = dict(spec.args).get("behavior")
+            names = self.runner.current_behavior(rows)
+            return np.array([float(n == want) for n in names])
+        return self.runner.feature_values(spec, rows)
+
+    def command(self, rows: np.ndarray, behavior: str, bindings: Mapping[str, TargetRef]) -> None:
+        self.runner.command(rows, behavior, bindings)
+
+
+class ControllerRunnerSource:
+    """Subordinates that are controllers of another type (their features by label)."""
+
+    def __init__(self, runtime: HierarchyRuntime, ctype: str) -> None:
+        self.runtime = runtime
+        self.ctype = ctype
+
+    def feature(self, rows: np.ndarray, spec: FeatureSpec) -> np.ndarray:
+        runner = self.runtime.controller_runners[self.ctype]
+        if spec.name in ("@done", "@failed", "@behavior"):
+            return AgentRunnerSource(runner).feature(rows, spec)
+        out = np.zeros(len(rows))
+        for r in np.unique(runner.root_of[rows]):
+            if r < 0:
+                continue
+            node = runner.roots[int(r)]
+            labels = [f.label for f in node.features]
+            if spec.name not in labels:
+                continue
+            sel = runner.root_of[rows] == r
+            out[sel] = runner.features(node, rows[sel])[:, labels.index(spec.name)]
+        return out
+
+    def command(self, rows: np.ndarray, behavior: str, bindings: Mapping[str, TargetRef]) -> None:
+        self.runtime.controller_runners[self.ctype].command(rows, behavior, bindings)
+
+
+class HierarchyRuntime:
+    """Controllers of a scaled hierarchy over an agent runner, stepped in lockstep.
+
+    Args:
+        hierarchy: the NODE dict (``swarm scale --json``'s ``root``) with agent ids filled in.
+        agents: the agents' runner.
+        agent_rows: agent id -> row in ``agents``.
+        library: behaviors (HFAs and joint behaviors).
+        seed: run seed.
+        extra: extra controller vocabulary (a registry layered under the joint behaviors).
+    """
+
+    def __init__(
+        self,
+        hierarchy: Mapping[str, Any],
+        agents: Runner,
+        agent_rows: Mapping[str, int],
+        library: Library,
+        *,
+        seed: int,
+        extra: Registry | None = None,
+    ) -> None:
+        self.view = HierarchyView(hierarchy)
+        self.agents = agents
+        self.agent_rows = dict(agent_rows)
+        self.library = library
+        self.registry = ControllerRegistry(library, extra)
+        # controller types ordered by depth (top first), controllers of a type in view order
+        depth: dict[str, int] = {}
+        nodes = list(iter_nodes(hierarchy))
+        for n in nodes:
+            d = n["path"].count("/") // 2
+            depth[n["type"]] = min(depth.get(n["type"], d), d)
+        self.order = sorted(depth, key=lambda t: (depth[t], t))
+        self.ids: dict[str, list[str]] = {t: [] for t in self.order}
+        self.row_of: dict[str, tuple[str, int]] = {}
+        by_id: dict[str, Mapping[str, Any]] = {}
+        for n in nodes:
+            cid = controller_id(n["type"], n["path"])
+            self.row_of[cid] = (n["type"], len(self.ids[n["type"]]))
+            self.ids[n["type"]].append(cid)
+            by_id[cid] = n
+        missing = [a for a in self.view.agents if a not in self.agent_rows]
+        if missing:
+            raise HFAError(f"hierarchy names agents the runner does not have: {missing[:5]}")
+        self.controller_runners: dict[str, Runner] = {}
+        for t in self.order:
+            first = by_id[self.ids[t][0]]
+            sources: list[Subordinates] = []
+            for g in first["groups"]:
+                if g["kind"] == "agent":
+                    sources.append(AgentRunnerSource(agents))
+                else:
+                    sources.append(ControllerRunnerSource(self, g["of"]))
+            members = []
+            for cid in self.ids[t]:
+                per_group = []
+                for g in by_id[cid]["groups"]:
+                    if g["kind"] == "agent":
+                        per_group.append([self.agent_rows[m] for m in g["members"]])
+                    else:
+                        per_group.append(
+                            [
+                                self.row_of[controller_id(m["type"], m["path"])][1]
+                                for m in g["members"]
+                            ]
+                        )
+                members.append(per_group)
+            uid = np.array([hash_id(c) for c in self.ids[t]], dtype=np.uint64)
+            ctx = ControllerContext(self.ids[t], t, sources, members, seed=seed, uid=uid)
+            self.controller_runners[t] = Runner(ctx, self.registry, library)
+        self.root_type = hierarchy["type"]
+
+    def command_root(self, behavior: str, bindings: Mapping[str, TargetRef] | None = None) -> None:
+        """Make the top controller run ``behavior``."""
+        self.controller_runners[self.root_type].command([0], behavior, bindings)
+
+    def step_controllers(self) -> None:
+        """One tick of every controller, top-down."""
+        for t in self.order:
+            r = self.controller_runners[t]
+            r.ctx.tick = self.agents.ctx.tick
+            r.step()
+
+    def step(self) -> None:
+        """Controllers top-down, then the agents."""
+        self.step_controllers()
+        self.agents.step()
+
+
+def hash_id(text: str) -> int:
+    """A stable 64-bit key for a string id (random streams of controllers)."""
+    import zlib
+
+    return (zlib.crc32(text.encode()) << 32) | zlib.crc32(text[::-1].encode())
