@@ -9,6 +9,7 @@ size-checked by the validators below. A failure is a :class:`DecodeError` naming
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import logging
 import math
@@ -17,7 +18,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar, Self
 
 import msgpack
 
@@ -28,6 +29,7 @@ __all__ = [
     "DecodeError",
     "EncodeError",
     "Limits",
+    "Message",
     "RejectCounter",
     "WireError",
     "as_bool",
@@ -309,6 +311,87 @@ def as_value(v: Any, path: str, max_depth: int = 8) -> Any:
             out[k] = as_value(x, f"{path}[{k!r}]", max_depth - 1)
         return out
     raise DecodeError(path, f"unsupported value type {type(v).__name__}")
+
+
+# ---------------------------------------------------------------------------------------------
+# message base
+
+
+def _plain(v: Any) -> Any:
+    """Dataclass fields -> msgpack-able plain values (tuples become lists)."""
+    if isinstance(v, tuple):
+        return [_plain(x) for x in v]
+    if isinstance(v, list):
+        return [_plain(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return v.to_map()  # type: ignore[attr-defined]
+    return v
+
+
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
+
+
+def _field_names(cls: type) -> tuple[str, ...]:
+    names = _FIELD_NAMES.get(cls)
+    if names is None:
+        names = _FIELD_NAMES[cls] = tuple(f.name for f in dataclasses.fields(cls))
+    return names
+
+
+class Message:
+    """Base of every wire message: msgpack map ``{"v": 1, "t": TAG, <fields>}``."""
+
+    __slots__ = ()
+    TAG: ClassVar[str]
+    LIMITS: ClassVar[Limits]
+
+    def to_map(self) -> dict[str, Any]:
+        """Fields as plain values (without ``v``/``t``)."""
+        return {n: _plain(getattr(self, n)) for n in _field_names(type(self))}
+
+    @classmethod
+    def from_map(cls, m: Mapping[str, Any]) -> Self:
+        """Validate a decoded map (without ``v``/``t``) into a message; raises DecodeError."""
+        if not isinstance(m, Mapping):
+            raise DecodeError(cls.TAG, "not a map", "not_a_map")
+        check_fields(m, cls.TAG, _field_names(cls))
+        return cls(**cls._check(m, cls.TAG))
+
+    @classmethod
+    def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def to_wire(self, *, check: bool = True) -> bytes:
+        """Encode as msgpack after applying the receiver's checks; raises EncodeError.
+
+        ``check=False`` skips the field checks (not the size cap) for a hot sender whose
+        values are valid by construction; receivers still check everything.
+        """
+        m = self.to_map()
+        if check:
+            try:
+                type(self).from_map(m)
+            except DecodeError as exc:
+                raise EncodeError(f"cannot send {type(self).__name__}: {exc}") from None
+        data = packb({"v": PROTOCOL_VERSION, "t": self.TAG, **m})
+        if len(data) > self.LIMITS.max_bytes:
+            raise EncodeError(
+                f"{type(self).__name__} is {len(data)} bytes, over {self.LIMITS.max_bytes}"
+            )
+        return data
+
+    @classmethod
+    def from_wire(cls, payload: Any) -> Self:
+        """Decode bytes (or a ``zenoh.ZBytes``); raises DecodeError and nothing else."""
+        m = unpack_map(payload, cls.TAG, cls.LIMITS)
+        try:
+            return cls.from_map(m)
+        except DecodeError:
+            raise
+        except (TypeError, ValueError, KeyError, AttributeError) as exc:  # belt and braces
+            raise DecodeError(cls.TAG, f"malformed ({exc!r})") from None
 
 
 # ---------------------------------------------------------------------------------------------

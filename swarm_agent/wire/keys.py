@@ -62,9 +62,9 @@ ID_RE = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 """Agent ids, fleet and world names, behavior (library) names, training session ids."""
 TYPE_RE = re.compile(r"[a-z][a-z0-9_]{0,31}")
 """Agent types (``archer``, ``miner``)."""
-CONTROLLER_ID_RE = re.compile(r"[A-Za-z0-9_@/-]{1,128}")
-"""Controller ids as the scaler writes them (``Mining@0/0/0``); no ``.`` or ``~``."""
-_ESCAPED_CONTROLLER_RE = re.compile(r"[A-Za-z0-9_~.-]{1,128}")
+CONTROLLER_ID_RE = re.compile(r"[A-Za-z][A-Za-z0-9_@/-]{0,127}")
+"""Controller ids as the scaler writes them (``Mining@0/0/0``): a letter first, no ``.``/``~``."""
+_ESCAPED_CONTROLLER_RE = re.compile(r"[A-Za-z][A-Za-z0-9_~.-]{0,127}")
 
 AGENT_KINDS = ("state", "cmd", "role")
 ROBOT_KINDS = ("sensors", "actuate")
@@ -99,7 +99,7 @@ def validate_type(value: object, what: str = "agent type") -> str:
 
 
 def validate_controller_id(value: object) -> str:
-    """Return ``value`` if it is a controller id (``[A-Za-z0-9_@/-]{1,128}``)."""
+    """Return ``value`` if it is a controller id (a letter, then ``[A-Za-z0-9_@/-]``, <= 128)."""
     return _check(value, CONTROLLER_ID_RE, "controller id")
 
 

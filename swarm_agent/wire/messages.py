@@ -9,19 +9,16 @@ hierarchy ``root``) are plain dicts and lists. Units are in docs/protocol.md.
 
 from __future__ import annotations
 
-import dataclasses
-import functools
 import logging
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Self, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 from swarm_agent.wire.codec import (
-    PROTOCOL_VERSION,
     DecodeError,
-    EncodeError,
     Limits,
+    Message,
     RejectCounter,
     as_bool,
     as_float,
@@ -35,8 +32,6 @@ from swarm_agent.wire.codec import (
     as_vec,
     canonical_hash,
     check_fields,
-    packb,
-    unpack_map,
 )
 from swarm_agent.wire.keys import CONTROLLER_ID_RE, ID_RE, TYPE_RE, key_kind
 
@@ -82,73 +77,6 @@ _MAX_STACK = 16
 _MAX_FEATURES = 256
 _MAX_FLAGS = 64
 _MAX_BINDINGS = 16
-
-
-def _plain(v: Any) -> Any:
-    """Dataclass fields -> msgpack-able plain values (tuples become lists)."""
-    if isinstance(v, tuple):
-        return [_plain(x) for x in v]
-    if isinstance(v, list):
-        return [_plain(x) for x in v]
-    if isinstance(v, dict):
-        return {k: _plain(x) for k, x in v.items()}
-    if dataclasses.is_dataclass(v) and not isinstance(v, type):
-        return v.to_map()  # type: ignore[attr-defined]
-    return v
-
-
-@functools.cache
-def _field_names(cls: type) -> tuple[str, ...]:
-    return tuple(f.name for f in dataclasses.fields(cls))
-
-
-class Message:
-    """Base of every wire message: msgpack map ``{"v": 1, "t": TAG, <fields>}``."""
-
-    __slots__ = ()
-    TAG: ClassVar[str]
-    LIMITS: ClassVar[Limits]
-
-    def to_map(self) -> dict[str, Any]:
-        """Fields as plain values (without ``v``/``t``)."""
-        return {n: _plain(getattr(self, n)) for n in _field_names(type(self))}
-
-    @classmethod
-    def from_map(cls, m: Mapping[str, Any]) -> Self:
-        """Validate a decoded map (without ``v``/``t``) into a message; raises DecodeError."""
-        if not isinstance(m, Mapping):
-            raise DecodeError(cls.TAG, "not a map", "not_a_map")
-        check_fields(m, cls.TAG, _field_names(cls))
-        return cls(**cls._check(m, cls.TAG))
-
-    @classmethod
-    def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
-        raise NotImplementedError
-
-    def to_wire(self) -> bytes:
-        """Encode as msgpack after applying the receiver's checks; raises EncodeError."""
-        m = self.to_map()
-        try:
-            type(self).from_map(m)
-        except DecodeError as exc:
-            raise EncodeError(f"cannot send {type(self).__name__}: {exc}") from None
-        data = packb({"v": PROTOCOL_VERSION, "t": self.TAG, **m})
-        if len(data) > self.LIMITS.max_bytes:
-            raise EncodeError(
-                f"{type(self).__name__} is {len(data)} bytes, over {self.LIMITS.max_bytes}"
-            )
-        return data
-
-    @classmethod
-    def from_wire(cls, payload: Any) -> Self:
-        """Decode bytes (or a ``zenoh.ZBytes``); raises DecodeError and nothing else."""
-        m = unpack_map(payload, cls.TAG, cls.LIMITS)
-        try:
-            return cls.from_map(m)
-        except DecodeError:
-            raise
-        except (TypeError, ValueError, KeyError, AttributeError) as exc:  # belt and braces
-            raise DecodeError(cls.TAG, f"malformed ({exc!r})") from None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -607,7 +535,7 @@ class Snapshot(Message):
 
     @classmethod
     def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
-        out = {
+        out: dict[str, Any] = {
             "tick": _tick(m["tick"], f"{p}.tick"),
             "ts": as_float(m["ts"], f"{p}.ts", 0.0),
             "ids": as_list(m["ids"], f"{p}.ids", _MAX_BODIES, _id),
