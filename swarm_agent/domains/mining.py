@@ -23,7 +23,12 @@ from collections.abc import Callable, Mapping
 import numpy as np
 
 from swarm_agent.domains.mining_types import ObjType
-from swarm_agent.domains.robot import RobotContext, closest_percept, count_percepts
+from swarm_agent.domains.robot import (
+    RobotContext,
+    closest_percept,
+    count_percepts,
+    seg_argmin,
+)
 from swarm_agent.errors import TargetError
 from swarm_agent.hardware import Action, PerceptFlag
 from swarm_agent.learning.model import FeatureKind
@@ -716,14 +721,6 @@ def threat_distance(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, Ta
     return _dist(ctx, idx, {"target": closest_threat(ctx, idx)})[2]
 
 
-def _ranked(seg: np.ndarray, key: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """Order sorting by (seg, key) and each sorted entry's rank within its segment."""
-    order = np.lexsort((key, seg))
-    s = seg[order]
-    run_start = np.searchsorted(s, np.arange(k))
-    return order, np.arange(len(s)) - run_start[s]
-
-
 @MINING.feature("PeerDistanceBalance", args=("level", "subpath"))
 def peer_distance_balance(
     ctx: RobotContext,
@@ -740,11 +737,13 @@ def peer_distance_balance(
     if ids.size == 0:
         return out
     d = np.hypot(*(pos - ctx.frame.pos[idx][seg]).T)
-    order, rank = _ranked(seg, d, k)
-    s, ds = seg[order], d[order]
+    first = seg_argmin(seg, d, ids, k)
+    rest = np.ones(len(seg), dtype=bool)
+    rest[first[first >= 0]] = False  # drop each agent's closest, the next minimum is the 2nd
+    second = seg_argmin(seg[rest], d[rest], ids[rest], k)
     d1, d2 = np.full(k, np.nan), np.full(k, np.nan)
-    d1[s[rank == 0]] = ds[rank == 0]
-    d2[s[rank == 1]] = ds[rank == 1]
+    d1[first >= 0] = d[first[first >= 0]]
+    d2[second >= 0] = d[rest][second[second >= 0]]
     ok = np.isfinite(d2) & (d1 + d2 > 0)
     out[ok] = np.abs(d1[ok] - d2[ok]) / (d1[ok] + d2[ok])
     return out
@@ -772,15 +771,11 @@ def angular_gap_imbalance(
     me = np.arctan2(*(ctx.frame.pos[idx][seg] - c)[:, ::-1].T)
     them = np.arctan2(*(pos - c)[:, ::-1].T)
     ccw = np.mod(them - me, _TWO_PI)  # counter-clockwise angle from me to each peer
-    order, _ = _ranked(seg, ccw, k)
-    s, a = seg[order], ccw[order]
-    first = np.ones(len(s), dtype=bool)
-    first[1:] = s[1:] != s[:-1]
-    last = np.ones(len(s), dtype=bool)
-    last[:-1] = s[1:] != s[:-1]
+    lo, hi = seg_argmin(seg, ccw, ids, k), seg_argmin(seg, -ccw, ids, k)
+    has = lo >= 0
     ahead, behind = np.zeros(k), np.zeros(k)
-    ahead[s[first]] = a[first]
-    behind[s[last]] = _TWO_PI - a[last]
+    ahead[has] = ccw[lo[has]]
+    behind[has] = _TWO_PI - ccw[hi[has]]
     tot = ahead + behind
     ok = tot > 0
     out[ok] = np.abs(ahead[ok] - behind[ok]) / tot[ok]

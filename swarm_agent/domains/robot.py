@@ -41,6 +41,7 @@ __all__ = [
     "closest_percept",
     "count_percepts",
     "make_frame",
+    "seg_argmin",
 ]
 
 HierResolver = Callable[[Any, np.ndarray, int, str], Sequence[np.ndarray]]
@@ -104,6 +105,26 @@ class Percepts:
     seg: np.ndarray
 
 
+def seg_argmin(seg: np.ndarray, key: np.ndarray, tie: np.ndarray, k: int) -> np.ndarray:
+    """Per segment 0..k-1, the entry index with the smallest ``key`` (ties: smallest ``tie``).
+
+    ``seg`` must be ascending (entries of one agent contiguous); -1 for segments with no entry.
+    Linear time (``np.minimum.reduceat``), no sort.
+    """
+    out = np.full(k, -1, dtype=np.int64)
+    if seg.size == 0:
+        return out
+    starts = np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]])
+    counts = np.diff(np.r_[starts, len(seg)])
+    at_min = key == np.repeat(np.minimum.reduceat(key, starts), counts)
+    t = np.where(at_min, tie, np.iinfo(np.int64).max)
+    hit = np.flatnonzero(at_min & (t == np.repeat(np.minimum.reduceat(t, starts), counts)))
+    hs = seg[hit]
+    first = np.r_[True, hs[1:] != hs[:-1]]
+    out[hs[first]] = hit[first]
+    return out
+
+
 def closest_percept(
     frame: SensorFrame, pc: Percepts, keep: np.ndarray, key: np.ndarray | None = None
 ) -> np.ndarray:
@@ -112,18 +133,10 @@ def closest_percept(
     ``keep`` and ``key`` are (m,) over ``pc.flat``; ``key`` defaults to the percept distance.
     Ties go to the smaller world id, so the choice never depends on the order of observations.
     """
-    best = np.full(pc.k, -1, dtype=np.int64)
     sel = pc.flat[keep]
-    if sel.size == 0:
-        return best
-    s = pc.seg[keep]
-    d = frame.p_dist[sel] if key is None else np.asarray(key)[keep]
-    order = np.lexsort((frame.p_id[sel], d, s))
-    s_sorted = s[order]
-    first = np.ones(len(order), dtype=bool)
-    first[1:] = s_sorted[1:] != s_sorted[:-1]
-    best[s_sorted[first]] = sel[order][first]
-    return best
+    d = frame.p_dist[sel] if key is None else np.asarray(key, dtype=np.float64)[keep]
+    pick = seg_argmin(pc.seg[keep], d, frame.p_id[sel], pc.k)
+    return np.where(pick >= 0, sel[np.maximum(pick, 0)] if sel.size else -1, -1)
 
 
 def count_percepts(pc: Percepts, keep: np.ndarray) -> np.ndarray:
@@ -279,10 +292,10 @@ class RobotContext(BatchContext):
         lists = self.hier_resolver(self, idx, level, subpath)
         if len(lists) != len(idx):
             raise TargetError(f"hier_resolver returned {len(lists)} id lists for {len(idx)} agents")
-        lens = np.fromiter((len(a) for a in lists), dtype=np.int64, count=len(lists))
+        lens = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
         if lens.sum() == 0:
             return empty
-        ids = np.concatenate([np.asarray(a, dtype=np.int64).ravel() for a in lists])
+        ids = np.concatenate(lists).astype(np.int64, copy=False).ravel()
         seg = np.repeat(np.arange(len(idx), dtype=np.int64), lens)
         pos, valid = (self.lookup or self.frame_lookup)(ids)
         pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
@@ -314,17 +327,17 @@ class RobotContext(BatchContext):
             tv.valid[ok] = True
             return tv
         if select == "first":
-            order = np.arange(len(ids))
+            key = np.arange(len(ids), dtype=np.float64)
         else:
-            d = np.linalg.norm(pos - self.frame.pos[idx][seg], axis=1)
-            order = np.lexsort((ids, d if select == "closest" else -d, seg))
-        s = seg[order]
-        first = np.ones(len(order), dtype=bool)
-        first[1:] = s[1:] != s[:-1]
-        pick = order[first]
-        tv.pos[seg[pick]] = pos[pick]
-        tv.ident[seg[pick]] = ids[pick]
-        tv.valid[seg[pick]] = True
+            rel = pos - self.frame.pos[idx][seg]
+            d = np.hypot(rel[:, 0], rel[:, 1])
+            key = d if select == "closest" else -d
+        pick = seg_argmin(seg, key, ids, k)
+        ok = pick >= 0
+        pick = pick[ok]
+        tv.pos[ok] = pos[pick]
+        tv.ident[ok] = ids[pick]
+        tv.valid[ok] = True
         return tv
 
     def describe(self) -> dict[str, Any]:
