@@ -26,7 +26,7 @@ import inspect
 import math
 from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -77,7 +77,7 @@ def default_snapshot(ctx: Any) -> Snapshot:
     return out
 
 
-def _fail(part: str, rule: str) -> None:
+def _fail(part: str, rule: str) -> NoReturn:
     raise ConformanceError(f"{part}: {rule}")
 
 
@@ -197,17 +197,19 @@ def check_domain(
                 part = f"target {name}({a}) seed={seed}"
                 ctx = make_context(n, seed)
                 before = snapshot(ctx)
-                full = fn(ctx, everyone, **a)
-                _check_tv(part, full, n)
+                tfull = fn(ctx, everyone, **a)
+                _check_tv(part, tfull, n)
                 _check_tv(part + " empty batch", fn(ctx, none, **a), 0)
                 if (key := _same_snap(before, snapshot(ctx))) is not None:
                     _fail(part, f"resolving changed context state {key!r}")
                 for i in range(n):
-                    if not _same_tv(fn(ctx, everyone[i : i + 1], **a), full.take([i])):
+                    if not _same_tv(
+                        fn(ctx, everyone[i : i + 1], **a), tfull.take(everyone[i : i + 1])
+                    ):
                         _fail(part, f"agent {i} alone differs from the batch")
-                if not _same_tv(fn(ctx, subset, **a), full.take(subset)):
+                if not _same_tv(fn(ctx, subset, **a), tfull.take(subset)):
                     _fail(part, "a subset batch differs from the full batch")
-                if not _same_tv(fn(make_context(n, seed), everyone, **a), full):
+                if not _same_tv(fn(make_context(n, seed), everyone, **a), tfull):
                     _fail(part, "not deterministic for a seed")
                 runs += n + 4
 
@@ -251,7 +253,7 @@ def check_domain(
                         part,
                         beh,
                         a,
-                        lambda c, i, j=j, beh=beh, bind=bind: bind(beh.params, j, c, i),
+                        _bound(bind, beh.params, j),
                         make_context,
                         n,
                         seed,
@@ -282,6 +284,12 @@ class _Binder:
         # parameter i of binding j reads source j + i, so "target" and "threat" differ
         n_src = 1 + len(self.tnames)
         return {p: self.source((j + i) % n_src, ctx, idx) for i, p in enumerate(params)}
+
+
+def _bound(
+    bind: Callable[[Sequence[str], int, Any, np.ndarray], dict], params: Sequence[str], j: int
+) -> Callable[[Any, np.ndarray], dict]:
+    return lambda ctx, idx: bind(params, j, ctx, idx)
 
 
 def _synthetic_targets(ctx: Any, pick: np.random.Generator) -> TargetValues:
@@ -340,14 +348,14 @@ def _check_behavior(
     nan_able = {k for k, v in initial.items() if v.dtype.kind == "f" and np.isnan(v).any()}
     batch = _run(beh, ctx, [everyone], a, bind, ticks, snapshot)
     for t, snap in enumerate(batch):
-        for key, val in snap.items():
-            if val.shape != initial[key].shape or val.dtype != initial[key].dtype:
-                _fail(part, f"changed the shape or dtype of {key!r}")
+        for arr, val in snap.items():
+            if val.shape != initial[arr].shape or val.dtype != initial[arr].dtype:
+                _fail(part, f"changed the shape or dtype of {arr!r}")
             if val.dtype.kind == "f":
                 if np.isinf(val).any():
-                    _fail(part, f"wrote an infinity into {key!r} (snapshot {t})")
-                if key not in nan_able and np.isnan(val).any():
-                    _fail(part, f"wrote NaN into {key!r}, which starts without NaN")
+                    _fail(part, f"wrote an infinity into {arr!r} (snapshot {t})")
+                if arr not in nan_able and np.isnan(val).any():
+                    _fail(part, f"wrote NaN into {arr!r}, which starts without NaN")
     empty = np.zeros(0, dtype=np.int64)
     _run(beh, make_context(n, seed), [empty], a, bind, 1, snapshot)
     alone = _run(
@@ -371,9 +379,9 @@ def _check_behavior(
     before = snapshot(ctx)
     after = _run(beh, ctx, [subset], a, bind, ticks, snapshot)[-1]
     others = np.setdiff1d(everyone, subset)
-    for key in before:
-        if not _same(before[key][others], after[key][others]):
-            _fail(part, f"wrote rows outside idx in {key!r}")
-        if not _same(after[key][subset], batch[-1][key][subset]):
-            _fail(part, f"a subset batch differs from the full batch in {key!r}")
+    for name in before:
+        if not _same(before[name][others], after[name][others]):
+            _fail(part, f"wrote rows outside idx in {name!r}")
+        if not _same(after[name][subset], batch[-1][name][subset]):
+            _fail(part, f"a subset batch differs from the full batch in {name!r}")
     return (n + 4) * (ticks + 2)
