@@ -230,6 +230,10 @@ class Role(Message):
         }
 
 
+def _type_counts(v: Any, p: str) -> dict[str, int]:
+    return as_map(v, p, 256, lambda x, q: as_int(x, q, 0), key_len=32, key_pattern=TYPE_RE)
+
+
 _NODE_FIELDS = ("type", "path", "groups")
 _GROUP_FIELDS = ("index", "of", "kind", "min", "pref", "max", "members")
 _MAX_NODE_DEPTH = 16
@@ -294,8 +298,10 @@ class HierarchySnapshot(Message):
 
     version: int  # increases on every rescale
     root: dict[str, Any] | None  # NODE: {"type","path","groups":[{...,"members":[...]}]}
-    allocated: tuple[str, ...] = ()  # agent ids placed in the hierarchy
-    unallocated: tuple[str, ...] = ()  # live agents left out (over max or no slot)
+    # agents per type placed / left out (over max or no slot): the scaler's to_dict() counts,
+    # so ``HierarchySnapshot(version, **scaled.to_dict())`` builds one
+    allocated: dict[str, int] = field(default_factory=dict)
+    unallocated: dict[str, int] = field(default_factory=dict)
 
     @classmethod
     def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
@@ -304,8 +310,8 @@ class HierarchySnapshot(Message):
         return {
             "version": as_int(m["version"], f"{p}.version", 0),
             "root": None if root is None else _check_node(root, f"{p}.root", 0, budget),
-            "allocated": as_list(m["allocated"], f"{p}.allocated", 1 << 17, _id),
-            "unallocated": as_list(m["unallocated"], f"{p}.unallocated", 1 << 17, _id),
+            "allocated": _type_counts(m["allocated"], f"{p}.allocated"),
+            "unallocated": _type_counts(m["unallocated"], f"{p}.unallocated"),
         }
 
 

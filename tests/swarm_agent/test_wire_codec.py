@@ -170,8 +170,8 @@ MESSAGES: dict[type[Message], st.SearchStrategy[Any]] = {
         HierarchySnapshot,
         st.integers(0, 2**40),
         st.one_of(st.none(), _node(2)),
-        st.lists(ids, max_size=4).map(tuple),
-        st.lists(ids, max_size=4).map(tuple),
+        st.dictionaries(types, st.integers(0, 10**6), max_size=4),
+        st.dictionaries(types, st.integers(0, 10**6), max_size=4),
     ),
     LibraryEntry: st.builds(
         LibraryEntry.create,
@@ -414,7 +414,7 @@ def test_hierarchy_shape_is_checked_recursively() -> None:
             }
         ],
     }
-    m = {"v": 1, "t": "hierarchy", "version": 1, "root": root, "allocated": [], "unallocated": []}
+    m = {"v": 1, "t": "hierarchy", "version": 1, "root": root, "allocated": {}, "unallocated": {}}
     with pytest.raises(
         DecodeError,
         match=r"hierarchy\.root\.groups\[0\]\.members\[0\]\.groups\[0\]"
