@@ -161,6 +161,9 @@ class RobotContext(BatchContext):
         wander_next: (n,) tick at which the random walk draws a new heading.
         hier_resolver: callable naming the agents a hierarchy-context target refers to.
         lookup: callable giving positions of agents by world id.
+
+    The defaults of ``speed``, ``attack_range``, ``reach`` and ``shield_radius`` are the mining
+    world's (sim_bridge/mining/constants.py); a runner passes per-agent arrays by type.
     """
 
     def __init__(
@@ -171,9 +174,9 @@ class RobotContext(BatchContext):
         uid: np.ndarray | None = None,
         type_names: Sequence[str] = _DEFAULT_TYPE_NAMES,
         speed: float | np.ndarray = 1.0,
-        attack_range: float | np.ndarray = 20.0,
-        reach: float | np.ndarray = 5.0,
-        shield_radius: float | np.ndarray = 10.0,
+        attack_range: float | np.ndarray = 40.0,
+        reach: float | np.ndarray = 12.0,
+        shield_radius: float | np.ndarray = 15.0,
         world_size: tuple[float, float] | None = None,
         hier_resolver: HierResolver | None = None,
         lookup: Lookup | None = None,
