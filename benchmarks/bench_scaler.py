@@ -9,6 +9,7 @@ Prints, per fleet size, the median of 5 runs of: ``scale`` (Algorithm 1 + the no
 
 from __future__ import annotations
 
+import functools
 import statistics
 import time
 from collections.abc import Callable
@@ -51,12 +52,12 @@ def main() -> None:
     for total in (10**3, 10**4, 10**5):
         counts = table1_counts(total)
         ids = {t: [f"{t}-{i}" for i in range(n)] for t, n in counts.items()}
-        t_scale, scaled = median_time(lambda c=counts: scale(spec, c))
-        t_assign, placed = median_time(lambda s=scaled, i=ids: assign(s, i))
+        t_scale, scaled = median_time(functools.partial(scale, spec, counts))
+        t_assign, placed = median_time(functools.partial(assign, scaled, ids))
         # one shield leaves: rescale and reassign against the previous placement
         left = {**ids, "shield": ids["shield"][1:]}
         rescaled = scale(spec, {t: len(v) for t, v in left.items()})
-        t_sticky, _ = median_time(lambda r=rescaled, lf=left, p=placed: assign(r, lf, p))
+        t_sticky, _ = median_time(functools.partial(assign, rescaled, left, placed))
         t_dict, _ = median_time(placed.to_dict)
         n_ctrl = sum(scaled.controller_counts().values())
         unalloc = sum(scaled.unallocated.values())

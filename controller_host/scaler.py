@@ -560,17 +560,17 @@ def _assign(
             raise ValueError(f"{n} {t} allocated but only {len(avail.get(t, ()))} ids given")
 
     slots = [
-        (n.path, g.index, g.of, g.size)
-        for n in scaled.root.walk()
-        for g in n.groups
+        (node.path, g.index, g.of, g.size)
+        for node in scaled.root.walk()
+        for g in node.groups
         if g.kind == "agent"
     ]
     before: dict[tuple[str, int], tuple[str, tuple[str, ...]]] = {}
     if previous is not None:
-        for n in previous.root.walk():
-            for g in n.groups:
+        for node in previous.root.walk():
+            for g in node.groups:
                 if g.kind == "agent":
-                    before[(n.path, g.index)] = (g.of, g.members)
+                    before[(node.path, g.index)] = (g.of, g.members)
     placed: set[str] = set()
     fills: dict[tuple[str, int], list[str]] = {}
     for path, gi, t, size in slots:  # stay where you were
@@ -590,10 +590,10 @@ def _assign(
         keep = fills[(path, gi)]
         q = queues.get(t)
         while len(keep) < size and q is not None:
-            aid = next(q, None)
-            if aid is None:
+            nxt = next(q, None)
+            if nxt is None:
                 break
-            keep.append(aid)
+            keep.append(nxt)
     root = _with_members(scaled.root, fills)
     unallocated = {t: len(avail.get(t, ())) - n for t, n in scaled.allocated.items()}
     return ScaledHierarchy(root, dict(scaled.allocated), unallocated, scaled.spec)
