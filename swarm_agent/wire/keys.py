@@ -34,6 +34,7 @@ __all__ = [
     "controller_state_selector",
     "escape_controller_id",
     "hierarchy_key",
+    "host_tick_key",
     "key_kind",
     "library_key",
     "library_selector",
@@ -189,6 +190,11 @@ def hierarchy_key(fleet: str) -> str:
     return f"{_fleet(fleet)}/hierarchy"
 
 
+def host_tick_key(fleet: str) -> str:
+    """Host lockstep marker (controllers stepped for a tick): ``swarm/<fleet>/tick``."""
+    return f"{_fleet(fleet)}/tick"
+
+
 def library_key(fleet: str, name: str) -> str:
     """One behavior of the library: ``swarm/<fleet>/library/<name>``."""
     return f"{_fleet(fleet)}/library/{validate_name(name, 'behavior name')}"
@@ -315,6 +321,8 @@ def key_kind(key: str) -> str:
             return p[4]
         if p[2] == "hierarchy" and len(p) == 3:
             return "hierarchy"
+        if p[2] == "tick" and len(p) == 3:
+            return "host_tick"
         if p[2] == "library" and len(p) == 4:
             return "library"
         if p[2] == "controller" and len(p) == 5 and p[4] == "state":

@@ -48,6 +48,7 @@ __all__ = [
     "Command",
     "ControllerState",
     "HierarchySnapshot",
+    "HostTick",
     "LibraryEntry",
     "Message",
     "Role",
@@ -64,7 +65,7 @@ log = logging.getLogger(__name__)
 STATUS_BASES = ("ok", "idle", "safe", "training", "failed")
 """Agent status words; a status is ``<base>`` or ``<base>:<detail>`` (``safe:watchdog``)."""
 _STATUS_RE = re.compile(r"(ok|idle|safe|training|failed)(:[A-Za-z0-9_.-]{1,64})?")
-ACTION_KINDS = ("none", "attack", "shield", "attach", "follow", "mine")
+ACTION_KINDS = ("none", "attack", "shield", "attach", "follow", "mine", "detach")
 TARGETED_ACTIONS = ("attack", "shield", "attach", "follow")
 TRAIN_OPS = ("start", "switch", "keep", "undo", "fit", "save", "stop")
 # controller / hierarchy node types may be capitalized ("Mining"), unlike agent types
@@ -508,6 +509,36 @@ class Clock(Message):
         }
 
 
+@dataclass(frozen=True, slots=True)
+class HostTick(Message):
+    """Host -> agents (lockstep only): controllers have stepped for ``tick``.
+
+    ``seqs`` maps each agent id to the newest command sequence number the host has sent it, so
+    an agent knows which command it must have applied before it steps tick ``tick``.
+    """
+
+    TAG: ClassVar[str] = "host_tick"
+    LIMITS: ClassVar[Limits] = Limits(512 * 1024, max_str=128, max_array=8, max_map=8192)
+
+    tick: int
+    ts: float
+    seqs: dict[str, int] = field(default_factory=dict)
+
+    @classmethod
+    def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
+        return {
+            "tick": _tick(m["tick"], f"{p}.tick"),
+            "ts": as_float(m["ts"], f"{p}.ts"),
+            "seqs": as_map(
+                m["seqs"],
+                f"{p}.seqs",
+                8192,
+                lambda v, q: as_int(v, q, 0),
+                key_pattern=ID_RE,
+            ),
+        }
+
+
 def _deposit(v: Any, p: str) -> tuple[str, float, float, float]:
     if not isinstance(v, list | tuple) or len(v) != 4:
         raise DecodeError(p, "must be [id, x, y, amount]")
@@ -648,7 +679,7 @@ class TrainEvent(Message):
 
 MESSAGE_TYPES: tuple[type[Message], ...] = (
     AgentState, Command, Role, HierarchySnapshot, LibraryEntry, ControllerState,
-    Sensors, Actuate, Clock, Snapshot, TrainRequest, TrainReply, TrainEvent,
+    Sensors, Actuate, Clock, Snapshot, TrainRequest, TrainReply, TrainEvent, HostTick,
 )  # fmt: skip
 
 

@@ -24,6 +24,7 @@ from swarm_agent.wire.messages import (
     Command,
     ControllerState,
     HierarchySnapshot,
+    HostTick,
     LibraryEntry,
     Message,
     Role,
@@ -206,6 +207,9 @@ MESSAGES: dict[type[Message], st.SearchStrategy[Any]] = {
     TrainRequest: st.builds(TrainRequest, ids, st.sampled_from(TRAIN_OPS), free_maps),
     TrainReply: st.builds(TrainReply, st.booleans(), st.text(max_size=30), free_maps),
     TrainEvent: st.builds(TrainEvent, ids, st.integers(0, 2**40), ids, fin, free_maps),
+    HostTick: st.builds(
+        HostTick, ticks, fin, st.dictionaries(ids, st.integers(0, 2**40), max_size=5)
+    ),
 }
 any_message = st.one_of(*MESSAGES.values())
 msgpackable = st.recursive(
