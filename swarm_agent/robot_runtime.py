@@ -1,0 +1,90 @@
+"""One engine over n robots: sensor frame in, actuator frame out, once per tick.
+
+The same object runs inside ``swarm agent`` (rows are the robots the process hosts) and inside
+the batch runner (rows are every robot of the world), which is what makes the two run modes
+produce the same trajectory.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from swarm_agent.domains.mining import MINING
+from swarm_agent.domains.robot import HierResolver, Lookup, RobotContext
+from swarm_agent.engine import BehaviorSource, Runner
+from swarm_agent.hardware import ActuatorFrame, SensorFrame
+from swarm_agent.registry import Registry
+
+__all__ = ["ROBOT_ATTRIBUTES", "RobotRuntime"]
+
+#: Per-robot attributes a driver (or the simulator) may supply, by RobotContext keyword.
+ROBOT_ATTRIBUTES = ("speed", "attack_range", "reach", "shield_radius")
+
+
+class RobotRuntime:
+    """The HFA engine over ``n`` robots.
+
+    Args:
+        uid: (n,) world ids of the robots (their random streams are keyed by these).
+        seed: run seed.
+        library: where behaviors come from.
+        registry: the robots' vocabulary (the mining domain by default).
+        attributes: per-robot arrays of :data:`ROBOT_ATTRIBUTES` (defaults: the domain's).
+        world_size: (width, height), so random walks turn back at the walls.
+        hier_resolver / lookup: hierarchy-context targets (see :class:`RobotContext`).
+    """
+
+    def __init__(
+        self,
+        uid: np.ndarray,
+        *,
+        seed: int,
+        library: BehaviorSource | None,
+        registry: Registry = MINING,
+        attributes: Mapping[str, np.ndarray] | None = None,
+        world_size: tuple[float, float] | None = None,
+        hier_resolver: HierResolver | None = None,
+        lookup: Lookup | None = None,
+    ) -> None:
+        uid = np.asarray(uid, dtype=np.int64)
+        attrs = dict(attributes or {})
+        unknown = set(attrs) - set(ROBOT_ATTRIBUTES)
+        if unknown:
+            raise ValueError(f"unknown robot attribute(s) {sorted(unknown)}")
+        self.ctx = RobotContext(
+            len(uid),
+            seed=seed,
+            uid=uid.astype(np.uint64),
+            world_size=world_size,
+            hier_resolver=hier_resolver,
+            lookup=lookup,
+            **attrs,  # type: ignore[arg-type]
+        )
+        self.runner = Runner(self.ctx, registry, library)
+        self.act = ActuatorFrame.zeros(len(uid))
+
+    @property
+    def n(self) -> int:
+        """Number of robots."""
+        return self.ctx.n
+
+    def observe(self, frame: SensorFrame) -> None:
+        """Install ``frame`` and clear the actuators, without stepping.
+
+        Between ``observe`` and ``step`` controllers read the robots' features (of this tick)
+        and send commands, so that controllers tick before their subordinates.
+        """
+        self.act.clear()
+        self.ctx.set_frame(frame, self.act)
+
+    def step(self) -> ActuatorFrame:
+        """Step the engine on the installed frame; returns the actuator frame (reused)."""
+        self.runner.step()
+        return self.act
+
+    def tick(self, frame: SensorFrame) -> ActuatorFrame:
+        """``observe`` then ``step``: one tick with no controllers in between."""
+        self.observe(frame)
+        return self.step()
