@@ -27,6 +27,7 @@ import numpy as np
 
 from swarm_agent.context import BatchContext
 from swarm_agent.errors import HFAError, RegistryError
+from swarm_agent.exports import sub_feature
 from swarm_agent.hfa import FeatureSpec
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.library import Library
@@ -267,15 +268,9 @@ def _group_feature(
     """Aggregate of one subordinate group's feature, flag or current behavior."""
     g = int(_arg(spec, "group"))
     agg = str(_arg(spec, "agg"))
+    _arg(spec, "feature")
     rows, seg = ctx.member_rows(idx, g)
-    sub = FeatureSpec(
-        label="_sub",
-        name=str(_arg(spec, "feature")),
-        kind=spec.kind,
-        bind=spec.bind,
-        args=tuple((k, v) for k, v in spec.args if k not in ("group", "agg", "feature")),
-    )
-    vals = ctx.sources[g].feature(rows, sub) if len(rows) else np.zeros(0)
+    vals = ctx.sources[g].feature(rows, sub_feature(spec)) if len(rows) else np.zeros(0)
     return aggregate(np.asarray(vals, dtype=np.float64), seg, len(idx), agg)
 
 

@@ -85,15 +85,21 @@ class HierarchyRuntime:
     def __init__(
         self,
         hierarchy: Mapping[str, Any],
-        agents: Runner,
+        agents: Runner | None,
         agent_rows: Mapping[str, int],
         library: Library,
         *,
         seed: int,
         extra: Registry | None = None,
+        agent_source: Subordinates | None = None,
     ) -> None:
+        if agent_source is None:
+            if agents is None:
+                raise ValueError("HierarchyRuntime needs an agents runner or an agent_source")
+            agent_source = AgentRunnerSource(agents)
         self.view = HierarchyView(hierarchy)
         self.agents = agents
+        self.tick = 0
         self.agent_rows = dict(agent_rows)
         self.library = library
         self.registry = ControllerRegistry(library, extra)
@@ -121,7 +127,7 @@ class HierarchyRuntime:
             sources: list[Subordinates] = []
             for g in first["groups"]:
                 if g["kind"] == "agent":
-                    sources.append(AgentRunnerSource(agents))
+                    sources.append(agent_source)
                 else:
                     sources.append(ControllerRunnerSource(self, g["of"]))
             members = []
@@ -147,17 +153,21 @@ class HierarchyRuntime:
         """Make the top controller run ``behavior``."""
         self.controller_runners[self.root_type].command([0], behavior, bindings)
 
-    def step_controllers(self) -> None:
-        """One tick of every controller, top-down."""
+    def step_controllers(self, tick: int | None = None) -> None:
+        """One tick of every controller, top-down (``tick`` defaults to the agents' tick)."""
+        if tick is None:
+            tick = self.agents.ctx.tick if self.agents is not None else self.tick + 1
+        self.tick = int(tick)
         for t in self.order:
             r = self.controller_runners[t]
-            r.ctx.tick = self.agents.ctx.tick
+            r.ctx.tick = self.tick
             r.step()
 
     def step(self) -> None:
         """Controllers top-down, then the agents."""
         self.step_controllers()
-        self.agents.step()
+        if self.agents is not None:
+            self.agents.step()
 
 
 def hash_id(text: str) -> int:
