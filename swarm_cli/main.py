@@ -16,6 +16,7 @@ SUBCOMMANDS: list[str] = [
     "swarm_cli.demo_cli",
     "controller_host.router",
     "controller_host.scale_cli",
+    "sim_bridge.sim_cli",
 ]
 
 

@@ -143,10 +143,11 @@ class MiningConfig:
     """An infantry is associated with a spotter of its team within this distance (ours)."""
     spotted_accuracy: float = 1.0
     """Hit probability of an associated infantry on a spotted target (paper §5: 100%)."""
-    rebuild_every: int = 250
+    rebuild_every: int = 500
     """The physics space is rebuilt from plain state every this many ticks; snapshots replay
-    from the last rebuild (ours: contact caches make a rebuilt space differ bit-wise from a
-    continued one, so both paths must rebuild at the same ticks)."""
+    from the last rebuild (ours: contact caches and bodies' hidden bias velocities make a
+    rebuilt space differ bit-wise from a continued one, so both paths rebuild at the same
+    ticks; 500 keeps the ~12 ms rebuild near 25 µs a tick and the replay log under ~10 MB)."""
     specs: tuple[AgentSpec, ...] = dataclasses.field(default_factory=default_specs)
     """Per-type attributes indexed by ObjType code (see :func:`default_specs`)."""
 

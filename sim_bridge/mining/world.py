@@ -44,7 +44,9 @@ _FIELDS = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
 class _Physics:
     """A pymunk space of n circles in row order, read and written in bulk with pymunk.batch."""
 
-    def __init__(self, config: MiningConfig, pos: np.ndarray, vel: np.ndarray) -> None:
+    def __init__(
+        self, config: MiningConfig, pos: np.ndarray, vel: np.ndarray, frozen: np.ndarray
+    ) -> None:
         self.n = len(pos)
         self.config = config
         layout = pb.get_body_layout(_FIELDS)
@@ -57,16 +59,8 @@ class _Physics:
         self._set = pb.Buffer()
         self._set.set_float_buf(self._io)
         self._get = pb.Buffer()
-        self.bodies = [pymunk.Body(1.0, float("inf")) for _ in range(self.n)]
-        self.shapes = []
-        for b in self.bodies:
-            c = pymunk.Circle(b, config.body_radius)
-            c.elasticity = 0.0
-            c.friction = 0.0  # agents slide past each other instead of sticking
-            self.shapes.append(c)
-        self.space = self._new_space()
+        self.rebuild(pos, vel, frozen)
         self._check_order()
-        self._write(pos, vel)
 
     def _check_order(self) -> None:
         buf = pb.Buffer()
@@ -86,11 +80,38 @@ class _Physics:
         space.add(*self.bodies, *self.shapes)
         return space
 
-    def rebuild(self, pos: np.ndarray, vel: np.ndarray) -> None:
-        """A fresh space (no contact cache) with the same bodies, then the given state."""
-        self.space.remove(*self.shapes, *self.bodies)
+    def rebuild(self, pos: np.ndarray, vel: np.ndarray, frozen: np.ndarray) -> None:
+        """A fresh space with fresh bodies, then the given state.
+
+        Bodies are not reused: besides the space's contact cache, a body carries hidden solver
+        state (its bias velocity, opaque in pymunk) that positions and velocities miss.
+        """
+        self.bodies = [pymunk.Body(1.0, float("inf")) for _ in range(self.n)]
+        self.shapes = []
+        for b in self.bodies:
+            c = pymunk.Circle(b, self.config.body_radius)
+            c.elasticity = 0.0
+            c.friction = 0.0  # agents slide past each other instead of sticking
+            self.shapes.append(c)
+        self.frozen = np.zeros(self.n, dtype=bool)
         self.space = self._new_space()
+        self.freeze(frozen)
         self._write(pos, vel)
+
+    def freeze(self, frozen: np.ndarray) -> None:
+        """Make exactly the ``frozen`` rows kinematic: immovable when others push them.
+
+        Loops only over rows whose state changes (agents getting disabled or recovering).
+        """
+        for i in np.flatnonzero(frozen != self.frozen):
+            b = self.bodies[i]
+            if frozen[i]:
+                b.body_type = pymunk.Body.KINEMATIC
+            else:
+                b.body_type = pymunk.Body.DYNAMIC
+                b.mass = 1.0  # switching to dynamic recomputes mass from (massless) shapes
+                b.moment = float("inf")
+        self.frozen = frozen.copy()
 
     def _write(self, pos: np.ndarray, vel: np.ndarray) -> None:
         self._io[: self.n, self._p : self._p + 2] = pos
@@ -211,7 +232,7 @@ class MiningWorld:
 
     def _init_from(self, state: WorldState) -> None:
         self.state = state
-        self._physics = _Physics(self.config, state.pos, state.vel)
+        self._physics = _Physics(self.config, state.pos, state.vel, state.disabled)
         self._built_tick = state.tick
         self._base = self._state_dict()
         self._log: list[tuple[np.ndarray, ...]] = []
@@ -304,7 +325,7 @@ class MiningWorld:
         if act.vel.shape != (n, 2) or len(act.action) != n or len(act.target) != n:
             raise ValueError(f"actuator frame must have {n} rows, got vel {act.vel.shape}")
         if s.tick % self.config.rebuild_every == 0 and self._built_tick != s.tick:
-            self._physics.rebuild(s.pos, s.vel)
+            self._physics.rebuild(s.pos, s.vel, s.disabled)
             self._built_tick = s.tick
             self._base = self._state_dict()
             self._log = []
@@ -338,6 +359,7 @@ class MiningWorld:
         new_heading = np.where(has_face, face, np.arctan2(vel[:, 1], vel[:, 0]))
         turn = has_face | along
         s.heading = np.where(turn, (new_heading + np.pi) % (2 * np.pi) - np.pi, s.heading)
+        self._physics.freeze(s.disabled)
         pos, vel = self._physics.step(s.pos, vel)
         # Disabled agents stay in place (paper §5) even when pushed by others.
         pos[s.disabled] = s.frozen_pos[s.disabled]

@@ -1,0 +1,203 @@
+"""``swarm sim``: run the mining world in batch mode, and draw recordings.
+
+``swarm sim run`` steps a world with a behavior (scripted or, later, learned) for the mining
+teams and the scripted AttackMined for the archers, then prints the score.
+``swarm sim render`` draws a recording made with ``--record``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from sim_bridge.mining.constants import MiningConfig
+from sim_bridge.mining.policies import (
+    POLICIES,
+    AttackMined,
+    BatchRunner,
+    UnknownPolicyError,
+    resolve_policy,
+)
+from sim_bridge.mining.world import MiningWorld
+
+__all__ = ["ALLOCATIONS", "register", "run", "run_render", "simulate"]
+
+# Table 1 of the paper, per team: h = controller hierarchy, b = baseline.
+ALLOCATIONS: dict[str, dict[str, int]] = {
+    "hierarchy": {"infantry": 8, "shield": 5, "excavator": 1, "spotter": 7},
+    "baseline": {"infantry": 8, "shield": 5, "excavator": 1, "seeker": 5, "spotter": 2},
+}
+MAPS = {"small": MiningConfig.small, "large": MiningConfig.large}
+
+_RUN_EPILOG = """example:
+  swarm sim run --map small --teams 1 --behavior random --steps 2000 --seed 1 --json
+  swarm sim run --map large --teams 4 --steps 500 --record run.npz --record-every 10
+"""
+_RENDER_EPILOG = """example:
+  swarm sim render run.npz --out frame.png --step 400 --vision
+  swarm sim render run.npz --gif run.gif
+"""
+
+
+def register(subparsers: Any) -> None:
+    """Add ``sim`` with subcommands ``run`` and ``render``."""
+    sim = subparsers.add_parser(
+        "sim",
+        help="batch-run and draw the simulated mining world",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=_RUN_EPILOG + "\n" + _RENDER_EPILOG,
+    )
+    sub = sim.add_subparsers(dest="sim_command", metavar="SIMCOMMAND")
+    sim.set_defaults(func=lambda args: (sim.print_help(), 2)[1])
+
+    p = sub.add_parser(
+        "run",
+        help="step a mining world with a behavior and print the score",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=_RUN_EPILOG,
+    )
+    p.add_argument("--map", choices=sorted(MAPS), default="small", help="580 or 1080 map")
+    p.add_argument("--teams", type=int, choices=(1, 2, 4), default=1, help="mining teams")
+    p.add_argument(
+        "--allocation",
+        choices=sorted(ALLOCATIONS),
+        default="hierarchy",
+        help="Table 1 agents per team (default hierarchy)",
+    )
+    p.add_argument(
+        "--behavior",
+        default="random",
+        help=f"mining-team behavior (scripted: {', '.join(sorted(POLICIES))})",
+    )
+    p.add_argument("--steps", type=int, default=1000, help="ticks to run")
+    p.add_argument("--seed", type=int, default=0, help="world and policy seed")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--record", metavar="FILE", help="write a trajectory .npz")
+    p.add_argument("--record-every", type=int, default=10, metavar="K", help="record interval")
+    p.set_defaults(func=run)
+
+    r = sub.add_parser(
+        "render",
+        help="draw a recorded world (PNG frame or GIF)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=_RENDER_EPILOG,
+    )
+    r.add_argument("file", help="recording made by 'swarm sim run --record'")
+    r.add_argument("--out", metavar="FRAME.png", help="write one frame as PNG")
+    r.add_argument("--step", type=int, metavar="K", help="tick to draw (default: last)")
+    r.add_argument("--vision", action="store_true", help="draw vision circles")
+    r.add_argument("--gif", metavar="OUT.gif", help="write every frame as an animation")
+    r.set_defaults(func=run_render)
+
+
+def simulate(
+    *,
+    map_name: str,
+    teams: int,
+    allocation: str,
+    behavior: str,
+    steps: int,
+    seed: int,
+    record: str | None = None,
+    record_every: int = 10,
+) -> dict[str, Any]:
+    """Run one batch simulation and return its result (what ``--json`` prints)."""
+    factory = resolve_policy(behavior)
+    config = MAPS[map_name]()
+    world = MiningWorld(config, [ALLOCATIONS[allocation]] * teams, seed)
+    policy_seed, archer_seed = (
+        int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(2)
+    )
+    runner = BatchRunner(world, factory(config, policy_seed), AttackMined(config, archer_seed))
+    recorder = None
+    if record:
+        from sim_bridge.mining.record import Recorder
+
+        recorder = Recorder(world, record_every)
+    t0 = time.perf_counter()
+    runner.run(steps, recorder.capture if recorder else None)
+    elapsed = time.perf_counter() - t0
+    if recorder and record:
+        recorder.save(record)
+    return {
+        **world.score(),
+        "steps": steps,
+        "seed": seed,
+        "map": map_name,
+        "teams": teams,
+        "allocation": allocation,
+        "behavior": behavior,
+        "agents": world.n_mining,
+        "archers": world.n - world.n_mining,
+        "steps_per_s": steps / elapsed if elapsed > 0 else float("inf"),
+        "record": record,
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    """``swarm sim run``."""
+    if args.steps < 0 or args.record_every < 1:
+        print("error: --steps must be >= 0 and --record-every >= 1", file=sys.stderr)
+        return 2
+    try:
+        resolve_policy(args.behavior)
+    except UnknownPolicyError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    res = simulate(
+        map_name=args.map,
+        teams=args.teams,
+        allocation=args.allocation,
+        behavior=args.behavior,
+        steps=args.steps,
+        seed=args.seed,
+        record=args.record,
+        record_every=args.record_every,
+    )
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    print(
+        f"map {res['map']}  teams {res['teams']} ({res['allocation']})  "
+        f"behavior {res['behavior']}  steps {res['steps']}  seed {res['seed']}"
+    )
+    per_team = "  ".join(f"{x:.1f}" for x in res["ore_per_team"])
+    print(f"ore total {res['ore']:.1f}   per team: {per_team}")
+    losses = "  ".join(f"{k} {v}" for k, v in res["losses"].items() if k in _present(res))
+    print(f"losses: {losses}   archer deaths {res['archer_deaths']}")
+    print(f"{res['steps_per_s']:.0f} steps/s")
+    if res["record"]:
+        print(f"recorded to {res['record']}")
+    return 0
+
+
+def _present(res: dict[str, Any]) -> set[str]:
+    return {k for k, v in ALLOCATIONS[res["allocation"]].items() if v}
+
+
+def run_render(args: argparse.Namespace) -> int:
+    """``swarm sim render``."""
+    if not args.out and not args.gif:
+        print("error: give --out FRAME.png and/or --gif OUT.gif", file=sys.stderr)
+        return 2
+    from sim_bridge.mining.record import RecordingError, load_recording
+    from sim_bridge.mining.render import save_gif, save_png
+
+    try:
+        rec = load_recording(args.file)
+    except RecordingError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if args.out:
+        tick = save_png(rec, args.out, tick=args.step, vision=args.vision)
+        print(f"wrote {args.out} (tick {tick})")
+    if args.gif:
+        frames = save_gif(rec, args.gif, vision=args.vision)
+        print(f"wrote {args.gif} ({frames} frames)")
+    return 0
