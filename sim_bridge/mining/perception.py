@@ -151,7 +151,9 @@ def perceive(
         r = np.full(len(targets), vrange[n_mining:].max())
         obj, owner = _near_pairs(archers, targets, r, ox, oy)
         g = _filter(owner, obj, *args)
-        order = np.argsort(g[0], kind="stable")
+        # int16 keys make numpy's stable argsort a radix sort (rows fit up to 32767 agents).
+        key = g[0].astype(np.int16) if n < 2**15 else g[0]
+        order = np.argsort(key, kind="stable")
         g = tuple(a.take(order) for a in g)
         parts.append((*g, obj_flags.take(g[1])))  # archers see no archers: no FRIEND bits
     if not parts:

@@ -30,6 +30,19 @@ __all__ = [
     "resolve_policy",
 ]
 
+# Plain ints: IntEnum member lookups cost ~1 µs each in the hot path (Python 3.11).
+_A_ATTACH = int(Action.ATTACH)
+_A_ATTACK = int(Action.ATTACK)
+_A_MINE = int(Action.MINE)
+_A_NONE = int(Action.NONE)
+_A_SHIELD = int(Action.SHIELD)
+_T_ARCHER = int(ObjType.ARCHER)
+_T_EXCAVATOR = int(ObjType.EXCAVATOR)
+_T_INFANTRY = int(ObjType.INFANTRY)
+_T_ORE = int(ObjType.ORE)
+_T_SEEKER = int(ObjType.SEEKER)
+_T_SHIELD = int(ObjType.SHIELD)
+
 _DISABLED = int(PerceptFlag.DISABLED)
 _MINED = int(PerceptFlag.MINED)
 _ATTACHED = int(PerceptFlag.ATTACHED)
@@ -119,12 +132,12 @@ class RandomPolicy:
         out.vel[:] = self.wander.directions(frame) * vmax[:, None]
         owner_type = frame.type[frame.p_owner]
         live = (frame.p_flags & _DISABLED) == 0
-        ore = frame.p_type == ObjType.ORE
+        ore = frame.p_type == _T_ORE
 
         # Excavators (and seekers for unmarked deposits): go, attach, mine / wait.
-        dig = nearest_percept(frame, ore & (owner_type == ObjType.EXCAVATOR))
+        dig = nearest_percept(frame, ore & (owner_type == _T_EXCAVATOR))
         mark = nearest_percept(
-            frame, ore & ((frame.p_flags & _ATTACHED) == 0) & (owner_type == ObjType.SEEKER)
+            frame, ore & ((frame.p_flags & _ATTACHED) == 0) & (owner_type == _T_SEEKER)
         )
         goal = np.where(dig >= 0, dig, mark)
         rows = np.flatnonzero(goal >= 0)
@@ -136,29 +149,29 @@ class RandomPolicy:
             there = rows[close]
             dep = frame.p_id[g[close]]
             attached = frame.attached[there] == dep
-            out.action[there] = np.where(attached, Action.MINE, Action.ATTACH)
+            out.action[there] = np.where(attached, _A_MINE, _A_ATTACH)
             out.target[there] = dep
-            seekers = there[frame.type[there] == ObjType.SEEKER]
-            out.action[seekers[frame.attached[seekers] >= 0]] = Action.NONE
-        busy = np.flatnonzero((frame.attached >= 0) & (frame.type == ObjType.EXCAVATOR))
+            seekers = there[frame.type[there] == _T_SEEKER]
+            out.action[seekers[frame.attached[seekers] >= 0]] = _A_NONE
+        busy = np.flatnonzero((frame.attached >= 0) & (frame.type == _T_EXCAVATOR))
         out.vel[busy] = 0.0
-        out.action[busy] = Action.MINE
+        out.action[busy] = _A_MINE
         out.target[busy] = frame.attached[busy]
 
         # Infantry attack the closest live archer in range.
-        foe = (frame.p_type == ObjType.ARCHER) & live
-        foe &= frame.p_dist <= cfg.specs[ObjType.INFANTRY].attack_range
-        hit = nearest_percept(frame, foe & (owner_type == ObjType.INFANTRY))
+        foe = (frame.p_type == _T_ARCHER) & live
+        foe &= frame.p_dist <= cfg.specs[_T_INFANTRY].attack_range
+        hit = nearest_percept(frame, foe & (owner_type == _T_INFANTRY))
         rows = np.flatnonzero(hit >= 0)
-        out.action[rows] = Action.ATTACK
+        out.action[rows] = _A_ATTACK
         out.target[rows] = frame.p_id[hit[rows]]
 
         # Shields cover the closest friendly infantry / excavator within shield reach.
-        ward = (frame.p_type == ObjType.INFANTRY) | (frame.p_type == ObjType.EXCAVATOR)
+        ward = (frame.p_type == _T_INFANTRY) | (frame.p_type == _T_EXCAVATOR)
         ward &= ((frame.p_flags & _FRIEND) != 0) & (frame.p_dist <= cfg.shield_radius)
-        cover = nearest_percept(frame, ward & (owner_type == ObjType.SHIELD))
+        cover = nearest_percept(frame, ward & (owner_type == _T_SHIELD))
         rows = np.flatnonzero(cover >= 0)
-        out.action[rows] = Action.SHIELD
+        out.action[rows] = _A_SHIELD
         out.target[rows] = frame.p_id[cover[rows]]
 
 
@@ -179,17 +192,17 @@ class AttackMined:
         """Commands for archer rows."""
         vmax = self.vmax[frame.type]
         out.vel[:] = self.wander.directions(frame) * vmax[:, None]
-        mined = (frame.p_type == ObjType.ORE) & ((frame.p_flags & _MINED) != 0)
+        mined = (frame.p_type == _T_ORE) & ((frame.p_flags & _MINED) != 0)
         goal = nearest_percept(frame, mined & (frame.p_dist <= self.trigger_range))
         rows = np.flatnonzero(goal >= 0)
         if len(rows):
             out.vel[rows] = _towards(frame, goal, rows) * vmax[rows, None]
-        prey = (frame.p_type == ObjType.INFANTRY) | (frame.p_type == ObjType.EXCAVATOR)
+        prey = (frame.p_type == _T_INFANTRY) | (frame.p_type == _T_EXCAVATOR)
         prey &= (frame.p_flags & _DISABLED) == 0
-        prey &= frame.p_dist <= self.config.specs[ObjType.ARCHER].attack_range
+        prey &= frame.p_dist <= self.config.specs[_T_ARCHER].attack_range
         hit = nearest_percept(frame, prey)
         rows = np.flatnonzero(hit >= 0)
-        out.action[rows] = Action.ATTACK
+        out.action[rows] = _A_ATTACK
         out.target[rows] = frame.p_id[hit[rows]]
 
 

@@ -26,6 +26,16 @@ __all__ = [
     "spotting",
 ]
 
+# Plain ints: IntEnum member lookups cost ~1 µs each in the hot path (Python 3.11).
+_A_ATTACH = int(Action.ATTACH)
+_A_ATTACK = int(Action.ATTACK)
+_A_DETACH = int(Action.DETACH)
+_A_MINE = int(Action.MINE)
+_A_SHIELD = int(Action.SHIELD)
+_T_INFANTRY = int(ObjType.INFANTRY)
+_T_SHIELD = int(ObjType.SHIELD)
+_T_SPOTTER = int(ObjType.SPOTTER)
+
 # Dynamic arrays of WorldState, in snapshot order (everything else is derived or static).
 STATE_ARRAYS = (
     "pos",
@@ -128,7 +138,7 @@ class WorldState:
 def spotting(s: WorldState) -> np.ndarray:
     """(n_teams, n_archers): True where an active spotter of the team sees the archer."""
     n_arch = s.n - s.n_mining
-    spot = np.nonzero((s.type == ObjType.SPOTTER) & ~s.disabled)[0]
+    spot = np.nonzero((s.type == _T_SPOTTER) & ~s.disabled)[0]
     out = np.zeros((s.n_teams, n_arch), dtype=bool)
     if len(spot) == 0 or n_arch == 0:
         return out
@@ -157,7 +167,7 @@ def resolve_actions(s: WorldState, action: np.ndarray, target: np.ndarray) -> No
     is_dep_target = (target >= n) & (target < n + len(s.dep_pos))
     dep = np.where(is_dep_target, target - n, 0)
 
-    s.attached[(action == Action.DETACH) & alive] = -1
+    s.attached[(action == _A_DETACH) & alive] = -1
     _attach(s, action, alive, is_dep_target, dep)
     shielded = _shielding(s, action, alive, is_agent_target, tgt)
     _attack(s, action, alive, is_agent_target, tgt, shielded)
@@ -180,7 +190,7 @@ def _rowdist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _attach(
     s: WorldState, action: np.ndarray, alive: np.ndarray, is_dep: np.ndarray, dep: np.ndarray
 ) -> None:
-    want = (action == Action.ATTACH) & alive & s.table.can_attach & is_dep
+    want = (action == _A_ATTACH) & alive & s.table.can_attach & is_dep
     rows = np.nonzero(want)[0]
     if len(rows):
         ok = _rowdist(s.pos[rows], s.dep_pos[dep[rows]]) <= s.config.attach_reach
@@ -192,7 +202,7 @@ def _shielding(
 ) -> np.ndarray:
     """(n,) True for agents covered this tick by a shield that targets them and is close."""
     shielded = np.zeros(s.n, dtype=bool)
-    rows = np.nonzero((action == Action.SHIELD) & alive & s.table.can_shield & is_agent)[0]
+    rows = np.nonzero((action == _A_SHIELD) & alive & s.table.can_shield & is_agent)[0]
     if len(rows):
         t = tgt[rows]
         ok = (t != rows) & (t < s.n_mining)
@@ -210,7 +220,7 @@ def _attack(
     shielded: np.ndarray,
 ) -> None:
     tb = s.table
-    cand = (action == Action.ATTACK) & alive & (tb.attack_damage > 0) & is_agent
+    cand = (action == _A_ATTACK) & alive & (tb.attack_damage > 0) & is_agent
     cand &= s.next_attack <= s.tick
     rows = np.nonzero(cand)[0]
     if len(rows) == 0:
@@ -224,7 +234,7 @@ def _attack(
         return
     s.next_attack[rows] = s.tick + tb.attack_cooldown[rows]
     p_hit = tb.attack_accuracy[rows].copy()
-    infantry = s.type[rows] == ObjType.INFANTRY
+    infantry = s.type[rows] == _T_INFANTRY
     if infantry.any():
         p_hit[_associated_spotted(s, rows, t) & infantry] = s.config.spotted_accuracy
     hit = s.rng.random(len(rows)) < p_hit
@@ -236,7 +246,7 @@ def _attack(
     through = ~shielded[t]
     np.add.at(damage, t[through], dmg[through])
     # Splash: shields and spotters are not attackable but get hurt near a hit (absorbed or not).
-    splash = np.nonzero(((s.type == ObjType.SHIELD) | (s.type == ObjType.SPOTTER)) & alive)[0]
+    splash = np.nonzero(((s.type == _T_SHIELD) | (s.type == _T_SPOTTER)) & alive)[0]
     if len(splash):
         near = _dist2(s.pos[t], s.pos[splash]) <= s.config.splash_radius**2
         damage[splash] += s.config.splash_fraction * (near * dmg[:, None]).sum(axis=0)
@@ -246,7 +256,7 @@ def _attack(
 def _associated_spotted(s: WorldState, rows: np.ndarray, t: np.ndarray) -> np.ndarray:
     """(k,) True where attacker rows[k] has a same-team spotter within the association radius
     that sees (is within vision range of) its target t[k]."""
-    spot = np.nonzero((s.type == ObjType.SPOTTER) & ~s.disabled)[0]
+    spot = np.nonzero((s.type == _T_SPOTTER) & ~s.disabled)[0]
     if len(spot) == 0:
         return np.zeros(len(rows), dtype=bool)
     same_team = s.team[rows][:, None] == s.team[spot][None, :]
@@ -282,9 +292,7 @@ def _zero_health(s: WorldState) -> None:
 def _mine(s: WorldState, action: np.ndarray) -> None:
     """Excavators attached to a deposit and told to MINE extract ore; depleted deposits move."""
     att = s.attached - s.n
-    rows = np.nonzero((action == Action.MINE) & ~s.disabled & s.table.can_mine & (s.attached >= 0))[
-        0
-    ]
+    rows = np.nonzero((action == _A_MINE) & ~s.disabled & s.table.can_mine & (s.attached >= 0))[0]
     if len(rows):
         d = att[rows]
         rows, d = rows[s.dep_ore[d] > 0], d[s.dep_ore[d] > 0]

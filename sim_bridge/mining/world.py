@@ -35,6 +35,11 @@ __all__ = [
     "subset_frame",
 ]
 
+# Plain ints: IntEnum member lookups cost ~1 µs each in the hot path (Python 3.11).
+_T_ARCHER = int(ObjType.ARCHER)
+_T_ORE = int(ObjType.ORE)
+_T_SPOTTER = int(ObjType.SPOTTER)
+
 SNAPSHOT_FORMAT = "hitab-swarm/mining-world/1"
 # Types a mining team may contain (archers come from the config).
 TEAM_TYPES = ("infantry", "shield", "excavator", "spotter", "seeker")
@@ -178,7 +183,7 @@ def _initial_state(config: MiningConfig, teams: list[dict[str, int]], seed: int)
         team_ids.extend([t] * m)
     n_mining = len(types)
     pos.append(rng.uniform(margin, size - margin, size=(config.n_archers, 2)))
-    types.extend([int(ObjType.ARCHER)] * config.n_archers)
+    types.extend([int(_T_ARCHER)] * config.n_archers)
     team_ids.extend([-1] * config.n_archers)
     n = len(types)
     type_arr = np.array(types, dtype=np.int64)
@@ -290,11 +295,11 @@ class MiningWorld:
             n_mining=s.n_mining,
             team=s.team,
             n_teams=s.n_teams,
-            spotter=(s.type == ObjType.SPOTTER) & ~s.disabled,
+            spotter=(s.type == _T_SPOTTER) & ~s.disabled,
             obj_pos=obj_pos,
             obj_flags=obj_flags,
         )
-        obj_type = np.concatenate([s.type, np.full(len(s.dep_pos), int(ObjType.ORE))])
+        obj_type = np.concatenate([s.type, np.full(len(s.dep_pos), int(_T_ORE))])
         self._frame = SensorFrame(
             tick=s.tick,
             ids=np.arange(n, dtype=np.int64),
@@ -378,8 +383,8 @@ class MiningWorld:
         return {
             "ore": float(s.ore_team.sum()),
             "ore_per_team": [float(x) for x in s.ore_team],
-            "losses": {type_name(c): int(s.losses[c]) for c in range(int(ObjType.ARCHER))},
-            "archer_deaths": int(s.losses[ObjType.ARCHER]),
+            "losses": {type_name(c): int(s.losses[c]) for c in range(int(_T_ARCHER))},
+            "archer_deaths": int(s.losses[_T_ARCHER]),
         }
 
     # ---- snapshot / restore ---------------------------------------------------------------
