@@ -91,7 +91,8 @@ def large_ratio(warmup: int, steps: int, seed: int) -> None:
     frame = world.sense()
     print(f"large map: {m} mining agents + {n - m} archers, {steps} steps after {warmup} warm-up")
     print(f"  observations per tick: {len(frame.p_owner)}   ore so far: {world.score()['ore']:.0f}")
-    print(f"  full tick   median {tw:8.1f} us wall  {tc:8.1f} us cpu   mean {np.mean(tick_wall) * 1e6:8.1f} us wall")
+    mean = np.mean(tick_wall) * 1e6
+    print(f"  full tick   median {tw:8.1f} us wall  {tc:8.1f} us cpu   mean {mean:8.1f} us wall")
     print(f"  bare pymunk median {bw:8.1f} us wall  {bc:8.1f} us cpu")
     print(f"  ratio (median)  {tw / bw:5.2f} wall   {tc / bc:5.2f} cpu   (target <= 3)")
     print("  breakdown (median us): " + "  ".join(f"{k} {v:.1f}" for k, v in med.items()))
