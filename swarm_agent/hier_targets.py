@@ -15,7 +15,7 @@ import numpy as np
 from swarm_agent.hierarchy_path import HierarchyView, resolve_all
 from swarm_agent.targets import TargetValues
 
-__all__ = ["HierResolver"]
+__all__ = ["HierResolver", "IdHierResolver"]
 
 
 class HierResolver:
@@ -97,3 +97,37 @@ class HierResolver:
         ident = out.ident.copy()
         ident[has] = chosen if self.idents is None else self.idents[chosen]
         return TargetValues(p, ident, has)
+
+
+class IdHierResolver:
+    """A :class:`~swarm_agent.domains.robot.RobotContext` ``hier_resolver`` over a hierarchy.
+
+    Maps each context row to its member id, resolves ``(level, subpath)`` with
+    :func:`resolve_all` (cached per target), and returns world ids per row.
+
+    Args:
+        view: the current hierarchy.
+        row_ids: member id of each row of the robot context.
+        world_id: member id -> world id, for members that are robots.
+    """
+
+    def __init__(
+        self, view: HierarchyView, row_ids: Sequence[str], world_id: Mapping[str, int]
+    ) -> None:
+        self.view = view
+        self.row_ids = list(row_ids)
+        self.world_id = dict(world_id)
+        self._cache: dict[tuple[int, str], list[np.ndarray]] = {}
+
+    def __call__(self, ctx: object, idx: np.ndarray, level: int, subpath: str) -> list[np.ndarray]:
+        key = (level, subpath)
+        per_row = self._cache.get(key)
+        if per_row is None:
+            table = resolve_all(self.view, level, subpath)
+            empty = np.zeros(0, dtype=np.int64)
+            per_row = []
+            for mid in self.row_ids:
+                ids = [self.world_id[x] for x in table.get(mid, ()) if x in self.world_id]
+                per_row.append(np.asarray(ids, dtype=np.int64) if ids else empty)
+            self._cache[key] = per_row
+        return [per_row[i] for i in idx]
