@@ -1,0 +1,1 @@
+"""Scripted demonstrators: programs that play the trainer through the training API."""
