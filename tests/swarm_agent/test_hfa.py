@@ -177,12 +177,15 @@ def test_schema_and_version_are_in_every_document() -> None:
 
 
 def test_huge_integer_argument_is_rejected_or_serializable() -> None:
-    """An int beyond 64 bits passes validation but cannot be msgpacked (bug: uncapped ints)."""
-    spec = StateSpec("go", "Push", args=(("dv", 2**70),))
+    """A JSON document with an int beyond 64 bits is accepted but cannot be msgpacked (bug:
+    ``hfa._scalar`` does not cap ints, unlike ``targets._check_scalar``)."""
+    d = HFA("T", states=(StateSpec("start"), StateSpec("go", "Push"))).to_dict()
+    d["states"][1]["args"] = {"dv": 2**70}
     try:
-        h = HFA("T", states=(StateSpec("start"), spec))
-    except HFAError:
-        return  # rejected up front: fine
+        h = HFA.from_json(json.dumps(d))
+    except HFAError as e:
+        assert "dv" in str(e)  # rejected with the field named: fine
+        return
     # Decoded with msgpack directly so this test does not depend on HFA.from_msgpack.
     assert HFA.from_dict(msgpack.unpackb(h.to_msgpack())) == h
 
