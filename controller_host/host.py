@@ -1,0 +1,467 @@
+"""``swarm host``: the controller host of a fleet, over Zenoh.
+
+Roster from liveliness tokens (debounced), the scaler on every settled change (agents keep their
+slots), a ``HierarchySnapshot`` and a ``Role`` per agent, the controllers' HFAs stepped on the
+agents' latest states (:mod:`controller_host.net_subordinates`), joint-behavior ``Command``s
+out, ``ControllerState`` per controller, the library served and published, and training over
+the network (:mod:`controller_host.training_service`).
+
+Threading: zenoh callbacks only decode and queue (states into a ``LatestMap``, liveliness
+samples into a ``FifoInbox``); queryables use FIFO channels. Everything else -- scaling,
+stepping, publishing, answering queries -- runs on the one main-loop thread, so the runtime
+needs no locks. The loop wakes on any arrival and on its tick deadline.
+
+Reject counters (bad payloads, odd liveliness keys, bad training requests) and the other host
+counters are served on ``swarm/<fleet>/host/stats`` (docs/protocol.md, "Host statistics") and
+printed on exit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from controller_host.controllers import controller_library
+from controller_host.demo_library import root_behavior_for, seed_library
+from controller_host.net_subordinates import NetHierarchy
+from controller_host.roster import Roster
+from controller_host.spec import HierarchySpec, load_spec, spec_from_mapping
+from controller_host.training_service import TrainingService
+from swarm_agent.wire import AgentState, RejectCounter, decode_or_count
+from swarm_agent.wire.codec import packb
+from swarm_agent.wire.keys import (
+    KeyFormatError,
+    agent_cmd_key,
+    agent_key_selector,
+    agent_role_key,
+    alive_selector,
+    controller_state_key,
+    controller_state_selector,
+    hierarchy_key,
+    host_tick_key,
+    library_key,
+    library_selector,
+    parse_agent_key,
+    train_op_selector,
+)
+from swarm_agent.wire.messages import HostTick, LibraryEntry
+from swarm_agent.wire.session import (
+    QOS_BULK,
+    QOS_COMMAND,
+    QOS_LOCKSTEP,
+    QOS_TELEMETRY,
+    FifoInbox,
+    LatestMap,
+    add_zenoh_args,
+    install_signal_handlers,
+    open_session,
+    options_from_args,
+)
+
+__all__ = ["HostConfig", "HostProcess", "host_stats_key", "register", "run"]
+
+log = logging.getLogger(__name__)
+
+
+def host_stats_key(fleet: str) -> str:
+    """The host's statistics queryable: ``swarm/<fleet>/host/stats`` (msgpack map)."""
+    return f"{hierarchy_key(fleet).rsplit('/', 1)[0]}/host/stats"
+
+
+@dataclass(frozen=True, slots=True)
+class HostConfig:
+    """Everything ``swarm host`` needs besides the zenoh session."""
+
+    fleet: str  # fleet name: the swarm/<fleet>/ namespace
+    spec: HierarchySpec  # the hierarchy to scale
+    library_dir: Path | None  # behavior library folder (None: in memory, tests)
+    root_behavior: str = ""  # what the top controller runs ("" : nothing)
+    rate: float = 10.0  # controller ticks per second (realtime clock)
+    clock: str = "realtime"  # "realtime" | "lockstep" (tick on the agents' states)
+    debounce: float = 0.5  # seconds of roster quiet before rescaling
+    lockstep_timeout: float = 1.0  # lockstep: step anyway after this long without everyone
+    heartbeat: float = 1.0  # seconds between role re-publications (feeds agent watchdogs)
+    seed: int = 0  # controllers' random streams
+    command_ttl: float | None = None  # Command.ttl (None: agents' own watchdog)
+    journal_dir: Path | None = None  # training journals (default: <library>/.training)
+
+    def __post_init__(self) -> None:
+        if self.rate <= 0:
+            raise ValueError(f"rate must be > 0 Hz, got {self.rate}")
+        if self.clock not in ("realtime", "lockstep"):
+            raise ValueError(f"clock must be realtime or lockstep, got {self.clock!r}")
+
+
+class HostProcess:
+    """The host's state and main loop over one open session (see the module docstring)."""
+
+    def __init__(self, config: HostConfig, session: zenoh.Session) -> None:
+        self.cfg = config
+        self.session = session
+        self.rejects = RejectCounter()
+        self.library = controller_library(config.library_dir)
+        self.roster = Roster(config.fleet, debounce=config.debounce, rejects=self.rejects)
+        self.hs = NetHierarchy(
+            config.spec,
+            self.library,
+            root_behavior=config.root_behavior,
+            seed=config.seed,
+            ttl=config.command_ttl,
+            lockstep_timeout=config.lockstep_timeout,
+        )
+        self.states: LatestMap[AgentState] = LatestMap()
+        self._alive: FifoInbox[tuple[str, bool]] = FifoInbox(65536)
+        self._wake = threading.Event()
+        self._lib_out: list[Any] = []
+        self.library.listeners.append(self._lib_out.append)
+        self._lib_wire: dict[tuple[str, int], bytes] = {}
+        self._pubs: dict[str, zenoh.Publisher] = {}
+        self.counters = {"state_msgs": 0, "commands_sent": 0, "queries": 0, "rescales": 0}
+        self.training = TrainingService(self)
+        self._decl: list[Any] = []
+        self._queryables: dict[str, Any] = {}
+
+    # -- setup -----------------------------------------------------------------------------
+    def start(self) -> None:
+        """Declare subscribers and queryables, catch up on liveliness, publish the first state."""
+        s, f = self.session, self.cfg.fleet
+        self._decl.append(s.declare_subscriber(agent_key_selector(f, "state"), self._on_state))
+        live = s.liveliness()
+        self._decl.append(live.declare_subscriber(alive_selector(f), self._on_alive, history=True))
+        for name, key in (
+            ("hierarchy", hierarchy_key(f)),
+            ("library", library_selector(f)),
+            ("controller", controller_state_selector(f)),
+            ("stats", host_stats_key(f)),
+            ("train", train_op_selector(f)),
+        ):
+            self._queryables[name] = s.declare_queryable(key, zenoh.handlers.FifoChannel(1024))
+        for reply in live.get(alive_selector(f), timeout=2.0):
+            if reply.ok is not None:
+                self._alive.put((str(reply.ok.key_expr), True))
+        for key, alive in self._alive.drain():
+            self.roster.apply(key, alive)
+        self._rescale(self.roster.settle_now())
+        for e in self.library.entries():
+            self._lib_out.append(e)
+
+    def close(self) -> None:
+        """Undeclare everything this host declared (the session is closed by its owner)."""
+        self.training.close()
+        for obj in [*self._decl, *self._queryables.values(), *self._pubs.values()]:
+            try:
+                obj.undeclare()
+            except zenoh.ZError:
+                pass
+        self._decl.clear()
+        self._queryables.clear()
+        self._pubs.clear()
+
+    # -- callbacks (zenoh threads: decode, queue, wake; never block) -------------------------
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            _, aid, _ = parse_agent_key(key)
+        except KeyFormatError as exc:
+            self.rejects.count("state", "invalid", f"{key}: {exc}")
+            return
+        msg = decode_or_count(AgentState, sample.payload, self.rejects, key, expect={"id": aid})
+        if msg is not None:
+            self.states.put(aid, msg)
+            self._wake.set()
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        self._alive.put((str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT))
+        self._wake.set()
+
+    # -- main loop -------------------------------------------------------------------------
+    def run(self, stop: threading.Event) -> None:
+        """Serve until ``stop`` is set."""
+        period = 1.0 / self.cfg.rate
+        next_tick = time.monotonic()
+        next_beat = time.monotonic() + self.cfg.heartbeat
+        while not stop.is_set():
+            now = time.monotonic()
+            self.poll_once()
+            if self.cfg.clock == "realtime" and now >= next_tick:
+                self.tick(self.hs.tick + 1)
+                next_tick = max(next_tick + period, now - period)
+            elif self.cfg.clock == "lockstep":
+                t = self.hs.lockstep_ready(now)
+                if t is not None:
+                    self.tick(t)
+            if now >= next_beat:
+                self._publish_roles()
+                next_beat = now + self.cfg.heartbeat
+            wait = max(0.0, min(next_tick, next_beat) - time.monotonic())
+            if self.cfg.clock == "lockstep":
+                wait = min(wait, 0.02)
+            self._wake.wait(min(wait, 0.05))
+            self._wake.clear()
+
+    def poll_once(self) -> None:
+        """Roster changes, new states, queries and library publications (no controller tick)."""
+        for key, alive in self._alive.drain():
+            self.roster.apply(key, alive)
+        change = self.roster.poll()
+        if change is not None:
+            self._rescale(change)
+        updated = self.states.drain_updated()
+        self.counters["state_msgs"] += len(updated)
+        self.hs.update_states(updated.values())
+        self.training.on_states(updated)
+        self._serve_queries()
+        while self._lib_out:
+            self._publish_library(self._lib_out.pop(0))
+
+    def tick(self, t: int) -> None:
+        """One controller tick at ``t``: step, send commands, publish controller states."""
+        self.hs.step(t)
+        self.flush_commands()
+        for cid, payload in self.hs.controller_payloads().items():
+            self._put(controller_state_key(self.cfg.fleet, cid), payload, QOS_TELEMETRY)
+        if self.cfg.clock == "lockstep":
+            ht = HostTick(t, time.time(), self.hs.seq_snapshot())
+            self._put(host_tick_key(self.cfg.fleet), ht.to_wire(), QOS_LOCKSTEP)
+
+    def flush_commands(self) -> None:
+        """Publish every queued Command (latest-wins per agent on the agent side)."""
+        for aid, cmd in self.hs.take_commands():
+            self._put(agent_cmd_key(self.cfg.fleet, aid), cmd.to_wire(check=False), QOS_COMMAND)
+            self.counters["commands_sent"] += 1
+
+    # -- rescaling -------------------------------------------------------------------------
+    def _rescale(self, change: Any) -> None:
+        snap = self.hs.rescale(change, self.states.snapshot())
+        self.counters["rescales"] += 1
+        for aid in change.left:
+            self.states.pop(aid)
+            pub = self._pubs.pop(agent_cmd_key(self.cfg.fleet, aid), None)
+            if pub is not None:
+                pub.undeclare()
+        self._put(hierarchy_key(self.cfg.fleet), snap, QOS_BULK)
+        self._publish_roles()
+        self.flush_commands()
+        self.training.on_rescale()
+        log.info(
+            "hierarchy v%d: %d agents live, joined %s, left %s",
+            self.hs.version, len(change.members), list(change.joined), list(change.left),
+        )  # fmt: skip
+
+    def _publish_roles(self) -> None:
+        for aid, role in self.hs.roles().items():
+            self._put(agent_role_key(self.cfg.fleet, aid), role, QOS_COMMAND)
+
+    # -- publishing ------------------------------------------------------------------------
+    def _put(self, key: str, payload: bytes, qos: Any) -> None:
+        pub = self._pubs.get(key)
+        if pub is None:
+            pub = self._pubs[key] = qos.declare_publisher(self.session, key)
+        pub.put(payload)
+
+    def library_wire(self, entry: Any) -> bytes:
+        """The wire form of a library entry (cached: entries are immutable)."""
+        k = (entry.name, entry.version)
+        w = self._lib_wire.get(k)
+        if w is None:
+            w = self._lib_wire[k] = LibraryEntry.create(
+                entry.name, entry.version, entry.kind, entry.doc
+            ).to_wire()
+        return w
+
+    def _publish_library(self, entry: Any) -> None:
+        self.session.put(
+            library_key(self.cfg.fleet, entry.name),
+            self.library_wire(entry),
+            **QOS_BULK.put_kwargs(),
+        )
+
+    def stats(self) -> dict[str, Any]:
+        """Counters for the stats queryable, ``--duration`` summaries and the exit log."""
+        return {
+            "v": 1,
+            "t": "host_stats",
+            "fleet": self.cfg.fleet,
+            "hierarchy_version": self.hs.version,
+            "tick": self.hs.tick,
+            "roster": len(self.roster.live),
+            "allocated": dict(self.hs.allocated),
+            "controllers": len(self.hs.controller_ids()),
+            "rejects_total": self.rejects.total,
+            "rejects": self.rejects.by_kind(),
+            "last_reject": self.rejects.last_error[:256],
+            "missing_features": self.hs.missing_features(),
+            "unsendable_commands": self.hs.unsendable(),
+            "controller_errors": self.hs.controller_errors,
+            "lockstep_timeouts": self.hs.lockstep_timeouts,
+            "library": {e.name: e.version for e in self.library.entries()},
+            "training_sessions": self.training.active(),
+            **self.counters,
+        }
+
+    # -- queries ---------------------------------------------------------------------------
+    def _serve_queries(self) -> None:
+        f = self.cfg.fleet
+        for name, q in self._queryables.items():
+            while True:
+                query = q.try_recv()
+                if query is None:
+                    break
+                self.counters["queries"] += 1
+                try:
+                    if name == "hierarchy":
+                        query.reply(hierarchy_key(f), self.hs.snapshot_wire)
+                    elif name == "library":
+                        for e in self.library.entries():
+                            k = library_key(f, e.name)
+                            if zenoh.KeyExpr(k).intersects(query.key_expr):
+                                query.reply(k, self.library_wire(e))
+                    elif name == "controller":
+                        for cid, payload in self.hs.controller_payloads(cached=True).items():
+                            k = controller_state_key(f, cid)
+                            if zenoh.KeyExpr(k).intersects(query.key_expr):
+                                query.reply(k, payload)
+                    elif name == "stats":
+                        query.reply(host_stats_key(f), packb(self.stats()))
+                    else:
+                        self.training.handle(query)
+                except zenoh.ZError as exc:  # the querier went away: nothing to do
+                    log.debug("reply to %s failed: %s", query.key_expr, exc)
+                finally:
+                    query.drop()
+
+
+# -- CLI ---------------------------------------------------------------------------------------
+EPILOG = """\
+examples:
+  swarm host --fleet mining --hierarchy deploy/hierarchies/mining.toml --library runs/lib \\
+      --seed-library demo --mode client --connect tcp/127.0.0.1:7447
+  swarm host --fleet f --hierarchy h.toml --library lib --root-behavior SquadControl \\
+      --clock lockstep --lockstep-timeout 2
+"""
+
+
+def add_host_args(p: argparse.ArgumentParser) -> None:
+    """The ``swarm host`` flags (shared with ``swarm up``'s command lines)."""
+    p.add_argument("--fleet", required=True, help="fleet name (the swarm/<fleet>/ namespace)")
+    p.add_argument(
+        "--hierarchy", required=True, metavar="SPEC", help="hierarchy spec (.toml, or .json)"
+    )
+    p.add_argument("--library", metavar="DIR", help="behavior library folder (created if absent)")
+    p.add_argument(
+        "--seed-library",
+        choices=("none", "demo"),
+        default="none",
+        help="fill an empty --library with the demo behaviors (controller_host.demo_library)",
+    )
+    p.add_argument(
+        "--root-behavior",
+        default=None,
+        metavar="NAME",
+        help="behavior of the top controller (default: the demo's for this hierarchy, if the "
+        "library has it)",
+    )
+    p.add_argument("--rate", type=float, default=10.0, help="controller ticks per second")
+    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime")
+    p.add_argument("--debounce", type=float, default=0.5, metavar="SEC", help="roster quiet time")
+    p.add_argument("--lockstep-timeout", type=float, default=1.0, metavar="SEC")
+    p.add_argument(
+        "--heartbeat", type=float, default=1.0, metavar="SEC", help="role re-publication period"
+    )
+    p.add_argument("--command-ttl", type=float, default=None, metavar="SEC", help="Command.ttl")
+    p.add_argument("--seed", type=int, default=0, help="controllers' random seed")
+    add_zenoh_args(p, config_flag="--zenoh-config")
+
+
+def config_from_args(args: argparse.Namespace) -> HostConfig:
+    """Validate the flags into a :class:`HostConfig` (seeding the library if asked)."""
+    path = Path(args.hierarchy)
+    if path.suffix == ".json":
+        spec = spec_from_mapping(json.loads(path.read_text("utf-8")))
+    else:
+        spec = load_spec(path)
+    lib = Path(args.library) if args.library else None
+    if args.seed_library == "demo":
+        if lib is None:
+            raise ValueError("--seed-library demo needs --library DIR")
+        if seed_library(lib, spec):
+            log.warning("seeded %s with the demo library", lib)
+    root = args.root_behavior
+    if root is None:
+        root = root_behavior_for(spec)
+        if root and not (lib and any(lib.glob(f"{root}.v*.json"))):
+            root = ""
+    return HostConfig(
+        fleet=args.fleet,
+        spec=spec,
+        library_dir=lib,
+        root_behavior=root,
+        rate=args.rate,
+        clock=args.clock,
+        debounce=args.debounce,
+        lockstep_timeout=args.lockstep_timeout,
+        heartbeat=args.heartbeat,
+        seed=args.seed,
+        command_ttl=args.command_ttl,
+        journal_dir=None,
+    )
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``host`` subcommand."""
+    p = subparsers.add_parser(
+        "host",
+        help="run the controller host (roster, scaler, controllers, library, training)",
+        description=__doc__.split("\n\n")[0],
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_host_args(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the host until SIGINT/SIGTERM; exit 0 after a clean close."""
+    try:
+        cfg = config_from_args(args)
+    except (OSError, ValueError) as exc:
+        print(f"swarm host: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    restore = install_signal_handlers(stop)
+    try:
+        with open_session(options_from_args(args)) as session:
+            host = HostProcess(cfg, session)
+            try:
+                host.start()
+                print(
+                    f"HOST_READY fleet={cfg.fleet} zid={session.zid()} "
+                    f"roster={len(host.roster.live)} hierarchy=v{host.hs.version} "
+                    f"library={len(host.library.names())}",
+                    flush=True,
+                )
+                host.run(stop)
+            finally:
+                st = host.stats()
+                host.close()
+                print(
+                    f"HOST_STATS rejects={st['rejects_total']} {st['rejects']} "
+                    f"missing_features={st['missing_features']} "
+                    f"commands={st['commands_sent']} rescales={st['rescales']}",
+                    flush=True,
+                )
+    except zenoh.ZError as exc:
+        print(f"swarm host: zenoh: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        restore()
+    return 0
