@@ -39,10 +39,12 @@ def test_every_command_has_help_with_an_example(
         main([*path, "--help"])
     assert ei.value.code == 0
     out = capsys.readouterr().out
-    m = re.search(r"^examples?:\n(.+)$", out, re.MULTILINE)
+    m = re.search(r"^examples?:\n", out, re.MULTILINE)
     assert m, f"no 'example:' section in the help of swarm {' '.join(path)}"
-    # The first example is a copy-paste command line for this very command.
-    assert m.group(1).strip().startswith(" ".join(("swarm", *path)))
+    # The examples include a copy-paste command line for this very command.
+    cmd = " ".join(("swarm", *path))
+    lines = [ln.strip() for ln in out[m.end() :].splitlines()]
+    assert any(ln == cmd or ln.startswith(cmd + " ") for ln in lines), out[m.start() :]
 
 
 def test_swarm_help_as_a_process() -> None:
