@@ -1,0 +1,365 @@
+"""``swarm up FLEETSPEC``: start a whole fleet -- router, host, sim bridge, agents -- at once.
+
+Every part is its own OS process (``swarm router``, ``swarm host``, ``swarm sim serve``, one
+``swarm agent`` per robot unless the spec groups them), all clients of the one router with
+multicast scouting off. Output is streamed with a prefix per process (``[agent infantry-3]``).
+Start order, with readiness checks instead of sleeps: the router (``ROUTER_READY``), then host
+and sim (``HOST_READY``, ``SIM_READY``), then the agents (their liveliness tokens, seen through
+a session of this process).
+
+Ctrl-C / SIGTERM stops everything cleanly (agents first, router last) and exits 0; if a core
+process (router, host, sim) dies, the rest is stopped and the exit status is 1. With
+``--duration S`` the fleet runs headless for S seconds, then a summary is printed (roster,
+hierarchy, controller states, sim score if reported, reject counters, CPU and memory per role)
+and the exit status is 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+import msgpack
+import zenoh
+
+from controller_host.host import host_stats_key
+from swarm_agent.wire import ControllerState, HierarchySnapshot
+from swarm_agent.wire.keys import alive_selector, controller_state_selector, hierarchy_key
+from swarm_agent.wire.session import (
+    ZenohOptions,
+    free_tcp_port,
+    install_signal_handlers,
+    open_session,
+)
+from swarm_cli.fleet import FleetSpec, FleetSpecError, load_fleet
+
+__all__ = ["ProcPlan", "plan", "register", "run"]
+
+SWARM = (sys.executable, "-m", "swarm_cli.main")
+CORE = ("router", "host", "sim")
+
+EPILOG = """\
+examples:
+  swarm up deploy/fleets/small.toml --duration 20 --free-port
+  swarm up deploy/fleets/mining-1team.toml --duration 30
+  swarm up deploy/fleets/mining-1team.toml --endpoint tcp/127.0.0.1:7500   # until Ctrl-C
+"""
+
+
+@dataclass(frozen=True, slots=True)
+class ProcPlan:
+    """One process to start: its display name, role and command line."""
+
+    name: str  # prefix in the streamed log ("agent infantry-3")
+    role: str  # router | host | sim | agent
+    cmd: tuple[str, ...]
+
+
+def _client(spec: FleetSpec, endpoint: str, config_flag: str) -> list[str]:
+    out = ["--mode", "client", "--connect", endpoint]
+    if spec.router.client_config:
+        out += [config_flag, spec.router.client_config]
+    return out
+
+
+def plan(spec: FleetSpec, endpoint: str, run_dir: Path) -> list[ProcPlan]:
+    """Every process of ``spec`` in start order (the inline hierarchy is written to run_dir)."""
+    router = [*SWARM, "router", "--listen", endpoint]
+    if spec.router.config:
+        router += ["--config", spec.router.config]
+    out = [ProcPlan("router", "router", tuple(router))]
+    h = spec.host
+    if spec.hierarchy_inline is not None:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        hier = run_dir / "hierarchy.json"
+        hier.write_text(json.dumps(spec.hierarchy_inline, indent=1), "utf-8")
+        hier_path = str(hier)
+    else:
+        hier_path = str(h.hierarchy)
+    host = [*SWARM, "host", "--fleet", spec.fleet, "--hierarchy", hier_path,
+            "--library", h.library, "--seed-library", h.seed_library, "--rate", str(h.rate),
+            "--clock", h.clock, "--debounce", str(h.debounce)]  # fmt: skip
+    if h.root_behavior is not None:
+        host += ["--root-behavior", h.root_behavior]
+    out.append(
+        ProcPlan("host", "host", (*host, *h.args, *_client(spec, endpoint, "--zenoh-config")))
+    )
+    if spec.sim is not None:
+        s = spec.sim
+        sim = [*SWARM, "sim", "serve", "--world", spec.world, "--map", s.map,
+               "--teams", str(s.teams), "--allocation", s.allocation, "--seed", str(s.seed),
+               "--clock", s.clock, "--rate", str(s.rate)]  # fmt: skip
+        out.append(
+            ProcPlan("sim", "sim", (*sim, *s.args, *_client(spec, endpoint, "--zenoh-config")))
+        )
+    for g in spec.agents:
+        hw = f"sim:{spec.world}" if g.hardware == "sim" else g.hardware
+        ids = g.ids()
+        chunks = [ids[i : i + g.per_process] for i in range(0, len(ids), g.per_process)]
+        for chunk in chunks:
+            if len(chunk) == 1:
+                who = ["--type", g.type, "--id", chunk[0]]
+                name = f"agent {chunk[0]}"
+            else:
+                who = ["--type", g.type, "--count", str(len(chunk)), "--id-prefix", f"{g.type}-",
+                       "--id-start", chunk[0].rsplit("-", 1)[1]]  # fmt: skip
+                name = f"agent {chunk[0]}..{chunk[-1]}"
+            cmd = [*SWARM, "agent", "--fleet", spec.fleet, *who, "--hardware", hw,
+                   "--clock", g.clock, "--rate", str(g.rate)]  # fmt: skip
+            out.append(
+                ProcPlan(name, "agent", (*cmd, *g.args, *_client(spec, endpoint, "--zenoh-config")))
+            )
+    return out
+
+
+class _Child:
+    """A started process whose output is streamed with a prefix."""
+
+    def __init__(self, p: ProcPlan, out: TextIO, lock: threading.Lock) -> None:
+        self.plan = p
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        self.popen = subprocess.Popen(
+            list(p.cmd),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            env=env,
+            start_new_session=True,  # our Ctrl-C goes to us; we stop children in order
+            text=True,
+            errors="replace",
+        )
+        self.lines: list[str] = []
+        self._out, self._lock = out, lock
+        self.thread = threading.Thread(target=self._pump, daemon=True)
+        self.thread.start()
+
+    def _pump(self) -> None:
+        assert self.popen.stdout is not None
+        for line in self.popen.stdout:
+            line = line.rstrip("\n")
+            self.lines.append(line)
+            del self.lines[:-200]  # keep a tail for readiness checks and errors
+            with self._lock:
+                print(f"[{self.plan.name}] {line}", file=self._out, flush=True)
+
+    def seen(self, text: str) -> bool:
+        return any(text in x for x in list(self.lines))
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def cpu_rss(self) -> tuple[float, float]:
+        """(CPU seconds, RSS MiB) from /proc; zeros once the process is gone."""
+        try:
+            stat = Path(f"/proc/{self.popen.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            cpu = (int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK")
+            rss = int(stat[21]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+            return cpu, rss
+        except (OSError, IndexError, ValueError):
+            return 0.0, 0.0
+
+
+def _wait(pred: Any, timeout: float, stop: threading.Event) -> bool:
+    deadline = time.monotonic() + timeout
+    while not stop.is_set():
+        if pred():
+            return True
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return False
+
+
+def _count_alive(session: zenoh.Session, fleet: str) -> int:
+    ids = set()
+    for r in session.liveliness().get(alive_selector(fleet), timeout=2.0):
+        if r.ok is not None:
+            ids.add(str(r.ok.key_expr))
+    return len(ids)
+
+
+def _get_one(session: zenoh.Session, key: str) -> bytes | None:
+    for r in session.get(key, timeout=3.0):
+        if r.ok is not None:
+            return bytes(r.ok.payload.to_bytes())
+    return None
+
+
+def _summary(session: zenoh.Session, spec: FleetSpec, children: list[_Child],
+             cpu0: dict[int, float], wall: float, out: TextIO) -> None:  # fmt: skip
+    print("=" * 72, file=out)
+    print(f"swarm up summary: fleet {spec.fleet}, {wall:.1f} s", file=out)
+    print(f"roster: {_count_alive(session, spec.fleet)} live agents "
+          f"(spec: {spec.robot_count})", file=out)  # fmt: skip
+    raw = _get_one(session, hierarchy_key(spec.fleet))
+    if raw is not None:
+        snap = HierarchySnapshot.from_wire(raw)
+        root = snap.root["type"] + "@" + snap.root["path"] if snap.root else "none"
+        print(f"hierarchy: v{snap.version} root {root} allocated {snap.allocated} "
+              f"unallocated {snap.unallocated}", file=out)  # fmt: skip
+    states = []
+    for r in session.get(controller_state_selector(spec.fleet), timeout=3.0):
+        if r.ok is not None:
+            states.append(ControllerState.from_wire(r.ok.payload.to_bytes()))
+    print(f"controllers: {len(states)}", file=out)
+    for cs in sorted(states, key=lambda c: c.id)[:12]:
+        feats = " ".join(f"{k}={v:g}" for k, v in list(cs.features.items())[:4])
+        print(f"  {cs.id:<28} tick {cs.tick:<6} {'/'.join(cs.stack)}  {feats}", file=out)
+    if len(states) > 12:
+        print(f"  ... and {len(states) - 12} more", file=out)
+    raw = _get_one(session, host_stats_key(spec.fleet))
+    if raw is not None:
+        st = msgpack.unpackb(raw, raw=False)
+        print(f"host: rejects {st.get('rejects_total')} {st.get('rejects')} "
+              f"missing_features {st.get('missing_features')} commands "
+              f"{st.get('commands_sent')} rescales {st.get('rescales')}", file=out)  # fmt: skip
+    if spec.sim is not None:
+        raw = _get_one(session, f"sim/{spec.world}/info")
+        info = msgpack.unpackb(raw, raw=False) if raw else {}
+        ore = next((info[k] for k in ("ore", "ore_mined", "score") if k in info), None)
+        print(f"sim: tick {info.get('tick', '?')} ore mined "
+              f"{ore if ore is not None else 'not reported by the sim'}", file=out)  # fmt: skip
+    roles: dict[str, list[float]] = {}
+    for c in children:
+        cpu, rss = c.cpu_rss()
+        r = roles.setdefault(c.plan.role, [0.0, 0.0, 0])
+        r[0] += cpu - cpu0.get(c.popen.pid, 0.0)
+        r[1] += rss
+        r[2] += 1
+    total = [0.0, 0.0]
+    for role, (cpu, rss, n) in roles.items():
+        print(f"resources {role:<6} x{int(n):<3} CPU {100 * cpu / wall:6.1f} % of a core, "
+              f"RSS {rss:7.1f} MiB", file=out)  # fmt: skip
+        total[0] += cpu
+        total[1] += rss
+    print(f"resources total      CPU {100 * total[0] / wall:6.1f} % of a core, "
+          f"RSS {total[1]:7.1f} MiB", file=out)  # fmt: skip
+
+
+def _stop(children: list[_Child], timeout: float = 8.0) -> None:
+    """SIGTERM in reverse start order by role (agents, then host/sim, then router)."""
+    for roles in (("agent",), ("host", "sim"), ("router",)):
+        batch = [c for c in children if c.plan.role in roles and c.alive()]
+        for c in batch:
+            c.popen.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + timeout
+        for c in batch:
+            try:
+                c.popen.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                c.popen.kill()
+                c.popen.wait(5)
+    for c in children:
+        c.thread.join(2.0)
+
+
+def run_fleet(spec: FleetSpec, endpoint: str, *, duration: float | None, run_dir: Path,
+              ready_timeout: float = 60.0, out: TextIO = sys.stdout) -> int:  # fmt: skip
+    """Start ``spec``'s processes, run, stop; returns the exit status."""
+    stop = threading.Event()
+    restore = install_signal_handlers(stop)
+    lock = threading.Lock()
+    children: list[_Child] = []
+    procs = plan(spec, endpoint, run_dir)
+    status = 0
+
+    def start(role_names: tuple[str, ...]) -> list[_Child]:
+        new = [_Child(p, out, lock) for p in procs if p.role in role_names]
+        children.extend(new)
+        return new
+
+    def core_dead() -> _Child | None:
+        return next((c for c in children if c.plan.role in CORE and not c.alive()), None)
+
+    try:
+        (router,) = start(("router",))
+        if not _wait(lambda: router.seen("ROUTER_READY") or not router.alive(), 20, stop):
+            raise RuntimeError("the router did not become ready")
+        if not router.alive():
+            raise RuntimeError("the router exited at start")
+        start(("host", "sim"))
+        for c in children[1:]:
+            word = "HOST_READY" if c.plan.role == "host" else "SIM_READY"
+            if not _wait(lambda c=c, w=word: c.seen(w) or not c.alive(), ready_timeout, stop):
+                raise RuntimeError(f"{c.plan.name} did not print {word}")
+            if not c.alive():
+                raise RuntimeError(f"{c.plan.name} exited at start")
+        opts = ZenohOptions(mode="client", connect=(endpoint,), scouting_multicast=False,
+                            config_file=spec.router.client_config)  # fmt: skip
+        with open_session(opts) as session:
+            agents = start(("agent",))
+            n = len(agents)
+            ok = _wait(lambda: _count_alive(session, spec.fleet) >= spec.robot_count or
+                       core_dead() is not None, ready_timeout, stop)  # fmt: skip
+            with lock:
+                live = "all" if ok else "not all"
+                print(f"[up] {n} agent processes started, {live} robots live", file=out, flush=True)
+            t0 = time.monotonic()
+            cpu0 = {c.popen.pid: c.cpu_rss()[0] for c in children}
+            while not stop.is_set():
+                dead = core_dead()
+                if dead is not None:
+                    with lock:
+                        print(f"[up] {dead.plan.name} exited ({dead.popen.returncode}); "
+                              "stopping the fleet", file=out, flush=True)  # fmt: skip
+                    status = 1
+                    break
+                if duration is not None and time.monotonic() - t0 >= duration:
+                    with lock:
+                        _summary(session, spec, children, cpu0, time.monotonic() - t0, out)
+                    break
+                stop.wait(0.2)
+    except RuntimeError as exc:
+        with lock:
+            print(f"[up] error: {exc}", file=out, flush=True)
+        status = 1
+    finally:
+        _stop(children)
+        restore()
+    return status
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``up`` subcommand."""
+    p = subparsers.add_parser(
+        "up",
+        help="start a whole fleet (router, host, sim bridge, agents) from a fleet spec",
+        description=__doc__.split("\n\n")[0],
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("fleetspec", help="fleet spec TOML (deploy/fleets/*.toml)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="run headless for S seconds, print a summary, exit 0")  # fmt: skip
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--endpoint", default=None, help="router endpoint (overrides the spec)")
+    g.add_argument("--free-port", action="store_true", help="router on a free 127.0.0.1 port")
+    p.add_argument("--run-dir", default=None, metavar="DIR", help="scratch files (default runs/up)")
+    p.add_argument("--ready-timeout", type=float, default=60.0, metavar="SEC")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """``swarm up``."""
+    try:
+        spec = load_fleet(args.fleetspec)
+    except FleetSpecError as exc:
+        print(f"swarm up: {exc}", file=sys.stderr)
+        return 2
+    if args.duration is not None and args.duration <= 0:
+        print("swarm up: --duration must be > 0", file=sys.stderr)
+        return 2
+    endpoint = args.endpoint or spec.router.endpoint
+    if args.free_port:
+        endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    run_dir = Path(args.run_dir or f"runs/up-{spec.fleet}")
+    return run_fleet(spec, endpoint, duration=args.duration, run_dir=run_dir,
+                     ready_timeout=args.ready_timeout)  # fmt: skip
