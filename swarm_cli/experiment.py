@@ -289,17 +289,29 @@ def load_run(task: Task, out_dir: str | Path) -> dict[str, Any] | None:
     return rec
 
 
-def _check_result(res: Any) -> dict[str, Any]:
+def _check_result(res: Any, task: Task) -> dict[str, Any]:
     if not isinstance(res, dict):
         raise TypeError(f"runner returned {type(res).__name__}, want dict")
     ser = res.get("series")
     if not isinstance(ser, dict) or "tick" not in ser or "ore" not in ser:
         raise ValueError("runner result has no series {'tick': [...], 'ore': [...]}")
-    if len(ser["tick"]) != len(ser["ore"]) or len(ser["tick"]) == 0:
-        raise ValueError("runner series: tick and ore must be non-empty and of one length")
+    # Every run of a configuration must sample the same ticks, or they cannot be averaged.
+    want = list(range(0, task.steps + 1, task.sample_every))
+    if list(ser["tick"]) != want:
+        raise ValueError(
+            f"runner series ticks are {_short(ser['tick'])}, want 0, {task.sample_every}, ..., "
+            f"{task.steps} ({len(want)} ticks)"
+        )
+    if len(ser["ore"]) != len(want):
+        raise ValueError(f"runner series has {len(ser['ore'])} ore samples for {len(want)} ticks")
     if not isinstance(res.get("ore"), int | float) or not math.isfinite(float(res["ore"])):
         raise ValueError(f"runner result 'ore' is not a finite number: {res.get('ore')!r}")
     return res
+
+
+def _short(xs: Sequence[Any]) -> str:
+    xs = list(xs)
+    return repr(xs) if len(xs) <= 6 else f"[{xs[0]}, {xs[1]}, ..., {xs[-1]}] ({len(xs)})"
 
 
 def _resolve_runner(runner: str | Runner) -> Runner:
@@ -311,7 +323,7 @@ def _resolve_runner(runner: str | Runner) -> Runner:
     fn = getattr(importlib.import_module(mod), attr, None)
     if not callable(fn):
         raise ExperimentError(f"{runner!r} is not a callable")
-    return fn  # type: ignore[no-any-return]
+    return fn
 
 
 @dataclass(frozen=True, slots=True)
@@ -329,7 +341,7 @@ def _execute_task(task: Task, runner: str | Runner, out_dir: str) -> Failure | N
     try:
         fn = _resolve_runner(runner)  # lazy import, inside the worker
         t0 = time.perf_counter()
-        res = _check_result(fn(**task.kwargs()))
+        res = _check_result(fn(**task.kwargs()), task)
         seconds = time.perf_counter() - t0
         rec = {
             **res,
@@ -658,7 +670,8 @@ def run(args: argparse.Namespace) -> int:
     if runs:
         for path in write_outputs(protocol, runs, out):
             print(f"wrote {path}")
-    for f in report.failures:
+    order = {c.name: i for i, c in enumerate(protocol.configs)}
+    for f in sorted(report.failures, key=lambda f: (f.run, order.get(f.config, 0))):
         print(f"FAILED {f.config} run {f.run} seed {f.seed}: {f.error}", file=sys.stderr)
     print(f"{report.done} run(s) done, {report.skipped} skipped, {len(report.failures)} failed")
     return 1 if report.failures else 0

@@ -180,9 +180,9 @@ def series_summary(
     if not ticks:
         raise ValueError("no runs to summarize")
     t0 = np.asarray(ticks[0], dtype=np.int64)
-    for i, (t, y) in enumerate(zip(ticks, ore)):
-        if len(t) != len(y):
-            raise ValueError(f"run {i}: {len(t)} ticks but {len(y)} ore samples")
+    for i, (t, samples) in enumerate(zip(ticks, ore)):
+        if len(t) != len(samples):
+            raise ValueError(f"run {i}: {len(t)} ticks but {len(samples)} ore samples")
         if not np.array_equal(np.asarray(t, dtype=np.int64), t0):
             raise ValueError(f"run {i} is sampled at other ticks than run 0")
     y = np.asarray(ore, dtype=np.float64).reshape(len(ore), len(t0))

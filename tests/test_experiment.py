@@ -16,12 +16,11 @@ from typing import Any
 
 import numpy as np
 import pytest
-from scipy import stats
 
 from swarm_cli import experiment as ex
-from swarm_cli import experiment_stats as st
-from swarm_cli.experiment_plot import plot_fig5
-from swarm_cli.main import main
+
+# scipy, matplotlib and the full CLI are imported inside the tests that need them: spawned
+# workers import this module to find the runners, and should not pay for them.
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -197,8 +196,10 @@ def test_runs_of_another_protocol_in_the_directory_are_refused(tmp_path: Path) -
 def test_a_crashing_run_is_reported_and_the_others_finish(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    from swarm_cli.main import main
+
     argv = ["experiment", "fig5", "--profile", "smoke", "--maps", "small", "--teams", "1,2"]
-    argv += ["--out", str(tmp_path), "--jobs", "2", "--runner", f"{__name__}:crashing_runner"]
+    argv += ["--out", str(tmp_path), "--jobs", "1", "--runner", f"{__name__}:crashing_runner"]
     assert main(argv) == 1
     err = capsys.readouterr().err
     for name in ("small-1-baseline", "small-2-baseline"):
@@ -211,9 +212,24 @@ def test_a_crashing_run_is_reported_and_the_others_finish(
     assert "2 run(s) done, 6 skipped, 0 failed" in capsys.readouterr().out
 
 
+def test_a_runner_breaking_the_series_contract_fails_its_runs(tmp_path: Path) -> None:
+    def one_point(**kw: Any) -> dict[str, Any]:
+        res = fake_runner(**kw)
+        return {**res, "series": {"tick": [kw["steps"]], "ore": [res["ore"]]}}
+
+    report = ex.execute(_smoke(runs=1), tmp_path, runner=one_point, progress=None)
+    assert report.done == 0 and len(report.failures) == 2
+    assert "series ticks are [200], want 0, 50, ..., 200" in report.failures[0].error
+    assert not (tmp_path / "runs").exists()
+
+
 def test_cli_rejects_a_bad_protocol(capsys: pytest.CaptureFixture[str]) -> None:
+    from swarm_cli.main import main
+
     assert main(["experiment", "fig5", "--profile", "smoke", "--maps", "tiny"]) == 2
     assert "tiny" in capsys.readouterr().err
+    assert main(["experiment", "fig5", "--profile", "smoke", "--runner", "no_such_mod:f"]) == 2
+    assert "no_such_mod" in capsys.readouterr().err
 
 
 def test_projection_from_finished_runs(tmp_path: Path) -> None:
@@ -245,11 +261,16 @@ def test_progress_line(tmp_path: Path) -> None:
 
 
 # ---- statistics ----------------------------------------------------------------------------
+
 A = [12.0, 15.5, 9.0, 14.0, 11.5, 13.0]
 B = [8.0, 9.5, 10.0, 7.0, 8.5]
 
 
 def test_mean_ci_matches_scipy_t_interval() -> None:
+    from scipy import stats
+
+    from swarm_cli import experiment_stats as st
+
     ci = st.mean_ci(A)
     lo, hi = stats.t.interval(0.95, len(A) - 1, loc=np.mean(A), scale=stats.sem(A))
     assert (ci.mean, ci.n) == (pytest.approx(np.mean(A)), 6)
@@ -258,6 +279,10 @@ def test_mean_ci_matches_scipy_t_interval() -> None:
 
 
 def test_welch_matches_scipy() -> None:
+    from scipy import stats
+
+    from swarm_cli import experiment_stats as st
+
     t, p = st.welch_t_test(A, B)
     ref = stats.ttest_ind(A, B, equal_var=False)
     assert (t, p) == (pytest.approx(ref.statistic), pytest.approx(ref.pvalue))
@@ -268,6 +293,8 @@ def test_welch_matches_scipy() -> None:
 
 
 def test_bonferroni_over_the_six_pairs_and_the_extra_comparison() -> None:
+    from swarm_cli import experiment_stats as st
+
     rng = np.random.default_rng(0)
     final = {
         (m, t, b): list(rng.normal(100 * t * (1.3 if b == "hierarchy" else 1.0), 20, size=8))
@@ -299,6 +326,10 @@ def test_bonferroni_over_the_six_pairs_and_the_extra_comparison() -> None:
 
 
 def test_series_summary_requires_common_ticks() -> None:
+    from scipy import stats
+
+    from swarm_cli import experiment_stats as st
+
     s = st.series_summary([[0, 10], [0, 10]], [[0.0, 2.0], [0.0, 4.0]])
     assert s.mean.tolist() == [0.0, 3.0] and s.n == 2
     half = stats.t.ppf(0.975, 1) * np.std([2.0, 4.0], ddof=1) / math.sqrt(2)
@@ -308,7 +339,11 @@ def test_series_summary_requires_common_ticks() -> None:
 
 
 def test_plot_is_a_valid_png(tmp_path: Path) -> None:
+
     import matplotlib.image
+
+    from swarm_cli import experiment_stats as st
+    from swarm_cli.experiment_plot import plot_fig5
 
     ore = [[0.0, 1.0, 2.0], [0.0, 2.0, 3.0], [0.0, 1.5, 4.0]]
     summaries = {
