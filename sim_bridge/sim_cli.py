@@ -95,6 +95,10 @@ def register(subparsers: Any) -> None:
     r.add_argument("--gif", metavar="OUT.gif", help="write every frame as an animation")
     r.set_defaults(func=run_render)
 
+    from sim_bridge.serve import register_serve  # here: serve imports this module
+
+    register_serve(sub)
+
 
 def simulate(
     *,

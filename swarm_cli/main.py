@@ -17,6 +17,7 @@ SUBCOMMANDS: list[str] = [
     "controller_host.router",
     "controller_host.scale_cli",
     "sim_bridge.sim_cli",
+    "swarm_agent.agent_process",
     "controller_host.host",
     "swarm_cli.up",
     "swarm_cli.experiment",

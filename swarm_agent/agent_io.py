@@ -1,0 +1,264 @@
+"""The agent process's side of the wire: subscriptions, publishers, tokens, catch-up queries.
+
+:class:`AgentLink` owns everything ``swarm agent`` declares on its one session. Its callbacks
+only decode (``decode_or_count``) and hand messages to inboxes (``FifoInbox`` / ``LatestMap`` /
+``LatestSlot``), then set :attr:`AgentLink.wake`; the agent's main loop does the work. Order at
+start: subscribers, then catch-up ``get`` s (hierarchy, library), then the liveliness tokens, so
+that the host sees an agent only once it listens.
+
+Also here: the flat wire form of target bindings (:func:`bindings_to_wire` /
+:func:`bindings_from_wire`). A Command's target-ref is a flat map of scalars, so a ground
+target's arguments travel as ``"arg.<key>"`` entries.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import zenoh
+
+from swarm_agent.errors import TargetError
+from swarm_agent.targets import TargetRef
+from swarm_agent.wire import keys
+from swarm_agent.wire.codec import RejectCounter
+from swarm_agent.wire.messages import (
+    AgentState,
+    Command,
+    HierarchySnapshot,
+    HostTick,
+    LibraryEntry,
+    Role,
+    decode_or_count,
+)
+from swarm_agent.wire.session import (
+    QOS_LOCKSTEP,
+    QOS_TELEMETRY,
+    FifoInbox,
+    LatestMap,
+    LatestSlot,
+)
+
+__all__ = ["ARG_PREFIX", "AgentLink", "bindings_from_wire", "bindings_to_wire"]
+
+ARG_PREFIX = "arg."
+_REF_FIELDS = {"kind", "name", "level", "subpath", "select"}
+
+
+def bindings_to_wire(bindings: Mapping[str, TargetRef]) -> dict[str, dict[str, Any]]:
+    """Target bindings as Command.bindings: flat maps, ground arguments as ``arg.<key>``."""
+    out: dict[str, dict[str, Any]] = {}
+    for param, ref in bindings.items():
+        d = ref.to_dict()
+        args = d.pop("args", {})
+        d.update({f"{ARG_PREFIX}{k}": v for k, v in args.items()})
+        out[param] = d
+    return out
+
+
+def bindings_from_wire(bindings: Mapping[str, Mapping[str, Any]]) -> dict[str, TargetRef]:
+    """Inverse of :func:`bindings_to_wire`; TargetError names a bad binding.
+
+    Ground-target keys outside ``kind/name/level/subpath/select`` are arguments, with or
+    without the ``arg.`` prefix.
+    """
+    out: dict[str, TargetRef] = {}
+    for param, flat in bindings.items():
+        d: dict[str, Any] = {}
+        args: dict[str, Any] = {}
+        for k, v in flat.items():
+            if k in _REF_FIELDS:
+                d[k] = v
+            else:
+                args[k[len(ARG_PREFIX) :] if k.startswith(ARG_PREFIX) else k] = v
+        if args:
+            if d.get("kind") != "ground":
+                raise TargetError(f"binding {param}: only ground targets take arguments")
+            d["args"] = args
+        out[param] = TargetRef.from_dict(d, f"binding {param}")
+    return out
+
+
+class AgentLink:
+    """Declarations of one agent process on its session.
+
+    Args:
+        session: the process's zenoh session.
+        fleet: fleet name.
+        robots: ``(agent id, agent type)`` of each hosted robot (rows).
+        lockstep: whether states go out reliably (the lockstep host waits for them).
+        counter: where rejects are counted.
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        fleet: str,
+        robots: Sequence[tuple[str, str]],
+        *,
+        lockstep: bool,
+        counter: RejectCounter,
+    ) -> None:
+        self.session = session
+        self.fleet = keys.validate_name(fleet)
+        self.ids = [keys.validate_id(i) for i, _ in robots]
+        self.types = [keys.validate_type(t) for _, t in robots]
+        self.row_of = {a: i for i, a in enumerate(self.ids)}
+        self.counter = counter
+        self.wake = threading.Event()
+        self.last_host: float | None = None  # monotonic time the host last spoke
+        self.commands: FifoInbox[tuple[int, Command]] = FifoInbox(maxlen=16 * len(self.ids) + 64)
+        self.roles: LatestMap[Role] = LatestMap()
+        self.host_tick: LatestSlot[HostTick] = LatestSlot()
+        self.hierarchy: LatestSlot[HierarchySnapshot] = LatestSlot()
+        self.library: FifoInbox[LibraryEntry] = FifoInbox(maxlen=4096)
+        self.states: LatestMap[AgentState] = LatestMap()  # other agents' states, by id
+        self._subs: list[Any] = []
+        for row, aid in enumerate(self.ids):
+            self._subs.append(
+                session.declare_subscriber(keys.agent_cmd_key(fleet, aid), self._on_cmd(row))
+            )
+            self._subs.append(
+                session.declare_subscriber(keys.agent_role_key(fleet, aid), self._on_role(aid))
+            )
+        self._subs.append(session.declare_subscriber(keys.host_tick_key(fleet), self._on_tick))
+        self._subs.append(session.declare_subscriber(keys.hierarchy_key(fleet), self._on_hier))
+        self._subs.append(
+            session.declare_subscriber(keys.library_selector(fleet), self._on_library)
+        )
+        self._subs.append(
+            session.declare_subscriber(keys.agent_key_selector(fleet, "state"), self._on_state)
+        )
+        qos = QOS_LOCKSTEP if lockstep else QOS_TELEMETRY
+        self._state_pubs = [
+            qos.declare_publisher(session, keys.agent_state_key(fleet, a)) for a in self.ids
+        ]
+        self._tokens: list[Any] = []
+
+    # -- callbacks: decode, enqueue, wake ----------------------------------------------------
+    def _heard_host(self) -> None:
+        self.last_host = time.monotonic()
+        self.wake.set()
+
+    def _on_cmd(self, row: int) -> Any:
+        def cb(sample: zenoh.Sample) -> None:
+            if sample.kind != zenoh.SampleKind.PUT:
+                return
+            msg = decode_or_count(Command, sample.payload, self.counter, str(sample.key_expr))
+            if msg is not None:
+                self.commands.put((row, msg))
+                self._heard_host()
+
+        return cb
+
+    def _on_role(self, aid: str) -> Any:
+        def cb(sample: zenoh.Sample) -> None:
+            if sample.kind != zenoh.SampleKind.PUT:
+                return
+            key = str(sample.key_expr)
+            msg = decode_or_count(Role, sample.payload, self.counter, key, expect={"id": aid})
+            if msg is not None:
+                self.roles.put(aid, msg)
+                self._heard_host()
+
+        return cb
+
+    def _on_tick(self, sample: zenoh.Sample) -> None:
+        if sample.kind != zenoh.SampleKind.PUT:
+            return
+        msg = decode_or_count(HostTick, sample.payload, self.counter, str(sample.key_expr))
+        if msg is not None:
+            self.host_tick.put(msg)
+            self._heard_host()
+
+    def _on_hier(self, sample: zenoh.Sample) -> None:
+        if sample.kind != zenoh.SampleKind.PUT:
+            return
+        key = str(sample.key_expr)
+        msg = decode_or_count(HierarchySnapshot, sample.payload, self.counter, key)
+        if msg is not None:
+            self.hierarchy.put(msg)
+            self.wake.set()
+
+    def _on_library(self, sample: zenoh.Sample) -> None:
+        if sample.kind != zenoh.SampleKind.PUT:
+            return
+        self._library_sample(str(sample.key_expr), sample.payload)
+
+    def _library_sample(self, key: str, payload: Any) -> None:
+        try:
+            _, name = keys.parse_library_key(key)
+        except keys.KeyFormatError:
+            name = None
+        expect = None if name is None else {"name": name}
+        msg = decode_or_count(LibraryEntry, payload, self.counter, key, expect=expect)
+        if msg is not None:
+            self.library.put(msg)
+            self.wake.set()
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        if sample.kind != zenoh.SampleKind.PUT:
+            return
+        key = str(sample.key_expr)
+        try:
+            _, aid, _ = keys.parse_agent_key(key)
+        except keys.KeyFormatError:
+            aid = None
+        if aid in self.row_of:
+            return  # our own state echoed back: nothing to learn
+        msg = decode_or_count(
+            AgentState,
+            sample.payload,
+            self.counter,
+            key,
+            expect=None if aid is None else {"id": aid},
+        )
+        if msg is not None and aid is not None:
+            self.states.put(aid, msg)
+
+    # -- main-loop calls ----------------------------------------------------------------------
+    def catch_up(self, timeout: float = 2.0) -> None:
+        """Query the hierarchy and the library (the host may not be up: that is fine)."""
+        try:
+            for reply in self.session.get(keys.hierarchy_key(self.fleet), timeout=timeout):
+                if reply.ok is not None:
+                    key = str(reply.ok.key_expr)
+                    msg = decode_or_count(HierarchySnapshot, reply.ok.payload, self.counter, key)
+                    if msg is not None:
+                        self.hierarchy.put(msg)
+            self.fetch_library(None, timeout)
+        except zenoh.ZError:
+            pass  # no route yet: the subscriptions will catch the next publication
+
+    def fetch_library(self, name: str | None, timeout: float = 1.0) -> None:
+        """``get`` one library behavior (or, with None, the whole library) into the inbox."""
+        sel = (
+            keys.library_selector(self.fleet)
+            if name is None
+            else keys.library_key(self.fleet, name)
+        )
+        for reply in self.session.get(sel, timeout=timeout):
+            if reply.ok is not None:
+                self._library_sample(str(reply.ok.key_expr), reply.ok.payload)
+
+    def announce(self) -> None:
+        """Declare one liveliness token per robot (kept referenced: dropping one undeclares it)."""
+        lv = self.session.liveliness()
+        self._tokens = [
+            lv.declare_token(keys.alive_key(self.fleet, t, a)) for a, t in zip(self.ids, self.types)
+        ]
+
+    def publish_state(self, row: int, payload: bytes) -> None:
+        """Put one robot's AgentState payload."""
+        self._state_pubs[row].put(payload)
+
+    def close(self) -> None:
+        """Undeclare tokens and subscribers (the session close does the rest)."""
+        for tok in self._tokens:
+            tok.undeclare()
+        self._tokens = []
+        for s in self._subs:
+            s.undeclare()
+        self._subs = []

@@ -1,0 +1,583 @@
+"""``swarm agent``: the robot process. One RobotRuntime over the 1..N robots it hosts.
+
+Each tick (docs/protocol.md, DESIGN.md §3):
+
+1. read a SensorFrame from the hardware (``sim:<world>`` or a ``module:Class`` driver);
+2. ``runtime.observe(frame)``, then publish one ``AgentState`` per robot (stack, flags,
+   the features its controller needs, pose, ``cmd_seq``, status);
+3. lockstep, robots with a role: wait for ``HostTick(t)`` and for every command the host says
+   it sent (``seqs[id]``), up to --lockstep-timeout;
+4. apply the newest pending command per robot (``seq`` not above the applied one: dropped and
+   counted), ``runtime.step()``, write the actuators back.
+
+Watchdog: once the host has spoken (Command, HostTick or Role), silence longer than
+--watchdog seconds (or the last command's ``ttl``) commands ``Stop`` and reports
+``safe:watchdog``; the next message from the host clears the status, the next command the
+behavior. Rejected input is counted: the total rides in every state as ``x_rejects`` and a
+``REJECTS {json}`` line (counts by key kind plus statistics) is printed at exit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from swarm_agent.agent_io import AgentLink, bindings_from_wire
+from swarm_agent.domains.mining import MINING
+from swarm_agent.drivers import DriverError, DriverOptions, load_driver
+from swarm_agent.errors import EngineError, RegistryError
+from swarm_agent.exports import exports_for, feature_key
+from swarm_agent.hardware import SensorFrame
+from swarm_agent.hfa import FeatureSpec
+from swarm_agent.hierarchy_path import HierarchyError, HierarchyView, resolve_all
+from swarm_agent.library import Library, LibraryError
+from swarm_agent.library import LibraryEntry as StoredEntry
+from swarm_agent.robot_runtime import RobotRuntime
+from swarm_agent.wire import keys
+from swarm_agent.wire.codec import PROTOCOL_VERSION, RejectCounter, packb
+from swarm_agent.wire.messages import AgentState, Command, LibraryEntry
+
+__all__ = ["SAFE_BEHAVIOR", "AgentProcess", "register", "run"]
+
+log = logging.getLogger(__name__)
+
+SAFE_BEHAVIOR = "Stop"
+_MAX_STACK, _MAX_NAME = 16, 128
+
+EPILOG = """\
+examples:
+  # 21 simulated robots in one process, through a router
+  swarm agent --fleet f1 --count 21 --hardware sim:w1 --mode client --connect tcp/127.0.0.1:7447
+  # one named robot, lockstep, 2 s watchdog
+  swarm agent --fleet f1 --id excavator-0 --hardware sim:w1 --clock lockstep --watchdog 2
+  # a robot without a simulator (kinematic loopback driver), running Wander on its own
+  swarm agent --fleet f1 --type infantry --id bot1 --hardware swarm_agent.drivers:LoopbackDriver \\
+      --behavior Wander --rate 10
+"""
+
+
+class AgentProcess:
+    """The engine side of ``swarm agent``: commands, watchdog, states, one tick at a time.
+
+    Works without a network (``link=None``) so its logic can be tested directly.
+
+    Args:
+        hardware: the driver (``robots()``, ``read``, ``write``, ``close``...).
+        link: the wire side, or None.
+        seed: run seed (the robots' random streams are keyed by world id and this).
+        lockstep: wait for the host's HostTick on robots that have a role.
+        watchdog: seconds of host silence before going safe (0: off).
+        lockstep_timeout: longest wait for HostTick and commands per tick.
+        counter: reject counter shared with the link and the driver.
+        clock: monotonic time source (tests pass a fake).
+    """
+
+    def __init__(
+        self,
+        hardware: Any,
+        link: AgentLink | None = None,
+        *,
+        seed: int = 0,
+        lockstep: bool = False,
+        watchdog: float = 0.0,
+        lockstep_timeout: float = 5.0,
+        counter: RejectCounter | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.hw = hardware
+        self.link = link
+        self.counter = counter or RejectCounter()
+        self.clock = clock
+        robots = hardware.robots()
+        self.ids = [r.id for r in robots]
+        self.types = [r.type for r in robots]
+        self.wids = np.array([r.wid for r in robots], dtype=np.int64)
+        self.n = len(robots)
+        self.row_of = {a: i for i, a in enumerate(self.ids)}
+        self.lockstep = lockstep
+        self.watchdog = float(watchdog)
+        self.lockstep_timeout = float(lockstep_timeout)
+        self.library = Library(None)
+        attrs = hardware.attributes() if hasattr(hardware, "attributes") else None
+        size = hardware.world_size() if hasattr(hardware, "world_size") else None
+        self.runtime = RobotRuntime(
+            self.wids,
+            seed=seed,
+            library=self.library,
+            registry=MINING,
+            attributes=attrs,
+            world_size=size,
+            hier_resolver=self._hier_resolver,
+            lookup=self._lookup,
+        )
+        self.runner = self.runtime.runner
+        # agent id <-> world id of every robot we can name (ours, and the sim's catalogue)
+        known = dict(hardware.known_ids()) if hasattr(hardware, "known_ids") else {}
+        known.update(zip(self.ids, self.wids.tolist()))
+        self.wid_of: dict[str, int] = known
+        self.id_of_wid = {w: a for a, w in known.items()}
+        self.applied_seq = np.full(self.n, -1, dtype=np.int64)
+        self.received_seq = np.full(self.n, -1, dtype=np.int64)
+        self.pending: dict[int, Command] = {}
+        self.last_host: float | None = None
+        self.cmd_ttl: float | None = None
+        self.safe = False
+        self._safe_since = 0.0
+        self.tick = -1
+        self._lib_version = 0
+        self._exports: dict[tuple[str, int, int], list[FeatureSpec]] = {}
+        self._view: tuple[int, HierarchyView | None] = (-1, None)
+        self.stats: dict[str, int] = {
+            "ticks": 0,
+            "commands_applied": 0,
+            "stale_commands": 0,
+            "superseded_commands": 0,
+            "bad_commands": 0,
+            "watchdog_trips": 0,
+            "host_tick_timeouts": 0,
+            "feature_errors": 0,
+            "library_ignored": 0,
+        }
+
+    # -- commands -----------------------------------------------------------------------------
+    def host_spoke(self, now: float | None = None) -> None:
+        """The host sent something (Command, HostTick, Role): feed the watchdog."""
+        self.last_host = self.clock() if now is None else now
+        if self.safe:
+            self.safe = False
+            log.info("host is back: watchdog cleared")
+
+    def offer(self, row: int, cmd: Command, now: float | None = None) -> bool:
+        """Queue ``cmd`` for robot ``row``; False (and counted) if its seq is stale."""
+        self.host_spoke(now)
+        self.cmd_ttl = cmd.ttl
+        prev = self.pending.get(row)
+        if cmd.seq <= self.applied_seq[row] or (prev is not None and cmd.seq <= prev.seq):
+            self.stats["stale_commands"] += 1
+            return False
+        if prev is not None:
+            self.stats["superseded_commands"] += 1
+        self.received_seq[row] = max(int(self.received_seq[row]), cmd.seq)
+        self.pending[row] = cmd
+        return True
+
+    def apply_pending(self) -> None:
+        """Run the newest pending command of each robot (robots sharing one, in one call)."""
+        if not self.pending:
+            return
+        groups: dict[tuple[str, str], list[int]] = {}
+        for row in sorted(self.pending):
+            c = self.pending[row]
+            groups.setdefault((c.behavior, json.dumps(c.bindings, sort_keys=True)), []).append(row)
+        for rows in groups.values():
+            cmd = self.pending[rows[0]]
+            if self._command(rows, cmd):
+                self.applied_seq[rows] = [self.pending[r].seq for r in rows]
+                self.stats["commands_applied"] += len(rows)
+        self.pending.clear()
+
+    def _command(self, rows: list[int], cmd: Command) -> bool:
+        try:
+            bindings = bindings_from_wire(cmd.bindings)
+            try:
+                self.runner.command(rows, cmd.behavior, bindings)
+            except RegistryError:
+                if self.link is None:
+                    raise
+                self.link.fetch_library(cmd.behavior)  # a behavior published while we started
+                self._absorb_library()
+                self.runner.command(rows, cmd.behavior, bindings)
+            return True
+        except (EngineError, ValueError) as exc:
+            self.stats["bad_commands"] += len(rows)
+            log.warning("command %r (seq %d) for %d robot(s) failed: %s",
+                        cmd.behavior, cmd.seq, len(rows), exc)  # fmt: skip
+            return False
+
+    def check_watchdog(self, now: float | None = None) -> bool:
+        """Go safe if the host has been silent too long; True when it trips now."""
+        now = self.clock() if now is None else now
+        limit = self.cmd_ttl if self.cmd_ttl is not None else self.watchdog
+        if self.safe or limit <= 0 or self.last_host is None or now - self.last_host <= limit:
+            return False
+        self.pending.clear()
+        self.runner.command(np.arange(self.n), SAFE_BEHAVIOR)
+        self.safe = True
+        self._safe_since = now
+        self.stats["watchdog_trips"] += 1
+        log.warning("no word from the host for %.1f s: %s, status safe:watchdog",
+                    now - self.last_host, SAFE_BEHAVIOR)  # fmt: skip
+        return True
+
+    # -- library and hierarchy -----------------------------------------------------------------
+    def add_library_entry(self, msg: LibraryEntry) -> bool:
+        """Install a behavior received from the host (HFAs only; joint behaviors are ignored)."""
+        if msg.kind != "hfa":
+            self.stats["library_ignored"] += 1
+            return False
+        try:
+            added = self.library.add_entry(
+                StoredEntry(msg.name, msg.version, msg.kind, msg.doc, msg.sha256)
+            )
+        except LibraryError as exc:
+            self.counter.count("library", "invalid", f"{msg.name}: {exc}")
+            log.warning("library entry %s v%d rejected: %s", msg.name, msg.version, exc)
+            return False
+        if added:
+            self._lib_version += 1
+            hfa = self.library.get_hfa(msg.name)
+            if hfa is not None:
+                self.runner.refresh(hfa)
+        return added
+
+    def _absorb_library(self) -> None:
+        if self.link is not None:
+            for msg in self.link.library.drain():
+                self.add_library_entry(msg)
+
+    def _hierarchy(self) -> HierarchyView | None:
+        if self.link is None:
+            return None
+        snap = self.link.hierarchy.latest()
+        if snap is None or snap.root is None:
+            return None
+        if self._view[0] != snap.version:
+            try:
+                self._view = (snap.version, HierarchyView(snap.root))
+            except (HierarchyError, ValueError, KeyError, TypeError) as exc:
+                self.counter.count("hierarchy", "invalid", str(exc))
+                self._view = (snap.version, None)
+        return self._view[1]
+
+    def _hier_resolver(self, ctx: Any, idx: np.ndarray, level: int, subpath: str) -> list[Any]:
+        view = self._hierarchy()
+        empty = np.zeros(0, dtype=np.int64)
+        if view is None:
+            return [empty] * len(idx)
+        table = resolve_all(view, level, subpath)
+        out = []
+        for i in np.asarray(idx).tolist():
+            names = table.get(self.ids[i], ())
+            out.append(np.array([self.wid_of[m] for m in names if m in self.wid_of], np.int64))
+        return out
+
+    def _lookup(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ctx = self.runtime.ctx
+        pos, valid = ctx.frame_lookup(ids)
+        if self.link is not None and not valid.all():
+            for j in np.flatnonzero(~valid).tolist():
+                aid = self.id_of_wid.get(int(ids[j]))
+                st = None if aid is None else self.link.states.get(aid)
+                if st is not None:
+                    pos[j] = st.pose[:2]
+                    valid[j] = True
+        return pos, valid
+
+    # -- states -------------------------------------------------------------------------------
+    def _export_specs(self, row: int) -> list[FeatureSpec]:
+        role = None if self.link is None else self.link.roles.get(self.ids[row])
+        if role is None or not role.allocated:
+            return []
+        ctype = role.controller.split("@", 1)[0]
+        key = (ctype, role.group, self._lib_version)
+        specs = self._exports.get(key)
+        if specs is None:
+            hfas = [h for n in self.library.names() if (h := self.library.get_hfa(n)) is not None]
+            specs = self._exports[key] = exports_for(hfas, ctype, role.group)
+        return specs
+
+    def features(self) -> list[dict[str, float]]:
+        """Per robot, the exported features its controller reads (finite by construction)."""
+        out: list[dict[str, float]] = [{} for _ in range(self.n)]
+        by_spec: dict[str, tuple[FeatureSpec, list[int]]] = {}
+        for row in range(self.n):
+            for spec in self._export_specs(row):
+                by_spec.setdefault(feature_key(spec), (spec, []))[1].append(row)
+        for fk, (spec, rows) in by_spec.items():
+            try:
+                vals = self.runner.feature_values(spec, np.asarray(rows, dtype=np.int64))
+            except (EngineError, ValueError) as exc:
+                self.stats["feature_errors"] += 1
+                log.debug("feature %s: %s", fk, exc)
+                continue
+            vals = np.nan_to_num(np.asarray(vals, dtype=np.float64), nan=0.0, posinf=1e6,
+                                 neginf=-1e6)  # fmt: skip
+            for r, v in zip(rows, vals.tolist()):
+                out[r][fk] = v
+        return out
+
+    def status(self, row: int) -> str:
+        """``safe:watchdog``, ``idle`` (no behavior) or ``ok``."""
+        if self.safe:
+            return "safe:watchdog"
+        return "idle" if self.runner.root_of[row] < 0 else "ok"
+
+    def state_payloads(self, frame: SensorFrame, ts: float) -> list[bytes]:
+        """One AgentState payload per robot for the observed ``frame``."""
+        feats = self.features()
+        pos, head = frame.pos.tolist(), frame.heading.tolist()
+        done, failed = self.runner.done.tolist(), self.runner.failed.tolist()
+        rejects = self.counter.total
+        out = []
+        for i in range(self.n):
+            stack = [s[:_MAX_NAME] for s in self.runner.stack(i) if s][:_MAX_STACK]
+            pose = [_finite(pos[i][0]), _finite(pos[i][1]), _finite(head[i])]
+            out.append(
+                packb(
+                    {
+                        "v": PROTOCOL_VERSION,
+                        "t": AgentState.TAG,
+                        "id": self.ids[i],
+                        "type": self.types[i],
+                        "tick": max(0, int(frame.tick)),
+                        "ts": ts,
+                        "stack": stack,
+                        "flags": {"done": done[i], "failed": failed[i], "safe": self.safe},
+                        "features": feats[i],
+                        "pose": pose,
+                        "cmd_seq": int(self.applied_seq[i]),
+                        "status": self.status(i),
+                        "x_rejects": rejects,
+                    }
+                )
+            )
+        return out
+
+    # -- the loop -----------------------------------------------------------------------------
+    def service(self) -> None:
+        """Take in what the callbacks queued: library, commands, host liveness."""
+        link = self.link
+        if link is None:
+            return
+        link.wake.clear()
+        self._absorb_library()
+        for row, cmd in link.commands.drain():
+            self.offer(row, cmd)
+        heard = link.last_host
+        if heard is not None and (self.last_host is None or heard > self.last_host):
+            self.host_spoke(heard)
+
+    def _wait(self, done: Callable[[], bool], timeout: float, stop: threading.Event) -> bool:
+        deadline = self.clock() + timeout
+        while True:
+            self.service()
+            if done():
+                return True
+            remaining = deadline - self.clock()
+            if remaining <= 0 or stop.is_set():
+                return False
+            if self.link is not None:
+                self.link.wake.wait(min(remaining, 0.05))
+            else:
+                stop.wait(min(remaining, 0.05))
+
+    def _roles_known(self) -> bool:
+        return self.link is not None and all(self.link.roles.get(a) for a in self.ids)
+
+    def _allocated_rows(self) -> list[int]:
+        if self.link is None:
+            return []
+        return [i for i, a in enumerate(self.ids) if (r := self.link.roles.get(a)) and r.allocated]
+
+    def _host_ready(self, tick: int, rows: Sequence[int]) -> bool:
+        assert self.link is not None
+        ht = self.link.host_tick.latest()
+        if ht is None or ht.tick < tick:
+            return False
+        return all(self.received_seq[r] >= ht.seqs.get(self.ids[r], -1) for r in rows)
+
+    def step(self, frame: SensorFrame, stop: threading.Event) -> None:
+        """One tick on ``frame``: observe, publish states, [wait for the host], command, act."""
+        self.runtime.observe(frame)
+        self.tick = int(frame.tick)
+        self.service()
+        self.check_watchdog()
+        if self.link is not None:
+            for row, data in enumerate(self.state_payloads(frame, time.time())):
+                self.link.publish_state(row, data)
+        if self.lockstep and self.link is not None:
+            rows = self._allocated_rows()
+            if rows and not self._wait(
+                lambda: self._host_ready(frame.tick, rows), self.lockstep_timeout, stop
+            ):
+                self.stats["host_tick_timeouts"] += 1
+                log.warning("tick %d: no HostTick/commands within %.1f s", frame.tick,
+                            self.lockstep_timeout)  # fmt: skip
+        self.service()
+        self.apply_pending()
+        act = self.runtime.step()
+        self.hw.write(frame.tick, act)
+        self.stats["ticks"] += 1
+
+    def run(self, stop: threading.Event, *, rate: float = 10.0, role_timeout: float = 0.0) -> None:
+        """Tick until ``stop``: paced by the hardware if it is clocked, else at ``rate`` Hz."""
+        clocked = bool(getattr(self.hw, "clocked", False))
+        period = 1.0 / rate
+        next_tick = self.clock()
+        first = True
+        while not stop.is_set():
+            self.service()
+            self.check_watchdog()
+            if clocked:
+                frame = self.hw.read(0.1)
+            else:
+                wait = next_tick - self.clock()
+                if wait > 0 and stop.wait(wait):
+                    break
+                next_tick = max(next_tick + period, self.clock() - period)
+                frame = self.hw.read(0.0)
+            if frame is None or stop.is_set():
+                continue
+            if first and self.lockstep and self.link is not None and role_timeout > 0:
+                # the first tick decides whether we wait for the host: learn our role first
+                self._wait(self._roles_known, role_timeout, stop)
+            first = False
+            self.step(frame, stop)
+
+    def report(self) -> dict[str, Any]:
+        """Reject counts by key kind and statistics (the REJECTS line)."""
+        return {"rejects": self.counter.by_kind(), "rejects_total": self.counter.total,
+                **self.stats}  # fmt: skip
+
+
+def _finite(v: float) -> float:
+    return v if math.isfinite(v) else 0.0
+
+
+# ---------------------------------------------------------------------------------------------
+# CLI
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``agent`` subcommand."""
+    from swarm_agent.wire.session import add_zenoh_args
+
+    p = subparsers.add_parser(
+        "agent",
+        help="run the robot process for 1..N robots (sim or a driver)",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=EPILOG,
+    )
+    p.add_argument("--fleet", default="f1", help="fleet name: the swarm/<fleet> namespace")
+    p.add_argument("--id", action="append", default=[], help="robot id to host (repeatable)")
+    p.add_argument("--type", default=None, help="robot type (filter for sim:, type for drivers)")
+    p.add_argument("--count", type=int, default=0, help="host this many robots (sim: first N)")
+    p.add_argument("--id-prefix", default="", help="only robots whose id starts with this")
+    p.add_argument("--skip", type=int, default=0, help="skip the first K matching robots")
+    p.add_argument(
+        "--hardware", required=True, help="sim:<world> or package.module:Class (a driver)"
+    )
+    p.add_argument(
+        "--driver-arg", action="append", default=[], metavar="KEY=VALUE", help="driver option"
+    )
+    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime")
+    p.add_argument("--rate", type=float, default=10.0, help="ticks/s for unclocked drivers")
+    p.add_argument("--watchdog", type=float, default=2.0, help="host silence before safe (0: off)")
+    p.add_argument("--lockstep-timeout", type=float, default=5.0, metavar="SEC")
+    p.add_argument(
+        "--role-timeout",
+        type=float,
+        default=5.0,
+        metavar="SEC",
+        help="lockstep: how long the first tick waits for the robots' roles",
+    )
+    p.add_argument("--seed", type=int, default=0, help="run seed")
+    p.add_argument("--behavior", default=None, help="run this behavior from the start (no host)")
+    add_zenoh_args(p, config_flag="--zenoh-config")
+    p.set_defaults(func=run)
+
+
+def _driver_args(items: Sequence[str]) -> dict[str, str]:
+    out = {}
+    for item in items:
+        k, sep, v = item.partition("=")
+        if not sep or not k:
+            raise DriverError(f"--driver-arg {item!r}: expected KEY=VALUE")
+        out[k] = v
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    """``swarm agent``."""
+    from swarm_agent.wire.session import install_signal_handlers, open_session, options_from_args
+
+    if args.rate <= 0 or args.lockstep_timeout <= 0 or args.watchdog < 0 or args.count < 0:
+        print("error: --rate/--lockstep-timeout must be > 0, --watchdog/--count >= 0",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    try:
+        keys.validate_name(args.fleet)
+        ids = tuple(keys.validate_id(i) for i in args.id)
+        dargs = _driver_args(args.driver_arg)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    restore = install_signal_handlers(stop)
+    counter = RejectCounter()
+    proc: AgentProcess | None = None
+    try:
+        with open_session(options_from_args(args)) as session:
+            opts = DriverOptions(
+                session=session,
+                robot_ids=ids,
+                count=args.count,
+                id_prefix=args.id_prefix,
+                skip=args.skip,
+                agent_type=args.type,
+                lockstep=args.clock == "lockstep",
+                seed=args.seed,
+                counter=counter,
+                args=dargs,
+            )
+            try:
+                hw = load_driver(args.hardware, opts)
+            except (DriverError, ValueError) as exc:
+                print(f"error: {exc}", file=sys.stderr)
+                return 2
+            robots = [(r.id, r.type) for r in hw.robots()]
+            link = AgentLink(session, args.fleet, robots, lockstep=opts.lockstep, counter=counter)
+            try:
+                proc = AgentProcess(
+                    hw,
+                    link,
+                    seed=args.seed,
+                    lockstep=opts.lockstep,
+                    watchdog=args.watchdog,
+                    lockstep_timeout=args.lockstep_timeout,
+                    counter=counter,
+                )
+                link.catch_up()
+                proc.service()
+                if args.behavior:
+                    proc.runner.command(np.arange(proc.n), args.behavior)
+                link.announce()
+                print(f"AGENT_READY fleet={args.fleet} n={proc.n} ids={','.join(proc.ids)}",
+                      flush=True)  # fmt: skip
+                proc.run(stop, rate=args.rate, role_timeout=args.role_timeout)
+            except (EngineError, ValueError) as exc:
+                print(f"error: {exc}", file=sys.stderr)
+                return 2
+            finally:
+                link.close()
+                hw.close()
+    except Exception as exc:  # zenoh.ZError and friends: report, do not trace back
+        if type(exc).__name__ != "ZError":
+            raise
+        print(f"swarm agent: zenoh: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        restore()
+        if proc is not None:
+            print(f"REJECTS {json.dumps(proc.report(), sort_keys=True)}", flush=True)
+    return 0
