@@ -1,0 +1,187 @@
+"""Host pieces without a network: roster debounce, sticky rescale, feature lookup, command seq."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controller_host.demo_library import _spot_far, build_demo_library, squad_spec
+from controller_host.net_subordinates import FeatureTable, NetHierarchy, NetSubordinates, SeqCounter
+from controller_host.roster import Roster, RosterChange
+from swarm_agent.exports import feature_key, sub_feature
+from swarm_agent.hfa import FeatureSpec
+from swarm_agent.targets import hier
+from swarm_agent.wire import AgentState, Command, HierarchySnapshot, Role
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def _key(t: str, i: str, fleet: str = "f") -> str:
+    return f"swarm/{fleet}/alive/{t}/{i}"
+
+
+def test_roster_debounces_a_burst_into_one_change() -> None:
+    clk = Clock()
+    r = Roster("f", debounce=0.5, clock=clk)
+    for k in range(5):
+        r.apply(_key("infantry", f"infantry-{k}"), True)
+        clk.t += 0.2
+        assert r.poll() is None  # still arriving
+    clk.t += 0.5
+    ch = r.poll()
+    assert ch is not None and len(ch.members) == 5 and len(ch.joined) == 5
+    assert r.poll() is None  # nothing new
+
+
+def test_roster_flap_within_window_is_no_change_and_odd_keys_are_counted() -> None:
+    clk = Clock()
+    r = Roster("f", debounce=0.5, clock=clk)
+    r.apply(_key("spotter", "spotter-0"), True)
+    clk.t += 1
+    assert r.poll() is not None
+    r.apply(_key("spotter", "spotter-0"), False)
+    r.apply(_key("spotter", "spotter-0"), True)
+    clk.t += 1
+    assert r.poll() is None
+    for bad in ("swarm/f/alive/Bad Type/x", "swarm/other/alive/spotter/s", "junk", "swarm/f/alive/a"):
+        assert not r.apply(bad, True)
+    assert not r.apply(_key("shield", "spotter-0"), True)  # one id, two types
+    assert r.rejects.total == 5
+    assert r.live == {"spotter-0": "spotter"}
+
+
+def test_roster_max_delay_bounds_a_trickle() -> None:
+    clk = Clock()
+    r = Roster("f", debounce=0.5, max_delay=1.0, clock=clk)
+    out = None
+    for k in range(10):
+        r.apply(_key("infantry", f"infantry-{k}"), True)
+        clk.t += 0.3
+        out = out or r.poll()
+    assert out is not None and 0 < len(out.members) < 10
+
+
+def test_ids_by_type_sorts_naturally() -> None:
+    ch = RosterChange({f"infantry-{k}": "infantry" for k in (10, 2, 1)}, (), ())
+    assert ch.ids_by_type() == {"infantry": ["infantry-1", "infantry-2", "infantry-10"]}
+
+
+def _squad(n_inf: int, gone: tuple[str, ...] = ()) -> RosterChange:
+    m = {"excavator-0": "excavator", "spotter-0": "spotter"}
+    m.update({f"infantry-{k}": "infantry" for k in range(n_inf)})
+    for g in gone:
+        m.pop(g)
+    return RosterChange(m, (), ())
+
+
+def _members(nh: NetHierarchy) -> list[str]:
+    snap = HierarchySnapshot.from_wire(nh.snapshot_wire)
+    assert snap.root is not None
+    return list(snap.root["groups"][1]["members"])
+
+
+def test_rescale_keeps_agents_in_place_and_readmits_to_the_old_slot() -> None:
+    spec = squad_spec()
+    nh = NetHierarchy(spec, build_demo_library(spec), root_behavior="SquadControl")
+    nh.rescale(_squad(4), {})
+    assert _members(nh) == ["infantry-0", "infantry-1", "infantry-2", "infantry-3"]
+    nh.rescale(_squad(4, gone=("infantry-1",)), {})
+    assert _members(nh) == ["infantry-0", "infantry-2", "infantry-3"]  # nobody else moved
+    nh.rescale(_squad(4), {})
+    assert set(_members(nh)) == {"infantry-0", "infantry-1", "infantry-2", "infantry-3"}
+    roles = {a: Role.from_wire(b) for a, b in nh.roles().items()}
+    assert roles["infantry-1"].controller == "Squad@0" and roles["infantry-1"].group == 1
+    assert roles["infantry-1"].hierarchy_version == 3
+    # the first tick leaves Start for SquadSearch: every member gets its behavior, once
+    assert nh.take_commands() == []
+    nh.step(1)
+    sent = {a: c.behavior for a, c in nh.take_commands()}
+    assert sent["spotter-0"] == "Wander" and sent["infantry-1"] == "Approach"
+    nh.step(2)
+    assert nh.take_commands() == []
+
+
+def test_too_few_agents_gives_no_hierarchy_and_unallocated_roles() -> None:
+    spec = squad_spec()
+    nh = NetHierarchy(spec, build_demo_library(spec))
+    nh.rescale(RosterChange({"infantry-0": "infantry", "robot-9": "seeker"}, (), ()), {})
+    snap = HierarchySnapshot.from_wire(nh.snapshot_wire)
+    assert snap.root is None and snap.unallocated == {"infantry": 1, "seeker": 1}
+    assert not Role.from_wire(nh.roles()["infantry-0"]).allocated
+
+
+def _state(aid: str, **features: float) -> AgentState:
+    return AgentState(aid, "spotter", 3, 0.0, ("Wander", "start"), {"done": aid == "b"}, features)
+
+
+def test_network_subordinates_feature_lookup_flags_behavior_and_missing() -> None:
+    table = FeatureTable(["a", "b", "c"])
+    spec = sub_feature(_spot_far(2))
+    key = feature_key(spec)
+    table.update(_state("a", **{key: 10.0}))
+    table.update(_state("b", **{key: 30.0}))
+    assert not table.update(_state("zz"))  # not ours
+    subs = NetSubordinates(table, lambda a, c: None, SeqCounter(0), {})
+    np.testing.assert_allclose(subs.feature(np.array([0, 1, 2]), spec), [10.0, 30.0, 0.0])
+    assert subs.missing == 1  # c has not published it
+    table.update(_state("c", **{key: 7.0}))  # a column, once built, follows new states
+    np.testing.assert_allclose(subs.feature(np.array([2, 0]), spec), [7.0, 10.0])
+    np.testing.assert_allclose(subs.feature(np.array([0, 1]), FeatureSpec("_", "@done")), [0, 1])
+    beh = FeatureSpec("_", "@behavior", args=(("behavior", "Wander"),))
+    np.testing.assert_allclose(subs.feature(np.array([0, 2]), beh), [1.0, 1.0])
+
+
+def test_command_seq_rises_per_agent_and_above_what_agents_applied() -> None:
+    sent: list[tuple[str, Command]] = []
+    table = FeatureTable(["a", "b"])
+    seqs = SeqCounter(base=1000)
+    subs = NetSubordinates(table, lambda a, c: sent.append((a, c)), seqs, {"a": "Squad@0"})
+    subs.command(np.array([0, 1]), "Wander", {})
+    subs.command(np.array([0]), "Approach", {"target": hier(0, "0[*]")})
+    assert [(a, c.seq) for a, c in sent] == [("a", 1001), ("b", 1001), ("a", 1002)]
+    assert sent[0][1].issued_by == "Squad@0" and sent[1][1].issued_by == "host"
+    assert sent[2][1].bindings["target"]["subpath"] == "0[*]"
+    # an agent that applied a higher seq (a previous host) pulls the counter up
+    table.update(AgentState("b", "spotter", 1, 0.0, cmd_seq=5000))
+    subs.command(np.array([1]), "Stop", {})
+    assert sent[-1][1].seq == 5001
+    assert SeqCounter().base > SeqCounter(base=0).base  # restarts start above earlier numbers
+
+
+def test_unsendable_bindings_are_counted_not_sent() -> None:
+    from swarm_agent.targets import ground
+
+    sent: list[tuple[str, Command]] = []
+    subs = NetSubordinates(FeatureTable(["a"]), lambda a, c: sent.append((a, c)), SeqCounter(), {})
+    subs.command(np.array([0]), "GoTo", {"target": ground("ClosestAgent", type="excavator")})
+    assert sent == [] and subs.unsendable == 1
+
+
+def test_lockstep_gate_waits_for_every_agent_or_times_out() -> None:
+    spec = squad_spec()
+    nh = NetHierarchy(spec, build_demo_library(spec), lockstep_timeout=1.0)
+    nh.rescale(_squad(1), {})
+    ids = nh.table.ids
+    for a in ids[:-1]:
+        nh.update_states([AgentState(a, "infantry", 1, 0.0)])
+    assert nh.lockstep_ready(10.0) is None
+    nh.update_states([AgentState(ids[-1], "infantry", 1, 0.0)])
+    assert nh.lockstep_ready(10.1) == 1
+    nh.step(1)
+    nh.update_states([AgentState(ids[0], "infantry", 2, 0.0)])
+    assert nh.lockstep_ready(20.0) is None
+    assert nh.lockstep_ready(21.5) == 2 and nh.lockstep_timeouts == 1
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0])
+def test_host_config_rejects_bad_rate(bad: float) -> None:
+    from controller_host.host import HostConfig
+
+    with pytest.raises(ValueError, match="rate"):
+        HostConfig("f", squad_spec(), None, rate=bad)
