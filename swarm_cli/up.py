@@ -111,7 +111,7 @@ def plan(spec: FleetSpec, endpoint: str, run_dir: Path) -> list[ProcPlan]:
                 name = f"agent {chunk[0]}"
             else:
                 who = ["--type", g.type, "--count", str(len(chunk)), "--id-prefix", f"{g.type}-",
-                       "--id-start", chunk[0].rsplit("-", 1)[1]]  # fmt: skip
+                       "--skip", chunk[0].rsplit("-", 1)[1]]  # fmt: skip
                 name = f"agent {chunk[0]}..{chunk[-1]}"
             cmd = [*SWARM, "agent", "--fleet", spec.fleet, *who, "--hardware", hw,
                    "--clock", g.clock, "--rate", str(g.rate)]  # fmt: skip
