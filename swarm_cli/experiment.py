@@ -394,7 +394,9 @@ class Progress:
             f"elapsed {_hms(el)}  ETA {_hms(eta) if self.done else '?'}"
         )
         end = "" if self.tty and self.done < self.total else "\n"
-        self.stream.write(("\r" if self.tty else "") + line + end)
+        # On a terminal the line is redrawn in place; pad so a shorter line hides a longer one.
+        self.stream.write(("\r" + line.ljust(72)) if self.tty else line)
+        self.stream.write(end)
         self.stream.flush()
 
 
