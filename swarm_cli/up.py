@@ -295,6 +295,10 @@ def run_fleet(spec: FleetSpec, endpoint: str, *, duration: float | None, run_dir
         opts = ZenohOptions(mode="client", connect=(endpoint,), scouting_multicast=False,
                             config_file=spec.router.client_config)  # fmt: skip
         with open_session(opts) as session:
+            if spec.sim is not None:  # agents ask the sim's info first; make sure it answers
+                info = f"sim/{spec.world}/info"
+                if not _wait(lambda: _get_one(session, info) is not None, ready_timeout, stop):
+                    raise RuntimeError(f"the sim does not answer {info}")
             agents = start(("agent",))
             n = len(agents)
             ok = _wait(lambda: _count_alive(session, spec.fleet) >= spec.robot_count or

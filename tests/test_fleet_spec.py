@@ -63,9 +63,7 @@ def test_small_fleet_inline_hierarchy_is_written_for_the_host(
         ("[host]\nclock = 'sometimes'", "clock"),
     ],
 )
-def test_bad_specs_are_named(
-    edit: str, needle: str, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_bad_specs_are_named(edit: str, needle: str, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(REPO)
     text = MINI
     head, _, key = edit.partition("\n")

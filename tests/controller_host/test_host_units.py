@@ -49,7 +49,12 @@ def test_roster_flap_within_window_is_no_change_and_odd_keys_are_counted() -> No
     r.apply(_key("spotter", "spotter-0"), True)
     clk.t += 1
     assert r.poll() is None
-    for bad in ("swarm/f/alive/Bad Type/x", "swarm/other/alive/spotter/s", "junk", "swarm/f/alive/a"):
+    for bad in (
+        "swarm/f/alive/Bad Type/x",
+        "swarm/other/alive/spotter/s",
+        "junk",
+        "swarm/f/alive/a",
+    ):
         assert not r.apply(bad, True)
     assert not r.apply(_key("shield", "spotter-0"), True)  # one id, two types
     assert r.rejects.total == 5

@@ -1,0 +1,227 @@
+"""A small real fleet over loopback: router, sim bridge, host and one process per robot.
+
+Roster, roles, joint-behavior commands and group features flow end to end; killing a robot's
+process makes the host rescale (the liveliness token goes with the process), restarting it
+puts it back in its slot; training a controller over the network saves a new library version
+that is published to the fleet.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+import tomllib
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+import zenoh
+
+from controller_host.demo_library import SQUAD_SPEC, _spot_far
+from swarm_agent.exports import feature_key, sub_feature
+from swarm_agent.wire import (
+    AgentState,
+    ControllerState,
+    HierarchySnapshot,
+    LibraryEntry,
+    Role,
+    TrainReply,
+    TrainRequest,
+)
+from swarm_agent.wire.keys import train_op_key
+from swarm_agent.wire.session import open_session
+from tests.integration.harness import SWARM, Proc, Procs, RouterHandle, start_router, wait_until
+
+FLEET, WORLD = "tfleet", "tworld"
+ROBOTS = [("excavator", "excavator-0"), ("infantry", "infantry-0"), ("infantry", "infantry-1"),
+          ("spotter", "spotter-0")]  # fmt: skip
+
+
+@dataclass
+class Fleet:
+    procs: Procs
+    router: RouterHandle
+    host: Proc
+    agents: dict[str, Proc]
+    lib: Path
+
+    def agent_cmd(self, atype: str, aid: str) -> list[str]:
+        return [*SWARM, "agent", "--fleet", FLEET, "--type", atype, "--id", aid,
+                "--hardware", f"sim:{WORLD}", *_client(self.router)]  # fmt: skip
+
+
+def _client(r: RouterHandle) -> list[str]:
+    return ["--mode", "client", "--connect", r.endpoint]
+
+
+@pytest.fixture(scope="module")
+def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
+    tmp = tmp_path_factory.mktemp("fleet")
+    procs = Procs(log_dir=tmp / "logs")
+    hier = tmp / "squad.json"
+    hier.write_text(json.dumps(tomllib.loads(SQUAD_SPEC)))
+    try:
+        router = start_router(procs)
+        host = procs.spawn([*SWARM, "host", "--fleet", FLEET, "--hierarchy", str(hier),
+                            "--library", str(tmp / "lib"), "--seed-library", "demo",
+                            "--debounce", "0.3", *_client(router)], "host")  # fmt: skip
+        sim = procs.spawn([*SWARM, "sim", "serve", "--world", WORLD, "--map", "small",
+                           "--seed", "1", *_client(router)], "sim")  # fmt: skip
+        host.wait_for_line("HOST_READY", 30)
+        sim.wait_for_line("SIM_READY", 30)
+        f = Fleet(procs, router, host, {}, tmp / "lib")
+        with open_session(router.options()) as s:  # agents ask the sim first: make sure it answers
+            assert wait_until(lambda: any(r.ok for r in s.get(f"sim/{WORLD}/info", timeout=2)), 30)
+        for atype, aid in ROBOTS:
+            f.agents[aid] = procs.spawn(f.agent_cmd(atype, aid), aid)
+        for p in f.agents.values():
+            p.wait_for_line("AGENT_READY", 30)
+        yield f
+    finally:
+        codes = procs.stop_all()
+        assert codes.get("host") == 0, "host did not exit cleanly"
+
+
+class Watch:
+    """A test session's view of the fleet: newest message per key, decoded."""
+
+    def __init__(self, session: zenoh.Session) -> None:
+        self.s = session
+        self.snaps: list[tuple[float, HierarchySnapshot]] = []
+        self.roles: dict[str, Role] = {}
+        self.states: dict[str, list[AgentState]] = {}
+        self.cs: list[ControllerState] = []
+        self.library: list[LibraryEntry] = []
+        p = f"swarm/{FLEET}"
+        self.subs = [
+            session.declare_subscriber(f"{p}/hierarchy", self._snap),
+            session.declare_subscriber(f"{p}/agent/*/role", self._role),
+            session.declare_subscriber(f"{p}/agent/*/state", self._state),
+            session.declare_subscriber(f"{p}/controller/*/state", self._cs),
+            session.declare_subscriber(f"{p}/library/*", self._lib),
+        ]
+
+    def _snap(self, s: zenoh.Sample) -> None:
+        self.snaps.append((time.monotonic(), HierarchySnapshot.from_wire(s.payload.to_bytes())))
+
+    def _role(self, s: zenoh.Sample) -> None:
+        r = Role.from_wire(s.payload.to_bytes())
+        self.roles[r.id] = r
+
+    def _state(self, s: zenoh.Sample) -> None:
+        st = AgentState.from_wire(s.payload.to_bytes())
+        self.states.setdefault(st.id, []).append(st)
+
+    def _cs(self, s: zenoh.Sample) -> None:
+        self.cs.append(ControllerState.from_wire(s.payload.to_bytes()))
+
+    def _lib(self, s: zenoh.Sample) -> None:
+        self.library.append(LibraryEntry.from_wire(s.payload.to_bytes()))
+
+    def hierarchy(self) -> HierarchySnapshot:
+        for r in self.s.get(f"swarm/{FLEET}/hierarchy", timeout=3.0):
+            if r.ok is not None:
+                return HierarchySnapshot.from_wire(r.ok.payload.to_bytes())
+        raise AssertionError("the host did not answer the hierarchy query")
+
+
+def _members(snap: HierarchySnapshot) -> list[list[str]]:
+    assert snap.root is not None
+    return [list(g["members"]) for g in snap.root["groups"]]
+
+
+def _train(s: zenoh.Session, sid: str, op: str, **args: Any) -> TrainReply:
+    req = TrainRequest(sid, op, args)
+    for r in s.get(train_op_key(FLEET, sid), payload=req.to_wire(), timeout=5.0):
+        if r.ok is not None:
+            return TrainReply.from_wire(r.ok.payload.to_bytes())
+    raise AssertionError(f"no reply to {op}")
+
+
+def test_roster_roles_commands_and_group_features(fleet: Fleet) -> None:
+    with open_session(fleet.router.options()) as s:
+        w = Watch(s)
+        assert wait_until(lambda: (snap := w.hierarchy()).root is not None
+                          and sum(map(len, _members(snap))) == 4, 15)  # fmt: skip
+        assert _members(w.hierarchy()) == [["excavator-0"], ["infantry-0", "infantry-1"],
+                                           ["spotter-0"]]  # fmt: skip
+        # every robot gets its Role (re-published every heartbeat)
+        assert wait_until(lambda: len(w.roles) == 4, 5)
+        assert {r.id: (r.controller, r.group) for r in w.roles.values()} == {
+            "excavator-0": ("Squad@0", 0), "infantry-0": ("Squad@0", 1),
+            "infantry-1": ("Squad@0", 1), "spotter-0": ("Squad@0", 2),
+        }  # fmt: skip
+
+        # the controller entered a joint behavior: the robots' stacks show what it sent
+        def stacks_ok() -> bool:
+            top = {a: v[-1].stack[:1] for a, v in w.states.items() if v}
+            return (top.get("infantry-0") == ("Approach",) and top.get("excavator-0") == ("Stop",)
+                    and top.get("spotter-0", ("",))[0] in ("Wander", "Approach"))  # fmt: skip
+
+        assert wait_until(stacks_ok, 10), {a: v[-1].stack for a, v in w.states.items() if v}
+        # the group feature is the spotter's published sub-feature (max over one spotter)
+        key = feature_key(sub_feature(_spot_far(2)))
+        assert wait_until(lambda: any(key in st.features for st in w.states["spotter-0"]), 5)
+        assert wait_until(lambda: len(w.cs) > 5, 5)
+        sent = {round(st.features[key], 6) for st in w.states["spotter-0"] if key in st.features}
+        seen = [round(c.features["spot_far"], 6) for c in w.cs[-5:]]
+        assert all(v in sent for v in seen), (seen, sorted(sent)[:10])
+        assert w.cs[-1].stack[0] == "SquadControl"
+
+
+def test_killed_agent_is_dropped_within_2s_and_taken_back_in_its_slot(fleet: Fleet) -> None:
+    with open_session(fleet.router.options()) as s:
+        w = Watch(s)
+        assert wait_until(lambda: "infantry-1" in _members(w.hierarchy())[1], 15)
+        before = w.hierarchy().version
+        victim = fleet.agents["infantry-1"]
+        t0 = time.monotonic()
+        victim.popen.send_signal(signal.SIGKILL)
+        victim.popen.wait(5)
+
+        def dropped() -> bool:
+            return any(snap.version > before and "infantry-1" not in sum(_members(snap), [])
+                       for _, snap in w.snaps if snap.root)  # fmt: skip
+
+        assert wait_until(dropped, 5)
+        t_drop = next(t for t, snap in w.snaps if snap.version > before)
+        assert t_drop - t0 < 2.0, f"rescaled after {t_drop - t0:.2f} s"
+        assert _members(w.hierarchy())[1] == ["infantry-0"]
+        fleet.agents["infantry-1"] = fleet.procs.spawn(
+            fleet.agent_cmd("infantry", "infantry-1"), "infantry-1-again"
+        )
+        assert wait_until(lambda: "infantry-1" in _members(w.hierarchy())[1], 20)
+        assert _members(w.hierarchy())[1] == ["infantry-0", "infantry-1"]  # same slot
+        assert wait_until(lambda: w.roles.get("infantry-1") is not None
+                          and w.roles["infantry-1"].group == 1, 5)  # fmt: skip
+
+
+def test_training_a_controller_over_the_network_saves_a_published_version(fleet: Fleet) -> None:
+    with open_session(fleet.router.options()) as s:
+        w = Watch(s)
+        assert wait_until(lambda: w.hierarchy().root is not None, 15)
+        bad = _train(s, "t1", "switch", state="regroup")
+        assert not bad.ok and "no training session" in bad.error
+        rep = _train(s, "t1", "start", controller="Squad@0", library="SquadControl")
+        assert rep.ok, rep.error
+        assert rep.data["states"] == ["start", "search", "regroup"]
+        n0 = rep.data["samples"]
+        rep = _train(s, "t1", "switch", state="regroup")
+        assert rep.ok and rep.data["state"] == "regroup", rep.error
+        assert _train(s, "t1", "keep").data["samples"] == n0 + 3
+        assert _train(s, "t1", "undo").data["samples"] == n0 + 2
+        journal = fleet.lib / ".training" / "t1.json"
+        assert len(json.loads(journal.read_text())["samples"]) == n0 + 2  # on disk already
+        assert _train(s, "t1", "fit").ok
+        saved = _train(s, "t1", "save")
+        assert saved.ok and saved.data["name"] == "SquadControl" and saved.data["version"] == 2
+        assert wait_until(lambda: any(e.name == "SquadControl" and e.version == 2
+                                      for e in w.library), 5)  # fmt: skip
+        got = [LibraryEntry.from_wire(r.ok.payload.to_bytes())
+               for r in s.get(f"swarm/{FLEET}/library/SquadControl", timeout=3.0) if r.ok]  # fmt: skip
+        assert [e.version for e in got] == [2]
+        assert _train(s, "t1", "stop").ok
+        assert (fleet.lib / "SquadControl.v2.json").exists()
