@@ -66,7 +66,7 @@ def test_small_fleet_inline_hierarchy_is_written_for_the_host(
 def test_bad_specs_are_named(edit: str, needle: str, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(REPO)
     text = MINI
-    head, _, key = edit.partition("\n")
+    head, _, _rest = edit.partition("\n")
     if head.startswith("fleet"):
         text = MINI.replace('fleet = "t"', edit)
     elif head == "[host]":

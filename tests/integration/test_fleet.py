@@ -183,7 +183,7 @@ def test_killed_agent_is_dropped_within_2s_and_taken_back_in_its_slot(fleet: Fle
         victim.popen.wait(5)
 
         def dropped() -> bool:
-            return any(snap.version > before and "infantry-1" not in sum(_members(snap), [])
+            return any(snap.version > before and "infantry-1" not in _members(snap)[1]
                        for _, snap in w.snaps if snap.root)  # fmt: skip
 
         assert wait_until(dropped, 5)
@@ -220,8 +220,8 @@ def test_training_a_controller_over_the_network_saves_a_published_version(fleet:
         assert saved.ok and saved.data["name"] == "SquadControl" and saved.data["version"] == 2
         assert wait_until(lambda: any(e.name == "SquadControl" and e.version == 2
                                       for e in w.library), 5)  # fmt: skip
-        got = [LibraryEntry.from_wire(r.ok.payload.to_bytes())
-               for r in s.get(f"swarm/{FLEET}/library/SquadControl", timeout=3.0) if r.ok]  # fmt: skip
+        replies = s.get(f"swarm/{FLEET}/library/SquadControl", timeout=3.0)
+        got = [LibraryEntry.from_wire(r.ok.payload.to_bytes()) for r in replies if r.ok]
         assert [e.version for e in got] == [2]
         assert _train(s, "t1", "stop").ok
         assert (fleet.lib / "SquadControl.v2.json").exists()
