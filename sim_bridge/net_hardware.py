@@ -287,7 +287,7 @@ class SimNetHardware:
         self.session: zenoh.Session = options.session
         self.world = keys.validate_name(options.target, "world name")
         self.counter: RejectCounter = options.counter
-        info = fetch_info(self.session, self.world, float(options.args.get("info_timeout", 15)))
+        info = fetch_info(self.session, self.world, float(options.args.get("info_timeout", 30)))
         self.map_size = float(info["map_size"])
         self.catalogue: list[RobotInfo] = info["robots"]
         self.mine = select_robots(

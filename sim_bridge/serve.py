@@ -545,6 +545,7 @@ def run(args: argparse.Namespace) -> int:
                 snapshot_every=args.snapshot_every,
                 trace=args.trace,
             )
+            world.sense()  # first call may JIT-compile kernels: before agents are told to come
             print(
                 f"SIM_READY world={args.world} robots={server.m} archers={server.n - server.m} "
                 f"clock={args.clock}",

@@ -1,0 +1,209 @@
+"""DESIGN.md §3: a lockstep distributed run gives the batch run's world trajectory, bit for bit.
+
+Stage 1 (no controllers): ``swarm sim serve`` + two ``swarm agent`` processes over a router; the
+test plays the host (Roles, Commands with sequence numbers, HostTick per tick). The batch
+reference is the same world, one RobotRuntime over every mining row, the same commands at the
+same ticks, and the archers' AttackMined.
+
+Stage 2 (controllers): ``swarm host`` runs a two-group hierarchy whose controller HFA switches
+joint behaviors on a timer; the batch reference is HierarchyRuntime over the same spec and
+library.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import zenoh
+
+from sim_bridge.mining.policies import AttackMined
+from sim_bridge.mining.world import MiningWorld, slice_actuators, slice_frame
+from sim_bridge.serve import archer_seed, build_world, robot_attributes, robot_wire_ids
+from swarm_agent.agent_io import bindings_to_wire
+from swarm_agent.hardware import ActuatorFrame
+from swarm_agent.library import Library
+from swarm_agent.robot_runtime import RobotRuntime
+from swarm_agent.targets import TargetRef, ground
+from swarm_agent.wire import keys
+from swarm_agent.wire.codec import RejectCounter
+from swarm_agent.wire.messages import AgentState, Command, HostTick, Role, decode_or_count
+from swarm_agent.wire.session import QOS_COMMAND, QOS_LOCKSTEP, open_session
+
+from .harness import SWARM, Procs, RouterHandle, router, wait_until  # noqa: F401
+
+pytestmark = pytest.mark.integration
+
+SEED, AGENT_SEED, STEPS = 5, 7, 300
+FLEET, WORLD = "det", "wdet"
+
+
+def _plan(ids: list[str]) -> dict[int, dict[str, tuple[str, dict[str, TargetRef]]]]:
+    """Commands per tick: {tick: {robot id: (behavior, bindings)}} (ground args included)."""
+    first: dict[str, tuple[str, dict[str, TargetRef]]] = {}
+    for rid in ids:
+        if rid.startswith("excavator"):
+            first[rid] = ("GoTo", {"target": ground("ClosestOre")})
+        elif rid.startswith("shield"):
+            first[rid] = ("Follow", {"target": ground("ClosestAgent", type="infantry")})
+        else:
+            first[rid] = ("Wander", {})
+    later = {r: ("GoTo", {"target": ground("Home")}) for r in ids if r.startswith("infantry")}
+    return {0: first, 150: later}
+
+
+def batch_trajectory(
+    world: MiningWorld,
+    steps: int,
+    on_tick: Callable[[int, RobotRuntime], None],
+    *,
+    controllers: Any = None,
+) -> np.ndarray:
+    """Positions (steps + 1, n, 2) of the in-process reference run (DESIGN.md tick order)."""
+    m, n = world.n_mining, world.n
+    cfg = world.config
+    rt = RobotRuntime(
+        np.arange(m),
+        seed=AGENT_SEED,
+        library=controllers.library if controllers is not None else Library(None),
+        attributes=robot_attributes(cfg, world.state.type[:m]),
+        world_size=(cfg.map_size, cfg.map_size),
+    )
+    if controllers is not None:
+        controllers.attach(rt)
+    archers = AttackMined(cfg, archer_seed(SEED))
+    out = ActuatorFrame.zeros(n)
+    arch_out = slice_actuators(out, m, n)
+    traj = [world.state.pos.copy()]
+    for t in range(steps):
+        frame = world.sense()
+        rt.observe(slice_frame(frame, 0, m))
+        on_tick(t, rt)
+        act = rt.step()
+        out.clear()
+        out.vel[:m], out.face[:m] = act.vel, act.face
+        out.action[:m], out.target[:m] = act.action, act.target
+        archers.act(slice_frame(frame, m, n), arch_out)
+        world.step(out)
+        traj.append(world.state.pos.copy())
+    return np.array(traj)
+
+
+class StateWatch:
+    """Newest AgentState tick per agent id (callback-safe), with a wait for 'all at tick t'."""
+
+    def __init__(self, ids: list[str]) -> None:
+        self.ticks = dict.fromkeys(ids, -1)
+        self.cond = threading.Condition()
+        self.counter = RejectCounter()
+
+    def callback(self, sample: zenoh.Sample) -> None:
+        msg = decode_or_count(AgentState, sample.payload, self.counter, str(sample.key_expr))
+        if msg is not None and msg.id in self.ticks:
+            with self.cond:
+                self.ticks[msg.id] = max(self.ticks[msg.id], msg.tick)
+                self.cond.notify_all()
+
+    def wait_all(self, tick: int, timeout: float) -> bool:
+        with self.cond:
+            return self.cond.wait_for(lambda: min(self.ticks.values()) >= tick, timeout)
+
+
+def _spawn_world(procs: Procs, rt: RouterHandle, trace: Path, agents: list[list[str]]) -> None:
+    z = ["--mode", "client", "--connect", rt.endpoint]
+    sim = procs.spawn(
+        [*SWARM, "sim", "serve", "--world", WORLD, "--seed", str(SEED), "--clock", "lockstep",
+         "--wait-robots", "-1", "--steps", str(STEPS), "--trace", str(trace),
+         "--lockstep-timeout", "20", *z],
+        "sim",
+    )  # fmt: skip
+    sim.wait_for_line("SIM_READY", 30)
+    for k, extra in enumerate(agents):
+        a = procs.spawn(
+            [*SWARM, "agent", "--fleet", FLEET, "--hardware", f"sim:{WORLD}", "--clock",
+             "lockstep", "--seed", str(AGENT_SEED), "--lockstep-timeout", "20",
+             "--role-timeout", "30", "--watchdog", "0", *extra, *z],
+            f"agent{k}",
+        )  # fmt: skip
+        a.wait_for_line("AGENT_READY", 30)
+
+
+def test_stage1_commands_only(tmp_path: Path, router: RouterHandle) -> None:  # noqa: F811
+    world = build_world("small", 1, "hierarchy", SEED)
+    m = world.n_mining
+    ids = robot_wire_ids(world.state.type[:m])
+    plan = _plan(ids)
+    procs = Procs(log_dir=tmp_path / "logs")
+    trace = tmp_path / "trace.npz"
+    try:
+        # two agent processes split the team: rows 0..10 and 11..20
+        _spawn_world(procs, router, trace, [["--count", "11"], ["--skip", "11", "--count", "10"]])
+        watch = StateWatch(ids)
+        with open_session(router.options()) as s:
+            sub = s.declare_subscriber(keys.agent_key_selector(FLEET, "state"), watch.callback)
+            cmd_pub = {r: QOS_COMMAND.declare_publisher(s, keys.agent_cmd_key(FLEET, r)) for r in ids}
+            tick_pub = QOS_LOCKSTEP.declare_publisher(s, keys.host_tick_key(FLEET))
+            roles = {
+                r: Role(r, r.rsplit("-", 1)[0], 0, "0", 0, k, "Test@0").to_wire()
+                for k, r in enumerate(ids)
+            }
+            # roles until every agent has observed tick 0 (they wait for their role first)
+            for _ in range(30):
+                for r, data in roles.items():
+                    s.put(keys.agent_role_key(FLEET, r), data, **QOS_COMMAND.put_kwargs())
+                if watch.wait_all(0, 1.0):
+                    break
+            seqs: dict[str, int] = {}
+            for t in range(STEPS):
+                assert watch.wait_all(t, 20.0), f"states of tick {t} missing: {watch.ticks}"
+                for rid, (beh, bind) in plan.get(t, {}).items():
+                    seqs[rid] = seqs.get(rid, 0) + 1
+                    cmd = Command(seqs[rid], beh, bindings_to_wire(bind), "Test@0", 0.0, None)
+                    cmd_pub[rid].put(cmd.to_wire())
+                tick_pub.put(HostTick(t, 0.0, dict(seqs)).to_wire())
+            sim = procs.procs[0]
+            sim.wait_for_line("SIM_DONE", 30)
+            assert wait_until(lambda: sim.popen.poll() is not None, 10)
+            sub.undeclare()
+        assert watch.counter.total == 0
+    finally:
+        codes = procs.stop_all()
+    assert all(c == 0 for c in codes.values()), codes
+    logs = {p: (tmp_path / "logs" / f"{p}.log").read_text() for p in codes}
+    agent_stats = [_rejects_line(logs[f"agent{k}"]) for k in range(2)]
+    assert sum(a["commands_applied"] for a in agent_stats) == sum(len(v) for v in plan.values())
+    assert all(a["host_tick_timeouts"] == 0 and a["rejects_total"] == 0 for a in agent_stats)
+    sim_stats = _rejects_line(logs["sim"])
+    assert sim_stats["lockstep_timeouts"] == 0 and sim_stats["missing_actuations"] == 0
+
+    rows = {rid: i for i, rid in enumerate(ids)}
+
+    def commands(t: int, rt: RobotRuntime) -> None:
+        by: dict[str, list[int]] = {}
+        for rid, (beh, bind) in plan.get(t, {}).items():
+            by.setdefault(json.dumps([beh, {k: v.to_dict() for k, v in bind.items()}]), []).append(
+                rows[rid]
+            )
+        for key, rs in by.items():
+            beh, bind = json.loads(key)
+            rt.runner.command(rs, beh, {k: TargetRef.from_dict(v) for k, v in bind.items()})
+
+    ref = batch_trajectory(build_world("small", 1, "hierarchy", SEED), STEPS, commands)
+    got = np.load(trace)["pos"]
+    assert got.shape == ref.shape == (STEPS + 1, world.n, 2)
+    moved = np.linalg.norm(ref[-1, :m] - ref[0, :m], axis=1)
+    assert (moved > 5.0).sum() >= m // 2  # the commanded robots really moved
+    diverged = [t for t in range(STEPS + 1) if not np.array_equal(got[t], ref[t])]
+    assert not diverged, f"trajectories differ from tick {diverged[0]}"
+
+
+def _rejects_line(log: str) -> Mapping[str, Any]:
+    for line in reversed(log.splitlines()):
+        if line.startswith("REJECTS "):
+            return json.loads(line[len("REJECTS ") :])
+    raise AssertionError(f"no REJECTS line in:\n{log}")
