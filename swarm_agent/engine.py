@@ -162,7 +162,8 @@ class Runner:
         if hfa is None:
             raise RegistryError(
                 f"unknown behavior {name!r}: not an atomic behavior of domain "
-                f"{self.registry.name!r} nor an HFA in the library"
+                f"{self.registry.name!r} nor an HFA in the library "
+                f"(atomic: {', '.join(sorted(self.registry.behavior_names())) or 'none'})"
             )
         return hfa
 
@@ -237,7 +238,8 @@ class Runner:
         if child is None:
             raise RegistryError(
                 f"{where}: unknown behavior {s.behavior!r} (not atomic in domain "
-                f"{self.registry.name!r}, not in the library)"
+                f"{self.registry.name!r}, not in the library; atomic: "
+                f"{', '.join(sorted(self.registry.behavior_names())) or 'none'})"
             )
         st = _State(s.name, _CHILD)
         st.child = self.compile(
@@ -267,7 +269,9 @@ class Runner:
         key = (behavior, tuple(sorted((bindings or {}).items(), key=lambda kv: kv[0])))
         if key not in self._root_keys:
             hfa = self.behavior_hfa(behavior)
-            node = self.compile(hfa, dict(bindings or {}), path=f"{behavior}#{len(self.roots)}")
+            # The path keys the random streams: it names what runs, never the compile order.
+            path = f"{behavior}({', '.join(f'{k}={t}' for k, t in key[1])})"
+            node = self.compile(hfa, dict(bindings or {}), path=path)
             self.roots.append(node)
             self._root_keys[key] = len(self.roots) - 1
         return self._root_keys[key]
@@ -285,6 +289,8 @@ class Runner:
         self.root_of[idx] = r
         self.done[idx] = False
         self.failed[idx] = False
+        self.roots[r].done[idx] = False  # a fresh start: no flag left from an earlier run
+        self.roots[r].failed[idx] = False
         self._enter(self.roots[r], idx, np.zeros(len(idx), dtype=np.int64))
 
     def stop(self, idx: np.ndarray) -> None:

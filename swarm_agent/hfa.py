@@ -23,7 +23,7 @@ from typing import Any
 
 import msgpack
 
-from swarm_agent.errors import HFAError
+from swarm_agent.errors import HFAError, TargetError
 from swarm_agent.learning.model import FeatureKind, model_from_arrays
 from swarm_agent.targets import Scalar, TargetRef
 
@@ -72,6 +72,8 @@ def _scalar(where: str, v: Any) -> Scalar:
     if isinstance(v, bool | int | str):
         if isinstance(v, str) and len(v) > 256:
             raise HFAError(f"{where}: string too long")
+        if isinstance(v, int) and not isinstance(v, bool) and abs(v) > 2**53:
+            raise HFAError(f"{where}: integer out of range")
         return v
     if isinstance(v, float) and math.isfinite(v):
         return v
@@ -97,7 +99,10 @@ def _list(where: str, v: Any, cap: int) -> Sequence[Any]:
 def _bind_from(where: str, d: Any) -> tuple[tuple[str, TargetRef], ...]:
     out = []
     for k, v in _map(where, d, 16).items():
-        out.append((_name(f"{where} key", k), TargetRef.from_dict(v, f"{where}.{k}")))
+        try:
+            out.append((_name(f"{where} key", k), TargetRef.from_dict(v, f"{where}.{k}")))
+        except TargetError as e:
+            raise HFAError(str(e)) from None
     return tuple(sorted(out, key=lambda kv: kv[0]))
 
 
@@ -431,10 +436,10 @@ class HFA:
     @classmethod
     def from_msgpack(cls, data: bytes) -> HFA:
         """Decode and validate msgpack bytes (size-capped, no extension types)."""
+        if not isinstance(data, bytes | bytearray | memoryview) or len(data) > 64 * 1024 * 1024:
+            raise HFAError("hfa: expected at most 64 MiB of msgpack bytes")
         try:
-            d = msgpack.unpackb(
-                data, raw=False, strict_map_key=True, max_buffer_size=64 * 1024 * 1024
-            )
+            d = msgpack.unpackb(data, raw=False, strict_map_key=True)
         except Exception as e:  # msgpack raises several unrelated types on garbage
             raise HFAError(f"hfa: not valid msgpack ({type(e).__name__}: {e})") from None
         return cls.from_dict(d)

@@ -189,16 +189,18 @@ class TargetRef:
                 if "=" not in part:
                     raise TargetError(f"{where}: argument {part.strip()!r} is not key=value")
                 k, v = (s.strip() for s in part.split("=", 1))
+                if not _NAME.match(k) or any(k == a for a, _ in args):
+                    raise TargetError(f"{where}: bad or repeated argument key {k!r}")
                 val: Scalar
                 if re.fullmatch(r"-?\d+", v):
                     val = int(v)
-                elif re.fullmatch(r"-?\d*\.\d+(e-?\d+)?", v):
+                elif re.fullmatch(r"-?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?", v):
                     val = float(v)
                 elif v in ("true", "false"):
                     val = v == "true"
                 else:
                     val = v.strip("'\"")
-                args.append((k, val))
+                args.append((k, _check_scalar(f"{where}.{k}", val)))
         return cls("ground", name=m.group(1), args=tuple(sorted(args)))
 
     def __str__(self) -> str:
@@ -210,7 +212,11 @@ class TargetRef:
             return f"Hier(level={self.level}, subpath={self.subpath}, select={self.select})"
         if not self.args:
             return self.name
-        return f"{self.name}({', '.join(f'{k}={v}' for k, v in self.args)})"
+
+        def fmt(v: Scalar) -> str:  # what parse reads back
+            return ("true" if v else "false") if isinstance(v, bool) else str(v)
+
+        return f"{self.name}({', '.join(f'{k}={fmt(v)}' for k, v in self.args)})"
 
 
 def ground(name: str, **args: Scalar) -> TargetRef:
