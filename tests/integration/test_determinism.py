@@ -60,22 +60,24 @@ def _plan(ids: list[str]) -> dict[int, dict[str, tuple[str, dict[str, TargetRef]
 def batch_trajectory(
     world: MiningWorld,
     steps: int,
-    on_tick: Callable[[int, RobotRuntime], None],
-    *,
-    controllers: Any = None,
+    setup: Callable[[RobotRuntime], Callable[[int], None]],
+    library: Library | None = None,
 ) -> np.ndarray:
-    """Positions (steps + 1, n, 2) of the in-process reference run (DESIGN.md tick order)."""
+    """Positions (steps + 1, n, 2) of the in-process reference run (DESIGN.md tick order).
+
+    ``setup(runtime)`` returns the per-tick hook run between observe and step (commands, or
+    the controllers' step).
+    """
     m, n = world.n_mining, world.n
     cfg = world.config
     rt = RobotRuntime(
         np.arange(m),
         seed=AGENT_SEED,
-        library=controllers.library if controllers is not None else Library(None),
+        library=library if library is not None else Library(None),
         attributes=robot_attributes(cfg, world.state.type[:m]),
         world_size=(cfg.map_size, cfg.map_size),
     )
-    if controllers is not None:
-        controllers.attach(rt)
+    on_tick = setup(rt)
     archers = AttackMined(cfg, archer_seed(SEED))
     out = ActuatorFrame.zeros(n)
     arch_out = slice_actuators(out, m, n)
@@ -83,7 +85,7 @@ def batch_trajectory(
     for t in range(steps):
         frame = world.sense()
         rt.observe(slice_frame(frame, 0, m))
-        on_tick(t, rt)
+        on_tick(t)
         act = rt.step()
         out.clear()
         out.vel[:m], out.face[:m] = act.vel, act.face
@@ -146,7 +148,9 @@ def test_stage1_commands_only(tmp_path: Path, router: RouterHandle) -> None:  # 
         watch = StateWatch(ids)
         with open_session(router.options()) as s:
             sub = s.declare_subscriber(keys.agent_key_selector(FLEET, "state"), watch.callback)
-            cmd_pub = {r: QOS_COMMAND.declare_publisher(s, keys.agent_cmd_key(FLEET, r)) for r in ids}
+            cmd_pub = {
+                r: QOS_COMMAND.declare_publisher(s, keys.agent_cmd_key(FLEET, r)) for r in ids
+            }
             tick_pub = QOS_LOCKSTEP.declare_publisher(s, keys.host_tick_key(FLEET))
             roles = {
                 r: Role(r, r.rsplit("-", 1)[0], 0, "0", 0, k, "Test@0").to_wire()
@@ -183,19 +187,24 @@ def test_stage1_commands_only(tmp_path: Path, router: RouterHandle) -> None:  # 
 
     rows = {rid: i for i, rid in enumerate(ids)}
 
-    def commands(t: int, rt: RobotRuntime) -> None:
-        by: dict[str, list[int]] = {}
-        for rid, (beh, bind) in plan.get(t, {}).items():
-            by.setdefault(json.dumps([beh, {k: v.to_dict() for k, v in bind.items()}]), []).append(
-                rows[rid]
-            )
-        for key, rs in by.items():
-            beh, bind = json.loads(key)
-            rt.runner.command(rs, beh, {k: TargetRef.from_dict(v) for k, v in bind.items()})
+    def setup(rt: RobotRuntime) -> Callable[[int], None]:
+        def commands(t: int) -> None:
+            by: dict[str, list[int]] = {}
+            for rid, (beh, bind) in plan.get(t, {}).items():
+                key = json.dumps([beh, {k: v.to_dict() for k, v in bind.items()}])
+                by.setdefault(key, []).append(rows[rid])
+            for key, rs in by.items():
+                beh, bind = json.loads(key)
+                rt.runner.command(rs, beh, {k: TargetRef.from_dict(v) for k, v in bind.items()})
 
-    ref = batch_trajectory(build_world("small", 1, "hierarchy", SEED), STEPS, commands)
-    got = np.load(trace)["pos"]
-    assert got.shape == ref.shape == (STEPS + 1, world.n, 2)
+        return commands
+
+    ref = batch_trajectory(build_world("small", 1, "hierarchy", SEED), STEPS, setup)
+    _assert_same(np.load(trace)["pos"], ref, world.n, m)
+
+
+def _assert_same(got: np.ndarray, ref: np.ndarray, n: int, m: int) -> None:
+    assert got.shape == ref.shape == (STEPS + 1, n, 2)
     moved = np.linalg.norm(ref[-1, :m] - ref[0, :m], axis=1)
     assert (moved > 5.0).sum() >= m // 2  # the commanded robots really moved
     diverged = [t for t in range(STEPS + 1) if not np.array_equal(got[t], ref[t])]
@@ -207,3 +216,83 @@ def _rejects_line(log: str) -> Mapping[str, Any]:
         if line.startswith("REJECTS "):
             return json.loads(line[len("REJECTS ") :])
     raise AssertionError(f"no REJECTS line in:\n{log}")
+
+
+TEAM_SPEC = """
+root = "Team"
+[controllers.Team]
+groups = [
+    { of = "infantry", min = 1, pref = 8, max = 8 },
+    { of = "spotter", min = 1, pref = 7, max = 7 },
+]
+"""
+
+
+def _team_library(root: Path) -> Library:
+    """Blink (switch joint behaviors every 40 ticks) over TeamA / TeamB, saved under ``root``."""
+    from controller_host.controllers import JointBehavior, JointGroup, controller_library
+    from controller_host.demo_library import blink_hfa
+
+    lib = controller_library(root)
+    home = (("target", ground("Home")),)
+    a = JointBehavior("TeamA", "Team", (JointGroup(0, "Wander"), JointGroup(1, "Stop")))
+    b = JointBehavior("TeamB", "Team", (JointGroup(0, "GoTo", home), JointGroup(1, "Wander")))
+    lib.put(a.to_dict(), kind="joint")
+    lib.put(b.to_dict(), kind="joint")
+    lib.put(blink_hfa("Team", "TeamA", "TeamB", period=40))
+    return lib
+
+
+def test_stage2_with_controllers(tmp_path: Path, router: RouterHandle) -> None:  # noqa: F811
+    from controller_host.runtime import HierarchyRuntime
+    from swarm_agent.wire.messages import HierarchySnapshot
+
+    host_seed = 11
+    spec = tmp_path / "team.toml"
+    spec.write_text(TEAM_SPEC)
+    library = _team_library(tmp_path / "lib")
+    world = build_world("small", 1, "hierarchy", SEED)
+    m = world.n_mining
+    ids = robot_wire_ids(world.state.type[:m])
+    procs = Procs(log_dir=tmp_path / "logs")
+    trace = tmp_path / "trace.npz"
+    z = ["--mode", "client", "--connect", router.endpoint]
+    snapshot: list[HierarchySnapshot] = []
+    try:
+        # agents first, so that the host's first roster already holds every robot
+        _spawn_world(procs, router, trace, [["--count", "11"], ["--skip", "11", "--count", "10"]])
+        host = procs.spawn(
+            [*SWARM, "host", "--fleet", FLEET, "--hierarchy", str(spec), "--library",
+             str(tmp_path / "lib"), "--root-behavior", "Blink", "--clock", "lockstep",
+             "--lockstep-timeout", "20", "--debounce", "0.5", "--seed", str(host_seed), *z],
+            "host",
+        )  # fmt: skip
+        sim = procs.procs[0]
+        sim.wait_for_line("SIM_DONE", 240)
+        assert wait_until(lambda: sim.popen.poll() is not None, 10)
+        with open_session(router.options()) as s:
+            for reply in s.get(keys.hierarchy_key(FLEET), timeout=5.0):
+                if reply.ok is not None:
+                    snapshot.append(HierarchySnapshot.from_wire(reply.ok.payload))
+        assert host.popen.poll() is None, host.log()
+    finally:
+        codes = procs.stop_all()
+    assert all(c == 0 for c in codes.values()), codes
+    assert snapshot and snapshot[0].root is not None
+    logs = {p: (tmp_path / "logs" / f"{p}.log").read_text() for p in codes}
+    agent_stats = [_rejects_line(logs[f"agent{k}"]) for k in range(2)]
+    assert all(a["host_tick_timeouts"] == 0 and a["rejects_total"] == 0 for a in agent_stats)
+    # Blink switches every 40 ticks: 8 switches of 15 robots in 300 ticks, the first at tick 0
+    assert sum(a["commands_applied"] for a in agent_stats) >= 15 * 7
+    sim_stats = _rejects_line(logs["sim"])
+    assert sim_stats["lockstep_timeouts"] == 0 and sim_stats["missing_actuations"] == 0
+
+    rows = {rid: i for i, rid in enumerate(ids)}
+
+    def setup(rt: RobotRuntime) -> Callable[[int], None]:
+        hr = HierarchyRuntime(snapshot[0].root, rt.runner, rows, library, seed=host_seed)
+        hr.command_root("Blink")
+        return hr.step_controllers
+
+    ref = batch_trajectory(build_world("small", 1, "hierarchy", SEED), STEPS, setup, library)
+    _assert_same(np.load(trace)["pos"], ref, world.n, m)
