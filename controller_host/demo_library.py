@@ -138,7 +138,8 @@ def _joint(name: str, ctype: str, *groups: tuple[int, str, dict[str, TargetRef]]
 
 def _squad(lib: Library) -> None:
     exc = {"target": hier(0, "0[*]")}
-    stay, wander, approach = (0, "Stop", {}), (2, "Wander", {}), (1, "Approach", exc)
+    none: dict[str, TargetRef] = {}
+    stay, wander, approach = (0, "Stop", none), (2, "Wander", none), (1, "Approach", exc)
     lib.put(_joint("SquadSearch", "Squad", stay, approach, wander), kind="joint")
     lib.put(_joint("SquadRegroup", "Squad", stay, approach, (2, "Approach", exc)), kind="joint")
     lib.put(_switch_hfa("SquadControl", "Squad", _spot_far(2), "SquadSearch", "SquadRegroup"))

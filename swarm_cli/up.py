@@ -230,10 +230,10 @@ def _summary(session: zenoh.Session, spec: FleetSpec, children: list[_Child],
     roles: dict[str, list[float]] = {}
     for c in children:
         cpu, rss = c.cpu_rss()
-        r = roles.setdefault(c.plan.role, [0.0, 0.0, 0])
-        r[0] += cpu - cpu0.get(c.popen.pid, 0.0)
-        r[1] += rss
-        r[2] += 1
+        acc = roles.setdefault(c.plan.role, [0.0, 0.0, 0.0])
+        acc[0] += cpu - cpu0.get(c.popen.pid, 0.0)
+        acc[1] += rss
+        acc[2] += 1
     total = [0.0, 0.0]
     for role, (cpu, rss, n) in roles.items():
         print(f"resources {role:<6} x{int(n):<3} CPU {100 * cpu / wall:6.1f} % of a core, "
