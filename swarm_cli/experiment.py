@@ -20,6 +20,7 @@ import importlib.util
 import json
 import math
 import os
+import signal
 import sys
 import tempfile
 import time
@@ -454,7 +455,11 @@ def execute(
         for task in todo:
             settle(_execute_task(task, runner, out))
         return report
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=get_context("spawn"))
+    pool = ProcessPoolExecutor(
+        max_workers=min(jobs, len(todo)),
+        mp_context=get_context("spawn"),
+        initializer=_ignore_sigint,
+    )
     try:
         futures = {pool.submit(_execute_task, t, runner, out): t for t in todo}
         for fut in as_completed(futures):
@@ -464,10 +469,24 @@ def execute(
             except BrokenProcessPool:
                 settle(Failure(task.config.name, task.run, task.seed, "worker process died"))
     except BaseException:
+        # Stop now rather than after the running runs (minutes each in the paper profile):
+        # they are rerun on resume. ProcessPoolExecutor.terminate_workers() is 3.14+ only.
+        procs = list((getattr(pool, "_processes", None) or {}).values())  # shutdown drops it
         pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            proc.terminate()
         raise
     pool.shutdown()
     return report
+
+
+def _ignore_sigint() -> None:
+    # Ctrl-C reaches the whole foreground process group; only the parent should handle it.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _sigterm_as_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
 
 
 def project_wall_time(
@@ -667,7 +686,14 @@ def run(args: argparse.Namespace) -> int:
     if proj is not None:
         print(f"projected wall time: {_hms(proj[0])} ({proj[1]}); resumable: Ctrl-C and rerun")
     sys.stdout.flush()
-    report = execute(protocol, out, jobs=jobs, runner=args.runner)
+    previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)  # `kill` = Ctrl-C
+    try:
+        report = execute(protocol, out, jobs=jobs, runner=args.runner)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; finished runs are in {out}/runs, rerun to resume", file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     runs = collect(protocol, out)
     if runs:
         for path in write_outputs(protocol, runs, out):
