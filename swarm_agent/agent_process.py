@@ -145,6 +145,7 @@ class AgentProcess:
             "watchdog_trips": 0,
             "host_tick_timeouts": 0,
             "feature_errors": 0,
+            "step_errors": 0,
             "library_ignored": 0,
         }
 
@@ -188,6 +189,9 @@ class AgentProcess:
     def _command(self, rows: list[int], cmd: Command) -> bool:
         try:
             bindings = bindings_from_wire(cmd.bindings)
+            for ref in bindings.values():
+                if ref.kind == "ground":  # the engine checks these only when it resolves them
+                    self.runner.registry.get_target(ref.name)
             try:
                 self.runner.command(rows, cmd.behavior, bindings)
             except RegistryError:
@@ -414,7 +418,17 @@ class AgentProcess:
                             self.lockstep_timeout)  # fmt: skip
         self.service()
         self.apply_pending()
-        act = self.runtime.step()
+        try:
+            act = self.runtime.step()
+        except (EngineError, ValueError) as exc:  # a behavior that cannot run must not kill us
+            self.stats["step_errors"] += 1
+            log.error("tick %d: behaviors failed (%s): robots stopped", frame.tick, exc)
+            try:
+                self.runner.stop(np.arange(self.n))
+            except (EngineError, ValueError):
+                self.runner.root_of[:] = -1
+            act = self.runtime.act
+            act.clear()
         self.hw.write(frame.tick, act)
         self.stats["ticks"] += 1
 

@@ -100,7 +100,12 @@ def load_driver(spec: str, options: DriverOptions) -> Any:
         cls, options = resolve_entry_point(SIM_DRIVER), _with_target(options, world)
     else:
         cls = resolve_entry_point(spec)
-    hw = cls(options)
+    try:
+        hw = cls(options)
+    except TypeError as exc:
+        raise DriverError(
+            f"--hardware {spec!r}: cannot build it from DriverOptions ({exc})"
+        ) from None
     missing = [m for m in ("robot_ids", "read", "write", "close", "robots") if not hasattr(hw, m)]
     if missing or not isinstance(hw, Hardware):
         raise DriverError(f"--hardware {spec!r}: the driver lacks {missing or 'Hardware methods'}")

@@ -1,0 +1,168 @@
+"""The sim's network codec: frames survive Sensors bit for bit, actuations round-trip, the
+catalogue is validated, robots are selected by id / prefix / count."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import msgpack
+import numpy as np
+import pytest
+
+from sim_bridge.mining.world import subset_frame
+from sim_bridge.net_hardware import (
+    RobotInfo,
+    SimInfoError,
+    decode_actuate,
+    decode_info,
+    decode_sensors,
+    encode_actuate,
+    frame_from_sensors,
+    select_robots,
+)
+from sim_bridge.serve import (
+    archer_seed,
+    build_world,
+    robot_attributes,
+    robot_wire_ids,
+    sensors_payloads,
+)
+from swarm_agent.hardware import Action, ActuatorFrame
+from swarm_agent.wire.codec import RejectCounter, packb
+from swarm_agent.wire.messages import Actuate, Sensors
+
+
+def _stepped_world(ticks: int = 40):
+    w = build_world("small", 1, "hierarchy", 3)
+    rng = np.random.default_rng(0)
+    for _ in range(ticks):
+        a = ActuatorFrame.zeros(w.n)
+        a.vel[:] = rng.normal(size=(w.n, 2))
+        w.step(a)
+    return w
+
+
+def test_sensors_rebuild_the_batch_frame_exactly() -> None:
+    w = _stepped_world()
+    m = w.n_mining
+    frame = w.sense()
+    rows = np.arange(3, m)  # a subset, as one agent process would host
+    ids = robot_wire_ids(w.state.type[:m])
+    counter = RejectCounter()
+    sub_ids = [ids[r] for r in rows]
+    decoded = [
+        decode_sensors(p, counter, f"sim/w/robot/{rid}/sensors", rid)
+        for rid, p in zip(sub_ids, sensors_payloads(frame, rows, sub_ids))
+    ]
+    assert counter.total == 0 and all(d is not None for d in decoded)
+    got = frame_from_sensors(frame.tick, rows, decoded)  # type: ignore[arg-type]
+    ref = subset_frame(frame, rows)
+    assert len(ref.p_owner) > 50  # the robots do see things
+    for f in dataclasses.fields(ref):
+        a, b = getattr(ref, f.name), getattr(got, f.name)
+        if f.name == "tick":
+            assert a == b
+        else:
+            assert a.dtype == b.dtype and np.array_equal(a, b), f.name
+
+
+def test_sensors_with_a_wrong_id_or_flag_count_are_rejected() -> None:
+    w = build_world("small", 1, "hierarchy", 1)
+    frame = w.sense()
+    payload = sensors_payloads(frame, np.array([0]), ["infantry-0"])[0]
+    counter = RejectCounter()
+    assert decode_sensors(payload, counter, "sim/w/robot/infantry-1/sensors", "infantry-1") is None
+    m = msgpack.unpackb(payload)
+    m["x_pflags"] = [*m["x_pflags"], 1]
+    assert decode_sensors(packb(m), counter, "sim/w/robot/infantry-0/sensors") is None
+    m["x_pflags"] = "no"
+    assert decode_sensors(packb(m), counter, "sim/w/robot/infantry-0/sensors") is None
+    assert counter.by_kind() == {"sensors": 3}
+    plain = Sensors("a", "infantry", 0, (0.0, 0.0, 0.0)).to_wire()  # another driver: no flags
+    got = decode_sensors(plain, counter, "sim/w/robot/a/sensors", "a")
+    assert got is not None and len(got[1]) == 0
+
+
+@pytest.mark.parametrize(
+    ("code", "target", "kind", "wire_target"),
+    [
+        (int(Action.ATTACK), 417, "attack", "417"),
+        (int(Action.ATTACK), -1, "none", None),  # targeted without a target does nothing
+        (int(Action.MINE), 200, "mine", None),
+        (int(Action.DETACH), -1, "detach", None),
+        (99, 5, "none", None),
+    ],
+)
+def test_actuate_round_trip(code: int, target: int, kind: str, wire_target: str | None) -> None:
+    counter = RejectCounter()
+    data = encode_actuate("infantry-0", 12, 0.5, float("nan"), code, target, 1.25)
+    got = decode_actuate(data, counter, "sim/w/robot/infantry-0/actuate", "infantry-0")
+    assert got is not None and counter.total == 0
+    msg, face = got
+    assert msg.vel == (0.5, 0.0) and msg.tick == 12 and face == 1.25
+    assert msg.action.kind == kind and msg.action.target == wire_target
+    no_face = encode_actuate("infantry-0", 1, 0.0, 0.0, 0, -1, float("nan"))
+    got2 = decode_actuate(no_face, counter, "k", "infantry-0")
+    assert got2 is not None and math.isnan(got2[1])
+    plain = Actuate("infantry-0", 3).to_wire()  # a driver without the extension
+    got3 = decode_actuate(plain, counter, "k", "infantry-0")
+    assert got3 is not None and math.isnan(got3[1])
+    assert decode_actuate(data, counter, "sim/w/robot/x/actuate", "x") is None  # id mismatch
+    assert counter.by_kind() == {"actuate": 1}
+
+
+def test_wire_ids_count_per_type_and_attributes_follow_the_types() -> None:
+    w = build_world("small", 2, "hierarchy", 0)
+    m = w.n_mining
+    ids = robot_wire_ids(w.state.type[:m])
+    assert len(set(ids)) == m == 42
+    assert ids.count("excavator-0") == 1 and "excavator-1" in ids and "excavator-2" not in ids
+    attrs = robot_attributes(w.config, w.state.type[:m])
+    exc = ids.index("excavator-0")
+    assert attrs["speed"][exc] == w.config.specs[2].max_speed == 0.75
+    assert np.all(attrs["reach"] == w.config.attach_reach)
+
+
+def test_archer_seed_is_the_batch_runners() -> None:
+    # swarm sim run derives the archers' seed as the second child of SeedSequence(seed)
+    want = int(np.random.SeedSequence(9).spawn(2)[1].generate_state(1)[0])
+    assert archer_seed(9) == want and archer_seed(9) != archer_seed(10)
+
+
+def _info(robots: list[dict]) -> bytes:
+    return packb({"v": 1, "world": "w", "tick": 0, "map_size": 580.0, "robots": robots})
+
+
+ROBOT = {"id": "infantry-0", "wid": 0, "type": "infantry", "team": 0, "speed": 1.0,
+         "attack_range": 40.0, "reach": 12.0, "shield_radius": 15.0}  # fmt: skip
+
+
+def test_info_is_validated() -> None:
+    info = decode_info(_info([ROBOT, {**ROBOT, "id": "spotter-0", "wid": 1, "type": "spotter"}]))
+    assert [r.id for r in info["robots"]] == ["infantry-0", "spotter-0"]
+    for bad in (
+        b"\xc1",
+        packb([1]),
+        _info([{**ROBOT, "id": "a/b"}]),
+        _info([{**ROBOT, "wid": -1}]),
+    ):
+        with pytest.raises(SimInfoError):
+            decode_info(bad)
+
+
+def test_robot_selection() -> None:
+    names = [("infantry", 0), ("infantry", 1), ("spotter", 0)]
+    robots = [
+        RobotInfo({**ROBOT, "id": f"{t}-{k}", "type": t, "wid": i})
+        for i, (t, k) in enumerate(names)
+    ]
+    assert [r.id for r in select_robots(robots, count=2)] == ["infantry-0", "infantry-1"]
+    assert [r.id for r in select_robots(robots, count=1, skip=2)] == ["spotter-0"]
+    assert [r.id for r in select_robots(robots, prefix="spotter-")] == ["spotter-0"]
+    assert [r.id for r in select_robots(robots, agent_type="spotter")] == ["spotter-0"]
+    assert [r.id for r in select_robots(robots, ids=["spotter-0"])] == ["spotter-0"]
+    with pytest.raises(SimInfoError, match="no robot"):
+        select_robots(robots, ids=["excavator-0"])
+    with pytest.raises(SimInfoError, match="4 requested"):
+        select_robots(robots, count=4)

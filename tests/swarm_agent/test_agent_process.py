@@ -1,0 +1,194 @@
+"""AgentProcess without a network: commands, latest-wins, watchdog, states; driver loading."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from swarm_agent.agent_io import bindings_from_wire, bindings_to_wire
+from swarm_agent.agent_process import AgentProcess
+from swarm_agent.drivers import DriverError, DriverOptions, LoopbackDriver, load_driver
+from swarm_agent.errors import TargetError
+from swarm_agent.targets import ground, hier, param, self_target
+from swarm_agent.wire.messages import AgentState, Command
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def _proc(n: int = 2, watchdog: float = 1.0) -> tuple[AgentProcess, LoopbackDriver, FakeClock]:
+    hw = LoopbackDriver(DriverOptions(count=n, agent_type="infantry"))
+    clock = FakeClock()
+    return AgentProcess(hw, watchdog=watchdog, clock=clock), hw, clock
+
+
+def _tick(p: AgentProcess, hw: LoopbackDriver) -> None:
+    frame = hw.read(0.0)
+    assert frame is not None
+    p.step(frame, threading.Event())
+
+
+def _cmd(seq: int, behavior: str = "Wander", **kw: object) -> Command:
+    return Command(seq, behavior, issued_by="test", **kw)  # type: ignore[arg-type]
+
+
+def test_commands_apply_at_the_next_tick_and_move_robots() -> None:
+    p, hw, _ = _proc()
+    start = hw.frame.pos.copy()
+    assert p.status(0) == "idle"
+    assert p.offer(0, _cmd(1)) and p.offer(1, _cmd(4))
+    _tick(p, hw)
+    assert p.applied_seq.tolist() == [1, 4]
+    assert p.runner.current_behavior(np.arange(2)) == ["Wander", "Wander"]
+    for _ in range(5):
+        _tick(p, hw)
+    assert np.all(np.linalg.norm(hw.frame.pos - start, axis=1) > 3.0)
+    assert p.status(0) == "ok" and p.stats["commands_applied"] == 2
+
+
+def test_stale_and_repeated_sequence_numbers_are_dropped_and_counted() -> None:
+    p, hw, _ = _proc(1)
+    p.offer(0, _cmd(5))
+    _tick(p, hw)
+    assert not p.offer(0, _cmd(3, "Stop"))  # older than the applied one
+    assert not p.offer(0, _cmd(5, "Stop"))  # the applied one again
+    _tick(p, hw)
+    assert p.stats["stale_commands"] == 2
+    assert p.applied_seq[0] == 5 and p.runner.current_behavior(np.arange(1)) == ["Wander"]
+
+
+def test_latest_pending_command_wins_and_reordered_older_is_stale() -> None:
+    p, hw, _ = _proc(1)
+    assert p.offer(0, _cmd(2, "Stop"))
+    assert p.offer(0, _cmd(3, "Wander"))  # supersedes 2 before it was applied
+    assert not p.offer(0, _cmd(1, "Stop"))  # arrived late: older than the pending one
+    _tick(p, hw)
+    assert p.applied_seq[0] == 3 and p.runner.current_behavior(np.arange(1)) == ["Wander"]
+    assert p.stats["superseded_commands"] == 1 and p.stats["stale_commands"] == 1
+
+
+def test_a_bad_command_is_counted_and_does_not_stop_the_robot() -> None:
+    p, hw, _ = _proc(1)
+    p.offer(0, _cmd(1))
+    _tick(p, hw)
+    p.offer(0, _cmd(2, "NoSuchBehavior"))
+    p.offer(0, _cmd(3, "GoTo"))  # its parameter 'target' is not bound
+    _tick(p, hw)
+    p.offer(0, _cmd(4, "GoTo", bindings={"target": {"kind": "ground", "name": "Nowhere"}}))
+    _tick(p, hw)
+    assert p.stats["bad_commands"] == 2 and p.stats["superseded_commands"] == 1
+    assert p.applied_seq[0] == 1 and p.runner.current_behavior(np.arange(1)) == ["Wander"]
+
+
+def test_watchdog_stops_robots_and_a_new_command_clears_it() -> None:
+    p, hw, clock = _proc(2, watchdog=1.0)
+    clock.t += 50.0
+    _tick(p, hw)
+    assert not p.safe  # the host never spoke: nothing to time out
+    p.offer(0, _cmd(1))
+    p.offer(1, _cmd(1))
+    _tick(p, hw)
+    clock.t += 0.9
+    _tick(p, hw)
+    assert not p.safe
+    clock.t += 0.2
+    _tick(p, hw)
+    assert p.safe and p.status(0) == "safe:watchdog" and p.stats["watchdog_trips"] == 1
+    assert p.runner.current_behavior(np.arange(2)) == ["Stop", "Stop"]
+    pos = hw.frame.pos.copy()
+    _tick(p, hw)
+    assert np.array_equal(hw.frame.pos, pos)  # stopped
+    p.offer(0, _cmd(2, ttl=30.0))
+    assert not p.safe  # the host spoke again
+    _tick(p, hw)
+    assert p.runner.current_behavior(np.arange(2)) == ["Wander", "Stop"]
+    clock.t += 10.0  # within the command's ttl, which overrides --watchdog
+    _tick(p, hw)
+    assert not p.safe
+
+
+def test_state_payloads_decode_under_the_contract() -> None:
+    p, hw, _ = _proc(2)
+    p.offer(0, _cmd(7))
+    _tick(p, hw)
+    frame = hw.read(0.0)
+    assert frame is not None
+    p.runtime.observe(frame)
+    states = [AgentState.from_wire(b) for b in p.state_payloads(frame, 1.5)]
+    assert [s.id for s in states] == p.ids
+    assert states[0].cmd_seq == 7 and states[1].cmd_seq == -1
+    assert states[0].stack[0] == "Wander" and states[1].stack == ()
+    assert states[0].status == "ok" and states[1].status == "idle"
+    assert states[0].pose[:2] == tuple(frame.pos[0])
+    assert set(states[0].flags) == {"done", "failed", "safe"}
+
+
+REFS = st.sampled_from(
+    [
+        ground("ClosestOre"),
+        ground("ClosestAgent", type="infantry", friend=True),
+        ground("X", a=1, b=2.5),
+        hier(1, "0[*:1[*]]", "centroid"),
+        param("A"),
+        self_target(),
+    ]
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.dictionaries(st.sampled_from(["target", "threat", "A"]), REFS, max_size=3))
+def test_bindings_round_trip_through_a_command(bindings: dict) -> None:
+    wire = bindings_to_wire(bindings)
+    cmd = Command.from_wire(Command(1, "GoTo", wire, "host", 0.0).to_wire())
+    assert bindings_from_wire(cmd.bindings) == bindings
+
+
+def test_bindings_reject_arguments_on_non_ground_targets() -> None:
+    with pytest.raises(TargetError, match="only ground"):
+        bindings_from_wire({"t": {"kind": "self", "arg.x": 1}})
+
+
+# -- driver loading ---------------------------------------------------------------------------
+def test_loopback_driver_loads_by_entry_point() -> None:
+    hw = load_driver("swarm_agent.drivers:LoopbackDriver", DriverOptions(count=3))
+    assert [r.id for r in hw.robots()] == ["infantry-0", "infantry-1", "infantry-2"]
+    assert hw.robot_ids() == [0, 1, 2]
+
+
+@pytest.mark.parametrize(
+    ("spec", "match"),
+    [
+        ("nocolon", "expected"),
+        ("a:b:c", "expected"),
+        (":Cls", "expected"),
+        ("no_such_module_xyz:Driver", "cannot import"),
+        ("swarm_agent.drivers:NoSuchDriver", "has no"),
+        ("swarm_agent.drivers:SIM_DRIVER", "not a class"),
+        ("swarm_agent.drivers:Robot", "cannot build"),
+        ("swarm_agent.drivers:DriverOptions", "lacks"),
+        ("sim:", "world name"),
+    ],
+)
+def test_bad_hardware_specs_name_the_problem(spec: str, match: str) -> None:
+    with pytest.raises(DriverError, match=match):
+        load_driver(spec, DriverOptions())
+
+
+def test_driver_robot_descriptions_are_checked() -> None:
+    with pytest.raises(DriverError, match="bad robot description"):
+        load_driver("swarm_agent.drivers:LoopbackDriver", DriverOptions(robot_ids=("bad id",)))
+    with pytest.raises(DriverError, match="not unique"):
+        load_driver("swarm_agent.drivers:LoopbackDriver", DriverOptions(robot_ids=("a", "a")))
+    with pytest.raises(ValueError, match="unknown mining object type"):
+        load_driver("swarm_agent.drivers:LoopbackDriver", DriverOptions(agent_type="robot"))
+    with pytest.raises(DriverError, match="not a number"):
+        LoopbackDriver(DriverOptions(args={"speed": "fast"}))
