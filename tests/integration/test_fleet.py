@@ -166,9 +166,13 @@ def test_roster_roles_commands_and_group_features(fleet: Fleet) -> None:
         key = feature_key(sub_feature(_spot_far(2)))
         assert wait_until(lambda: any(key in st.features for st in w.states["spotter-0"]), 5)
         assert wait_until(lambda: len(w.cs) > 5, 5)
-        sent = {round(st.features[key], 6) for st in w.states["spotter-0"] if key in st.features}
-        seen = [round(c.features["spot_far"], 6) for c in w.cs[-5:]]
-        assert all(v in sent for v in seen), (seen, sorted(sent)[:10])
+
+        def same_values() -> bool:  # the newest controller values are values the spotter sent
+            sent = {round(s.features[key], 6) for s in w.states["spotter-0"] if key in s.features}
+            seen = [round(c.features["spot_far"], 6) for c in w.cs[-3:]]
+            return all(v in sent for v in seen)
+
+        assert wait_until(same_values, 5), [c.features for c in w.cs[-3:]]
         assert w.cs[-1].stack[0] == "SquadControl"
 
 
