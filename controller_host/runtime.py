@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from controller_host.controllers import ControllerContext, ControllerRegistry, Subordinates
-from swarm_agent.engine import Runner
+from swarm_agent.engine import Runner, _TickCache
 from swarm_agent.errors import HFAError
 from swarm_agent.hfa import FeatureSpec
 from swarm_agent.hierarchy_path import HierarchyView, controller_id, iter_nodes
@@ -31,13 +31,23 @@ class AgentRunnerSource:
 
     def __init__(self, runner: Runner) -> None:
         self.runner = runner
+        self.cache = _TickCache()
 
     def feature(self, rows: np.ndarray, spec: FeatureSpec) -> np.ndarray:
         if spec.name == "@behavior":
             want = dict(spec.args).get("behavior")
             names = self.runner.current_behavior(rows)
             return np.array([float(n == want) for n in names])
-        return self.runner.feature_values(spec, rows)
+        if spec.name in ("@done", "@failed"):
+            return self.runner.feature_values(spec, rows)
+        # Controllers read agents' features before the agents step: the tick's inputs only.
+        return self.cache.get(
+            spec,
+            self.runner.ctx.tick,
+            self.runner.ctx.n,
+            rows,
+            lambda r: self.runner.feature_values(spec, r),
+        )
 
     def command(self, rows: np.ndarray, behavior: str, bindings: Mapping[str, TargetRef]) -> None:
         self.runner.command(rows, behavior, bindings)
@@ -146,7 +156,7 @@ class HierarchyRuntime:
                 members.append(per_group)
             uid = np.array([hash_id(c) for c in self.ids[t]], dtype=np.uint64)
             ctx = ControllerContext(self.ids[t], t, sources, members, seed=seed, uid=uid)
-            self.controller_runners[t] = Runner(ctx, self.registry, library)
+            self.controller_runners[t] = Runner(ctx, self.registry, library, cache_features=True)
         self.root_type = hierarchy["type"]
 
     def command_root(self, behavior: str, bindings: Mapping[str, TargetRef] | None = None) -> None:

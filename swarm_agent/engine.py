@@ -84,6 +84,40 @@ class _State:
         self.args: dict[str, Any] = {}
 
 
+def _only_stays(model: Model, state: int) -> bool:
+    """Whether every leaf of ``model`` puts all its probability on ``state``."""
+    proba = getattr(model, "proba", None)
+    feature = getattr(model, "feature", None)
+    if proba is None or feature is None:
+        return False
+    leaves = proba[np.asarray(feature) < 0]
+    return bool(np.all(leaves[:, state] == 1.0))
+
+
+class _TickCache:
+    """Feature values computed once per tick for whichever agents asked (full-n arrays)."""
+
+    __slots__ = ("entries", "tick")
+
+    def __init__(self) -> None:
+        self.tick = -1
+        self.entries: dict[Any, tuple[np.ndarray, np.ndarray]] = {}
+
+    def get(self, key: Any, tick: int, n: int, idx: np.ndarray, compute: Any) -> np.ndarray:
+        if tick != self.tick:
+            self.entries.clear()
+            self.tick = tick
+        e = self.entries.get(key)
+        if e is None:
+            e = self.entries[key] = (np.zeros(n), np.zeros(n, dtype=bool))
+        vals, have = e
+        missing = idx[~have[idx]]
+        if len(missing):
+            vals[missing] = compute(missing)
+            have[missing] = True
+        return vals[idx]
+
+
 class Node:
     """One bound use of an HFA, with per-agent arrays over the runner's agents."""
 
@@ -102,12 +136,14 @@ class Node:
         self.set_models(hfa)
 
     def set_models(self, hfa: HFA) -> None:
-        """Install (new) fitted models; states without one stay put."""
+        """Install (new) fitted models; states without one, or whose model can only answer
+        "stay", never evaluate features (the common case for a controller's joint states)."""
         self.hfa = hfa
         models: list[Model | None] = []
         for i in range(len(hfa.states)):
             md = hfa.models[i] if i < len(hfa.models) else None
-            models.append(None if md is None else model_from_arrays(md))
+            m = None if md is None else model_from_arrays(md)
+            models.append(None if m is None or _only_stays(m, i) else m)
         self.models = models
 
     def walk(self) -> Iterator[Node]:
@@ -128,9 +164,20 @@ class Runner:
     """
 
     def __init__(
-        self, ctx: BatchContext, registry: Registry, library: BehaviorSource | None = None
+        self,
+        ctx: BatchContext,
+        registry: Registry,
+        library: BehaviorSource | None = None,
+        *,
+        cache_features: bool = False,
     ) -> None:
         self.ctx = ctx
+        #: cache registry features per tick (safe when features depend only on the tick's
+        #: inputs: controllers' group features, and robots' features read by controllers)
+        self.cache_features = cache_features
+        self._cache = _TickCache()
+        self._targets_cache: dict[TargetRef, tuple[np.ndarray, ...]] = {}
+        self._ttick = -1
         self.registry = registry
         self.library = library
         n = ctx.n
@@ -401,7 +448,34 @@ class Runner:
         return {k: self.resolve(t, idx) for k, t in targets}
 
     def resolve(self, t: TargetRef, idx: np.ndarray) -> TargetValues:
-        """Resolve a (ground, hier or self) target for agents ``idx``."""
+        """Resolve a (ground, hier or self) target for agents ``idx``, once per agent and tick.
+
+        Resolvers are per-agent functions of the tick's inputs (the conformance suite checks
+        batch invariance), so the first resolution in a tick serves every later use.
+        """
+        if self.ctx.tick != self._ttick:
+            self._targets_cache.clear()
+            self._ttick = self.ctx.tick
+        n = self.ctx.n
+        e = self._targets_cache.get(t)
+        if e is None:
+            e = self._targets_cache[t] = (
+                np.full((n, 2), np.nan),
+                np.full(n, -1, dtype=np.int64),
+                np.zeros(n, dtype=bool),
+                np.zeros(n, dtype=bool),
+            )
+        pos, ident, valid, have = e
+        missing = idx[~have[idx]]
+        if len(missing):
+            tv = self._resolve(t, missing)
+            pos[missing] = tv.pos
+            ident[missing] = tv.ident
+            valid[missing] = tv.valid
+            have[missing] = True
+        return TargetValues(pos[idx], ident[idx], valid[idx])
+
+    def _resolve(self, t: TargetRef, idx: np.ndarray) -> TargetValues:
         if t.kind == "ground":
             return self.registry.get_target(t.name).fn(self.ctx, idx, **dict(t.args))
         if t.kind == "hier":
@@ -438,11 +512,22 @@ class Runner:
                 return np.zeros(len(idx))
             return (self.ctx.tick - node.entered[idx]).astype(np.float64)
         assert f.fdef is not None
-        if f.fdef.passthrough:
-            v = f.fdef.fn(self.ctx, idx, spec=f.spec, cols=cols)
+        fdef = f.fdef
+        if fdef.passthrough:
+            if fdef.name == "Composite":  # reads this node's other columns: never cached
+                return np.asarray(fdef.fn(self.ctx, idx, spec=f.spec, cols=cols), np.float64)
+
+            def compute(rows: np.ndarray) -> np.ndarray:
+                return np.asarray(fdef.fn(self.ctx, rows, spec=f.spec, cols=cols), np.float64)
         else:
-            v = f.fdef.fn(self.ctx, idx, self._targets(f.targets, idx), **f.args)
-        return np.asarray(v, dtype=np.float64)
+
+            def compute(rows: np.ndarray) -> np.ndarray:
+                v = fdef.fn(self.ctx, rows, self._targets(f.targets, rows), **f.args)
+                return np.asarray(v, dtype=np.float64)
+
+        if not self.cache_features:
+            return compute(idx)
+        return self._cache.get(f.spec, self.ctx.tick, self.ctx.n, idx, compute)
 
     def feature_values(self, spec: FeatureSpec, idx: np.ndarray) -> np.ndarray:
         """One feature, outside any HFA, for agents ``idx`` (what controllers ask of agents).

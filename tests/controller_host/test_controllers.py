@@ -237,6 +237,8 @@ def test_controller_trained_by_demonstration_on_group_features() -> None:
     s.switch("out")
     assert [x.x for x in s.samples] == [(0.0,), (0.0,)]
     world.carrying[:2] = True
+    world.step_world()  # features are measured once per tick: the change shows next tick
+    rt.step_controllers()
     s.keep_going()
     assert s.samples[-1].x == (2 / 3,)
     hfa = s.fit()
