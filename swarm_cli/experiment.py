@@ -684,7 +684,8 @@ def run(args: argparse.Namespace) -> int:
     )
     proj = project_wall_time(protocol, todo, out, jobs=jobs, runner=args.runner)
     if proj is not None:
-        print(f"projected wall time: {_hms(proj[0])} ({proj[1]}); resumable: Ctrl-C and rerun")
+        days = f" = {proj[0] / 86400:.1f} days" if proj[0] > 86400 else ""
+        print(f"projected wall time: {_hms(proj[0])}{days} ({proj[1]}); resumable: Ctrl-C, rerun")
     sys.stdout.flush()
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)  # `kill` = Ctrl-C
     try:
