@@ -31,6 +31,7 @@ import msgpack
 import numpy as np
 import zenoh
 
+from swarm_agent.agent_io import PER_KEY_MAX
 from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
 from swarm_agent.wire import keys
@@ -305,12 +306,17 @@ class SimNetHardware:
         self._pubs = [qos.declare_publisher(self.session, keys.actuate_key(self.world, r.id))
                       for r in self.mine]  # fmt: skip
         self.inbox: FifoInbox[tuple[int, Sensors, np.ndarray]] = FifoInbox(maxlen=64 * self.n + 64)
-        self._subs = [
-            self.session.declare_subscriber(
-                keys.sensors_key(self.world, r.id), self._callback(i, r.id)
-            )
-            for i, r in enumerate(self.mine)
-        ]
+        if self.n <= PER_KEY_MAX:
+            self._subs = [
+                self.session.declare_subscriber(
+                    keys.sensors_key(self.world, r.id), self._callback(i, r.id)
+                )
+                for i, r in enumerate(self.mine)
+            ]
+        else:  # one thread per callback subscriber: many robots share a wildcard one
+            self._subs = [
+                self.session.declare_subscriber(keys.sensors_selector(self.world), self._any)
+            ]
         self._pending: dict[int, dict[int, tuple[Sensors, np.ndarray]]] = {}
         self.last_tick = -1  # newest tick returned by read()
         self._last_payloads: list[bytes | None] = [None] * self.n
@@ -326,6 +332,15 @@ class SimNetHardware:
                 self.inbox.put((row, got[0], got[1]))
 
         return cb
+
+    def _any(self, sample: zenoh.Sample) -> None:
+        try:
+            _, rid, _ = keys.parse_robot_key(str(sample.key_expr))
+        except keys.KeyFormatError:
+            return
+        row = self.row_of.get(rid)
+        if row is not None:  # other processes' robots: dropped before decoding
+            self._callback(row, rid)(sample)
 
     # -- Hardware ---------------------------------------------------------------------------
     def robot_ids(self) -> list[int]:

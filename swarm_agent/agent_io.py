@@ -41,9 +41,11 @@ from swarm_agent.wire.session import (
     LatestSlot,
 )
 
-__all__ = ["ARG_PREFIX", "AgentLink", "bindings_from_wire", "bindings_to_wire"]
+__all__ = ["ARG_PREFIX", "PER_KEY_MAX", "AgentLink", "bindings_from_wire", "bindings_to_wire"]
 
 ARG_PREFIX = "arg."
+PER_KEY_MAX = 4
+"""Up to this many robots, one subscriber per robot key; beyond, shared wildcard subscribers."""
 _REF_FIELDS = {"kind", "name", "level", "subpath", "select"}
 
 
@@ -116,13 +118,20 @@ class AgentLink:
         self.library: FifoInbox[LibraryEntry] = FifoInbox(maxlen=4096)
         self.states: LatestMap[AgentState] = LatestMap()  # other agents' states, by id
         self._subs: list[Any] = []
-        for row, aid in enumerate(self.ids):
-            self._subs.append(
-                session.declare_subscriber(keys.agent_cmd_key(fleet, aid), self._on_cmd(row))
-            )
-            self._subs.append(
-                session.declare_subscriber(keys.agent_role_key(fleet, aid), self._on_role(aid))
-            )
+        if len(self.ids) <= PER_KEY_MAX:
+            for row, aid in enumerate(self.ids):
+                self._subs.append(
+                    session.declare_subscriber(keys.agent_cmd_key(fleet, aid), self._on_cmd(row))
+                )
+                self._subs.append(
+                    session.declare_subscriber(keys.agent_role_key(fleet, aid), self._on_role(aid))
+                )
+        else:
+            # every callback subscriber costs a Python thread: many robots share two wildcard
+            # subscribers and drop other agents' keys before decoding anything
+            for kind, cb in (("cmd", self._on_any_cmd), ("role", self._on_any_role)):
+                sel = keys.agent_key_selector(fleet, kind)
+                self._subs.append(session.declare_subscriber(sel, cb))
         self._subs.append(session.declare_subscriber(keys.host_tick_key(fleet), self._on_tick))
         self._subs.append(session.declare_subscriber(keys.hierarchy_key(fleet), self._on_hier))
         self._subs.append(
@@ -152,6 +161,23 @@ class AgentLink:
                 self._heard_host()
 
         return cb
+
+    def _ours(self, sample: zenoh.Sample) -> str | None:
+        try:
+            _, aid, _ = keys.parse_agent_key(str(sample.key_expr))
+        except keys.KeyFormatError:
+            return None
+        return aid if aid in self.row_of else None
+
+    def _on_any_cmd(self, sample: zenoh.Sample) -> None:
+        aid = self._ours(sample)
+        if aid is not None:
+            self._on_cmd(self.row_of[aid])(sample)
+
+    def _on_any_role(self, sample: zenoh.Sample) -> None:
+        aid = self._ours(sample)
+        if aid is not None:
+            self._on_role(aid)(sample)
 
     def _on_role(self, aid: str) -> Any:
         def cb(sample: zenoh.Sample) -> None:

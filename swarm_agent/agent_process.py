@@ -46,7 +46,7 @@ from swarm_agent.wire import keys
 from swarm_agent.wire.codec import PROTOCOL_VERSION, RejectCounter, packb
 from swarm_agent.wire.messages import AgentState, Command, LibraryEntry
 
-__all__ = ["SAFE_BEHAVIOR", "AgentProcess", "register", "run"]
+__all__ = ["SAFE_BEHAVIOR", "AgentProcess", "main", "register", "run"]
 
 log = logging.getLogger(__name__)
 
@@ -595,3 +595,22 @@ def run(args: argparse.Namespace) -> int:
         if proc is not None:
             print(f"REJECTS {json.dumps(proc.report(), sort_keys=True)}", flush=True)
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Standalone entry (``python -m swarm_agent.agent_process``), same flags as ``swarm agent``.
+
+    Lighter than ``swarm agent``: it imports the agent only, not every subcommand's modules.
+    """
+    parser = argparse.ArgumentParser(prog="swarm")
+    register(parser.add_subparsers(dest="command", required=True))
+    argv = sys.argv[1:] if argv is None else argv
+    args = parser.parse_args(argv if argv[:1] == ["agent"] else ["agent", *argv])
+    logging.basicConfig(
+        level=logging.WARNING, format="%(asctime)s %(name)s %(levelname)s %(message)s"
+    )
+    return int(args.func(args))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

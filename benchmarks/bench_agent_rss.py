@@ -1,0 +1,99 @@
+"""Resident memory of ``swarm agent`` processes: one robot, and 100 robots in one process.
+
+Starts a ``swarm router``, a realtime ``swarm sim serve`` (large map, 5 teams = 105 mining
+robots) and two agent processes over it (``--count 1`` and ``--count 100``, robots running
+Wander), lets them tick, then samples VmRSS from /proc every 0.5 s and prints medians; also the
+ticks each agent ran (from its exit line) so a stalled agent is visible.
+
+    python benchmarks/bench_agent_rss.py [--seconds 10] [--rate 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from tests.integration.harness import SWARM, Procs, start_router
+
+
+def rss_mib(pid: int) -> float:
+    """VmRSS of a process, MiB."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    raise RuntimeError(f"no VmRSS for {pid}")
+
+
+def threads(pid: int) -> int:
+    """Number of OS threads of a process."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("Threads:"):
+            return int(line.split()[1])
+    return 0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seconds", type=float, default=10.0, help="sampling time after warm-up")
+    ap.add_argument("--rate", type=float, default=10.0, help="sim ticks per second")
+    args = ap.parse_args()
+    procs = Procs(log_dir=Path("/tmp/bench-agent-rss"))
+    try:
+        router = start_router(procs)
+        z = ["--mode", "client", "--connect", router.endpoint]
+        sim = procs.spawn(
+            [*SWARM, "sim", "serve", "--world", "rss", "--map", "large", "--teams", "5",
+             "--rate", str(args.rate), *z],
+            "sim",
+        )  # fmt: skip
+        sim.wait_for_line("SIM_READY", 60)
+        agents = {}
+        light = [sys.executable, "-m", "swarm_agent.agent_process"]  # imports the agent only
+        runs = [
+            ("1 robot", SWARM, ["agent", "--count", "1"]),
+            ("1 robot -m", light, ["--skip", "1", "--count", "1"]),
+            ("100 robots", light, ["--skip", "2", "--count", "100"]),
+        ]
+        for name, cmd, extra in runs:
+            p = procs.spawn(
+                [*cmd, *extra, "--fleet", "rss", "--hardware", "sim:rss", "--behavior",
+                 "Wander", "--watchdog", "0", *z],
+                name.replace(" ", "_"),
+            )  # fmt: skip
+            p.wait_for_line("AGENT_READY", 60)
+            agents[name] = p
+        time.sleep(3.0)  # warm-up: caches, first perception frames
+        samples: dict[str, list[float]] = {k: [] for k in (*agents, "sim", "router")}
+        pids = {**{k: p.popen.pid for k, p in agents.items()}, "sim": sim.popen.pid,
+                "router": router.proc.popen.pid}  # fmt: skip
+        t_end = time.monotonic() + args.seconds
+        while time.monotonic() < t_end:
+            for k, pid in pids.items():
+                samples[k].append(rss_mib(pid))
+            time.sleep(0.5)
+        nthreads = {k: threads(pid) for k, pid in pids.items()}
+        for p in agents.values():
+            procs.stop(p)
+        ticks = {}
+        for k, p in agents.items():
+            line = [x for x in p.log().splitlines() if x.startswith("REJECTS ")][-1]
+            ticks[k] = json.loads(line[len("REJECTS ") :])["ticks"]
+    finally:
+        procs.stop_all()
+    print("'1 robot': swarm agent; '-m' and '100 robots': python -m swarm_agent.agent_process")
+    print(f"swarm agent RSS (median of {len(samples['sim'])} samples over {args.seconds:.0f} s, "
+          f"sim at {args.rate:g} Hz, large map, 5 teams)")  # fmt: skip
+    for k, v in samples.items():
+        extra = f"  ticks {ticks[k]}" if k in ticks else ""
+        print(f"  {k:<12} {statistics.median(v):7.1f} MiB  threads {nthreads[k]:3d}{extra}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
