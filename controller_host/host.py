@@ -194,7 +194,9 @@ class HostProcess:
             self.poll_once()
             if self.cfg.clock == "realtime" and now >= next_tick:
                 self.tick(self.hs.tick + 1)
-                next_tick = max(next_tick + period, now - period)
+                next_tick += period
+                if next_tick < now:  # fell behind (a slow tick): skip, never burst to catch up
+                    next_tick = now + period
             elif self.cfg.clock == "lockstep":
                 t = self.hs.lockstep_ready(now)
                 if t is not None:
