@@ -396,9 +396,9 @@ class SimNetHardware:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 return None
-            item = self.inbox.get(timeout=min(remaining, 0.05))
-            if item is not None:
-                self._handle(item)
+            nxt = self.inbox.get(timeout=min(remaining, 0.05))
+            if nxt is not None:
+                self._handle(nxt)
 
     def write(self, tick: int, act: ActuatorFrame) -> None:
         """Publish one Actuate per hosted robot for ``tick``."""

@@ -153,7 +153,7 @@ def sensors_payloads(frame: SensorFrame, rows: np.ndarray, ids: list[str]) -> li
     out = []
     for rid, r in zip(ids, rows.tolist()):
         a, b = off[r], off[r + 1]
-        sel = range(a, b)
+        sel: list[int] | range = range(a, b)
         if b - a > MAX_PERCEPTS:
             sel = sorted(sel, key=lambda j: (p_dist[j], p_id[j]))[:MAX_PERCEPTS]
             sel = sorted(sel)

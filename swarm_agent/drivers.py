@@ -101,13 +101,14 @@ def load_driver(spec: str, options: DriverOptions) -> Any:
     else:
         cls = resolve_entry_point(spec)
     try:
-        hw = cls(options)
+        hw: Any = cls(options)
     except TypeError as exc:
         raise DriverError(
             f"--hardware {spec!r}: cannot build it from DriverOptions ({exc})"
         ) from None
     missing = [m for m in ("robot_ids", "read", "write", "close", "robots") if not hasattr(hw, m)]
-    if missing or not isinstance(hw, Hardware):
+    implements = isinstance(hw, Hardware)  # kept apart: narrowing would hide robots()
+    if missing or not implements:
         raise DriverError(f"--hardware {spec!r}: the driver lacks {missing or 'Hardware methods'}")
     robots = hw.robots()
     if not robots:
