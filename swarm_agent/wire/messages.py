@@ -161,7 +161,15 @@ class AgentState(Message):
 
 
 def _target_ref(v: Any, p: str) -> dict[str, Any]:
-    return as_map(v, p, 32, _scalar)
+    """A target reference: scalar fields, plus ``args`` (a map of scalars) for ground targets
+    such as ``ClosestAgent(type=excavator)``; the engine validates the meaning."""
+
+    def field(x: Any, q: str) -> Any:
+        if q.endswith("['args']"):
+            return as_map(x, q, 16, _scalar)
+        return _scalar(x, q)
+
+    return as_map(v, p, 32, field)
 
 
 @dataclass(frozen=True, slots=True)
