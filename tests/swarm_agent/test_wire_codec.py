@@ -570,8 +570,8 @@ def test_zenoh_options_apply_only_explicit_overrides(tmp_path) -> None:
 
 def test_command_bindings_carry_ground_target_arguments() -> None:
     ref = {"kind": "ground", "name": "ClosestAgent", "args": {"type": "excavator", "enabled": True}}
-    cmd = Command(3, "Follow", {"target": ref}, "Mining~0", 1.5)
+    cmd = Command(3, "Follow", {"target": ref}, "Mining@0", 1.5)
     assert Command.from_wire(cmd.to_wire()).bindings["target"]["args"]["type"] == "excavator"
-    bad = Command(3, "Follow", {"target": dict(ref, args={"type": [1, 2]})}, "Mining~0", 1.5)
+    bad = Command(3, "Follow", {"target": dict(ref, args={"type": [1, 2]})}, "Mining@0", 1.5)
     with pytest.raises(EncodeError):
         bad.to_wire()
