@@ -225,7 +225,7 @@ class NetHierarchy:
         self.lockstep_timeout = lockstep_timeout
         self.seqs = SeqCounter()
         self.version = 0
-        self.tick = 0
+        self.tick = -1  # no tick stepped yet: lockstep must step tick 0 too
         self.members: dict[str, str] = {}  # roster: id -> type
         self.assigned: ScaledHierarchy | None = None
         self.view: HierarchyView | None = None

@@ -6,9 +6,8 @@ only decode (``decode_or_count``) and hand messages to inboxes (``FifoInbox`` / 
 start: subscribers, then catch-up ``get`` s (hierarchy, library), then the liveliness tokens, so
 that the host sees an agent only once it listens.
 
-Also here: the flat wire form of target bindings (:func:`bindings_to_wire` /
-:func:`bindings_from_wire`). A Command's target-ref is a flat map of scalars, so a ground
-target's arguments travel as ``"arg.<key>"`` entries.
+Also here: the wire form of target bindings (:func:`bindings_to_wire` /
+:func:`bindings_from_wire`), the target references' own plain-data form.
 """
 
 from __future__ import annotations
@@ -20,7 +19,6 @@ from typing import Any
 
 import zenoh
 
-from swarm_agent.errors import TargetError
 from swarm_agent.targets import TargetRef
 from swarm_agent.wire import keys
 from swarm_agent.wire.codec import RejectCounter
@@ -41,46 +39,20 @@ from swarm_agent.wire.session import (
     LatestSlot,
 )
 
-__all__ = ["ARG_PREFIX", "PER_KEY_MAX", "AgentLink", "bindings_from_wire", "bindings_to_wire"]
+__all__ = ["PER_KEY_MAX", "AgentLink", "bindings_from_wire", "bindings_to_wire"]
 
-ARG_PREFIX = "arg."
 PER_KEY_MAX = 4
 """Up to this many robots, one subscriber per robot key; beyond, shared wildcard subscribers."""
-_REF_FIELDS = {"kind", "name", "level", "subpath", "select"}
 
 
 def bindings_to_wire(bindings: Mapping[str, TargetRef]) -> dict[str, dict[str, Any]]:
-    """Target bindings as Command.bindings: flat maps, ground arguments as ``arg.<key>``."""
-    out: dict[str, dict[str, Any]] = {}
-    for param, ref in bindings.items():
-        d = ref.to_dict()
-        args = d.pop("args", {})
-        d.update({f"{ARG_PREFIX}{k}": v for k, v in args.items()})
-        out[param] = d
-    return out
+    """Target bindings as Command.bindings (a ground target's arguments as its ``args`` map)."""
+    return {param: ref.to_dict() for param, ref in bindings.items()}
 
 
 def bindings_from_wire(bindings: Mapping[str, Mapping[str, Any]]) -> dict[str, TargetRef]:
-    """Inverse of :func:`bindings_to_wire`; TargetError names a bad binding.
-
-    Ground-target keys outside ``kind/name/level/subpath/select`` are arguments, with or
-    without the ``arg.`` prefix.
-    """
-    out: dict[str, TargetRef] = {}
-    for param, flat in bindings.items():
-        d: dict[str, Any] = {}
-        args: dict[str, Any] = {}
-        for k, v in flat.items():
-            if k in _REF_FIELDS:
-                d[k] = v
-            else:
-                args[k[len(ARG_PREFIX) :] if k.startswith(ARG_PREFIX) else k] = v
-        if args:
-            if d.get("kind") != "ground":
-                raise TargetError(f"binding {param}: only ground targets take arguments")
-            d["args"] = args
-        out[param] = TargetRef.from_dict(d, f"binding {param}")
-    return out
+    """Inverse of :func:`bindings_to_wire`; TargetError names a bad binding."""
+    return {p: TargetRef.from_dict(d, f"binding {p}") for p, d in bindings.items()}
 
 
 class AgentLink:

@@ -159,13 +159,15 @@ def test_command_seq_rises_per_agent_and_above_what_agents_applied() -> None:
     assert SeqCounter().base > SeqCounter(base=0).base  # restarts start above earlier numbers
 
 
-def test_unsendable_bindings_are_counted_not_sent() -> None:
+def test_bindings_with_arguments_are_sent_and_unsendable_ones_counted() -> None:
     from swarm_agent.targets import ground
 
     sent: list[tuple[str, Command]] = []
     subs = NetSubordinates(FeatureTable(["a"]), lambda a, c: sent.append((a, c)), SeqCounter(), {})
     subs.command(np.array([0]), "GoTo", {"target": ground("ClosestAgent", type="excavator")})
-    assert sent == [] and subs.unsendable == 1
+    assert sent[0][1].bindings["target"]["args"] == {"type": "excavator"}
+    subs.command(np.array([0]), "GoTo", {"target": ground("ClosestAgent", type="x" * 300)})
+    assert len(sent) == 1 and subs.unsendable == 1
 
 
 def test_lockstep_gate_waits_for_every_agent_or_times_out() -> None:

@@ -153,8 +153,8 @@ def test_bindings_round_trip_through_a_command(bindings: dict) -> None:
 
 
 def test_bindings_reject_arguments_on_non_ground_targets() -> None:
-    with pytest.raises(TargetError, match="only ground"):
-        bindings_from_wire({"t": {"kind": "self", "arg.x": 1}})
+    with pytest.raises(TargetError, match="unknown field"):
+        bindings_from_wire({"t": {"kind": "self", "args": {"x": 1}}})
 
 
 # -- driver loading ---------------------------------------------------------------------------
