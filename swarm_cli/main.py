@@ -11,37 +11,42 @@ import importlib
 import logging
 import sys
 
-# Dotted module paths; each has ``register(subparsers) -> None``.
-SUBCOMMANDS: list[str] = [
-    "swarm_cli.demo_cli",
-    "controller_host.router",
-    "controller_host.scale_cli",
-    "sim_bridge.sim_cli",
-    "swarm_agent.agent_process",
-    "controller_host.host",
-    "swarm_cli.up",
-    "swarm_cli.experiment",
-]
+# Command -> the module that registers it (``register(subparsers) -> None``). Only the module
+# of the command being run is imported, so a robot's ``swarm agent`` does not load the
+# simulator, the statistics or the plotting stack.
+SUBCOMMANDS: dict[str, str] = {
+    "demo": "swarm_cli.demo_cli",
+    "router": "controller_host.router",
+    "scale": "controller_host.scale_cli",
+    "sim": "sim_bridge.sim_cli",
+    "agent": "swarm_agent.agent_process",
+    "host": "controller_host.host",
+    "up": "swarm_cli.up",
+    "experiment": "swarm_cli.experiment",
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the top-level parser with every registered subcommand."""
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """Build the top-level parser: every subcommand, or only the one ``argv`` names."""
     parser = argparse.ArgumentParser(
         prog="swarm",
         description="hitab-swarm: teach robot fleets coordinated behaviors by demonstration.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="example:\n  swarm demo forage --episodes 20 --seed 1",
+        epilog="example:\n  swarm demo forage --episodes 20 --seed 0",
     )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for dotted in SUBCOMMANDS:
+    wanted = next((a for a in argv or [] if not a.startswith("-")), None)
+    modules = [SUBCOMMANDS[wanted]] if wanted in SUBCOMMANDS else list(SUBCOMMANDS.values())
+    for dotted in dict.fromkeys(modules):
         importlib.import_module(dotted).register(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv`` and run the chosen subcommand; returns the process exit status."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s %(message)s")
