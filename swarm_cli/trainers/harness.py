@@ -128,6 +128,8 @@ class Lesson:
         correct_ticks: ticks of corrective training after the first fit (0: none).
         bindings: what the draft's parameter slots are bound to while training.
         stop_on: end an episode when the trainer switches into this state.
+        event: called every demonstration tick with the scene and the session, for what a
+            trainer does to the world to show a case (e.g. take away the ore being approached).
     """
 
     draft: HFA
@@ -138,6 +140,7 @@ class Lesson:
     correct_ticks: int = 0
     bindings: Mapping[str, TargetRef] = field(default_factory=dict)
     stop_on: str | None = None
+    event: Callable[[Scene, TrainingSession], None] | None = None
 
 
 @dataclass
@@ -151,9 +154,16 @@ class LessonReport:
 
 
 def _drive(
-    s: TrainingSession, scene: Scene, decide: Decide, ticks: int, stop_on: str | None
+    s: TrainingSession,
+    scene: Scene,
+    decide: Decide,
+    ticks: int,
+    stop_on: str | None,
+    event: Callable[[Scene, TrainingSession], None] | None = None,
 ) -> None:
     for _ in range(ticks):
+        if event is not None:
+            event(scene, s)
         scene.step()
         choice = decide(s.state, s.features())
         if choice == KEEP:
@@ -189,7 +199,7 @@ def teach(lesson: Lesson, library: Library, *, seed: int) -> tuple[HFA, LessonRe
     for ep in range(lesson.episodes):
         scene, runner, row = lesson.setup(seed + 101 * ep)
         s = TrainingSession(runner, row, hfa.with_samples(samples), bindings=dict(lesson.bindings))
-        _drive(s, scene, lesson.decide, lesson.ticks, lesson.stop_on)
+        _drive(s, scene, lesson.decide, lesson.ticks, lesson.stop_on, lesson.event)
         if lesson.correct_ticks and ep == lesson.episodes - 1:
             s.fit()
             corrections += _correct(s, scene, lesson.decide, lesson.correct_ticks)

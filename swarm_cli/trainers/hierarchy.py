@@ -1,0 +1,591 @@
+"""Demonstrators for the mining hierarchy (paper §6), bottom-up.
+
+The paper's Realign and StayOnCircle HFAs are called ``RealignLeader`` and ``KeepOnCircle``
+here, because the atomic behaviors they are built on already carry the paper's names.
+
+Individual behaviors first (formation leaders, support agents, excavator, spotters), each taught
+on one robot of a one-team scene and copied to its type; then the joint behaviors (data); then
+the controllers, one level at a time: Support, Defense, Mining (InitILeaders, AlignILeaders,
+SurroundExcavators, MineOre), Locating and MultiMine, each taught by switching joint behaviors
+while watching group features.
+
+Targets with hierarchy context (paper §3, HITAB.md): the Excavator is ``level=1, subpath=1[*]``
+from a formation leader; the peer leaders are ``level=1, subpath=0[*:1[*]]``; the formation
+leader is ``level=1, subpath=1[*]`` from a support agent; the Locating team's spotters are
+``level=1, subpath=1[*]`` from the excavator.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from controller_host.controllers import (
+    JointBehavior,
+    JointGroup,
+    composite_feature,
+    group_feature,
+)
+from swarm_agent.hfa import DONE, HFA, FeatureSpec, StateSpec
+from swarm_agent.learning.model import FeatureKind
+from swarm_agent.library import Library
+from swarm_agent.targets import TargetRef, ground, hier, param
+from swarm_cli.trainers.harness import Lesson, LessonReport, Scene, teach
+
+__all__ = ["JOINTS", "hierarchy_lessons", "train_hierarchy"]
+
+CAT, CONT, TOR = FeatureKind.CATEGORICAL, FeatureKind.CONTINUOUS, FeatureKind.TOROIDAL
+RADIUS = 60.0  # formation radius around the excavator
+EXCAVATOR = hier(1, "1[*]")  # from a formation leader (Defense group 1)
+PEER = hier(1, "0[*:1[*]]")  # peer formation leaders, from a formation leader
+LEADER = hier(1, "1[*]")  # from an agent under Support
+SPOTTERS = hier(1, "1[*]", "closest")  # the Locating team's spotters, from the excavator
+THREAT = ground("ClosestThreat")
+FREE_ORE = ground("ClosestUnattachedOre")
+
+
+def _s(
+    name: str, behavior: str = "", bind: dict[str, TargetRef] | None = None, **args
+) -> StateSpec:
+    return StateSpec(
+        name, behavior, tuple(sorted((bind or {}).items())), tuple(sorted(args.items()))
+    )
+
+
+def _f(label: str, name: str, kind: FeatureKind, bind: dict[str, TargetRef] | None = None, **args):
+    return FeatureSpec(
+        label, name, kind, tuple(sorted((bind or {}).items())), tuple(sorted(args.items()))
+    )
+
+
+# -- individual behaviors --------------------------------------------------------------------
+REALIGN = HFA(
+    name="RealignLeader",
+    agent_type="infantry",
+    params=("T",),
+    states=(
+        _s("start"),
+        _s("align", "Realign", {"target": param("T")}, radius=RADIUS),
+        _s("done", DONE),
+    ),
+    features=(
+        _f("rad", "RadiusError", CONT, {"target": param("T")}, radius=RADIUS),
+        _f("ori", "OrientationError", TOR, {"target": param("T")}),
+    ),
+    doc="Move to the formation radius around T, T on the right; Done when there.",
+)
+
+
+def _realign(state: str, f: np.ndarray) -> str | None:
+    rad, ori = f
+    if state == "start":
+        return "align"
+    if state == "align" and rad < 2.0 and abs(ori) < 0.25:
+        return "done"
+    return None
+
+
+STAY_ON_CIRCLE = HFA(
+    name="KeepOnCircle",
+    agent_type="infantry",
+    params=("T",),
+    states=(
+        _s("start"),
+        _s("orbit", "MoveAlongCircle", {"target": param("T")}, radius=RADIUS),
+        _s("fix", "RealignLeader", {"T": param("T")}),
+    ),
+    features=(
+        _f("rad", "RadiusError", CONT, {"target": param("T")}, radius=RADIUS),
+        _f("ori", "OrientationError", TOR, {"target": param("T")}),
+        _f("done", "@done", CAT),
+    ),
+    doc="Circle T; realign when off the circle or turned wrong.",
+)
+
+
+def _stay(state: str, f: np.ndarray) -> str | None:
+    rad, ori, done = f
+    if state == "start":
+        return "fix"
+    if state == "orbit" and (rad > 10.0 or abs(ori) > 1.0):
+        return "fix"
+    if state == "fix" and done:
+        return "orbit"
+    return None
+
+
+FIND_PEER = HFA(
+    name="FindPeer",
+    agent_type="infantry",
+    states=(
+        _s("start"),
+        _s("orbit", "MoveAlongCircle", {"target": EXCAVATOR}, radius=RADIUS),
+        _s("done", DONE),
+    ),
+    features=(_f("seen", "Perceives", CAT, {"target": PEER}),),
+    doc="Move around the circle until a peer leader is visible.",
+)
+
+
+def _find_peer(state: str, f: np.ndarray) -> str | None:
+    if state == "start":
+        return "orbit"
+    if state == "orbit" and f[0]:
+        return "done"
+    return None
+
+
+SPREAD_EVENLY = HFA(
+    name="SpreadEvenly",
+    agent_type="infantry",
+    states=(_s("start"), _s("circle", "KeepOnCircle", {"T": EXCAVATOR}), _s("done", DONE)),
+    features=(
+        _f("gap", "AngularGapImbalance", CONT, {"target": EXCAVATOR}, level=1, subpath="0[*:1[*]]"),
+        _f("vis", "ClosestVisibleIsClosest", CAT, {"target": PEER}),
+    ),
+    doc="Circle the excavator until the gaps to the peers ahead and behind are even.",
+)
+
+
+def _spread(state: str, f: np.ndarray) -> str | None:
+    gap, vis = f
+    if state == "start":
+        return "circle"
+    if state == "circle" and gap < 0.25 and vis:
+        return "done"
+    return None
+
+
+def _guard_hfa(name: str, agent_type: str, post: StateSpec, doc: str) -> HFA:
+    return HFA(
+        name=name,
+        agent_type=agent_type,
+        states=(_s("start"), post, _s("attack", "Attack", {"target": THREAT})),
+        features=(_f("thr", "ThreatDistance", CONT),),
+        doc=doc,
+    )
+
+
+DEFEND_POST = _guard_hfa(
+    "DefendPost",
+    "infantry",
+    _s("post", "FaceAway", {"target": EXCAVATOR}),
+    "Face away from the excavator (AlignDefensive); attack archers that come close.",
+)
+ESCORT = _guard_hfa(
+    "Escort",
+    "infantry",
+    _s("post", "Follow", {"target": LEADER}, distance=15.0),
+    "Stay with the formation leader; attack archers that come close.",
+)
+
+
+def _guard(state: str, f: np.ndarray) -> str | None:
+    thr = f[0]
+    if state == "start":
+        return "post"
+    if state == "post" and thr < 40.0:
+        return "attack"
+    if state == "attack" and thr > 55.0:
+        return "post"
+    return None
+
+
+PROSPECT = HFA(
+    name="Prospect",
+    agent_type="excavator",
+    states=(
+        _s("start"),
+        _s("seek", "GoTo", {"target": SPOTTERS}),
+        _s("attach", "Attach", {"target": FREE_ORE}),
+        _s("mine", "Mine"),
+    ),
+    features=(
+        _f("ore", "DistanceTo", CONT, {"target": FREE_ORE}),
+        _f("att", "Attached", CAT),
+    ),
+    doc="Follow the team's spotters until free ore is near, attach, mine until depleted.",
+)
+
+
+class _TakeOreAway:
+    """The trainer removes the deposit the excavator is about to attach to, once, to show
+    what to do when the ore is lost (it reappears elsewhere, as a depleted deposit does)."""
+
+    def __init__(self) -> None:
+        self.done = False
+        self.waited = 0
+
+    def __call__(self, scene: Scene, s: object) -> None:
+        if self.done or getattr(s, "state", "") != "attach":
+            return
+        self.waited += 1
+        if self.waited < 3:
+            return
+        st = scene.world.state
+        ex = st.pos[getattr(s, "agent", 0)]
+        k = int(np.argmin(np.linalg.norm(st.dep_pos - ex, axis=1)))
+        from sim_bridge.mining.rules import _relocate
+
+        _relocate(st, k)
+        self.done = True
+
+
+def _prospect(state: str, f: np.ndarray) -> str | None:
+    ore, att = f
+    if state == "start":
+        return "seek"
+    if state == "seek" and ore < 100.0:
+        return "attach"
+    if state == "attach" and att:
+        return "mine"
+    if state == "attach" and not att and ore > 100.0:  # the ore is gone: look again
+        return "seek"
+    if state == "mine" and not att:
+        return "seek"
+    return None
+
+
+SEEK_ORE = HFA(
+    name="SeekOre",
+    agent_type="spotter",
+    states=(_s("start"), _s("wander", "Wander"), _s("hold", "Follow", {"target": FREE_ORE})),
+    features=(_f("vis", "Visible", CAT, {"target": FREE_ORE}),),
+    doc="Search for free ore; stay by it so the team can find it.",
+)
+
+
+def _seek(state: str, f: np.ndarray) -> str | None:
+    if state == "start":
+        return "wander"
+    if state == "wander" and f[0]:
+        return "hold"
+    if state == "hold" and not f[0]:
+        return "wander"
+    return None
+
+
+# -- joint behaviors (data, no code) ---------------------------------------------------------
+def _j(name: str, ctype: str, *groups: tuple[int, str, dict[str, TargetRef]], doc: str = ""):
+    return JointBehavior(
+        name,
+        ctype,
+        tuple(JointGroup(g, b, tuple(sorted(bind.items()))) for g, b, bind in groups),
+        doc,
+    )
+
+
+JOINTS = (
+    _j(
+        "S_Protect",
+        "Support",
+        (0, "Escort", {}),
+        (1, "Shield", {"target": LEADER, "threat": THREAT}),
+        (2, "KeepBehind", {"target": LEADER, "threat": THREAT}),
+        doc="Support agents keep with their formation leader, shield and spot for it.",
+    ),
+    _j("D_Position", "Defense", (1, "RealignLeader", {"T": EXCAVATOR}), (0, "SupportLeader", {})),
+    _j("D_FindPeer", "Defense", (1, "FindPeer", {}), (0, "SupportLeader", {})),
+    _j("D_Spread", "Defense", (1, "SpreadEvenly", {}), (0, "SupportLeader", {})),
+    _j("D_Align", "Defense", (1, "DefendPost", {}), (0, "SupportLeader", {})),
+    _j("D_Travel", "Defense", (1, "Follow", {"target": EXCAVATOR}), (0, "SupportLeader", {})),
+    _j("PositionILeader", "Mining", (0, "DefPosition", {})),
+    _j("FindPeerILeader", "Mining", (0, "DefFindPeer", {})),
+    _j("SpreadILeader", "Mining", (0, "DefSpread", {})),
+    _j("AlignDefensive", "Mining", (0, "DefAlign", {})),
+    _j("M_Travel", "Mining", (1, "Prospect", {}), (0, "DefTravel", {})),
+    _j("L_Search", "Locating", (1, "SeekOre", {}), (0, "MineOre", {})),
+    _j("MM_All", "MultiMine", (0, "Locate", {})),
+)
+
+
+# -- controller behaviors --------------------------------------------------------------------
+SUPPORT_LEADER = HFA(
+    name="SupportLeader",
+    agent_type="Support",
+    states=(_s("start"), _s("protect", "S_Protect")),
+    features=(
+        group_feature("inf_err", 0, "RadiusError", "max", bind={"target": LEADER}, radius=15.0),
+        group_feature("sh_err", 1, "RadiusError", "max", bind={"target": LEADER}, radius=5.0),
+        group_feature("sp_err", 2, "RadiusError", "max", bind={"target": LEADER}, radius=30.0),
+        composite_feature("DefenseAligned", ["inf_err", "sh_err", "sp_err"], "max"),
+    ),
+    doc="Protect the formation leader; DefenseAligned = Max of the three groups' errors.",
+)
+
+
+def _defense(name: str, joint: str) -> HFA:
+    return HFA(
+        name=name,
+        agent_type="Defense",
+        states=(_s("start"), _s("run", joint)),
+        features=(
+            group_feature("LeaderDone", 1, "@done", "all", kind=CAT),
+            group_feature("SupAligned", 0, "DefenseAligned", "max"),
+        ),
+        doc=f"Run {joint}; pass the leader's Done and the support's alignment up.",
+    )
+
+
+DEFENSE_HFAS = tuple(
+    _defense(n, j)
+    for n, j in (
+        ("DefPosition", "D_Position"),
+        ("DefFindPeer", "D_FindPeer"),
+        ("DefSpread", "D_Spread"),
+        ("DefAlign", "D_Align"),
+        ("DefTravel", "D_Travel"),
+    )
+)
+_ALL_DONE = group_feature("all_done", 0, "LeaderDone", "min", kind=CAT)
+
+
+def _two_step(name: str, first: str, second: str, doc: str) -> HFA:
+    return HFA(
+        name=name,
+        agent_type="Mining",
+        states=(_s("start"), _s("first", first), _s("second", second), _s("done", DONE)),
+        features=(_ALL_DONE,),
+        doc=doc,
+    )
+
+
+INIT_ILEADERS = _two_step(
+    "InitILeaders",
+    "PositionILeader",
+    "FindPeerILeader",
+    "Leaders to the radius, then around the circle until a peer is visible.",
+)
+ALIGN_ILEADERS = HFA(
+    name="AlignILeaders",
+    agent_type="Mining",
+    states=(_s("start"), _s("spread", "SpreadILeader"), _s("align", "AlignDefensive")),
+    features=(_ALL_DONE,),
+    doc="Spread the leaders evenly, then turn them outward.",
+)
+SURROUND = HFA(
+    name="SurroundExcavators",
+    agent_type="Mining",
+    states=(_s("start"), _s("init", "InitILeaders"), _s("align", "AlignILeaders")),
+    features=(_f("done", "@done", CAT),),
+    doc="InitILeaders until Done, then AlignILeaders (paper Figure 3).",
+)
+MINE_ORE = HFA(
+    name="MineOre",
+    agent_type="Mining",
+    states=(_s("start"), _s("travel", "M_Travel"), _s("surround", "SurroundExcavators")),
+    features=(
+        group_feature("mining", 1, "Mining", "any", kind=CAT),
+        group_feature("SupAligned", 0, "SupAligned", "max"),
+        group_feature("LeadersDone", 0, "LeaderDone", "min", kind=CAT),
+        composite_feature("DefenseAligned", ["SupAligned", "LeadersDone"], "max"),
+    ),
+    doc="Travel with the spotters to ore; surround the excavator while it mines.",
+)
+LOCATE = HFA(
+    name="Locate",
+    agent_type="Locating",
+    states=(_s("start"), _s("search", "L_Search")),
+    features=(group_feature("found", 1, "Visible", "any", kind=CAT, bind={"target": FREE_ORE}),),
+    doc="Spotters search for ore for the mining team.",
+)
+MULTI_MINE = HFA(
+    name="MultiMine",
+    agent_type="MultiMine",
+    states=(_s("start"), _s("all", "MM_All")),
+    features=(group_feature("teams_mining", 0, "found", "sum"),),
+    doc="Every Locating team mines in parallel.",
+)
+
+
+# -- the trainer's judgement for controllers -------------------------------------------------
+def _first_then(
+    first: str, second: str, end: str | None
+) -> Callable[[str, np.ndarray], str | None]:
+    def decide(state: str, f: np.ndarray) -> str | None:
+        if state == "start":
+            return first
+        if state == first and f[0]:
+            return second
+        if end is not None and state == second and f[0]:
+            return end
+        return None
+
+    return decide
+
+
+def _start_only(target: str) -> Callable[[str, np.ndarray], str | None]:
+    def decide(state: str, f: np.ndarray) -> str | None:
+        return target if state == "start" else None
+
+    return decide
+
+
+def _mine_ore(state: str, f: np.ndarray) -> str | None:
+    mining = f[0]
+    if state == "start":
+        return "travel"
+    if state == "travel" and mining:
+        return "surround"
+    if state == "surround" and not mining:
+        return "travel"
+    return None
+
+
+# -- scenes ----------------------------------------------------------------------------------
+class _Team:
+    """Who is who in a one-team scene."""
+
+    def __init__(self, scene: Scene) -> None:
+        self.scene = scene
+        self.mining = scene.controllers_of("Mining")[0]
+        self.defense = scene.controllers_of("Defense")
+        self.support = scene.controllers_of("Support")
+        self.leaders = [scene.members(d, 1)[0] for d in self.defense]
+        self.excavator = scene.members(self.mining, 1)[0]
+        self.locating = scene.controllers_of("Locating")[0]
+        self.scouts = list(scene.members(self.locating, 1))
+        self.support_agents = {
+            g: [a for s in self.support for a in scene.members(s, g)] for g in range(3)
+        }
+
+    def row(self, agent: str) -> int:
+        return self.scene.row_of(agent)
+
+    def settle(self, ticks: int) -> None:
+        for _ in range(ticks):
+            self.scene.step()
+
+
+def _scene(lib: Library, seed: int, archers: int = 0) -> tuple[Scene, _Team]:
+    sc = Scene(lib, seed=seed, archers=archers)
+    return sc, _Team(sc)
+
+
+def _mining_scene(lib: Library, seed: int, archers: int) -> tuple[Scene, _Team]:
+    """A team whose excavator is mining (the trainer parked it on ore), archers about."""
+    sc, t = _scene(lib, seed, archers)
+    sc.command([t.excavator], "Prospect")
+    sc.command(t.scouts, "SeekOre")
+    for _ in range(3000):
+        sc.step()
+        if sc.world.sense().mining[t.row(t.excavator)]:
+            break
+    return sc, t
+
+
+def hierarchy_lessons(lib: Library) -> list[Lesson]:
+    """Every lesson of the hierarchy, in the order they must be taught."""
+
+    def leader_scene(seed: int) -> tuple[Scene, object, int]:
+        sc, t = _scene(lib, seed)
+        return sc, sc.robots, t.row(t.leaders[0])
+
+    def ring_scene(seed: int) -> tuple[Scene, object, int]:
+        sc, t = _scene(lib, seed)
+        sc.command(t.leaders, "RealignLeader", {"T": EXCAVATOR})
+        t.settle(150)
+        return sc, sc.robots, t.row(t.leaders[0])
+
+    def drifting_scene(seed: int) -> tuple[Scene, object, int]:
+        sc, t = _scene(lib, seed)
+        sc.command([t.excavator], "Wander", {})  # the excavator moves off: the circle drifts
+        return sc, sc.robots, t.row(t.leaders[0])
+
+    def guard_scene(trainee: str) -> Callable[[int], tuple[Scene, object, int]]:
+        def setup(seed: int) -> tuple[Scene, object, int]:
+            sc, t = _mining_scene(lib, seed, archers=80)
+            sc.command(t.leaders, "RealignLeader", {"T": EXCAVATOR})
+            t.settle(100)
+            if trainee == "leader":
+                return sc, sc.robots, t.row(t.leaders[0])
+            sc.command(t.leaders, "DefendPost")
+            return sc, sc.robots, t.row(t.support_agents[0][0])
+
+        return setup
+
+    def excavator_scene(seed: int) -> tuple[Scene, object, int]:
+        sc, t = _scene(lib, seed)
+        sc.command(t.scouts, "SeekOre")
+        return sc, sc.robots, t.row(t.excavator)
+
+    def scout_scene(seed: int) -> tuple[Scene, object, int]:
+        sc, t = _scene(lib, seed)
+        return sc, sc.robots, t.row(t.scouts[0])
+
+    def ctl_scene(ctype: str, prep: Callable[[Scene, _Team], None] | None = None, archers: int = 0):
+        def setup(seed: int) -> tuple[Scene, object, int]:
+            sc, t = _scene(lib, seed, archers)
+            if prep is not None:
+                prep(sc, t)
+            return sc, sc.controllers(ctype), 0
+
+        return setup
+
+    def travel_prep(sc: Scene, t: _Team) -> None:
+        sc.command(t.scouts, "SeekOre")
+
+    def ring_prep(sc: Scene, t: _Team) -> None:
+        sc.controllers("Mining").command([0], "InitILeaders")
+        for _ in range(600):
+            sc.step()
+            if sc.controllers("Mining").done[0]:
+                break
+
+    L = Lesson
+    return [
+        L(REALIGN, _realign, leader_scene, 2, 300, bindings={"T": EXCAVATOR}, stop_on="done"),
+        L(
+            STAY_ON_CIRCLE,
+            _stay,
+            drifting_scene,
+            1,
+            600,
+            correct_ticks=300,
+            bindings={"T": EXCAVATOR},
+        ),
+        L(FIND_PEER, _find_peer, ring_scene, 2, 300, stop_on="done"),
+        L(SPREAD_EVENLY, _spread, ring_scene, 2, 400, stop_on="done"),
+        L(SEEK_ORE, _seek, scout_scene, 1, 800, correct_ticks=400),
+        L(PROSPECT, _prospect, excavator_scene, 1, 2500, correct_ticks=1000, event=_TakeOreAway()),
+        L(DEFEND_POST, _guard, guard_scene("leader"), 1, 800, correct_ticks=400),
+        L(ESCORT, _guard, guard_scene("support"), 1, 800, correct_ticks=400),
+        # controllers, bottom-up
+        L(SUPPORT_LEADER, _start_only("protect"), ctl_scene("Support"), 1, 5),
+        *(L(h, _start_only("run"), ctl_scene("Defense"), 1, 5) for h in DEFENSE_HFAS),
+        L(
+            INIT_ILEADERS,
+            _first_then("first", "second", "done"),
+            ctl_scene("Mining"),
+            1,
+            900,
+            stop_on="done",
+        ),
+        L(
+            ALIGN_ILEADERS,
+            _first_then("spread", "align", None),
+            ctl_scene("Mining", ring_prep),
+            1,
+            600,
+        ),
+        L(SURROUND, _first_then("init", "align", None), ctl_scene("Mining"), 1, 900),
+        L(MINE_ORE, _mine_ore, ctl_scene("Mining", travel_prep, archers=40), 1, 3000),
+        L(LOCATE, _start_only("search"), ctl_scene("Locating"), 1, 5),
+        L(MULTI_MINE, _start_only("all"), ctl_scene("MultiMine"), 1, 5),
+    ]
+
+
+def train_hierarchy(
+    lib: Library, *, seed: int = 0, log: Callable[[str], None] | None = None
+) -> list[LessonReport]:
+    """Teach the whole hierarchy into ``lib`` (which must accept joint behaviors)."""
+    say = log or (lambda _m: None)
+    reports = []
+    for j in JOINTS:
+        lib.put(j.to_dict(), kind="joint")
+    for lesson in hierarchy_lessons(lib):
+        _, rep = teach(lesson, lib, seed=seed)
+        say(f"{rep.name}: {rep.samples} samples, {rep.corrections} corrections {rep.per_state}")
+        reports.append(rep)
+    return reports
