@@ -32,10 +32,15 @@ __all__ = [
     "BASELINE_LESSONS",
     "Stage",
     "attack_mined_lesson",
+    "escort_excavator",
     "excavator_lesson",
+    "fickle_seeker",
     "guard_lesson",
     "infantry_lesson",
+    "knock_off",
     "lesson_seed",
+    "scripted_excavator",
+    "scripted_seeker",
     "seeker_lesson",
     "train_baseline",
 ]
@@ -470,7 +475,7 @@ def guard_decide(state: str, f: np.ndarray) -> str | None:
     return "guard" if f[0] else "wander"
 
 
-def guard_lesson(library: Library, agent_type: str, *, archers: int = 10) -> Lesson:
+def guard_lesson(library: Library, agent_type: str, *, archers: int = 40) -> Lesson:
     """Teach BaselineSpotter or BaselineShield; the infantry starts just out of its sight."""
     vision = {"spotter": 250.0, "shield": 150.0}[agent_type]
 
@@ -491,7 +496,9 @@ def guard_lesson(library: Library, agent_type: str, *, archers: int = 10) -> Les
                 return stage, stage.robots, me
         raise RuntimeError(f"no layout for the {agent_type} lesson near seed {seed}")
 
-    return Lesson(guard_draft(agent_type), guard_decide, setup, ticks=500, correct_ticks=300)
+    # The archers only pass by (nobody mines), but a guard stepping in front of one can lose
+    # sight of its infantry: the long corrective run lets the trainer show what to do then.
+    return Lesson(guard_draft(agent_type), guard_decide, setup, ticks=500, correct_ticks=1000)
 
 
 # -- all of it ----------------------------------------------------------------------------------
