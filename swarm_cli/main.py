@@ -23,6 +23,7 @@ SUBCOMMANDS: dict[str, str] = {
     "host": "controller_host.host",
     "up": "swarm_cli.up",
     "experiment": "swarm_cli.experiment",
+    "train": "swarm_cli.train_cli",
 }
 
 

@@ -40,6 +40,7 @@ RADIUS = 60.0  # formation radius around the excavator
 EXCAVATOR = hier(1, "1[*]")  # from a formation leader (Defense group 1)
 PEER = hier(1, "0[*:1[*]]")  # peer formation leaders, from a formation leader
 LEADER = hier(1, "1[*]")  # from an agent under Support
+EXCAVATOR_FROM_SUPPORT = hier(2, "1[*]")  # Support > Defense > Mining: group 1 is the excavator
 SPOTTERS = hier(1, "1[*]", "closest")  # the Locating team's spotters, from the excavator
 THREAT = ground("ClosestThreat")
 FREE_ORE = ground("ClosestUnattachedOre")
@@ -281,9 +282,9 @@ JOINTS = (
         "S_Protect",
         "Support",
         (0, "Escort", {}),
-        (1, "Shield", {"target": LEADER, "threat": THREAT}),
+        (1, "Shield", {"target": EXCAVATOR_FROM_SUPPORT, "threat": THREAT}),
         (2, "KeepBehind", {"target": LEADER, "threat": THREAT}),
-        doc="Support agents keep with their formation leader, shield and spot for it.",
+        doc="Infantry escort the formation leader, shields cover the excavator, spotters spot.",
     ),
     _j("D_Position", "Defense", (1, "RealignLeader", {"T": EXCAVATOR}), (0, "SupportLeader", {})),
     _j("D_FindPeer", "Defense", (1, "FindPeer", {}), (0, "SupportLeader", {})),
