@@ -3,9 +3,12 @@
 Each lesson is what a trainer would do at the console: arrange a scene with atomic commands to
 the other robots (a *stagehand* playing their parts), choose a draft HFA with a handful of
 features, and switch the trainee's state from those features only. :func:`train_baseline`
-teaches the six behaviors in dependency order: AttackMined first (the infantry lesson's archers
-run it), BaselineExcavator (with a scripted seeker), BaselineSeeker (with the learned excavator
-coming to mine its deposit), then BaselineInfantry, BaselineSpotter and BaselineShield.
+teaches the six behaviors in :data:`BASELINE_LESSONS` order: AttackMined first (the infantry
+lesson's archers run it), BaselineExcavator (with a scripted seeker), BaselineSeeker (with a
+scripted excavator tagging along to mine what it marks), then BaselineInfantry,
+BaselineSpotter and BaselineShield. Scene help is atomic commands to the other robots; the
+only direct touches of the world are the trainer's disturbances (:func:`knock_off`) and the
+lessons' small deposits (:class:`Stage` ``deposit_ore``), both to show rare events quickly.
 
 The archer lesson trains on the archers' own runner (``scene.batch.archer_runtime.runner``):
 the scene is built on a scratch library holding only the draft AttackMined, so MiningBatch's
@@ -32,6 +35,7 @@ __all__ = [
     "BASELINE_LESSONS",
     "Stage",
     "attack_mined_lesson",
+    "describe",
     "escort_excavator",
     "excavator_lesson",
     "fickle_seeker",
