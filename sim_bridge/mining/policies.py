@@ -1,8 +1,8 @@
 """Scripted placeholder policies and the lockstep batch runner.
 
-A policy maps the SensorFrame of the robots it drives to their ActuatorFrame, vectorized over
-robots. The learned HFA behaviors plug in later through the same :class:`Policy` protocol and
-:func:`resolve_policy`.
+A policy maps the SensorFrame of the robots it drives to their ActuatorFrame in one call for
+all robots (the scripted ones are compiled loops in kernels.py). The learned HFA behaviors
+plug in later through the same :class:`Policy` protocol and :func:`resolve_policy`.
 """
 
 from __future__ import annotations
@@ -12,10 +12,11 @@ from typing import Protocol
 
 import numpy as np
 
+from sim_bridge.mining import kernels
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.world import MiningWorld, slice_actuators, slice_frame
 from swarm_agent.domains.mining_types import ObjType
-from swarm_agent.hardware import Action, ActuatorFrame, PerceptFlag, SensorFrame
+from swarm_agent.hardware import ActuatorFrame, SensorFrame
 
 __all__ = [
     "ARCHER_POLICIES",
@@ -30,23 +31,8 @@ __all__ = [
     "resolve_policy",
 ]
 
-# Plain ints: IntEnum member lookups cost ~1 µs each in the hot path (Python 3.11).
-_A_ATTACH = int(Action.ATTACH)
-_A_ATTACK = int(Action.ATTACK)
-_A_MINE = int(Action.MINE)
-_A_NONE = int(Action.NONE)
-_A_SHIELD = int(Action.SHIELD)
 _T_ARCHER = int(ObjType.ARCHER)
-_T_EXCAVATOR = int(ObjType.EXCAVATOR)
 _T_INFANTRY = int(ObjType.INFANTRY)
-_T_ORE = int(ObjType.ORE)
-_T_SEEKER = int(ObjType.SEEKER)
-_T_SHIELD = int(ObjType.SHIELD)
-
-_DISABLED = int(PerceptFlag.DISABLED)
-_MINED = int(PerceptFlag.MINED)
-_ATTACHED = int(PerceptFlag.ATTACHED)
-_FRIEND = int(PerceptFlag.FRIEND)
 
 
 class Policy(Protocol):
@@ -90,7 +76,8 @@ class _Wander:
         self.heading = np.zeros(0)
         self.next_change = np.zeros(0, dtype=np.int64)
 
-    def directions(self, frame: SensorFrame) -> np.ndarray:
+    def directions(self, frame: SensorFrame) -> tuple[np.ndarray, np.ndarray]:
+        """(x, y) unit-vector components of each robot's wander heading this tick."""
         n = frame.n
         if len(self.heading) != n:
             self.heading = self.rng.uniform(-np.pi, np.pi, size=n)
@@ -100,17 +87,11 @@ class _Wander:
             self.heading[due] = self.rng.uniform(-np.pi, np.pi, size=len(due))
             self.next_change[due] = frame.tick + self.rng.integers(30, 71, size=len(due))
         margin = 20.0
-        near_wall = np.any((frame.pos < margin) | (frame.pos > self.size - margin), axis=1)
-        if near_wall.any():
+        near_wall = kernels.rows_in_band(frame.pos, margin, self.size - margin)
+        if len(near_wall):
             inward = self.size / 2.0 - frame.pos[near_wall]
             self.heading[near_wall] = np.arctan2(inward[:, 1], inward[:, 0])
-        return np.stack([np.cos(self.heading), np.sin(self.heading)], axis=1)
-
-
-def _towards(frame: SensorFrame, idx: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """Unit vectors from robots ``rows`` to their percepts ``idx[rows]``."""
-    rel = frame.p_rel[idx[rows]]
-    return rel / np.maximum(np.linalg.norm(rel, axis=1, keepdims=True), 1e-9)
+        return np.cos(self.heading), np.sin(self.heading)
 
 
 class RandomPolicy:
@@ -128,51 +109,26 @@ class RandomPolicy:
     def act(self, frame: SensorFrame, out: ActuatorFrame) -> None:
         """Commands for mining agents (rows of other types are left untouched)."""
         cfg = self.config
-        vmax = self.vmax[frame.type]
-        out.vel[:] = self.wander.directions(frame) * vmax[:, None]
-        owner_type = frame.type[frame.p_owner]
-        live = (frame.p_flags & _DISABLED) == 0
-        ore = frame.p_type == _T_ORE
-
-        # Excavators (and seekers for unmarked deposits): go, attach, mine / wait.
-        dig = nearest_percept(frame, ore & (owner_type == _T_EXCAVATOR))
-        mark = nearest_percept(
-            frame, ore & ((frame.p_flags & _ATTACHED) == 0) & (owner_type == _T_SEEKER)
+        dir_x, dir_y = self.wander.directions(frame)
+        kernels.random_policy(
+            frame.p_owner,
+            frame.p_type,
+            frame.p_id,
+            frame.p_rel,
+            frame.p_dist,
+            frame.p_flags,
+            frame.type,
+            frame.attached,
+            dir_x,
+            dir_y,
+            self.vmax[frame.type],
+            0.5 * cfg.attach_reach,
+            cfg.specs[_T_INFANTRY].attack_range,
+            cfg.shield_radius,
+            out.vel,
+            out.action,
+            out.target,
         )
-        goal = np.where(dig >= 0, dig, mark)
-        rows = np.flatnonzero(goal >= 0)
-        if len(rows):
-            g = goal[rows]
-            out.vel[rows] = _towards(frame, goal, rows) * vmax[rows, None]
-            close = frame.p_dist[g] <= 0.5 * cfg.attach_reach
-            out.vel[rows[close]] = 0.0
-            there = rows[close]
-            dep = frame.p_id[g[close]]
-            attached = frame.attached[there] == dep
-            out.action[there] = np.where(attached, _A_MINE, _A_ATTACH)
-            out.target[there] = dep
-            seekers = there[frame.type[there] == _T_SEEKER]
-            out.action[seekers[frame.attached[seekers] >= 0]] = _A_NONE
-        busy = np.flatnonzero((frame.attached >= 0) & (frame.type == _T_EXCAVATOR))
-        out.vel[busy] = 0.0
-        out.action[busy] = _A_MINE
-        out.target[busy] = frame.attached[busy]
-
-        # Infantry attack the closest live archer in range.
-        foe = (frame.p_type == _T_ARCHER) & live
-        foe &= frame.p_dist <= cfg.specs[_T_INFANTRY].attack_range
-        hit = nearest_percept(frame, foe & (owner_type == _T_INFANTRY))
-        rows = np.flatnonzero(hit >= 0)
-        out.action[rows] = _A_ATTACK
-        out.target[rows] = frame.p_id[hit[rows]]
-
-        # Shields cover the closest friendly infantry / excavator within shield reach.
-        ward = (frame.p_type == _T_INFANTRY) | (frame.p_type == _T_EXCAVATOR)
-        ward &= ((frame.p_flags & _FRIEND) != 0) & (frame.p_dist <= cfg.shield_radius)
-        cover = nearest_percept(frame, ward & (owner_type == _T_SHIELD))
-        rows = np.flatnonzero(cover >= 0)
-        out.action[rows] = _A_SHIELD
-        out.target[rows] = frame.p_id[cover[rows]]
 
 
 class AttackMined:
@@ -190,20 +146,23 @@ class AttackMined:
 
     def act(self, frame: SensorFrame, out: ActuatorFrame) -> None:
         """Commands for archer rows."""
-        vmax = self.vmax[frame.type]
-        out.vel[:] = self.wander.directions(frame) * vmax[:, None]
-        mined = (frame.p_type == _T_ORE) & ((frame.p_flags & _MINED) != 0)
-        goal = nearest_percept(frame, mined & (frame.p_dist <= self.trigger_range))
-        rows = np.flatnonzero(goal >= 0)
-        if len(rows):
-            out.vel[rows] = _towards(frame, goal, rows) * vmax[rows, None]
-        prey = (frame.p_type == _T_INFANTRY) | (frame.p_type == _T_EXCAVATOR)
-        prey &= (frame.p_flags & _DISABLED) == 0
-        prey &= frame.p_dist <= self.config.specs[_T_ARCHER].attack_range
-        hit = nearest_percept(frame, prey)
-        rows = np.flatnonzero(hit >= 0)
-        out.action[rows] = _A_ATTACK
-        out.target[rows] = frame.p_id[hit[rows]]
+        dir_x, dir_y = self.wander.directions(frame)
+        kernels.attack_mined(
+            frame.p_owner,
+            frame.p_type,
+            frame.p_id,
+            frame.p_rel,
+            frame.p_dist,
+            frame.p_flags,
+            dir_x,
+            dir_y,
+            self.vmax[frame.type],
+            self.trigger_range,
+            self.config.specs[_T_ARCHER].attack_range,
+            out.vel,
+            out.action,
+            out.target,
+        )
 
 
 POLICIES: dict[str, PolicyFactory] = {"random": RandomPolicy}

@@ -1,10 +1,10 @@
-"""Rules of the mining world, vectorized over agents: combat, shielding, spotting, mining,
-disabling, respawning and deposit relocation (paper §5, §7; mechanics ours where it is silent).
+"""Rules of the mining world: combat, shielding, spotting, mining, disabling, respawning and
+deposit relocation (paper §5, §7; mechanics ours where it is silent).
 
 Everything here acts on a :class:`WorldState`, the plain-array state of the world; physics
-lives in world.py. Actions of one tick are simultaneous: they are all judged on the state at
-the start of the tick, in this order: recover, detach / attach, shield, attack, zero health,
-mine, deposits.
+lives in world.py, the loops over agents in kernels.py. Actions of one tick are simultaneous:
+they are all judged on the state at the start of the tick, in this order: recover, detach /
+attach, shield, attack, zero health, mine, deposits.
 """
 
 from __future__ import annotations
@@ -13,28 +13,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sim_bridge.mining import kernels
 from sim_bridge.mining.constants import MiningConfig
-from swarm_agent.domains.mining_types import ObjType
-from swarm_agent.hardware import Action
 
 __all__ = [
     "STATE_ARRAYS",
     "TypeTable",
     "WorldState",
-    "recover",
     "resolve_actions",
-    "spotting",
 ]
 
-# Plain ints: IntEnum member lookups cost ~1 µs each in the hot path (Python 3.11).
-_A_ATTACH = int(Action.ATTACH)
-_A_ATTACK = int(Action.ATTACK)
-_A_DETACH = int(Action.DETACH)
-_A_MINE = int(Action.MINE)
-_A_SHIELD = int(Action.SHIELD)
-_T_INFANTRY = int(ObjType.INFANTRY)
-_T_SHIELD = int(ObjType.SHIELD)
-_T_SPOTTER = int(ObjType.SPOTTER)
+_NONE_F = np.zeros(0)
+_NONE_I = np.zeros(0, dtype=np.int64)
 
 # Dynamic arrays of WorldState, in snapshot order (everything else is derived or static).
 STATE_ARRAYS = (
@@ -135,180 +125,86 @@ class WorldState:
         return self.grid[self.spawn_cell]
 
 
-def spotting(s: WorldState) -> np.ndarray:
-    """(n_teams, n_archers): True where an active spotter of the team sees the archer."""
-    n_arch = s.n - s.n_mining
-    spot = np.nonzero((s.type == _T_SPOTTER) & ~s.disabled)[0]
-    out = np.zeros((s.n_teams, n_arch), dtype=bool)
-    if len(spot) == 0 or n_arch == 0:
-        return out
-    d2 = _dist2(s.pos[spot], s.pos[s.n_mining :])
-    sees = d2 <= (s.table.vision_range[spot] ** 2)[:, None]
-    for t in np.unique(s.team[spot]):  # loop over teams (<= 4), not agents
-        out[t] = sees[s.team[spot] == t].any(axis=0)
-    return out
-
-
-def recover(s: WorldState) -> None:
-    """Disabled mining agents whose time is up come back at full health."""
-    back = s.disabled & (s.disabled_until <= s.tick)
-    s.disabled[back] = False
-    s.health[back] = s.table.max_health[back]
-
-
 def resolve_actions(s: WorldState, action: np.ndarray, target: np.ndarray) -> None:
-    """Apply one tick's discrete actions and their consequences (not movement)."""
-    n = s.n
-    alive = ~s.disabled
-    s.mining[:] = False
-    s.dep_mined[:] = False
-    is_agent_target = (target >= 0) & (target < n)
-    tgt = np.where(is_agent_target, target, 0)
-    is_dep_target = (target >= n) & (target < n + len(s.dep_pos))
-    dep = np.where(is_dep_target, target - n, 0)
-
-    s.attached[(action == _A_DETACH) & alive] = -1
-    _attach(s, action, alive, is_dep_target, dep)
-    shielded = _shielding(s, action, alive, is_agent_target, tgt)
-    _attack(s, action, alive, is_agent_target, tgt, shielded)
-    _zero_health(s)
-    _mine(s, action)
-
-
-def _dist2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(len(a), len(b)) squared distances."""
-    d = a[:, None, :] - b[None, :, :]
-    return np.einsum("ijk,ijk->ij", d, d)
-
-
-def _rowdist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise distances of two (k, 2) arrays."""
-    d = a - b
-    return np.sqrt(np.einsum("ij,ij->i", d, d))
-
-
-def _attach(
-    s: WorldState, action: np.ndarray, alive: np.ndarray, is_dep: np.ndarray, dep: np.ndarray
-) -> None:
-    want = (action == _A_ATTACH) & alive & s.table.can_attach & is_dep
-    rows = np.nonzero(want)[0]
-    if len(rows):
-        ok = _rowdist(s.pos[rows], s.dep_pos[dep[rows]]) <= s.config.attach_reach
-        s.attached[rows[ok]] = dep[rows[ok]] + s.n
-
-
-def _shielding(
-    s: WorldState, action: np.ndarray, alive: np.ndarray, is_agent: np.ndarray, tgt: np.ndarray
-) -> np.ndarray:
-    """(n,) True for agents covered this tick by a shield that targets them and is close."""
-    shielded = np.zeros(s.n, dtype=bool)
-    rows = np.nonzero((action == _A_SHIELD) & alive & s.table.can_shield & is_agent)[0]
-    if len(rows):
-        t = tgt[rows]
-        ok = (t != rows) & (t < s.n_mining)
-        ok &= _rowdist(s.pos[rows], s.pos[t]) <= s.config.shield_radius
-        shielded[t[ok]] = True
-    return shielded
-
-
-def _attack(
-    s: WorldState,
-    action: np.ndarray,
-    alive: np.ndarray,
-    is_agent: np.ndarray,
-    tgt: np.ndarray,
-    shielded: np.ndarray,
-) -> None:
-    tb = s.table
-    cand = (action == _A_ATTACK) & alive & (tb.attack_damage > 0) & is_agent
-    cand &= s.next_attack <= s.tick
-    rows = np.nonzero(cand)[0]
-    if len(rows) == 0:
-        return
-    t = tgt[rows]
-    attacker_side = rows >= s.n_mining
-    ok = tb.attackable[t] & ~s.disabled[t] & (attacker_side != (t >= s.n_mining))
-    ok &= _rowdist(s.pos[rows], s.pos[t]) <= tb.attack_range[rows]
-    rows, t = rows[ok], t[ok]
-    if len(rows) == 0:
-        return
-    s.next_attack[rows] = s.tick + tb.attack_cooldown[rows]
-    p_hit = tb.attack_accuracy[rows].copy()
-    infantry = s.type[rows] == _T_INFANTRY
-    if infantry.any():
-        p_hit[_associated_spotted(s, rows, t) & infantry] = s.config.spotted_accuracy
-    hit = s.rng.random(len(rows)) < p_hit
-    rows, t = rows[hit], t[hit]
-    if len(rows) == 0:
-        return
-    dmg = tb.attack_damage[rows]
-    damage = np.zeros(s.n)
-    through = ~shielded[t]
-    np.add.at(damage, t[through], dmg[through])
-    # Splash: shields and spotters are not attackable but get hurt near a hit (absorbed or not).
-    splash = np.nonzero(((s.type == _T_SHIELD) | (s.type == _T_SPOTTER)) & alive)[0]
-    if len(splash):
-        near = _dist2(s.pos[t], s.pos[splash]) <= s.config.splash_radius**2
-        damage[splash] += s.config.splash_fraction * (near * dmg[:, None]).sum(axis=0)
-    s.health -= damage
-
-
-def _associated_spotted(s: WorldState, rows: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """(k,) True where attacker rows[k] has a same-team spotter within the association radius
-    that sees (is within vision range of) its target t[k]."""
-    spot = np.nonzero((s.type == _T_SPOTTER) & ~s.disabled)[0]
-    if len(spot) == 0:
-        return np.zeros(len(rows), dtype=bool)
-    same_team = s.team[rows][:, None] == s.team[spot][None, :]
-    assoc = _dist2(s.pos[rows], s.pos[spot]) <= s.config.spotter_assoc_radius**2
-    sees = _dist2(s.pos[t], s.pos[spot]) <= (s.table.vision_range[spot] ** 2)[None, :]
-    return (same_team & assoc & sees).any(axis=1)
-
-
-def _zero_health(s: WorldState) -> None:
-    """Mining agents at zero health get disabled in place; archers respawn at a spawn point."""
-    dead = (s.health <= 0.0) & ~s.disabled
-    if not dead.any():
-        return
-    rows = np.nonzero(dead)[0]
-    mining = rows[rows < s.n_mining]
-    if len(mining):
-        s.health[mining] = 0.0
-        s.disabled[mining] = True
-        s.disabled_until[mining] = s.tick + s.table.disable_ticks[mining]
-        s.frozen_pos[mining] = s.pos[mining]
-        s.vel[mining] = 0.0
-        np.add.at(s.losses, s.type[mining], 1)
-    archers = rows[rows >= s.n_mining]
-    if len(archers):
-        spawn = s.spawn
-        s.pos[archers] = spawn[s.rng.integers(0, len(spawn), size=len(archers))]
-        s.vel[archers] = 0.0
-        s.health[archers] = s.table.max_health[archers]
-        s.attached[archers] = -1
-        np.add.at(s.losses, s.type[archers], 1)
-
-
-def _mine(s: WorldState, action: np.ndarray) -> None:
-    """Excavators attached to a deposit and told to MINE extract ore; depleted deposits move."""
-    att = s.attached - s.n
-    rows = np.nonzero((action == _A_MINE) & ~s.disabled & s.table.can_mine & (s.attached >= 0))[0]
-    if len(rows):
-        d = att[rows]
-        rows, d = rows[s.dep_ore[d] > 0], d[s.dep_ore[d] > 0]
-    if len(rows) == 0:
-        return
-    rate = s.config.mine_rate
-    demand = np.bincount(d, minlength=len(s.dep_ore)) * rate
-    left = s.dep_ore
-    scale = np.where(demand > left, left / np.maximum(demand, 1e-300), 1.0)
-    got = rate * scale[d]
-    s.ore[rows] += got
-    np.add.at(s.ore_team, s.team[rows], got)
-    s.mining[rows] = True
-    s.dep_mined[d] = True
-    s.dep_ore = np.where(demand >= left, 0.0, left - demand)
-    for k in np.nonzero(s.dep_ore <= 0.0)[0]:  # at most a few deposits a tick
+    """One tick of rules (not movement): recover, detach / attach, shield, attack, zero
+    health, mine, deposits. Random draws, in this order: one uniform per attack that rolls,
+    one spawn point per archer to respawn, one free cell per depleted deposit."""
+    tb, cfg = s.table, s.config
+    shielded, rows, tgt, p_hit = kernels.rules_start(
+        s.tick,
+        s.n_mining,
+        action,
+        target,
+        s.type,
+        s.team,
+        s.pos,
+        s.dep_pos,
+        s.disabled,
+        s.disabled_until,
+        s.health,
+        tb.max_health,
+        s.attached,
+        s.mining,
+        s.dep_mined,
+        s.next_attack,
+        tb.can_attach,
+        tb.can_shield,
+        tb.attack_damage,
+        tb.attack_range,
+        tb.attack_accuracy,
+        tb.attack_cooldown,
+        tb.attackable,
+        tb.vision_range,
+        cfg.attach_reach,
+        cfg.shield_radius,
+        cfg.spotter_assoc_radius**2,
+        cfg.spotted_accuracy,
+    )
+    u = s.rng.random(len(rows)) if len(rows) else _NONE_F
+    archers = kernels.rules_damage(
+        u,
+        rows,
+        tgt,
+        p_hit,
+        shielded,
+        s.tick,
+        s.n_mining,
+        s.type,
+        s.pos,
+        s.vel,
+        s.health,
+        s.disabled,
+        s.disabled_until,
+        s.frozen_pos,
+        tb.attack_damage,
+        tb.disable_ticks,
+        s.losses,
+        cfg.splash_radius**2,
+        cfg.splash_fraction,
+    )
+    pick = s.rng.integers(0, len(s.spawn_cell), size=len(archers)) if len(archers) else _NONE_I
+    depleted = kernels.rules_mine(
+        archers,
+        pick,
+        s.grid,
+        s.spawn_cell,
+        s.pos,
+        s.vel,
+        s.health,
+        tb.max_health,
+        s.attached,
+        action,
+        s.disabled,
+        tb.can_mine,
+        s.team,
+        s.dep_ore,
+        cfg.mine_rate,
+        s.ore,
+        s.ore_team,
+        s.mining,
+        s.dep_mined,
+    )
+    for k in depleted:  # at most a few deposits a tick
         _relocate(s, int(k))
 
 

@@ -19,11 +19,12 @@ import numpy as np
 import pymunk
 import pymunk.batch as pb
 
+from sim_bridge.mining import kernels
 from sim_bridge.mining.constants import MiningConfig
-from sim_bridge.mining.perception import expand_runs, perceive
-from sim_bridge.mining.rules import STATE_ARRAYS, WorldState, recover, resolve_actions
+from sim_bridge.mining.perception import cos_half_fov, expand_runs, perceive
+from sim_bridge.mining.rules import STATE_ARRAYS, WorldState, resolve_actions
 from swarm_agent.domains.mining_types import ObjType, type_code, type_name
-from swarm_agent.hardware import ActuatorFrame, PerceptFlag, SensorFrame
+from swarm_agent.hardware import ActuatorFrame, SensorFrame
 
 __all__ = [
     "SNAPSHOT_FORMAT",
@@ -37,8 +38,6 @@ __all__ = [
 
 # Plain ints: IntEnum member lookups cost ~1 µs each in the hot path (Python 3.11).
 _T_ARCHER = int(ObjType.ARCHER)
-_T_ORE = int(ObjType.ORE)
-_T_SPOTTER = int(ObjType.SPOTTER)
 
 SNAPSHOT_FORMAT = "hitab-swarm/mining-world/1"
 # Types a mining team may contain (archers come from the config).
@@ -242,6 +241,8 @@ class MiningWorld:
         self._base = self._state_dict()
         self._log: list[tuple[np.ndarray, ...]] = []
         self._frame: SensorFrame | None = None
+        self._ids = np.arange(state.n, dtype=np.int64)
+        self._cos_half_fov = cos_half_fov(state.table.fov_deg)
         self.pending = ActuatorFrame.zeros(state.n)
         """Staging frame that :class:`SimHardware` writes into; see :meth:`step_pending`."""
 
@@ -280,29 +281,23 @@ class MiningWorld:
         if self._frame is not None and self._frame.tick == self.tick:
             return self._frame
         s = self.state
-        n = s.n
-        obj_pos = np.concatenate([s.pos, s.dep_pos])
-        obj_flags = np.zeros(n + len(s.dep_pos), dtype=np.int64)
-        obj_flags[:n][s.disabled] = PerceptFlag.DISABLED
-        dep_flags = obj_flags[n:]
-        dep_flags[s.dep_mined] |= PerceptFlag.MINED
-        att = s.attached[s.attached >= 0] - n
-        dep_flags[np.bincount(att, minlength=len(s.dep_pos)) > 0] |= PerceptFlag.ATTACHED
         p = perceive(
+            pos=s.pos,
+            dep_pos=s.dep_pos,
             heading=s.heading,
             vrange=s.table.vision_range,
-            fov_deg=s.table.fov_deg,
+            cos_half_fov=self._cos_half_fov,
             n_mining=s.n_mining,
+            type=s.type,
             team=s.team,
             n_teams=s.n_teams,
-            spotter=(s.type == _T_SPOTTER) & ~s.disabled,
-            obj_pos=obj_pos,
-            obj_flags=obj_flags,
+            disabled=s.disabled,
+            attached=s.attached,
+            dep_mined=s.dep_mined,
         )
-        obj_type = np.concatenate([s.type, np.full(len(s.dep_pos), int(_T_ORE))])
         self._frame = SensorFrame(
             tick=s.tick,
-            ids=np.arange(n, dtype=np.int64),
+            ids=self._ids.copy(),
             type=s.type.copy(),
             team=s.team.copy(),
             pos=s.pos.copy(),
@@ -315,7 +310,7 @@ class MiningWorld:
             mining=s.mining.copy(),
             ore=s.ore.copy(),
             p_owner=p.owner,
-            p_type=obj_type[p.obj],
+            p_type=p.type,
             p_id=p.obj,
             p_rel=p.rel,
             p_dist=p.dist,
@@ -334,13 +329,12 @@ class MiningWorld:
             self._built_tick = s.tick
             self._base = self._state_dict()
             self._log = []
-        vel = np.nan_to_num(np.asarray(act.vel, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
-        face = np.asarray(act.face, dtype=np.float64)
-        action = np.asarray(act.action, dtype=np.int64)
-        target = np.asarray(act.target, dtype=np.int64)
-        self._log.append((vel.copy(), face.copy(), action.astype(np.int8), target.copy()))
+        vel = kernels.sanitize(np.asarray(act.vel, dtype=np.float64))  # a copy
+        face = np.array(act.face, dtype=np.float64)
+        action = np.array(act.action, dtype=np.int64)
+        target = np.array(act.target, dtype=np.int64)
+        self._log.append((vel, face, action.astype(np.int8), target))
 
-        recover(s)
         resolve_actions(s, action, target)
         self._move(vel, face)
         s.tick += 1
@@ -353,28 +347,26 @@ class MiningWorld:
 
     def _move(self, vel: np.ndarray, face: np.ndarray) -> None:
         s = self.state
-        alive = ~s.disabled
-        speed = np.hypot(vel[:, 0], vel[:, 1])
-        vmax = s.table.max_speed
-        scale = np.where(speed > vmax, vmax / np.maximum(speed, 1e-300), 1.0)
-        vel = vel * scale[:, None]
-        vel[~alive] = 0.0
-        has_face = np.isfinite(face) & alive
-        along = ~has_face & alive & (speed > 1e-9)
-        new_heading = np.where(has_face, face, np.arctan2(vel[:, 1], vel[:, 0]))
-        turn = has_face | along
-        s.heading = np.where(turn, (new_heading + np.pi) % (2 * np.pi) - np.pi, s.heading)
+        vel, speed = kernels.move_pre(vel, s.table.max_speed, s.disabled)
+        # Heading along the clamped velocity: numpy's arctan2 (libm's differs in the last bit).
+        along = np.arctan2(vel[:, 1], vel[:, 0])
         self._physics.freeze(s.disabled)
         pos, vel = self._physics.step(s.pos, vel)
         # Disabled agents stay in place (paper §5) even when pushed by others.
-        pos[s.disabled] = s.frozen_pos[s.disabled]
-        vel[s.disabled] = 0.0
+        kernels.move_post(
+            pos,
+            vel,
+            s.heading,
+            face,
+            along,
+            speed,
+            s.disabled,
+            s.frozen_pos,
+            s.attached,
+            s.dep_pos,
+            s.config.attach_reach**2,
+        )
         s.pos, s.vel = pos, vel
-        att = np.nonzero(s.attached >= 0)[0]
-        if len(att):
-            d = s.pos[att] - s.dep_pos[s.attached[att] - s.n]
-            far = np.einsum("ij,ij->i", d, d) > s.config.attach_reach**2
-            s.attached[att[far]] = -1
 
     # ---- score ----------------------------------------------------------------------------
     def score(self) -> dict[str, Any]:
