@@ -377,7 +377,7 @@ MINE_ORE = HFA(
     agent_type="Mining",
     states=(_s("start"), _s("travel", "M_Travel"), _s("surround", "SurroundExcavators")),
     features=(
-        group_feature("mining", 1, "Mining", "any", kind=CAT),
+        group_feature("mining", 1, "Attached", "any", kind=CAT),
         group_feature("SupAligned", 0, "SupAligned", "max"),
         group_feature("LeadersDone", 0, "LeaderDone", "min", kind=CAT),
         composite_feature("DefenseAligned", ["SupAligned", "LeadersDone"], "max"),
