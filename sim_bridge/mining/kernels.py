@@ -21,6 +21,7 @@ import numpy as np
 
 __all__ = [
     "attack_mined",
+    "changed_rows",
     "move_post",
     "move_pre",
     "perceive",
@@ -129,16 +130,16 @@ def _plan(queries, radius, ox, oy, grid):
 
 
 @_jit
-def _sweep(queries, plan, s_pts, ox, oy, owner_is_query, hx, hy, vrange, cos_half, out):
-    """Pairs of each query object (in order) with its candidate points that pass the owner's
-    vision range and field of view, written to ``out`` = (owner, obj, rel, dist) from row 0
-    (room for every candidate); returns the count.
+def _sweep(queries, plan, s_pts, ox, oy, owner_is_query, hx, hy, vrange, cos_half):
+    """The candidate points of each query object that pass the owner's vision range and
+    field of view: (points (room for every candidate), offsets per query (Q + 1,)).
 
     The owner of a pair is the query if ``owner_is_query``, else the point (archers observed
     from the target's side).
     """
-    o_own, o_obj, o_rel, o_dist = out
-    runs, q_off = plan[0], plan[1]
+    runs, q_off, total = plan
+    hit = np.empty(total, np.int64)
+    h_off = np.zeros(len(queries) + 1, np.int64)
     m = 0
     for j in range(len(queries)):
         q = queries[j]
@@ -149,14 +150,14 @@ def _sweep(queries, plan, s_pts, ox, oy, owner_is_query, hx, hy, vrange, cos_hal
                 dx = ox[obj] - ox[own]
                 dy = oy[obj] - oy[own]
                 d2 = dx * dx + dy * dy
-                dist = math.sqrt(d2)
                 vr = vrange[own]
                 # Branch-free: about half the candidates fail, at random; write, then keep.
                 ok = (own != obj) & (d2 <= vr * vr)
-                ok &= dx * hx[own] + dy * hy[own] >= cos_half[own] * dist
-                o_own[m], o_obj[m], o_rel[m, 0], o_rel[m, 1], o_dist[m] = own, obj, dx, dy, dist
+                ok &= dx * hx[own] + dy * hy[own] >= cos_half[own] * math.sqrt(d2)
+                hit[m] = p
                 m += ok
-    return m
+        h_off[j + 1] = m
+    return hit, h_off
 
 
 @_jit
@@ -218,52 +219,63 @@ def perceive(
     a_radius = np.full(len(a_queries), vrange[n_mining:].max() if n_arch else 0.0)
     a_grid = _grid(np.arange(n_mining, n), ox, oy)
     a_plan = _plan(a_queries, a_radius, ox, oy, a_grid)
-    cap, cap_a = m_plan[2], a_plan[2]
-    owner = np.empty(cap + cap_a, np.int64)
-    obj = np.empty(cap + cap_a, np.int64)
-    rel = np.empty((cap + cap_a, 2))
-    dist = np.empty(cap + cap_a)
-    out = (owner, obj, rel, dist)
-    m_mining = _sweep(m_queries, m_plan, m_grid[0], ox, oy, True, hx, hy, vrange, cos_half, out)
-    t_own = np.empty(cap_a, np.int64)
-    t_obj = np.empty(cap_a, np.int64)
-    t_rel = np.empty((cap_a, 2))
-    t_dist = np.empty(cap_a)
-    tmp = (t_own, t_obj, t_rel, t_dist)
-    m_a = _sweep(a_queries, a_plan, a_grid[0], ox, oy, False, hx, hy, vrange, cos_half, tmp)
-    m = m_mining + m_a
+    m_hit, m_off = _sweep(m_queries, m_plan, m_grid[0], ox, oy, True, hx, hy, vrange, cos_half)
+    a_hit, a_off = _sweep(a_queries, a_plan, a_grid[0], ox, oy, False, hx, hy, vrange, cos_half)
+    m_mining = m_off[-1]
+    m = m_mining + a_off[-1]
+    owner = np.empty(m, np.int64)
+    obj = np.empty(m, np.int64)
+    rel = np.empty((m, 2))
+    dist = np.empty(m)
     flags = np.empty(m, np.int64)
     ptype = np.empty(m, np.int64)
-    if m_a:
-        start = np.zeros(n - n_mining + 1, np.int64)
-        for e in range(m_a):
-            start[t_own[e] - n_mining + 1] += 1
-        start[0] = m_mining
-        for a in range(n - n_mining):
-            start[a + 1] += start[a]
-        for e in range(m_a):
-            o = t_obj[e]
-            j = start[t_own[e] - n_mining]
-            start[t_own[e] - n_mining] += 1
-            owner[j], obj[j], dist[j] = t_own[e], o, t_dist[e]
-            rel[j, 0], rel[j, 1] = t_rel[e, 0], t_rel[e, 1]
-            flags[j] = obj_flags[o]  # archers see no archers: no FRIEND bits
+    # The sweep's float operations again: rel and dist are those the sweep judged.
+    for i in range(n_mining):
+        for j in range(m_off[i], m_off[i + 1]):
+            o = m_hit[j]
+            dx = ox[o] - ox[i]
+            dy = oy[o] - oy[i]
+            owner[j], obj[j], rel[j, 0], rel[j, 1] = i, o, dx, dy
+            dist[j] = math.sqrt(dx * dx + dy * dy)
+            flags[j] = m_flags[o]
             ptype[j] = o_type[o]
+    if m > m_mining:  # stable counting sort of the archers' pairs by owner
+        start = np.zeros(n_arch + 1, np.int64)
+        for e in range(a_off[-1]):
+            start[a_hit[e] - n_mining + 1] += 1
+        start[0] = m_mining
+        for a in range(n_arch):
+            start[a + 1] += start[a]
+        for t in range(len(a_queries)):
+            o = a_queries[t]
+            for e in range(a_off[t], a_off[t + 1]):
+                p = a_hit[e]
+                j = start[p - n_mining]
+                start[p - n_mining] += 1
+                dx = ox[o] - ox[p]
+                dy = oy[o] - oy[p]
+                owner[j], obj[j], rel[j, 0], rel[j, 1] = p, o, dx, dy
+                dist[j] = math.sqrt(dx * dx + dy * dy)
+                flags[j] = obj_flags[o]  # archers see no archers: no FRIEND bits
+                ptype[j] = o_type[o]
 
     # Spotting: an archer seen by an active spotter is SPOTTED for the spotter's whole team.
-    spotted = np.zeros((n_teams, n - n_mining), np.bool_)
-    for j in range(m_mining):
-        o = obj[j]
-        w = owner[j]
-        flags[j] = m_flags[o]
-        ptype[j] = o_type[o]
-        if n_mining <= o < n and obj_type[w] == T_SPOTTER and not disabled[w]:
-            spotted[team[w], o - n_mining] = True
-    for j in range(m_mining):
-        o = obj[j]
-        if n_mining <= o < n and spotted[team[owner[j]], o - n_mining]:
-            flags[j] |= F_SPOTTED
-    return owner[:m], obj[:m], rel[:m], dist[:m], flags, ptype, spotted
+    # Branch-free: slot team * n_arch + archer, or the spare last slot for non-archers.
+    spot = np.zeros(n_teams * n_arch + 1, np.bool_)
+    for i in range(n_mining):
+        if obj_type[i] == T_SPOTTER and not disabled[i]:
+            base = team[i] * n_arch - n_mining
+            for j in range(m_off[i], m_off[i + 1]):
+                o = obj[j]
+                spot[base + o if n_mining <= o < n else len(spot) - 1] = True
+    spot[-1] = False
+    for i in range(n_mining):
+        base = team[i] * n_arch - n_mining
+        for j in range(m_off[i], m_off[i + 1]):
+            o = obj[j]
+            flags[j] |= F_SPOTTED * spot[base + o if n_mining <= o < n else len(spot) - 1]
+    spotted = spot[:-1].copy().reshape((n_teams, n_arch))
+    return owner, obj, rel, dist, flags, ptype, spotted
 
 
 # ---- rules ---------------------------------------------------------------------------------
@@ -672,6 +684,19 @@ def attack_mined(
         if prey >= 0:
             action[i] = A_ATTACK
             target[i] = p_id[prey]
+
+
+@_jit
+def changed_rows(new, last):
+    """Rows where ``new`` differs from ``last`` (NaN counts as changed); copies them over."""
+    out = np.empty(len(new), np.int64)
+    k = 0
+    for i in range(len(new)):
+        if not new[i] == last[i]:
+            last[i] = new[i]
+            out[k] = i
+            k += 1
+    return out[:k]
 
 
 @_jit

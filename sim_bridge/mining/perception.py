@@ -16,7 +16,7 @@ import numpy as np
 
 from sim_bridge.mining import kernels
 
-__all__ = ["Percepts", "cos_half_fov", "expand_runs", "perceive"]
+__all__ = ["HeadingTrig", "Percepts", "cos_half_fov", "expand_runs", "perceive"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,7 +46,8 @@ def perceive(
     *,
     pos: np.ndarray,
     dep_pos: np.ndarray,
-    heading: np.ndarray,
+    heading_cos: np.ndarray,
+    heading_sin: np.ndarray,
     vrange: np.ndarray,
     cos_half_fov: np.ndarray,
     n_mining: int,
@@ -62,7 +63,9 @@ def perceive(
     Args:
         pos, dep_pos: (n, 2) agent and (D, 2) deposit positions; world ids are agent rows,
             then ``n + k`` for deposit k.
-        heading, vrange: (n,) observer heading and vision range.
+        heading_cos, heading_sin: (n,) cos and sin of the observers' headings (see
+            :class:`HeadingTrig`).
+        vrange: (n,) observers' vision range.
         cos_half_fov: (n,) cosine of half the field of view; below -1 means all around
             (see :func:`cos_half_fov`).
         n_mining: rows below this are mining agents, the rest archers.
@@ -74,8 +77,8 @@ def perceive(
     owner, obj, rel, dist, flags, ptype, spotted = kernels.perceive(
         pos,
         dep_pos,
-        np.cos(heading),  # numpy's cos, not libm's: bit-identical to earlier releases
-        np.sin(heading),
+        heading_cos,
+        heading_sin,
         vrange,
         cos_half_fov,
         n_mining,
@@ -92,3 +95,24 @@ def perceive(
 def cos_half_fov(fov_deg: np.ndarray) -> np.ndarray:
     """Per-row FOV test constant for :func:`perceive`: cos(fov / 2), or -2 for 360°."""
     return np.where(fov_deg >= 360.0, -2.0, np.cos(np.radians(fov_deg) / 2.0))
+
+
+class HeadingTrig:
+    """cos and sin of a heading array, recomputed only for the rows whose heading changed
+    since the last call (a few percent per tick: agents keep their course between turns).
+
+    numpy's cos / sin, not libm's through numba, so values match a full recomputation.
+    """
+
+    def __init__(self, heading: np.ndarray) -> None:
+        self.last = np.array(heading, dtype=np.float64)
+        self.cos, self.sin = np.cos(self.last), np.sin(self.last)
+
+    def update(self, heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(cos, sin) of ``heading``; the arrays are reused across calls."""
+        rows = kernels.changed_rows(heading, self.last)  # also copies the new values
+        if len(rows):
+            h = self.last[rows]
+            self.cos[rows] = np.cos(h)
+            self.sin[rows] = np.sin(h)
+        return self.cos, self.sin

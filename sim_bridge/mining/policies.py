@@ -75,6 +75,7 @@ class _Wander:
         self.size = config.map_size
         self.heading = np.zeros(0)
         self.next_change = np.zeros(0, dtype=np.int64)
+        self.dir_x, self.dir_y = np.zeros(0), np.zeros(0)
 
     def directions(self, frame: SensorFrame) -> tuple[np.ndarray, np.ndarray]:
         """(x, y) unit-vector components of each robot's wander heading this tick."""
@@ -82,16 +83,25 @@ class _Wander:
         if len(self.heading) != n:
             self.heading = self.rng.uniform(-np.pi, np.pi, size=n)
             self.next_change = frame.tick + self.rng.integers(30, 71, size=n)
+            self.dir_x, self.dir_y = np.cos(self.heading), np.sin(self.heading)
         due = np.flatnonzero(self.next_change <= frame.tick)
         if len(due):
             self.heading[due] = self.rng.uniform(-np.pi, np.pi, size=len(due))
             self.next_change[due] = frame.tick + self.rng.integers(30, 71, size=len(due))
+            self._turned(due)
         margin = 20.0
         near_wall = kernels.rows_in_band(frame.pos, margin, self.size - margin)
         if len(near_wall):
             inward = self.size / 2.0 - frame.pos[near_wall]
             self.heading[near_wall] = np.arctan2(inward[:, 1], inward[:, 0])
-        return np.cos(self.heading), np.sin(self.heading)
+            self._turned(near_wall)
+        return self.dir_x, self.dir_y
+
+    def _turned(self, rows: np.ndarray) -> None:
+        # Only turned rows: cos / sin of 555 headings every tick cost more than the rest.
+        h = self.heading[rows]
+        self.dir_x[rows] = np.cos(h)
+        self.dir_y[rows] = np.sin(h)
 
 
 class RandomPolicy:

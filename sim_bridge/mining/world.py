@@ -21,7 +21,7 @@ import pymunk.batch as pb
 
 from sim_bridge.mining import kernels
 from sim_bridge.mining.constants import MiningConfig
-from sim_bridge.mining.perception import cos_half_fov, expand_runs, perceive
+from sim_bridge.mining.perception import HeadingTrig, cos_half_fov, expand_runs, perceive
 from sim_bridge.mining.rules import STATE_ARRAYS, WorldState, resolve_actions
 from swarm_agent.domains.mining_types import ObjType, type_code, type_name
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
@@ -243,6 +243,7 @@ class MiningWorld:
         self._frame: SensorFrame | None = None
         self._ids = np.arange(state.n, dtype=np.int64)
         self._cos_half_fov = cos_half_fov(state.table.fov_deg)
+        self._trig = HeadingTrig(state.heading)
         self.pending = ActuatorFrame.zeros(state.n)
         """Staging frame that :class:`SimHardware` writes into; see :meth:`step_pending`."""
 
@@ -281,10 +282,12 @@ class MiningWorld:
         if self._frame is not None and self._frame.tick == self.tick:
             return self._frame
         s = self.state
+        hx, hy = self._trig.update(s.heading)
         p = perceive(
             pos=s.pos,
             dep_pos=s.dep_pos,
-            heading=s.heading,
+            heading_cos=hx,
+            heading_sin=hy,
             vrange=s.table.vision_range,
             cos_half_fov=self._cos_half_fov,
             n_mining=s.n_mining,
@@ -471,7 +474,8 @@ def subset_frame(frame: SensorFrame, rows: np.ndarray) -> SensorFrame:
 
 def slice_frame(frame: SensorFrame, a: int, b: int) -> SensorFrame:
     """Rows ``a .. b-1`` as views (cheap; for contiguous row blocks such as 'all archers')."""
-    lo, hi = np.searchsorted(frame.p_owner, [a, b])
+    lo, hi = np.searchsorted(frame.p_owner, (a, b))
+    owner = frame.p_owner[lo:hi]
     return SensorFrame(
         tick=frame.tick,
         ids=frame.ids[a:b],
@@ -486,7 +490,7 @@ def slice_frame(frame: SensorFrame, a: int, b: int) -> SensorFrame:
         attached=frame.attached[a:b],
         mining=frame.mining[a:b],
         ore=frame.ore[a:b],
-        p_owner=frame.p_owner[lo:hi] - a,
+        p_owner=owner - a if a else owner,
         p_type=frame.p_type[lo:hi],
         p_id=frame.p_id[lo:hi],
         p_rel=frame.p_rel[lo:hi],
