@@ -4,7 +4,8 @@ Large map, 4 hierarchy teams (84 mining agents) and 555 archers; mining agents r
 scripted RandomPolicy, archers AttackMined. Each measured step is the full lockstep tick
 (sense + both policies + world.step). The reference is a second pymunk space with the same
 bodies and shapes, given the same positions and velocities each tick and stepped alone.
-Also: steps per second on the small map with one team.
+Also: steps per second on the small map with one team, and the JIT warm-up (the first tick
+compiles the numba kernels, or loads them from numba's cache in __pycache__).
 
     python benchmarks/bench_world.py [--warmup 500] [--steps 500]
 """
@@ -18,6 +19,7 @@ import numpy as np
 import pymunk
 import pymunk.batch as pb
 
+from sim_bridge.mining import kernels
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.policies import AttackMined, BatchRunner, RandomPolicy
 from sim_bridge.mining.world import MiningWorld, slice_frame
@@ -48,7 +50,10 @@ def large_ratio(warmup: int, steps: int, seed: int) -> None:
     cfg = MiningConfig.large()
     world = MiningWorld(cfg, [ALLOCATIONS["hierarchy"]] * 4, seed)
     runner = BatchRunner(world, RandomPolicy(cfg, seed + 1), AttackMined(cfg, seed + 2))
-    for _ in range(warmup):
+    t0 = time.perf_counter()
+    runner.step()
+    first = time.perf_counter() - t0
+    for _ in range(warmup - 1):
         runner.step()
     mirror = mirror_space(world)
     buf = pb.Buffer()
@@ -96,6 +101,21 @@ def large_ratio(warmup: int, steps: int, seed: int) -> None:
     print(f"  bare pymunk median {bw:8.1f} us wall  {bc:8.1f} us cpu")
     print(f"  ratio (median)  {tw / bw:5.2f} wall   {tc / bc:5.2f} cpu   (target <= 3)")
     print("  breakdown (median us): " + "  ".join(f"{k} {v:.1f}" for k, v in med.items()))
+    hits, misses = jit_cache_counts()
+    print(
+        f"  JIT warm-up: first tick {first * 1e3:.0f} ms "
+        f"({misses} kernels compiled, {hits} loaded from numba's cache)"
+    )
+
+
+def jit_cache_counts() -> tuple[int, int]:
+    """(cache hits, cache misses) over the numba kernels used so far."""
+    hits = misses = 0
+    for name in kernels.__all__:
+        stats = getattr(kernels, name).stats
+        hits += sum(stats.cache_hits.values())
+        misses += sum(stats.cache_misses.values())
+    return hits, misses
 
 
 def small_rate(steps: int, seed: int) -> None:
