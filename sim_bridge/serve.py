@@ -337,6 +337,8 @@ class SimServer:
                 "map_size": float(self.world.config.map_size),
                 "robots": self._robots_info,
                 "rejects": self.counter.total,
+                "ore": float(self.world.state.ore_team.sum()),
+                "ore_per_team": [float(x) for x in self.world.state.ore_team],
             }
         )
 

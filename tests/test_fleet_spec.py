@@ -29,7 +29,9 @@ def test_mining_one_team_is_table_1_one_process_per_robot(monkeypatch: pytest.Mo
         "infantry": 8, "shield": 5, "excavator": 1, "spotter": 7,
     }  # fmt: skip
     assert spec.router.endpoint == "tcp/127.0.0.1:7447"
-    assert spec.host.seed_library == "demo" and spec.host.library == "runs/lib"
+    # the trained library of the repository, with the paper's top-level behavior
+    assert spec.host.library == "deploy/library/mining" and spec.host.seed_library == "none"
+    assert spec.host.root_behavior == "MultiMine"
     procs = plan(spec, "tcp/127.0.0.1:9999", REPO / "runs" / "unused")
     assert [p.role for p in procs[:3]] == ["router", "host", "sim"]
     agents = [p for p in procs if p.role == "agent"]

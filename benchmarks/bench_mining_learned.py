@@ -1,0 +1,70 @@
+"""Per-step cost of the mining scenario with everything on learned HFAs (issue: experiments).
+
+Large map, 4 hierarchy teams (84 mining agents under 47 controllers) and 555 archers, every
+robot and controller running the trained library (deploy/library/mining), archers running the
+learned AttackMined. Reported beside a bare ``pymunk.Space.step`` over the same bodies in the
+same run (bench_world's mirror space), plus steps per second, the small-map figures, and the
+paper profile's projected wall time on this machine (50 runs x 100,000 steps x 12
+configurations over 2 cores, from per-configuration step rates).
+
+    python benchmarks/bench_mining_learned.py [--warmup 200] [--steps 300]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+import pymunk.batch as pb
+
+from bench_world import FIELDS, mirror_space
+from swarm_cli.mining_batch import build, load_library
+
+
+def measure(map_name: str, teams: int, behavior: str, warmup: int, steps: int) -> dict:
+    lib = load_library()
+    batch = build(map_name=map_name, teams=teams, behavior=behavior, seed=1, library=lib)
+    world = batch.world
+    for _ in range(warmup):
+        batch.step()
+    mirror = mirror_space(world)
+    buf = pb.Buffer()
+    io = np.zeros_like(world._physics._io)
+    buf.set_float_buf(io)
+    tick, bare = [], []
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        batch.step()
+        tick.append(time.perf_counter() - t0)
+        io[:] = world._physics._io
+        pb.set_space_bodies(mirror, FIELDS, buf)
+        t0 = time.perf_counter()
+        mirror.step(1.0)
+        bare.append(time.perf_counter() - t0)
+    t, b = statistics.median(tick), statistics.median(bare)
+    return {"tick_ms": t * 1e3, "bare_ms": b * 1e3, "ratio": t / b, "steps_per_s": 1.0 / t}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--warmup", type=int, default=200)
+    ap.add_argument("--steps", type=int, default=300)
+    args = ap.parse_args()
+    rates = {}
+    print(f"{'map':<6} {'teams':>5} {'behavior':<10} {'tick ms':>8} {'pymunk ms':>9} "
+          f"{'ratio':>6} {'steps/s':>8}")  # fmt: skip
+    for map_name in ("small", "large"):
+        for teams in (1, 2, 4):
+            for behavior in ("hierarchy", "baseline"):
+                r = measure(map_name, teams, behavior, args.warmup, args.steps)
+                rates[(map_name, teams, behavior)] = r["steps_per_s"]
+                print(f"{map_name:<6} {teams:>5} {behavior:<10} {r['tick_ms']:8.2f} "
+                      f"{r['bare_ms']:9.3f} {r['ratio']:6.1f} {r['steps_per_s']:8.0f}")  # fmt: skip
+    seconds = sum(50 * 100_000 / s for s in rates.values()) / 2  # two cores
+    print(f"paper profile (50 x 100,000 steps x 12 configs, 2 cores): {seconds / 3600:.0f} h")
+
+
+if __name__ == "__main__":
+    main()
