@@ -232,41 +232,38 @@ def run_configuration(
     library_dir: str | None = None,
 ) -> dict[str, Any]:
     """Run one configuration; returns the score and the ore-over-time series."""
-    if behavior in POLICIES:
-        from sim_bridge.sim_cli import simulate
+    if behavior in POLICIES:  # a scripted placeholder: the sim's own batch runner
+        from sim_bridge.mining.policies import BatchRunner, resolve_policy
 
-        t0 = time.perf_counter()
-        res = simulate(
-            map_name=map_name,
-            teams=teams,
-            allocation="hierarchy",
-            behavior=behavior,
-            steps=steps,
-            seed=seed,
+        cfg = MAPS[map_name]()
+        world = MiningWorld(cfg, [ALLOCATIONS["hierarchy"]] * teams, seed)
+        p_seed, a_seed = (
+            int(x.generate_state(1)[0]) for x in np.random.SeedSequence(seed).spawn(2)
         )
-        res["series"] = {"tick": [steps], "ore": [res["ore"]]}
-        res["seconds"] = time.perf_counter() - t0
-        return res
-    lib = load_library(library_dir)
-    batch = build(map_name=map_name, teams=teams, behavior=behavior, seed=seed, library=lib)
+        policy = resolve_policy(behavior)(cfg, p_seed)
+        step: Any = BatchRunner(world, policy, AttackMined(cfg, a_seed)).step
+    else:
+        lib = load_library(library_dir)
+        batch = build(map_name=map_name, teams=teams, behavior=behavior, seed=seed, library=lib)
+        world, step = batch.world, batch.step
     ticks, ore = [0], [0.0]
     t0 = time.perf_counter()
     for t in range(1, steps + 1):
-        batch.step()
+        step()
         if t % sample_every == 0 or t == steps:
             ticks.append(t)
-            ore.append(float(batch.world.state.ore_team.sum()))
+            ore.append(float(world.state.ore_team.sum()))
     elapsed = time.perf_counter() - t0
     return {
-        **batch.world.score(),
+        **world.score(),
         "series": {"tick": ticks, "ore": ore},
         "steps": steps,
         "seed": seed,
         "map": map_name,
         "teams": teams,
         "behavior": behavior,
-        "agents": batch.world.n_mining,
-        "archers": batch.world.n - batch.world.n_mining,
+        "agents": world.n_mining,
+        "archers": world.n - world.n_mining,
         "seconds": elapsed,
         "steps_per_s": steps / elapsed if elapsed > 0 else float("inf"),
     }
