@@ -381,13 +381,19 @@ class NetHierarchy:
         return out
 
     def send_command(
-        self, aid: str, behavior: str, bindings: Mapping[str, Any], issued_by: str
+        self,
+        aid: str,
+        behavior: str,
+        bindings: Mapping[str, Any],
+        issued_by: str,
+        report: tuple[dict[str, Any], ...] = (),
     ) -> Command:
-        """Queue a command from outside the controllers (a trainer), same sequence numbers."""
+        """Queue a command from outside the controllers (a trainer), same sequence numbers;
+        ``report`` are feature specs the agent publishes while it holds (the draft's)."""
         r = self.table.row.get(aid)
         applied = -1 if r is None else int(self.table.cmd_seq[r])
         cmd = Command(self.seqs.next(aid, applied), behavior, dict(bindings), issued_by,
-                      time.time(), self.ttl)  # fmt: skip
+                      time.time(), self.ttl, report)  # fmt: skip
         cmd.to_wire()
         self._cmds.append((aid, cmd))
         return cmd

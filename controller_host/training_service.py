@@ -64,7 +64,18 @@ class AgentSession:
         self.samples: list[Sample] = list(hfa.samples)
         self.groups: list[int] = []
         self.state = 0
-        self.keys = [feature_key(replace(f, label="_sub")) for f in hfa.features]
+        self.keys = [
+            feature_key(
+                replace(
+                    f,
+                    label="_sub",
+                    bind=tuple(
+                        (k, bindings.get(t.name, t) if t.kind == "param" else t) for k, t in f.bind
+                    ),
+                )
+            )
+            for f in hfa.features
+        ]
 
     def features(self) -> tuple[float, ...]:
         st: AgentState | None = self.service.host.states.get(self.aid)
@@ -75,15 +86,30 @@ class AgentSession:
             raise TrainOpError(f"agent {self.aid} does not publish feature(s) {missing}")
         return tuple(float(st.features[k]) for k in self.keys)
 
+    def begin(self) -> None:
+        """Hold the robot at Start (standing still) and have it report the draft's features."""
+        self._drive(0)
+
     def _drive(self, j: int) -> None:
         s = self.hfa.states[j]
         if s.is_flag:
             return
+        behavior = s.behavior or "Stop"  # an idle Start: the robot stands still
         binds = {}
         for k, t in s.bind:
             t = self.bindings.get(t.name, t) if t.kind == "param" else t
             binds[k] = t.to_dict()
-        self.service.host.hs.send_command(self.aid, s.behavior, binds, f"trainer:{self.sid}")
+        report = tuple(
+            replace(
+                f,
+                label="_sub",
+                bind=tuple(
+                    (k, self.bindings.get(t.name, t) if t.kind == "param" else t) for k, t in f.bind
+                ),
+            ).to_dict()
+            for f in self.hfa.features
+        )
+        self.service.host.hs.send_command(self.aid, behavior, binds, f"trainer:{self.sid}", report)
         self.service.host.flush_commands()
 
     def switch(self, state: str) -> None:
@@ -289,7 +315,7 @@ class TrainingService:
             if aid not in self.host.roster.live:
                 raise TrainOpError(f"agent {aid!r} is not in the roster")
             s = AgentSession(self, sid, aid, hfa, binds, journal)
-            s.features()  # fail now if the robot cannot be trained this way
+            s.begin()  # its features arrive with its next states; switch reads them
             target = aid
         else:
             raise TrainOpError("start needs args.controller or args.agent")

@@ -135,6 +135,8 @@ class AgentProcess:
         self.tick = -1
         self._lib_version = 0
         self._exports: dict[tuple[str, int, int], list[FeatureSpec]] = {}
+        #: per robot, features its current command asks it to report (a trainer's draft)
+        self._reported: list[list[FeatureSpec]] = [[] for _ in range(self.n)]
         self._view: tuple[int, HierarchyView | None] = (-1, None)
         self.stats: dict[str, int] = {
             "ticks": 0,
@@ -175,10 +177,11 @@ class AgentProcess:
         """Run the newest pending command of each robot (robots sharing one, in one call)."""
         if not self.pending:
             return
-        groups: dict[tuple[str, str], list[int]] = {}
+        groups: dict[tuple[str, str], list[int]] = {}  # same behavior, bindings and report
         for row in sorted(self.pending):
             c = self.pending[row]
-            groups.setdefault((c.behavior, json.dumps(c.bindings, sort_keys=True)), []).append(row)
+            key = (c.behavior, json.dumps([c.bindings, c.report], sort_keys=True))
+            groups.setdefault(key, []).append(row)
         for rows in groups.values():
             cmd = self.pending[rows[0]]
             if self._command(rows, cmd):
@@ -188,6 +191,12 @@ class AgentProcess:
 
     def _command(self, rows: list[int], cmd: Command) -> bool:
         try:
+            report = [FeatureSpec.from_dict(d, f"report[{i}]") for i, d in enumerate(cmd.report)]
+            for spec in report:  # unknown feature names fail here, not at every tick
+                if not spec.name.startswith("@"):
+                    self.runner.registry.get_feature(spec.name)
+            for r in rows:
+                self._reported[r] = report
             bindings = bindings_from_wire(cmd.bindings)
             for ref in bindings.values():
                 if ref.kind == "ground":  # the engine checks these only when it resolves them
@@ -300,11 +309,12 @@ class AgentProcess:
         return specs
 
     def features(self) -> list[dict[str, float]]:
-        """Per robot, the exported features its controller reads (finite by construction)."""
+        """Per robot, the features its controller reads and those its current command asks to
+        report (finite by construction)."""
         out: list[dict[str, float]] = [{} for _ in range(self.n)]
         by_spec: dict[str, tuple[FeatureSpec, list[int]]] = {}
         for row in range(self.n):
-            for spec in self._export_specs(row):
+            for spec in (*self._export_specs(row), *self._reported[row]):
                 by_spec.setdefault(feature_key(spec), (spec, []))[1].append(row)
         for fk, (spec, rows) in by_spec.items():
             try:

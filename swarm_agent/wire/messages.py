@@ -185,13 +185,23 @@ class Command(Message):
     issued_by: str = "host"  # controller id (or "host", "trainer:<sid>")
     ts: float = 0.0  # sender clock, seconds
     ttl: float | None = None  # seconds without a fresh command before the agent goes safe
+    # feature documents (HFA feature specs) the agent publishes while this command holds:
+    # a trainer driving the agent over the network reads its draft's features from them
+    report: tuple[dict[str, Any], ...] = ()
 
     @classmethod
     def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
         ttl = as_opt_float(m["ttl"], f"{p}.ttl", 0.0)
         if ttl == 0.0:
             raise DecodeError(f"{p}.ttl", "must be > 0 or null")
+
+        def spec(d: Any, q: str) -> dict[str, Any]:
+            if not isinstance(d, Mapping):
+                raise DecodeError(q, "must be a map (a feature spec)")
+            return dict(as_value(d, q, 6))
+
         return {
+            "report": as_list(m["report"], f"{p}.report", 32, spec),
             "seq": as_int(m["seq"], f"{p}.seq", 0),
             "behavior": as_str(m["behavior"], f"{p}.behavior", 64, pattern=ID_RE),
             "bindings": as_map(

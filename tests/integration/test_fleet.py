@@ -22,6 +22,9 @@ import zenoh
 
 from controller_host.demo_library import SQUAD_SPEC, _spot_far
 from swarm_agent.exports import feature_key, sub_feature
+from swarm_agent.hfa import HFA, FeatureSpec, StateSpec
+from swarm_agent.learning.model import FeatureKind
+from swarm_agent.targets import ground
 from swarm_agent.wire import (
     AgentState,
     ControllerState,
@@ -229,3 +232,35 @@ def test_training_a_controller_over_the_network_saves_a_published_version(fleet:
         assert [e.version for e in got] == [2]
         assert _train(s, "t1", "stop").ok
         assert (fleet.lib / "SquadControl.v2.json").exists()
+
+
+def test_training_a_robot_over_the_network_reads_its_features_from_its_states(
+    fleet: Fleet,
+) -> None:
+    draft = HFA(
+        name="Approach",
+        agent_type="infantry",
+        states=(
+            StateSpec("start"),
+            StateSpec("go", "GoTo", bind=(("target", ground("Home")),)),
+            StateSpec("wait", "Stop"),
+        ),
+        features=(
+            FeatureSpec(
+                "home", "DistanceTo", FeatureKind.CONTINUOUS, (("target", ground("Home")),)
+            ),
+        ),
+    )
+    with open_session(fleet.router.options()) as s:
+        rep = _train(s, "r1", "start", agent="infantry-1", behavior=draft.to_dict())
+        assert rep.ok, rep.error
+
+        def switched() -> bool:  # the robot's state must carry the draft's feature first
+            return _train(s, "r1", "switch", state="go").ok
+
+        assert wait_until(switched, 10)
+        assert wait_until(lambda: _train(s, "r1", "switch", state="wait").ok, 10)
+        fit = _train(s, "r1", "fit")
+        assert fit.ok, fit.error
+        assert fit.data["samples"] == 4  # two HiTAB pairs, at the robot's measured features
+        assert _train(s, "r1", "stop").ok

@@ -192,3 +192,25 @@ def test_driver_robot_descriptions_are_checked() -> None:
         load_driver("swarm_agent.drivers:LoopbackDriver", DriverOptions(agent_type="robot"))
     with pytest.raises(DriverError, match="not a number"):
         LoopbackDriver(DriverOptions(args={"speed": "fast"}))
+
+
+def test_a_trainers_command_makes_the_agent_report_the_drafts_features() -> None:
+    from swarm_agent.exports import feature_key
+    from swarm_agent.hfa import FeatureSpec
+    from swarm_agent.learning.model import FeatureKind
+
+    p, hw, _ = _proc(2)
+    spec = FeatureSpec("_sub", "DistanceTo", FeatureKind.CONTINUOUS, (("target", ground("Home")),))
+    assert p.offer(0, _cmd(1, "Wander", report=(spec.to_dict(),)))
+    assert p.offer(1, _cmd(1, "Wander"))
+    for _ in range(5):
+        _tick(p, hw)
+    feats = p.features()
+    key = feature_key(spec)
+    assert key in feats[0] and feats[0][key] > 0.0  # it walked away from home
+    assert key not in feats[1]  # robot 1's command asked for nothing
+    # a command naming a feature the robot does not have is refused, not stepped
+    bad = FeatureSpec("_sub", "NoSuchFeature", FeatureKind.CONTINUOUS)
+    assert p.offer(0, _cmd(2, "Stop", report=(bad.to_dict(),)))
+    _tick(p, hw)
+    assert p.stats["bad_commands"] == 1
