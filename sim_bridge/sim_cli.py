@@ -11,6 +11,7 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -144,26 +145,39 @@ def simulate(
     }
 
 
+#: Runs behaviors from the trained library (``hierarchy``, ``baseline``, any library HFA).
+#: The composition root installs it (``swarm_cli.sim_cmd``): running controllers needs the
+#: host's package, which this one may not import. Same keywords as :func:`simulate`.
+LIBRARY_RUNNER: Callable[..., dict[str, Any]] | None = None
+
+
 def run(args: argparse.Namespace) -> int:
     """``swarm sim run``."""
     if args.steps < 0 or args.record_every < 1:
         print("error: --steps must be >= 0 and --record-every >= 1", file=sys.stderr)
         return 2
+    runner: Callable[..., dict[str, Any]] = simulate
     try:
         resolve_policy(args.behavior)
     except UnknownPolicyError as e:
+        if LIBRARY_RUNNER is None:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        runner = LIBRARY_RUNNER
+    try:
+        res = runner(
+            map_name=args.map,
+            teams=args.teams,
+            allocation=args.allocation,
+            behavior=args.behavior,
+            steps=args.steps,
+            seed=args.seed,
+            record=args.record,
+            record_every=args.record_every,
+        )
+    except (LookupError, FileNotFoundError, ValueError) as e:  # unknown behavior, no library
         print(f"error: {e}", file=sys.stderr)
         return 2
-    res = simulate(
-        map_name=args.map,
-        teams=args.teams,
-        allocation=args.allocation,
-        behavior=args.behavior,
-        steps=args.steps,
-        seed=args.seed,
-        record=args.record,
-        record_every=args.record_every,
-    )
     if args.json:
         print(json.dumps(res))
         return 0

@@ -18,7 +18,7 @@ SUBCOMMANDS: dict[str, str] = {
     "demo": "swarm_cli.demo_cli",
     "router": "controller_host.router",
     "scale": "controller_host.scale_cli",
-    "sim": "sim_bridge.sim_cli",
+    "sim": "swarm_cli.sim_cmd",
     "agent": "swarm_agent.agent_process",
     "host": "controller_host.host",
     "up": "swarm_cli.up",
