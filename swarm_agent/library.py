@@ -8,7 +8,6 @@ crash never leaves a half-written behavior and a restarted host rebuilds from th
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import re
@@ -18,10 +17,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import msgpack
-
 from swarm_agent.errors import EngineError
 from swarm_agent.hfa import HFA
+from swarm_agent.wire.codec import canonical_hash as content_hash
 
 __all__ = [
     "Library",
@@ -37,19 +35,6 @@ MAX_DOC_BYTES = 16 * 1024 * 1024
 
 class LibraryError(EngineError):
     """A library document or file is invalid."""
-
-
-def content_hash(doc: Mapping[str, Any]) -> str:
-    """sha256 hex of the canonical msgpack encoding of ``doc`` (map keys sorted)."""
-
-    def canon(v: Any) -> Any:
-        if isinstance(v, Mapping):
-            return {k: canon(v[k]) for k in sorted(v)}
-        if isinstance(v, list | tuple):
-            return [canon(x) for x in v]
-        return v
-
-    return hashlib.sha256(msgpack.packb(canon(doc), use_bin_type=True)).hexdigest()
 
 
 def atomic_write(path: Path, data: bytes) -> None:
