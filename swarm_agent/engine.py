@@ -494,7 +494,10 @@ class Runner:
         for f in node.features:
             cols[f.label] = self._feature(f, node, idx, cols)
         # Models need finite inputs; training sees exactly what running sees.
-        return np.nan_to_num(np.column_stack(list(cols.values())), nan=0.0, posinf=1e6, neginf=-1e6)
+        x = np.column_stack(list(cols.values()))
+        if not np.isfinite(x).all():
+            x = np.nan_to_num(x, nan=0.0, posinf=1e6, neginf=-1e6)
+        return x
 
     def _feature(
         self, f: _Feature, node: Node | None, idx: np.ndarray, cols: Mapping[str, np.ndarray]

@@ -33,11 +33,20 @@ def stream_id(label: str) -> int:
     return zlib.crc32(label.encode("utf-8"))
 
 
+_MASK = 0xFFFFFFFFFFFFFFFF
+
+
+def _mix(x: int) -> int:
+    """splitmix64 on one Python int (the per-call key; no numpy overhead)."""
+    z = (x + 0x9E3779B97F4A7C15) & _MASK
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK
+    return z ^ (z >> 31)
+
+
 def uniform(seed: int, uid: np.ndarray, tick: int, stream: int) -> np.ndarray:
     """Uniform floats in [0, 1), one per entry of ``uid``, reproducible from the coordinates."""
+    base = _mix(_mix(_mix(seed & _MASK) ^ (tick & _MASK)) ^ (stream & 0xFFFFFFFF))
     with np.errstate(over="ignore"):
-        base = splitmix64(np.array([seed & 0xFFFFFFFFFFFFFFFF], dtype=np.uint64))[0]
-        base = splitmix64(np.array([base ^ np.uint64(tick & 0xFFFFFFFFFFFFFFFF)]))[0]
-        base = splitmix64(np.array([base ^ np.uint64(stream & 0xFFFFFFFF)]))[0]
-        z = splitmix64(np.asarray(uid, dtype=np.uint64) ^ base)
+        z = splitmix64(np.asarray(uid, dtype=np.uint64) ^ np.uint64(base))
     return (z >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
