@@ -18,8 +18,8 @@ import time
 
 import numpy as np
 import pymunk.batch as pb
-
 from bench_world import FIELDS, mirror_space
+
 from swarm_cli.mining_batch import build, load_library
 
 
