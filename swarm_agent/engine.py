@@ -36,6 +36,10 @@ __all__ = ["BehaviorSource", "Node", "Runner", "group_by"]
 
 _ATOMIC, _CHILD, _IDLE, _DONE, _FAILED = range(5)
 MAX_DEPTH = 16
+#: Up to this many agents, a per-tick cache miss computes a target or feature for every agent
+#: at once: numpy's per-call cost dominates small batches, so one call per tick beats one per
+#: state group. Results are the same (resolvers and features are per-agent functions).
+WHOLE_BATCH = 2048
 
 
 class BehaviorSource(Protocol):
@@ -113,6 +117,8 @@ class _TickCache:
         vals, have = e
         missing = idx[~have[idx]]
         if len(missing):
+            if n <= WHOLE_BATCH:  # small batches: one call for every agent beats one per group
+                missing = np.flatnonzero(~have)
             vals[missing] = compute(missing)
             have[missing] = True
         return vals[idx]
@@ -468,6 +474,8 @@ class Runner:
         pos, ident, valid, have = e
         missing = idx[~have[idx]]
         if len(missing):
+            if n <= WHOLE_BATCH:
+                missing = np.flatnonzero(~have)
             tv = self._resolve(t, missing)
             pos[missing] = tv.pos
             ident[missing] = tv.ident
