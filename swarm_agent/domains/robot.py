@@ -114,15 +114,24 @@ def seg_argmin(seg: np.ndarray, key: np.ndarray, tie: np.ndarray, k: int) -> np.
     out = np.full(k, -1, dtype=np.int64)
     if seg.size == 0:
         return out
-    starts = np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]])
-    counts = np.diff(np.r_[starts, len(seg)])
+    starts = np.flatnonzero(_run_starts(seg))
+    counts = np.diff(starts, append=len(seg))
     at_min = key == np.repeat(np.minimum.reduceat(key, starts), counts)
     t = np.where(at_min, tie, np.iinfo(np.int64).max)
     hit = np.flatnonzero(at_min & (t == np.repeat(np.minimum.reduceat(t, starts), counts)))
     hs = seg[hit]
-    first = np.r_[True, hs[1:] != hs[:-1]]
+    first = _run_starts(hs)
     out[hs[first]] = hit[first]
     return out
+
+
+def _run_starts(a: np.ndarray) -> np.ndarray:
+    """Boolean mask of the entries that start a run of equal values (``np.r_`` is slow)."""
+    m = np.empty(len(a), dtype=bool)
+    if len(a):
+        m[0] = True
+        np.not_equal(a[1:], a[:-1], out=m[1:])
+    return m
 
 
 def closest_percept(
