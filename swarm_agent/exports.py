@@ -9,11 +9,11 @@ so nothing has to be configured twice.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from collections.abc import Iterable
 
 from swarm_agent.hfa import HFA, FeatureSpec
+from swarm_agent.sha import sha256
 
 __all__ = ["GROUP_FEATURE", "exports_for", "feature_key", "sub_feature"]
 
@@ -40,7 +40,7 @@ def feature_key(spec: FeatureSpec) -> str:
     """A short stable key for a sub-feature (at most 64 characters, wire-safe)."""
     d = spec.to_dict()
     d.pop("label", None)
-    digest = hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+    digest = sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
     return f"{spec.name[:40]}#{digest}"
 
 

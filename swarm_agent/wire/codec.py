@@ -10,7 +10,6 @@ size-checked by the validators below. A failure is a :class:`DecodeError` naming
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import logging
 import math
 import re
@@ -21,6 +20,8 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Self
 
 import msgpack
+
+from swarm_agent.sha import sha256
 
 __all__ = [
     "INT64_MAX",
@@ -117,7 +118,7 @@ def canonical_packb(obj: Any) -> bytes:
 
 def canonical_hash(doc: Mapping[str, Any]) -> str:
     """Hex sha256 of the canonical msgpack encoding of ``doc`` (the library content hash)."""
-    return hashlib.sha256(canonical_packb(doc)).hexdigest()
+    return sha256(canonical_packb(doc)).hexdigest()
 
 
 def _payload_bytes(payload: Any) -> bytes:
