@@ -26,7 +26,7 @@ from sim_bridge.mining.policies import (
 )
 from sim_bridge.mining.world import MiningWorld
 
-__all__ = ["ALLOCATIONS", "register", "run", "run_render", "simulate"]
+__all__ = ["ALLOCATIONS", "register", "run", "run_render", "run_world", "simulate"]
 
 # Table 1 of the paper, per team: h = controller hierarchy, b = baseline.
 ALLOCATIONS: dict[str, dict[str, int]] = {
@@ -120,24 +120,49 @@ def simulate(
         int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(2)
     )
     runner = BatchRunner(world, factory(config, policy_seed), AttackMined(config, archer_seed))
+    return run_world(
+        world,
+        runner.step,
+        steps=steps,
+        record=record,
+        record_every=record_every,
+        meta={
+            "seed": seed,
+            "map": map_name,
+            "teams": teams,
+            "allocation": allocation,
+            "behavior": behavior,
+        },
+    )
+
+
+def run_world(
+    world: MiningWorld,
+    step: Callable[[], None],
+    *,
+    steps: int,
+    record: str | None,
+    record_every: int,
+    meta: dict[str, Any],
+) -> dict[str, Any]:
+    """Step ``world`` (through ``step``) ``steps`` times, recording if asked; the result map."""
     recorder = None
     if record:
         from sim_bridge.mining.record import Recorder
 
         recorder = Recorder(world, record_every)
     t0 = time.perf_counter()
-    runner.run(steps, recorder.capture if recorder else None)
+    for _ in range(steps):
+        step()
+        if recorder is not None:
+            recorder.capture(world)
     elapsed = time.perf_counter() - t0
-    if recorder and record:
+    if recorder is not None and record:
         recorder.save(record)
     return {
         **world.score(),
         "steps": steps,
-        "seed": seed,
-        "map": map_name,
-        "teams": teams,
-        "allocation": allocation,
-        "behavior": behavior,
+        **meta,
         "agents": world.n_mining,
         "archers": world.n - world.n_mining,
         "steps_per_s": steps / elapsed if elapsed > 0 else float("inf"),

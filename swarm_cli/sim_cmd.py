@@ -7,7 +7,6 @@ controller hierarchy and so cannot live in ``sim_bridge``.
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 from sim_bridge import sim_cli
@@ -27,7 +26,6 @@ def library_run(
     record_every: int = 10,
 ) -> dict[str, Any]:
     """One batch run of a library behavior; the result has ``simulate``'s keys."""
-    from sim_bridge.mining.record import Recorder
     from swarm_cli.mining_batch import build, load_library
 
     lib = load_library()
@@ -38,29 +36,21 @@ def library_run(
             f"learned: hierarchy, baseline, or a library HFA such as {sorted(lib.names())[:6]})"
         )
     batch = build(map_name=map_name, teams=teams, behavior=behavior, seed=seed, library=lib)
-    recorder = Recorder(batch.world, record_every) if record else None
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        batch.step()
-        if recorder is not None:
-            recorder.capture(batch.world)
-    elapsed = time.perf_counter() - t0
-    if recorder is not None and record:
-        recorder.save(record)
-    w = batch.world
-    return {
-        **w.score(),
-        "steps": steps,
-        "seed": seed,
-        "map": map_name,
-        "teams": teams,
-        "allocation": "baseline" if behavior == "baseline" else "hierarchy",
-        "behavior": behavior,
-        "agents": w.n_mining,
-        "archers": w.n - w.n_mining,
-        "steps_per_s": steps / elapsed if elapsed > 0 else float("inf"),
-        "record": record,
-    }
+    allocation = "baseline" if behavior == "baseline" else "hierarchy"
+    return sim_cli.run_world(
+        batch.world,
+        batch.step,
+        steps=steps,
+        record=record,
+        record_every=record_every,
+        meta={
+            "seed": seed,
+            "map": map_name,
+            "teams": teams,
+            "allocation": allocation,
+            "behavior": behavior,
+        },
+    )
 
 
 def register(sub: Any) -> None:
