@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarm_agent.context import BatchContext
-from swarm_agent.hier_targets import HierResolver
+from swarm_agent.domains.robot import select_among
+from swarm_agent.hier_targets import IdHierResolver
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.registry import Registry
 from swarm_agent.targets import TargetValues
@@ -70,12 +71,18 @@ class ForageWorld(BatchContext):
         self.delivered_by = np.zeros(n, dtype=np.int64)
         self.wander_dir = np.zeros(n)
         #: hierarchy-context targets, installed when the world runs under controllers
-        self.hier: HierResolver | None = None
+        self.hier: IdHierResolver | None = None
 
     def resolve_hier(self, idx: np.ndarray, level: int, subpath: str, select: str) -> TargetValues:
         if self.hier is None:
             return TargetValues.empty(len(idx))
-        return self.hier(idx, self.pos[idx], level, subpath, select)
+        lists = self.hier(self, idx, level, subpath)  # rows of the named agents, per asker
+        lens = np.array([len(x) for x in lists], dtype=np.int64)
+        rows = np.concatenate(lists) if lens.sum() else np.zeros(0, dtype=np.int64)
+        seg = np.repeat(np.arange(len(idx)), lens)
+        keep = rows != idx[seg]  # an agent is never its own target
+        rows, seg = rows[keep], seg[keep]
+        return select_among(rows, seg, self.pos[rows], self.pos[idx], select)
 
     # -- world dynamics -----------------------------------------------------------------------
     def positions(self, idx: np.ndarray) -> np.ndarray:

@@ -36,7 +36,7 @@ from sim_bridge.forage import FORAGE, ForageConfig, ForageWorld
 from sim_bridge.forage_demo import KEEP, demonstrate, drive
 from swarm_agent.engine import Runner
 from swarm_agent.hfa import DONE, HFA, FeatureSpec, StateSpec
-from swarm_agent.hier_targets import HierResolver
+from swarm_agent.hier_targets import IdHierResolver
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.library import Library
 from swarm_agent.targets import ground, hier
@@ -156,7 +156,7 @@ def build_team(lib: Library, seed: int) -> tuple[ForageWorld, Runner, HierarchyR
     rows = {a: i for i, a in enumerate(ids)}
     agents = Runner(world, FORAGE, lib)
     runtime = HierarchyRuntime(node, agents, rows, lib, seed=seed)
-    world.hier = HierResolver(runtime.view, ids, rows, world.positions)
+    world.hier = IdHierResolver(runtime.view, ids, rows)
     return world, agents, runtime
 
 

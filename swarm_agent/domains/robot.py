@@ -42,6 +42,7 @@ __all__ = [
     "count_percepts",
     "make_frame",
     "seg_argmin",
+    "select_among",
 ]
 
 HierResolver = Callable[[Any, np.ndarray, int, str], Sequence[np.ndarray]]
@@ -132,6 +133,41 @@ def _run_starts(a: np.ndarray) -> np.ndarray:
         m[0] = True
         np.not_equal(a[1:], a[:-1], out=m[1:])
     return m
+
+
+def select_among(
+    ids: np.ndarray, seg: np.ndarray, pos: np.ndarray, my_pos: np.ndarray, select: str
+) -> TargetValues:
+    """One target per asking agent among candidates (ids, ascending segment, positions).
+
+    ``select``: ``closest`` / ``farthest`` from ``my_pos`` (k, 2) (ties to the smaller id),
+    ``first`` (first candidate) or ``centroid`` (mean position, ident -1).
+    """
+    k = len(my_pos)
+    tv = TargetValues.empty(k)
+    if ids.size == 0:
+        return tv
+    if select == "centroid":
+        cnt = np.bincount(seg, minlength=k).astype(np.float64)
+        sums = np.zeros((k, 2))
+        np.add.at(sums, seg, pos)
+        ok = cnt > 0
+        tv.pos[ok] = sums[ok] / cnt[ok, None]
+        tv.valid[ok] = True
+        return tv
+    if select == "first":
+        key = np.arange(len(ids), dtype=np.float64)
+    else:
+        rel = pos - my_pos[seg]
+        d = np.hypot(rel[:, 0], rel[:, 1])
+        key = d if select == "closest" else -d
+    pick = seg_argmin(seg, key, ids, k)
+    ok = pick >= 0
+    pick = pick[ok]
+    tv.pos[ok] = pos[pick]
+    tv.ident[ok] = ids[pick]
+    tv.valid[ok] = True
+    return tv
 
 
 def closest_percept(
@@ -325,32 +361,8 @@ class RobotContext(BatchContext):
         if select not in SELECT_MODES:
             raise TargetError(f"hier select {select!r} not in {SELECT_MODES}")
         idx = np.asarray(idx, dtype=np.int64)
-        k = len(idx)
-        tv = TargetValues.empty(k)
         ids, seg, pos = self.hier_members(idx, level, subpath)
-        if ids.size == 0:
-            return tv
-        if select == "centroid":
-            cnt = np.bincount(seg, minlength=k).astype(np.float64)
-            sums = np.zeros((k, 2))
-            np.add.at(sums, seg, pos)
-            ok = cnt > 0
-            tv.pos[ok] = sums[ok] / cnt[ok, None]
-            tv.valid[ok] = True
-            return tv
-        if select == "first":
-            key = np.arange(len(ids), dtype=np.float64)
-        else:
-            rel = pos - self.frame.pos[idx][seg]
-            d = np.hypot(rel[:, 0], rel[:, 1])
-            key = d if select == "closest" else -d
-        pick = seg_argmin(seg, key, ids, k)
-        ok = pick >= 0
-        pick = pick[ok]
-        tv.pos[ok] = pos[pick]
-        tv.ident[ok] = ids[pick]
-        tv.valid[ok] = True
-        return tv
+        return select_among(ids, seg, pos, self.frame.pos[idx], select)
 
     def describe(self) -> dict[str, Any]:
         """A short description for logs."""
