@@ -144,7 +144,8 @@ class HostProcess:
             ("stats", host_stats_key(f)),
             ("train", train_op_selector(f)),
         ):
-            self._queryables[name] = s.declare_queryable(key, zenoh.handlers.FifoChannel(1024))
+            # a ring: a query flood drops the oldest instead of stalling zenoh's network thread
+            self._queryables[name] = s.declare_queryable(key, zenoh.handlers.RingChannel(1024))
         for reply in live.get(alive_selector(f), timeout=2.0):
             if reply.ok is not None:
                 self._alive.put((str(reply.ok.key_expr), True))

@@ -248,7 +248,11 @@ class SimServer:
         self._snap_pub = snap_qos.declare_publisher(session, keys.snapshot_key(self.name))
         self.inbox: FifoInbox[tuple[int, int, np.ndarray]] = FifoInbox(maxlen=64 * max(m, 1))
         self._sub = session.declare_subscriber(keys.actuate_selector(self.name), self._on_actuate)
-        self._queryable = session.declare_queryable(info_key(self.name))
+        # A ring, not a FIFO: a flood of queries drops the oldest (their askers time out)
+        # instead of blocking zenoh's network thread, which would also hang shutdown.
+        self._queryable = session.declare_queryable(
+            info_key(self.name), zenoh.handlers.RingChannel(256)
+        )
         # latest actuation per robot row: tick, vel(2), face, action, target
         self.act_tick = np.full(m, -1, dtype=np.int64)
         self.act_vel = np.zeros((m, 2))
@@ -456,8 +460,10 @@ class SimServer:
                 self._trace_health.append(self.world.state.health.copy())
 
     def close(self) -> None:
-        """Undeclare and write the trace."""
+        """Undeclare (after dropping queries still queued) and write the trace."""
         self._sub.undeclare()
+        while self._queryable.try_recv() is not None:
+            pass
         self._queryable.undeclare()
         if self.trace_path:
             np.savez(
