@@ -162,7 +162,7 @@ def test_roster_roles_commands_and_group_features(fleet: Fleet) -> None:
         def stacks_ok() -> bool:
             top = {a: v[-1].stack[:1] for a, v in w.states.items() if v}
             return (top.get("infantry-0") == ("Approach",) and top.get("excavator-0") == ("Stop",)
-                    and top.get("spotter-0", ("",))[0] in ("Wander", "Approach"))  # fmt: skip
+                    and (top.get("spotter-0") or ("",))[0] in ("Wander", "Approach"))  # fmt: skip
 
         assert wait_until(stacks_ok, 10), {a: v[-1].stack for a, v in w.states.items() if v}
         # the group feature is the spotter's published sub-feature (max over one spotter)
