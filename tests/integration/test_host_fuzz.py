@@ -82,9 +82,11 @@ def test_garbage_everywhere_is_counted_and_the_host_keeps_working(
         base = _stats(s)
         # 1. agent state keys: random bytes, other schemas, out-of-range fields, odd key ids
         bad = _garbage(rng)
+        # BLOCK, not the default DROP: on a busy machine dropped puts would never be counted
+        block = {"congestion_control": zenoh.CongestionControl.BLOCK}
         for payload in bad:
-            s.put(f"{P}/agent/infantry-0/state", payload)
-        s.put(f"{P}/agent/bad id!/state", AgentState("x", "infantry", 0, 0.0).to_wire())
+            s.put(f"{P}/agent/infantry-0/state", payload, **block)
+        s.put(f"{P}/agent/bad id!/state", AgentState("x", "infantry", 0, 0.0).to_wire(), **block)
         # 2. liveliness tokens with keys outside the contract
         odd_keys = (("Infantry", "a1"), ("in-fantry", "a2"), ("spotter", "a b"))
         odd = [s.liveliness().declare_token(f"{P}/alive/{t}/{i}") for t, i in odd_keys]
