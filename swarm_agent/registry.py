@@ -234,35 +234,28 @@ class Registry:
             yield r
             r = r.parent
 
+    def _get(self, table: str, what: str, name: str) -> Any:
+        for r in self._chain():
+            entries = getattr(r, table)
+            if name in entries:
+                return entries[name]
+        known = ", ".join(sorted(self._names(table))) or "none"
+        raise RegistryError(f"unknown {what} {name!r} in domain {self.name!r} (known: {known})")
+
+    def _names(self, table: str) -> set[str]:
+        return {n for r in self._chain() for n in getattr(r, table)}
+
     def get_behavior(self, name: str) -> AtomicBehavior:
         """The atomic behavior called ``name``; :class:`RegistryError` if unknown."""
-        for r in self._chain():
-            if name in r.behaviors:
-                return r.behaviors[name]
-        raise RegistryError(
-            f"unknown behavior {name!r} in domain {self.name!r} "
-            f"(known: {', '.join(sorted(self.behavior_names())) or 'none'})"
-        )
+        return self._get("behaviors", "behavior", name)  # type: ignore[no-any-return]
 
     def get_feature(self, name: str) -> FeatureDef:
         """The feature called ``name``; :class:`RegistryError` if unknown."""
-        for r in self._chain():
-            if name in r.features:
-                return r.features[name]
-        raise RegistryError(
-            f"unknown feature {name!r} in domain {self.name!r} "
-            f"(known: {', '.join(sorted(self.feature_names())) or 'none'})"
-        )
+        return self._get("features", "feature", name)  # type: ignore[no-any-return]
 
     def get_target(self, name: str) -> TargetDef:
         """The ground target called ``name``; :class:`RegistryError` if unknown."""
-        for r in self._chain():
-            if name in r.targets:
-                return r.targets[name]
-        raise RegistryError(
-            f"unknown target {name!r} in domain {self.name!r} "
-            f"(known: {', '.join(sorted(self.target_names())) or 'none'})"
-        )
+        return self._get("targets", "target", name)  # type: ignore[no-any-return]
 
     def has_behavior(self, name: str) -> bool:
         """Whether an atomic behavior ``name`` exists in this registry chain."""
@@ -270,12 +263,12 @@ class Registry:
 
     def behavior_names(self) -> set[str]:
         """Every atomic behavior name visible from this registry."""
-        return {n for r in self._chain() for n in r.behaviors}
+        return self._names("behaviors")
 
     def feature_names(self) -> set[str]:
         """Every feature name visible from this registry."""
-        return {n for r in self._chain() for n in r.features}
+        return self._names("features")
 
     def target_names(self) -> set[str]:
         """Every ground target name visible from this registry."""
-        return {n for r in self._chain() for n in r.targets}
+        return self._names("targets")
