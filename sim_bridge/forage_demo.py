@@ -20,7 +20,7 @@ from swarm_agent.hfa import DONE, HFA, FeatureSpec, StateSpec
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.library import Library
 from swarm_agent.targets import ground, param
-from swarm_agent.training import TrainingSession, samples_per_state
+from swarm_agent.training import KEEP, TrainingSession, drive_by_hand, samples_per_state
 
 __all__ = [
     "KEEP",
@@ -40,7 +40,6 @@ TASK_FORAGERS = 3
 TASK_DELIVERIES = 15
 TASK_TICKS = 400
 ARRIVE = 1.0  # the trainer calls "arrived" within this distance
-KEEP = "keep"  # a decision meaning "press the current behavior's key again"
 FOOD = {"F": ground("ClosestFood")}
 
 
@@ -205,13 +204,7 @@ def _episode(
     for t in range(TASK_TICKS):
         runner.step()
         if decide is not None:
-            for i in idx:
-                node, s = runner.state_of(int(i)) or (None, 0)
-                assert node is not None
-                f = runner.features(node, np.array([i]))[0]
-                choice = decide(node.hfa.states[s].name, f)
-                if choice is not None and choice != KEEP:
-                    runner.transition(node, np.array([i]), np.array([node.hfa.state_index(choice)]))
+            drive_by_hand(runner, idx, decide)
         world.step_world()
         if world.delivered >= TASK_DELIVERIES:
             return EpisodeResult(seed, world.delivered, t + 1, True)

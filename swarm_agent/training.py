@@ -14,6 +14,7 @@ written atomically after every change, so a crash loses nothing the trainer demo
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -27,7 +28,30 @@ from swarm_agent.learning.model import FeatureKind
 from swarm_agent.library import Library, LibraryEntry, atomic_write
 from swarm_agent.targets import TargetRef
 
-__all__ = ["TrainingSession", "fit_hfa", "samples_per_state"]
+__all__ = ["KEEP", "TrainingSession", "drive_by_hand", "fit_hfa", "samples_per_state"]
+
+
+#: A trainer's decision meaning "press the current behavior's key again" (a default sample).
+KEEP = "keep"
+
+
+def drive_by_hand(
+    runner: Runner, rows: Sequence[int], decide: Callable[[str, np.ndarray], str | None]
+) -> None:
+    """Switch each row's top-level HFA where ``decide(state, features)`` says, recording nothing.
+
+    How a demonstrator's judgement is run as a baseline beside the learned HFA (the rows should
+    be under ``runner.manual`` so the HFA does not also move on its own).
+    """
+    for i in rows:
+        found = runner.state_of(int(i))
+        if found is None:
+            continue
+        node, s = found
+        one = np.array([i])
+        choice = decide(node.hfa.states[s].name, runner.features(node, one)[0])
+        if choice is not None and choice != KEEP and choice != node.hfa.states[s].name:
+            runner.transition(node, one, np.array([node.hfa.state_index(choice)]))
 
 
 def fit_hfa(hfa: HFA) -> HFA:

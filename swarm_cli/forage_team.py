@@ -40,7 +40,7 @@ from swarm_agent.hier_targets import IdHierResolver
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.library import Library
 from swarm_agent.targets import ground, hier
-from swarm_agent.training import TrainingSession, samples_per_state
+from swarm_agent.training import TrainingSession, drive_by_hand, samples_per_state
 
 __all__ = ["TeamReport", "run_team_demo"]
 
@@ -225,12 +225,7 @@ def team_episode(lib: Library, seed: int, *, by_hand: bool) -> TeamEpisode:
     for t in range(TASK_TICKS):
         rt.step_controllers()
         if by_hand:
-            node, st = ctl.state_of(0) or (None, 0)
-            assert node is not None
-            f = ctl.features(node, np.array([0]))[0]
-            choice = _coordinate_decision(node.hfa.states[st].name, f)
-            if choice is not None:
-                ctl.transition(node, np.array([0]), np.array([node.hfa.state_index(choice)]))
+            drive_by_hand(ctl, [0], _coordinate_decision)
         agents.step()
         world.step_world()
         if world.delivered >= TASK_DELIVERIES:

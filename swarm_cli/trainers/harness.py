@@ -24,7 +24,7 @@ from swarm_agent.engine import Runner
 from swarm_agent.hfa import HFA
 from swarm_agent.library import Library
 from swarm_agent.targets import TargetRef
-from swarm_agent.training import TrainingSession
+from swarm_agent.training import KEEP, TrainingSession
 from swarm_cli.mining_batch import HIERARCHY_SPEC, MiningBatch
 
 __all__ = [
@@ -36,7 +36,6 @@ __all__ = [
     "teach",
 ]
 
-KEEP = "keep"
 #: ``decide(state_name, features) -> next state name, KEEP, or None (do nothing)``.
 Decide = Callable[[str, np.ndarray], str | None]
 ONE_TEAM = {"infantry": 8, "shield": 5, "excavator": 1, "spotter": 7}
