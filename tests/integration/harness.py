@@ -14,6 +14,7 @@ Import the fixture into a test module (or a conftest) with
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -22,6 +23,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -231,3 +233,21 @@ def router(tmp_path: Path) -> Iterator[RouterHandle]:
         yield start_router(procs)
     finally:
         procs.stop_all()
+
+
+def rejects_line(log: str) -> dict[str, Any]:
+    """The ``REJECTS {json}`` line a process prints on exit (agents and the sim), parsed."""
+    for line in reversed(log.splitlines()):
+        if line.startswith("REJECTS "):
+            return json.loads(line[len("REJECTS ") :])  # type: ignore[no-any-return]
+    raise AssertionError(f"no REJECTS line in:\n{log}")
+
+
+@pytest.fixture
+def procs(tmp_path: Path) -> Iterator[Procs]:
+    """Processes of one test, logged under tmp_path and all stopped at the end."""
+    p = Procs(log_dir=tmp_path / "logs")
+    try:
+        yield p
+    finally:
+        p.stop_all()

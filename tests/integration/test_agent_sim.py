@@ -7,10 +7,7 @@ it, stale commands are dropped and counted, and SIGTERM ends both processes prom
 
 from __future__ import annotations
 
-import json
 import threading
-from collections.abc import Iterator
-from pathlib import Path
 
 import msgpack
 import pytest
@@ -21,7 +18,15 @@ from swarm_agent.wire.codec import RejectCounter
 from swarm_agent.wire.messages import AgentState, Command, decode_or_count
 from swarm_agent.wire.session import QOS_COMMAND, LatestMap, open_session
 
-from .harness import SWARM, Proc, Procs, RouterHandle, router, wait_until  # noqa: F401
+from .harness import (  # noqa: F401 - fixtures are used by name
+    SWARM,
+    Proc,
+    Procs,
+    RouterHandle,
+    rejects_line,
+    router,
+    wait_until,
+)
 
 pytestmark = pytest.mark.integration
 
@@ -65,20 +70,8 @@ class World:
         return len(snap) == len(self.ids) and all(pred(st) for st in snap.values())  # type: ignore[operator]
 
 
-@pytest.fixture
-def procs(tmp_path: Path) -> Iterator[Procs]:
-    p = Procs(log_dir=tmp_path / "logs")
-    try:
-        yield p
-    finally:
-        p.stop_all()
-
-
 def _rejects(proc: Proc) -> dict[str, object]:
-    for line in reversed(proc.log().splitlines()):
-        if line.startswith("REJECTS "):
-            return json.loads(line[len("REJECTS ") :])  # type: ignore[no-any-return]
-    raise AssertionError(f"no REJECTS line:\n{proc.log()}")
+    return rejects_line(proc.log())
 
 
 def test_robots_move_publish_states_and_tokens_follow_the_process(

@@ -14,9 +14,8 @@ from __future__ import annotations
 
 import json
 import threading
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -35,7 +34,7 @@ from swarm_agent.wire.codec import RejectCounter
 from swarm_agent.wire.messages import AgentState, Command, HostTick, Role, decode_or_count
 from swarm_agent.wire.session import QOS_COMMAND, QOS_LOCKSTEP, open_session
 
-from .harness import SWARM, Procs, RouterHandle, router, wait_until  # noqa: F401
+from .harness import SWARM, Procs, RouterHandle, rejects_line, router, wait_until  # noqa: F401
 
 pytestmark = pytest.mark.integration
 
@@ -179,10 +178,10 @@ def test_stage1_commands_only(tmp_path: Path, router: RouterHandle) -> None:  # 
         codes = procs.stop_all()
     assert all(c == 0 for c in codes.values()), codes
     logs = {p: (tmp_path / "logs" / f"{p}.log").read_text() for p in codes}
-    agent_stats = [_rejects_line(logs[f"agent{k}"]) for k in range(2)]
+    agent_stats = [rejects_line(logs[f"agent{k}"]) for k in range(2)]
     assert sum(a["commands_applied"] for a in agent_stats) == sum(len(v) for v in plan.values())
     assert all(a["host_tick_timeouts"] == 0 and a["rejects_total"] == 0 for a in agent_stats)
-    sim_stats = _rejects_line(logs["sim"])
+    sim_stats = rejects_line(logs["sim"])
     assert sim_stats["lockstep_timeouts"] == 0 and sim_stats["missing_actuations"] == 0
 
     rows = {rid: i for i, rid in enumerate(ids)}
@@ -209,13 +208,6 @@ def _assert_same(got: np.ndarray, ref: np.ndarray, n: int, m: int) -> None:
     assert (moved > 5.0).sum() >= m // 2  # the commanded robots really moved
     diverged = [t for t in range(STEPS + 1) if not np.array_equal(got[t], ref[t])]
     assert not diverged, f"trajectories differ from tick {diverged[0]}"
-
-
-def _rejects_line(log: str) -> Mapping[str, Any]:
-    for line in reversed(log.splitlines()):
-        if line.startswith("REJECTS "):
-            return json.loads(line[len("REJECTS ") :])
-    raise AssertionError(f"no REJECTS line in:\n{log}")
 
 
 TEAM_SPEC = """
@@ -280,11 +272,11 @@ def test_stage2_with_controllers(tmp_path: Path, router: RouterHandle) -> None: 
     assert all(c == 0 for c in codes.values()), codes
     assert snapshot and snapshot[0].root is not None
     logs = {p: (tmp_path / "logs" / f"{p}.log").read_text() for p in codes}
-    agent_stats = [_rejects_line(logs[f"agent{k}"]) for k in range(2)]
+    agent_stats = [rejects_line(logs[f"agent{k}"]) for k in range(2)]
     assert all(a["host_tick_timeouts"] == 0 and a["rejects_total"] == 0 for a in agent_stats)
     # Blink switches every 40 ticks: 8 switches of 15 robots in 300 ticks, the first at tick 0
     assert sum(a["commands_applied"] for a in agent_stats) >= 15 * 7
-    sim_stats = _rejects_line(logs["sim"])
+    sim_stats = rejects_line(logs["sim"])
     assert sim_stats["lockstep_timeouts"] == 0 and sim_stats["missing_actuations"] == 0
 
     rows = {rid: i for i, rid in enumerate(ids)}

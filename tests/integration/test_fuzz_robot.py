@@ -10,10 +10,7 @@ still ends both with 0.
 
 from __future__ import annotations
 
-import json
 import threading
-from collections.abc import Iterator
-from pathlib import Path
 
 import msgpack
 import numpy as np
@@ -32,7 +29,15 @@ from swarm_agent.wire.messages import (
 )
 from swarm_agent.wire.session import QOS_COMMAND, open_session
 
-from .harness import SWARM, Proc, Procs, RouterHandle, router, wait_until  # noqa: F401
+from .harness import (  # noqa: F401 - fixtures are used by name
+    SWARM,
+    Proc,
+    Procs,
+    RouterHandle,
+    rejects_line,
+    router,
+    wait_until,
+)
 
 pytestmark = pytest.mark.integration
 
@@ -71,20 +76,8 @@ def _garbage(rng: np.random.Generator, wrong: list[bytes]) -> list[bytes]:
     return out
 
 
-@pytest.fixture
-def procs(tmp_path: Path) -> Iterator[Procs]:
-    p = Procs(log_dir=tmp_path / "logs")
-    try:
-        yield p
-    finally:
-        p.stop_all()
-
-
 def _rejects(proc: Proc) -> dict[str, object]:
-    for line in reversed(proc.log().splitlines()):
-        if line.startswith("REJECTS "):
-            return json.loads(line[len("REJECTS ") :])  # type: ignore[no-any-return]
-    raise AssertionError(f"no REJECTS line:\n{proc.log()}")
+    return rejects_line(proc.log())
 
 
 def test_agent_and_sim_survive_garbage_on_every_key(
