@@ -30,6 +30,15 @@ def rss_mib(pid: int) -> float:
     raise RuntimeError(f"no VmRSS for {pid}")
 
 
+def rss_parts(pid: int) -> str:
+    """RssAnon / RssFile / RssShmem of a process, MiB: private heap vs mapped libraries vs SHM."""
+    parts = {}
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith(("RssAnon:", "RssFile:", "RssShmem:")):
+            parts[line.split(":")[0][3:].lower()] = int(line.split()[1]) / 1024.0
+    return " ".join(f"{k} {v:5.1f}" for k, v in parts.items())
+
+
 def threads(pid: int) -> int:
     """Number of OS threads of a process."""
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
@@ -78,6 +87,7 @@ def main() -> int:
                 samples[k].append(rss_mib(pid))
             time.sleep(0.5)
         nthreads = {k: threads(pid) for k, pid in pids.items()}
+        parts = {k: rss_parts(pid) for k, pid in pids.items()}
         for p in agents.values():
             procs.stop(p)
         ticks = {}
@@ -91,7 +101,8 @@ def main() -> int:
           f"sim at {args.rate:g} Hz, large map, 5 teams)")  # fmt: skip
     for k, v in samples.items():
         extra = f"  ticks {ticks[k]}" if k in ticks else ""
-        print(f"  {k:<12} {statistics.median(v):7.1f} MiB  threads {nthreads[k]:3d}{extra}")
+        print(f"  {k:<12} {statistics.median(v):7.1f} MiB  ({parts[k]})  threads {nthreads[k]:3d}"
+              f"{extra}")  # fmt: skip
     return 0
 
 

@@ -586,6 +586,7 @@ def run(args: argparse.Namespace) -> int:
                 if args.behavior:
                     proc.runner.command(np.arange(proc.n), args.behavior)
                 link.announce()
+                release_startup_memory()
                 print(f"AGENT_READY fleet={args.fleet} n={proc.n} ids={','.join(proc.ids)}",
                       flush=True)  # fmt: skip
                 proc.run(stop, rate=args.rate, role_timeout=args.role_timeout)
@@ -620,6 +621,24 @@ def main(argv: list[str] | None = None) -> int:
         level=logging.WARNING, format="%(asctime)s %(name)s %(levelname)s %(message)s"
     )
     return int(args.func(args))
+
+
+def release_startup_memory() -> None:
+    """Hand back to the OS what start-up (imports, library fetch and decode) left free.
+
+    A robot's agent lives for days; the heap pages freed after start-up would otherwise stay
+    resident. ``malloc_trim`` exists on glibc only; elsewhere this is a garbage collection.
+    """
+    import ctypes
+    import gc
+
+    gc.collect()
+    try:
+        trim = getattr(ctypes.CDLL(None), "malloc_trim", None)  # the process's own symbols
+    except OSError:
+        trim = None
+    if trim is not None:
+        trim(0)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -61,6 +61,7 @@ class ZenohOptions:
     listen: tuple[str, ...] = ()  # endpoints to listen on
     config_file: str | None = None  # zenoh JSON5 config, loaded with Config.from_file
     scouting_multicast: bool | None = None  # None: off unless the config file turns it on
+    shared_memory: bool | None = None  # None: off unless the config file turns it on
     overrides: tuple[tuple[str, str], ...] = ()  # extra (path, json5 value) inserts, last
 
     def __post_init__(self) -> None:
@@ -86,6 +87,13 @@ class ZenohOptions:
             multicast = False  # never discover strangers on the LAN by default
         if multicast is not None:
             conf.insert_json5("scouting/multicast/enabled", json.dumps(multicast))
+        shm = self.shared_memory
+        if shm is None and not self.config_file:
+            # Zenoh's default maps a 16 MiB segment into any process that meets a local SHM peer;
+            # our payloads are small (state, commands, one robot's sensors), so it only costs RSS.
+            shm = False
+        if shm is not None:
+            conf.insert_json5("transport/shared_memory/enabled", json.dumps(shm))
         for path, value in self.overrides:
             conf.insert_json5(path, value)
         return conf
@@ -97,7 +105,7 @@ def add_zenoh_args(
     default_mode: str | None = None,
     config_flag: str = "--config",
 ) -> None:
-    """Add ``--mode/--connect/--listen/--config/--multicast-scouting`` to ``parser``.
+    """Add ``--mode/--connect/--listen/--config/--multicast-scouting/--shared-memory``.
 
     ``config_flag`` renames ``--config`` (e.g. ``--zenoh-config``) for commands whose own
     ``--config`` means something else; the value always lands in ``args.zenoh_config``.
@@ -131,6 +139,12 @@ def add_zenoh_args(
         default=None,
         help="enable UDP multicast scouting (off by default)",
     )
+    g.add_argument(
+        "--shared-memory",
+        action="store_true",
+        default=None,
+        help="enable zenoh shared-memory transport between local processes (off by default)",
+    )
 
 
 def options_from_args(args: argparse.Namespace) -> ZenohOptions:
@@ -141,6 +155,7 @@ def options_from_args(args: argparse.Namespace) -> ZenohOptions:
         listen=tuple(args.listen),
         config_file=args.zenoh_config,
         scouting_multicast=args.multicast_scouting,
+        shared_memory=args.shared_memory,
     )
 
 

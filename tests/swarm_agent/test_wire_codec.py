@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import logging
 import math
 import threading
@@ -36,7 +37,14 @@ from swarm_agent.wire.messages import (
     canonical_hash,
     decode_or_count,
 )
-from swarm_agent.wire.session import FifoInbox, LatestMap, LatestSlot, ZenohOptions
+from swarm_agent.wire.session import (
+    FifoInbox,
+    LatestMap,
+    LatestSlot,
+    ZenohOptions,
+    add_zenoh_args,
+    options_from_args,
+)
 
 # --- strategies ---
 
@@ -566,6 +574,22 @@ def test_zenoh_options_apply_only_explicit_overrides(tmp_path) -> None:
     assert plain.get_json("scouting/multicast/enabled") == "false"
     with pytest.raises(ValueError, match="mode"):
         ZenohOptions(mode="broker")
+
+
+def test_zenoh_shared_memory_is_off_unless_asked_for(tmp_path) -> None:
+    key = "transport/shared_memory/enabled"
+    assert ZenohOptions().to_config().get_json(key) == "false"
+    assert ZenohOptions(shared_memory=True).to_config().get_json(key) == "true"
+    cfg = tmp_path / "c.json5"
+    cfg.write_text("{transport: {shared_memory: {enabled: true}}}")
+    assert ZenohOptions(config_file=str(cfg)).to_config().get_json(key) == "true"  # file wins
+    assert ZenohOptions(config_file=str(cfg), shared_memory=False).to_config().get_json(key) == (
+        "false"
+    )
+    parser = argparse.ArgumentParser()
+    add_zenoh_args(parser)
+    assert options_from_args(parser.parse_args(["--shared-memory"])).shared_memory is True
+    assert options_from_args(parser.parse_args([])).shared_memory is None
 
 
 def test_command_bindings_carry_ground_target_arguments() -> None:
