@@ -5,7 +5,8 @@
    root HFA ``Blink`` switches joint behaviors every 5 ticks at 10 Hz, so every 0.5 s one joint
    behavior sends a Command to all 21 agents. The agents are lightweight publisher processes
    (3 processes x 7 client sessions: liveliness token, AgentState at 10 Hz, a cmd subscriber).
-   Each stamps a Command's arrival against ``Command.ts`` (same host clock). In the same run,
+   Each stamps a Command's arrival against ``Command.ts`` (same host clock; decoded after the
+   run, so co-hosted agents do not queue behind each other's decoding). In the same run,
    this process does raw Zenoh puts of a same-size payload to one key per agent, every 0.5 s,
    to the very same sessions: the raw fan-out baseline. Reported: p50 / p99 of both.
 2. **Host CPU with 100 agents at 10 Hz.** 10 processes x 10 sessions publish AgentState at
@@ -62,7 +63,7 @@ def worker(port: int, fleet: str, agents: list[tuple[str, str]], seconds: float)
 
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    lat_cmd: list[float] = []
+    got_cmd: list[tuple[float, bytes]] = []
     lat_raw: list[float] = []
     sessions, keep = [], []
     spot_key = feature_key(sub_feature(_spot_far(1)))
@@ -71,8 +72,10 @@ def worker(port: int, fleet: str, agents: list[tuple[str, str]], seconds: float)
         sessions.append(s)
 
         def on_cmd(sample: zenoh.Sample) -> None:
-            now = time.time()
-            lat_cmd.append(now - Command.from_wire(sample.payload.to_bytes()).ts)
+            # Stamp and keep the bytes; decode after the run. Seven agents share this process
+            # (and its GIL): decoding here would delay the other six callbacks, a cost a real
+            # fleet (one agent per process) does not have and the raw baseline does not pay.
+            got_cmd.append((time.time(), sample.payload.to_bytes()))
 
         def on_raw(sample: zenoh.Sample) -> None:
             now = time.time()
@@ -98,6 +101,7 @@ def worker(port: int, fleet: str, agents: list[tuple[str, str]], seconds: float)
         k.undeclare()
     for s in sessions:
         s.close()
+    lat_cmd = [now - Command.from_wire(b).ts for now, b in got_cmd]  # every one still decoded
     print(json.dumps({"cmd": lat_cmd, "raw": lat_raw}), flush=True)
 
 
