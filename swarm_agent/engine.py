@@ -24,11 +24,11 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from swarm_agent import rng
+from swarm_agent import accel, rng
 from swarm_agent.context import BatchContext
 from swarm_agent.errors import HFAError, RegistryError, TargetError
 from swarm_agent.hfa import BUILTIN_FEATURES, DONE, FAILED, HFA, FeatureSpec, StateSpec
-from swarm_agent.learning.model import Model, model_from_arrays, sample_classes
+from swarm_agent.learning.model import Model, model_from_arrays, next_states
 from swarm_agent.registry import AtomicBehavior, FeatureDef, Registry
 from swarm_agent.targets import TargetRef, TargetValues
 
@@ -54,7 +54,20 @@ def group_by(values: np.ndarray, idx: np.ndarray) -> Iterator[tuple[int, np.ndar
     """Yield ``(value, idx[values == value])`` for each distinct value, in ascending order."""
     if len(idx) == 0:
         return
-    if len(idx) == 1 or (values == values[0]).all():
+    if len(idx) == 1:
+        yield int(values[0]), idx
+        return
+    k = accel.kernels()
+    if k is not None and values.dtype == np.int64 and idx.dtype == np.int64:
+        keys, bounds, members = k.group_by(values, idx)
+        if len(keys) == 1:
+            yield int(keys[0]), idx
+            return
+        b = bounds.tolist()
+        for g, key in enumerate(keys.tolist()):
+            yield key, members[b[g] : b[g + 1]]
+        return
+    if (values == values[0]).all():
         yield int(values[0]), idx
         return
     order = np.argsort(values, kind="stable")
@@ -64,6 +77,17 @@ def group_by(values: np.ndarray, idx: np.ndarray) -> Iterator[tuple[int, np.ndar
     ends = np.concatenate((cuts, [len(sv)]))
     for a, b in zip(starts, ends):
         yield int(sv[a]), idx[order[a:b]]
+
+
+def finite_features(x: np.ndarray) -> None:
+    """Make a float64 feature matrix finite in place, as ``np.nan_to_num(x, nan=0.0,
+    posinf=1e6, neginf=-1e6)``: models need finite inputs, and training sees exactly what
+    running sees."""
+    k = accel.kernels()
+    if k is not None:
+        k.finite_matrix(x)
+    elif not np.isfinite(x).all():
+        np.nan_to_num(x, copy=False, nan=0.0, posinf=1e6, neginf=-1e6)
 
 
 @dataclass(frozen=True, slots=True)
@@ -389,7 +413,7 @@ class Runner:
                 if len(sub) == 0:
                     continue
             x = self.features(node, sub)
-            nxt = sample_classes(model.predict_proba(x), self.ctx.uniform(sub, node.stream + s))
+            nxt = next_states(model, x, self.ctx.uniform(sub, node.stream + s))
             moving = nxt != s
             if moving.any():
                 self.transition(node, sub[moving], nxt[moving])
@@ -499,12 +523,10 @@ class Runner:
         if not node.features:
             return np.zeros((len(idx), 0))
         cols: dict[str, np.ndarray] = {}
-        for f in node.features:
-            cols[f.label] = self._feature(f, node, idx, cols)
-        # Models need finite inputs; training sees exactly what running sees.
-        x = np.column_stack(list(cols.values()))
-        if not np.isfinite(x).all():
-            x = np.nan_to_num(x, nan=0.0, posinf=1e6, neginf=-1e6)
+        x = np.empty((len(idx), len(node.features)))
+        for j, f in enumerate(node.features):
+            cols[f.label] = x[:, j] = self._feature(f, node, idx, cols)
+        finite_features(x)
         return x
 
     def _feature(

@@ -12,6 +12,8 @@ import zlib
 
 import numpy as np
 
+from swarm_agent import accel
+
 __all__ = ["splitmix64", "stream_id", "uniform"]
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -47,6 +49,9 @@ def _mix(x: int) -> int:
 def uniform(seed: int, uid: np.ndarray, tick: int, stream: int) -> np.ndarray:
     """Uniform floats in [0, 1), one per entry of ``uid``, reproducible from the coordinates."""
     base = _mix(_mix(_mix(seed & _MASK) ^ (tick & _MASK)) ^ (stream & 0xFFFFFFFF))
+    k = accel.kernels()
+    if k is not None:
+        return k.uniform(np.asarray(uid, dtype=np.uint64), np.uint64(base))
     with np.errstate(over="ignore"):
         z = splitmix64(np.asarray(uid, dtype=np.uint64) ^ np.uint64(base))
     return (z >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)

@@ -22,6 +22,7 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
+from swarm_agent import accel
 from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.domains.robot import (
     RobotContext,
@@ -68,6 +69,9 @@ def _tv(targets: Mapping[str, TargetValues], name: str, k: int) -> TargetValues:
 
 def _rel(ctx: RobotContext, idx: np.ndarray, tv: TargetValues) -> tuple[np.ndarray, np.ndarray]:
     """(k, 2) vector from each agent to its target (zeros where invalid) and (k,) distance."""
+    kern = accel.kernels()
+    if kern is not None:
+        return kern.rel(tv.pos, tv.valid, ctx.frame.pos, np.asarray(idx, dtype=np.int64))
     v = np.where(tv.valid[:, None], tv.pos - ctx.frame.pos[idx], 0.0)
     v = np.nan_to_num(v, nan=0.0, posinf=0.0, neginf=0.0)
     return v, np.hypot(v[:, 0], v[:, 1])
@@ -75,6 +79,10 @@ def _rel(ctx: RobotContext, idx: np.ndarray, tv: TargetValues) -> tuple[np.ndarr
 
 def _unit(v: np.ndarray, d: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
     """Unit vectors of v (rows with d == 0 get ``fallback``, default +x)."""
+    kern = accel.kernels()
+    if kern is not None and v.dtype == np.float64:
+        has = fallback is not None
+        return kern.unit(v, d, fallback if has else v, has)
     u = np.zeros_like(v)
     ok = d > 1e-12
     u[ok] = v[ok] / d[ok, None]
@@ -87,6 +95,10 @@ def _unit(v: np.ndarray, d: np.ndarray, fallback: np.ndarray | None = None) -> n
 
 def _move(ctx: RobotContext, idx: np.ndarray, disp: np.ndarray) -> None:
     """Ask for displacement ``disp`` this tick, shortened to the agent's speed."""
+    kern = accel.kernels()
+    if kern is not None and disp.dtype == np.float64:
+        kern.move(ctx.act.vel, np.asarray(idx, dtype=np.int64), disp, ctx.speed)
+        return
     d = np.hypot(disp[:, 0], disp[:, 1])
     sp = ctx.speed[idx]
     scale = np.where(d > sp, sp / np.maximum(d, 1e-12), 1.0)

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from swarm_agent import accel
 from swarm_agent.context import BatchContext
 from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.errors import TargetError
@@ -112,6 +113,9 @@ def seg_argmin(seg: np.ndarray, key: np.ndarray, tie: np.ndarray, k: int) -> np.
     ``seg`` must be ascending (entries of one agent contiguous); -1 for segments with no entry.
     Linear time (``np.minimum.reduceat``), no sort.
     """
+    kern = accel.kernels()
+    if kern is not None and key.dtype == np.float64 and tie.dtype == np.int64:
+        return kern.seg_argmin(seg, key, tie, k)
     out = np.full(k, -1, dtype=np.int64)
     if seg.size == 0:
         return out
@@ -178,6 +182,11 @@ def closest_percept(
     ``keep`` and ``key`` are (m,) over ``pc.flat``; ``key`` defaults to the percept distance.
     Ties go to the smaller world id, so the choice never depends on the order of observations.
     """
+    kern = accel.kernels()
+    if kern is not None and keep.dtype == np.bool_:
+        by_percept = key is None
+        kv = frame.p_dist if by_percept else np.asarray(key, dtype=np.float64)
+        return kern.closest_kept(pc.flat, pc.seg, keep, kv, by_percept, frame.p_id, pc.k)
     sel = pc.flat[keep]
     d = frame.p_dist[sel] if key is None else np.asarray(key, dtype=np.float64)[keep]
     pick = seg_argmin(pc.seg[keep], d, frame.p_id[sel], pc.k)
@@ -304,6 +313,9 @@ class RobotContext(BatchContext):
     def percepts(self, idx: np.ndarray) -> Percepts:
         """The observations of agents ``idx`` as flat percept indices with batch segments."""
         idx = np.asarray(idx, dtype=np.int64)
+        kern = accel.kernels()
+        if kern is not None:
+            return Percepts(len(idx), *kern.csr_gather(self._off, idx))
         starts = self._off[idx]
         lens = self._off[idx + 1] - starts
         total = int(lens.sum())
@@ -315,6 +327,11 @@ class RobotContext(BatchContext):
 
     def percept_targets(self, idx: np.ndarray, best: np.ndarray) -> TargetValues:
         """TargetValues of chosen percepts (``best`` from :func:`closest_percept`, -1 = none)."""
+        kern = accel.kernels()
+        if kern is not None:
+            f = self.frame
+            idx = np.asarray(idx, dtype=np.int64)
+            return TargetValues(*kern.percept_targets(best, idx, f.pos, f.p_rel, f.p_id))
         tv = TargetValues.empty(len(idx))
         ok = best >= 0
         if ok.any():

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from swarm_agent import accel
 from swarm_agent.errors import EngineError
 
 if TYPE_CHECKING:
@@ -27,6 +28,7 @@ __all__ = [
     "Model",
     "ModelError",
     "model_from_arrays",
+    "next_states",
     "sample_classes",
     "wrap_angle",
 ]
@@ -112,11 +114,23 @@ def sample_classes(proba: np.ndarray, u: np.ndarray) -> np.ndarray:
         raise ModelError(f"proba: expected shape (m, k>=1), got {p.shape}")
     if uu.shape != (p.shape[0],):
         raise ModelError(f"u: expected shape ({p.shape[0]},), got {uu.shape}")
+    k = accel.kernels()
+    if k is not None:
+        return k.sample_classes(p, uu)
     cdf = np.cumsum(p, axis=1)
     target = uu * cdf[:, -1]
     idx = np.count_nonzero(cdf <= target[:, None], axis=1)
     # Only reachable for u >= 1 or an all-zero row: stay on a valid index rather than overflow.
     return np.minimum(idx, p.shape[1] - 1).astype(np.int64)
+
+
+def next_states(model: Model, X: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``sample_classes(model.predict_proba(X), u)``, through the model's own fused
+    ``sample_next`` when it has one (trees: no (m, k) distribution is gathered)."""
+    fused = getattr(model, "sample_next", None)
+    if fused is not None:
+        return fused(X, u)
+    return sample_classes(model.predict_proba(X), u)
 
 
 def model_from_arrays(d: Mapping[str, Any]) -> TreeModel | KnnModel:

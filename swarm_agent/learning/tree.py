@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Self
 
 import numpy as np
 
+from swarm_agent import accel
 from swarm_agent.learning.model import (
     MAX_CLASSES,
     MAX_FEATURES,
@@ -34,6 +35,7 @@ from swarm_agent.learning.model import (
     _int_array,
     _int_scalar,
     _kinds_array,
+    sample_classes,
     wrap_angle,
 )
 
@@ -79,6 +81,11 @@ class TreeModel:
     right: np.ndarray
     proba: np.ndarray
     depth: int
+    #: (N, n_classes) cumulative sums of ``proba`` rows, what `sample_classes` would compute
+    cdf: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "cdf", np.cumsum(self.proba, axis=1))
 
     @property
     def n_nodes(self) -> int:
@@ -87,9 +94,34 @@ class TreeModel:
 
     def predict_proba(self, X: np.ndarray) -> np.ndarray:
         """Leaf distributions (m, n_classes) for the rows of X (m, n_features); NaN goes right."""
+        return self.proba[self.leaves(X)]
+
+    def sample_next(self, X: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``sample_classes(self.predict_proba(X), u)``, bit for bit, without the gather."""
+        k = accel.kernels()
+        if k is None:
+            return sample_classes(self.predict_proba(X), u)
+        leaves = self.leaves(X)
+        uu = np.asarray(u, dtype=np.float64)
+        if uu.shape != leaves.shape:
+            raise ModelError(f"u: expected shape ({leaves.shape[0]},), got {uu.shape}")
+        return k.sample_leaves(leaves, self.cdf, uu)
+
+    def leaves(self, X: np.ndarray) -> np.ndarray:
+        """(m,) index of the leaf each row of X (m, n_features) reaches; NaN goes right."""
         Xa = np.asarray(X, dtype=np.float64)
         if Xa.ndim != 2 or Xa.shape[1] != self.n_features:
             raise ModelError(f"X: expected shape (m, {self.n_features}), got {Xa.shape}")
+        k = accel.kernels()
+        if k is not None:
+            args = (self.kinds, self.feature, self.threshold, self.threshold2, self.left)
+            leaves, ok = k.tree_leaves(Xa, *args, self.right)
+            if ok:
+                return leaves
+            Xa = Xa.copy()
+            tor = np.flatnonzero(self.kinds == _TOR)
+            Xa[:, tor] = wrap_angle(Xa[:, tor])
+            return k.tree_leaves(Xa, *args, self.right)[0]
         tor = np.flatnonzero(self.kinds == _TOR)
         if tor.size:
             Xa = Xa.copy()
@@ -110,7 +142,7 @@ class TreeModel:
             arc = np.where(t <= t2, (x >= t) & (x < t2), (x >= t) | (x < t2))
             passed = np.where(kind == _CONT, x <= t, np.where(kind == _CAT, x == t, arc))
             node[rows] = np.where(passed, self.left[nd], self.right[nd])
-        return self.proba[node]
+        return node
 
     def to_arrays(self) -> dict[str, Any]:
         """Plain msgpack/JSON-able dict; `from_arrays` rebuilds an identical model."""

@@ -1,0 +1,346 @@
+"""Compiled (numba) kernels of the engine's hot loops; see :mod:`swarm_agent.accel` for when
+they are used instead of the numpy code beside each caller.
+
+Each kernel replaces a run of small numpy calls and must give bit-identical results: they use
+only comparisons, integer arithmetic, +, -, *, / and hypot (exact or libm-identical, as numpy's),
+and visit entries in the order numpy's reductions do (``bincount`` and ``ufunc.at`` add in
+entry order). tests/swarm_agent/test_kernels.py checks each against its numpy counterpart.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+_jit = numba.njit(cache=True, nogil=True)
+
+# FeatureKind codes (plain ints: numba freezes module globals at compile time).
+_CAT, _CONT, _TOR = 0, 1, 2
+_PI = math.pi
+
+_GOLD = np.uint64(0x9E3779B97F4A7C15)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_S30 = np.uint64(30)
+_S27 = np.uint64(27)
+_S31 = np.uint64(31)
+_S11 = np.uint64(11)
+_INV53 = 1.0 / 9007199254740992.0
+
+
+# ---- engine --------------------------------------------------------------------------------
+@_jit
+def group_by(values, idx):
+    """Groups of ``idx`` by ``values`` (small ints, -1 allowed), ascending, stable within a
+    group: (keys, bounds, members) with group g's members ``members[bounds[g]:bounds[g+1]]``.
+    The order equals a stable argsort's."""
+    n = len(values)
+    lo = values[0]
+    hi = values[0]
+    for i in range(1, n):
+        v = values[i]
+        if v < lo:
+            lo = v
+        elif v > hi:
+            hi = v
+    span = hi - lo + 1
+    if span > 4 * n + 64:  # sparse values: sort instead of counting
+        order = np.argsort(values, kind="mergesort")
+        sv = values[order]
+        g = 1
+        for i in range(1, n):
+            if sv[i] != sv[i - 1]:
+                g += 1
+        keys = np.empty(g, np.int64)
+        bounds = np.empty(g + 1, np.int64)
+        keys[0] = sv[0]
+        bounds[0] = 0
+        g = 1
+        for i in range(1, n):
+            if sv[i] != sv[i - 1]:
+                keys[g] = sv[i]
+                bounds[g] = i
+                g += 1
+        bounds[g] = n
+        members = np.empty(n, np.int64)
+        for i in range(n):
+            members[i] = idx[order[i]]
+        return keys, bounds, members
+    counts = np.zeros(span + 1, np.int64)
+    for i in range(n):
+        counts[values[i] - lo + 1] += 1
+    g = 0
+    for c in range(1, span + 1):
+        if counts[c] > 0:
+            g += 1
+    keys = np.empty(g, np.int64)
+    bounds = np.empty(g + 1, np.int64)
+    j = 0
+    for c in range(1, span + 1):
+        if counts[c] > 0:
+            keys[j] = c - 1 + lo
+            bounds[j] = counts[c - 1]
+            j += 1
+        counts[c] += counts[c - 1]
+    bounds[g] = n
+    members = np.empty(n, np.int64)
+    for i in range(n):
+        c = values[i] - lo
+        members[counts[c]] = idx[i]
+        counts[c] += 1
+    return keys, bounds, members
+
+
+@_jit
+def finite_matrix(x):
+    """In place, ``np.nan_to_num(x, nan=0.0, posinf=1e6, neginf=-1e6)`` of a 2-D array."""
+    for i in range(x.shape[0]):
+        for j in range(x.shape[1]):
+            v = x[i, j]
+            if v != v:
+                x[i, j] = 0.0
+            elif v == np.inf:
+                x[i, j] = 1e6
+            elif v == -np.inf:
+                x[i, j] = -1e6
+
+
+@_jit
+def uniform(uid, base):
+    """``rng.uniform``'s draws: splitmix64 of ``uid ^ base``, top 53 bits as a float."""
+    out = np.empty(len(uid))
+    for i in range(len(uid)):
+        z = (uid[i] ^ base) + _GOLD
+        z = (z ^ (z >> _S30)) * _M1
+        z = (z ^ (z >> _S27)) * _M2
+        z = z ^ (z >> _S31)
+        out[i] = np.float64(z >> _S11) * _INV53
+    return out
+
+
+# ---- decision trees ------------------------------------------------------------------------
+@_jit
+def tree_leaves(X, kinds, feature, thr, thr2, left, right):
+    """The leaf each row of X reaches; (leaves, ok). ``ok`` is False when a toroidal column
+    holds a non-NaN value outside [-pi, pi): the caller wraps it (numpy) and asks again."""
+    m = X.shape[0]
+    out = np.empty(m, np.int64)
+    for j in range(X.shape[1]):
+        if kinds[j] == _TOR:
+            for r in range(m):
+                v = X[r, j]
+                if not (v >= -_PI and v < _PI) and v == v:
+                    return out, False
+    for r in range(m):
+        nd = 0
+        while feature[nd] >= 0:
+            f = feature[nd]
+            x = X[r, f]
+            t = thr[nd]
+            k = kinds[f]
+            if k == _CONT:
+                passed = x <= t
+            elif k == _CAT:
+                passed = x == t
+            else:
+                t2 = thr2[nd]
+                if t <= t2:
+                    passed = (x >= t) and (x < t2)
+                else:
+                    passed = (x >= t) or (x < t2)
+            nd = left[nd] if passed else right[nd]
+        out[r] = nd
+    return out, True
+
+
+@_jit
+def sample_leaves(leaves, cdf, u):
+    """``sample_classes(proba[leaves], u)`` from the per-node cumulative sums ``cdf``."""
+    m = len(leaves)
+    k = cdf.shape[1]
+    out = np.empty(m, np.int64)
+    for r in range(m):
+        row = cdf[leaves[r]]
+        target = u[r] * row[k - 1]
+        c = 0
+        for j in range(k):
+            if row[j] <= target:
+                c += 1
+        out[r] = min(c, k - 1)
+    return out
+
+
+@_jit
+def sample_classes(proba, u):
+    """``model.sample_classes`` (cumulative sums in row order, then the inverse-CDF count)."""
+    m, k = proba.shape
+    out = np.empty(m, np.int64)
+    cdf = np.empty(k)
+    for r in range(m):
+        acc = proba[r, 0]
+        cdf[0] = acc
+        for j in range(1, k):
+            acc = acc + proba[r, j]
+            cdf[j] = acc
+        target = u[r] * cdf[k - 1]
+        c = 0
+        for j in range(k):
+            if cdf[j] <= target:
+                c += 1
+        out[r] = min(c, k - 1)
+    return out
+
+
+# ---- robots: perception, targets, motion ---------------------------------------------------
+@_jit
+def csr_gather(off, idx):
+    """Entries of rows ``idx`` of a CSR layout with row offsets ``off``: (flat entry indices,
+    position in ``idx`` of each entry's row), rows in ``idx`` order."""
+    k = len(idx)
+    total = 0
+    for i in range(k):
+        total += off[idx[i] + 1] - off[idx[i]]
+    flat = np.empty(total, np.int64)
+    seg = np.empty(total, np.int64)
+    j = 0
+    for i in range(k):
+        for e in range(off[idx[i]], off[idx[i] + 1]):
+            flat[j] = e
+            seg[j] = i
+            j += 1
+    return flat, seg
+
+
+@_jit
+def seg_argmin(seg, key, tie, k):
+    """``robot.seg_argmin``: per segment the first entry with the smallest key, then the
+    smallest tie; -1 for empty segments and for segments holding a NaN key."""
+    out = np.full(k, -1, np.int64)
+    n = len(seg)
+    a = 0
+    while a < n:
+        s = seg[a]
+        b = a + 1
+        while b < n and seg[b] == s:
+            b += 1
+        best = -1
+        nan = False
+        for i in range(a, b):
+            v = key[i]
+            if v != v:
+                nan = True
+                break
+            if best < 0 or v < key[best] or (v == key[best] and tie[i] < tie[best]):
+                best = i
+        if not nan and best >= 0:
+            out[s] = best
+        a = b
+    return out
+
+
+@_jit
+def closest_kept(flat, seg, keep, key, key_by_percept, p_id, k):
+    """``robot.closest_percept``: per agent of the batch the kept percept with the smallest
+    key (``key[flat]`` when ``key_by_percept``, else ``key`` per entry), ties to the smaller
+    id; -1 when none (or when a kept key of the agent is NaN)."""
+    out = np.full(k, -1, np.int64)
+    n = len(seg)
+    a = 0
+    while a < n:
+        s = seg[a]
+        b = a + 1
+        while b < n and seg[b] == s:
+            b += 1
+        best = -1
+        bv = 0.0
+        nan = False
+        for i in range(a, b):
+            if not keep[i]:
+                continue
+            p = flat[i]
+            v = key[p] if key_by_percept else key[i]
+            if v != v:
+                nan = True
+                break
+            if best < 0 or v < bv or (v == bv and p_id[p] < p_id[best]):
+                best = p
+                bv = v
+        if not nan and best >= 0:
+            out[s] = best
+        a = b
+    return out
+
+
+@_jit
+def percept_targets(best, idx, pos, p_rel, p_id):
+    """Target positions, ids and validity of chosen percepts (``best`` -1: no target)."""
+    k = len(idx)
+    tpos = np.full((k, 2), np.nan)
+    ident = np.full(k, -1, np.int64)
+    valid = np.zeros(k, np.bool_)
+    for i in range(k):
+        b = best[i]
+        if b >= 0:
+            r = idx[i]
+            tpos[i, 0] = pos[r, 0] + p_rel[b, 0]
+            tpos[i, 1] = pos[r, 1] + p_rel[b, 1]
+            ident[i] = p_id[b]
+            valid[i] = True
+    return tpos, ident, valid
+
+
+@_jit
+def rel(tpos, valid, pos, idx):
+    """``mining._rel``: vectors to the targets (zero where invalid or non-finite), lengths."""
+    k = len(idx)
+    v = np.zeros((k, 2))
+    d = np.empty(k)
+    for i in range(k):
+        x = 0.0
+        y = 0.0
+        if valid[i]:
+            r = idx[i]
+            x = tpos[i, 0] - pos[r, 0]
+            y = tpos[i, 1] - pos[r, 1]
+            if x - x != 0.0:  # NaN or infinite
+                x = 0.0
+            if y - y != 0.0:
+                y = 0.0
+        v[i, 0] = x
+        v[i, 1] = y
+        d[i] = math.hypot(x, y)
+    return v, d
+
+
+@_jit
+def unit(v, d, fallback, has_fallback):
+    """``mining._unit``: v / d where d > 1e-12, else the fallback row (default +x)."""
+    k = len(d)
+    u = np.empty((k, 2))
+    for i in range(k):
+        if d[i] > 1e-12:
+            u[i, 0] = v[i, 0] / d[i]
+            u[i, 1] = v[i, 1] / d[i]
+        elif has_fallback:
+            u[i, 0] = fallback[i, 0]
+            u[i, 1] = fallback[i, 1]
+        else:
+            u[i, 0] = 1.0
+            u[i, 1] = 0.0
+    return u
+
+
+@_jit
+def move(vel, idx, disp, speed):
+    """``mining._move``: ``vel[idx] = disp`` shortened to each agent's speed."""
+    for i in range(len(idx)):
+        r = idx[i]
+        dx = disp[i, 0]
+        dy = disp[i, 1]
+        dd = math.hypot(dx, dy)
+        sp = speed[r]
+        scale = sp / max(dd, 1e-12) if dd > sp else 1.0
+        vel[r, 0] = dx * scale
+        vel[r, 1] = dy * scale

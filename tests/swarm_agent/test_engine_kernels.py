@@ -1,0 +1,245 @@
+"""The engine's compiled kernels (swarm_agent._kernels) against the numpy code they replace.
+
+Every check runs the same public call twice, once on the numpy path and once on the compiled
+one (``accel.force``), and requires bit-identical results: a batch run (kernels) and a robot
+process (numpy) must produce the same trajectory.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_domain_mining import EXAMPLES, random_mining_context
+
+from swarm_agent import accel, rng
+from swarm_agent.domains.mining import MINING
+from swarm_agent.domains.robot import Percepts, closest_percept, seg_argmin
+from swarm_agent.engine import finite_features, group_by
+from swarm_agent.hardware import ActuatorFrame
+from swarm_agent.learning.model import FeatureKind, sample_classes
+from swarm_agent.learning.tree import fit_tree
+from swarm_agent.targets import TargetValues
+
+SEEDS = st.integers(0, 2**32 - 1)
+
+
+@pytest.fixture(autouse=True)
+def _auto_mode() -> Iterator[None]:
+    yield
+    accel.force(None)
+
+
+def both(fn: Callable[[], Any]) -> tuple[Any, Any]:
+    """``fn()`` on the numpy path, then on the compiled path."""
+    accel.force(False)
+    assert accel.kernels() is None
+    a = fn()
+    accel.force(True)
+    assert accel.kernels() is not None
+    b = fn()
+    return a, b
+
+
+def assert_same(a: Any, b: Any, where: str = "") -> None:
+    """Equal structure, dtypes, shapes and bytes (NaN included)."""
+    if isinstance(a, TargetValues):
+        a, b = (a.pos, a.ident, a.valid), (b.pos, b.ident, b.valid)
+    if isinstance(a, Percepts):
+        a, b = (a.k, a.flat, a.seg), (b.k, b.flat, b.seg)
+    if isinstance(a, tuple | list):
+        assert isinstance(b, tuple | list) and len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_same(x, y, f"{where}[{i}]")
+        return
+    if isinstance(a, np.ndarray):
+        assert isinstance(b, np.ndarray), where
+        assert a.dtype == b.dtype and a.shape == b.shape, (where, a.dtype, b.dtype)
+        assert np.ascontiguousarray(a).tobytes() == np.ascontiguousarray(b).tobytes(), (
+            where,
+            a,
+            b,
+        )
+        return
+    assert type(a) is type(b) and a == b, (where, a, b)
+
+
+# -- engine ----------------------------------------------------------------------------------
+@settings(max_examples=60, deadline=None)
+@given(SEEDS, st.integers(1, 40), st.sampled_from([2, 5, 1000, 10**9]))
+def test_group_by(seed, n, span):
+    g = np.random.default_rng(seed)
+    values = g.integers(-1, span, n).astype(np.int64)
+    idx = np.sort(g.choice(10 * n, n, replace=False)).astype(np.int64)
+    a, b = both(lambda: list(group_by(values, idx)))
+    assert_same(a, b)
+
+
+@settings(max_examples=40, deadline=None)
+@given(SEEDS, st.integers(0, 30), st.integers(0, 4))
+def test_feature_matrix_is_sanitized_alike(seed, m, nf):
+    g = np.random.default_rng(seed)
+    x = g.normal(0, 1e6, (m, nf))
+    x[g.random((m, nf)) < 0.2] = np.nan
+    x[g.random((m, nf)) < 0.1] = np.inf
+    x[g.random((m, nf)) < 0.1] = -np.inf
+
+    def run() -> np.ndarray:
+        y = x.copy()
+        finite_features(y)
+        return y
+
+    a, b = both(run)
+    assert_same(a, b)
+    assert_same(a, np.nan_to_num(x, nan=0.0, posinf=1e6, neginf=-1e6))
+
+
+@settings(max_examples=60, deadline=None)
+@given(SEEDS, SEEDS, st.integers(0, 10**6), st.integers(0, 2**32 - 1), st.integers(0, 50))
+def test_uniform(seed, uid_seed, tick, stream, n):
+    uid = np.random.default_rng(uid_seed).integers(0, 2**63, n, dtype=np.uint64)
+    a, b = both(lambda: rng.uniform(seed, uid, tick, stream))
+    assert_same(a, b)
+
+
+@settings(max_examples=60, deadline=None)
+@given(SEEDS, st.integers(0, 30), st.integers(1, 6))
+def test_sample_classes(seed, m, k):
+    g = np.random.default_rng(seed)
+    p = g.random((m, k)) * (g.random((m, k)) < 0.7)
+    p[:, 0] += 1e-3
+    u = g.random(m)
+    u[: m // 4] = 0.0
+    a, b = both(lambda: sample_classes(p, u))
+    assert_same(a, b)
+
+
+def _random_tree(g: np.random.Generator, kinds: list[FeatureKind], n: int, k: int):
+    X = np.empty((n, len(kinds)))
+    for j, kind in enumerate(kinds):
+        if kind == FeatureKind.CATEGORICAL:
+            X[:, j] = g.integers(0, 3, n)
+        elif kind == FeatureKind.TOROIDAL:
+            X[:, j] = g.uniform(-math.pi, math.pi, n)
+        else:
+            X[:, j] = g.normal(0, 10, n)
+    y = g.integers(0, k, n)
+    return fit_tree(X, y, is_default=y == 0, kinds=kinds, n_classes=k), X
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    SEEDS,
+    st.lists(st.sampled_from(list(FeatureKind)), min_size=1, max_size=4),
+    st.integers(1, 60),
+    st.integers(1, 5),
+    st.integers(0, 40),
+)
+def test_tree_predict_and_sample(seed, kinds, n, k, m):
+    g = np.random.default_rng(seed)
+    tree, X = _random_tree(g, kinds, n, k)
+    Q = X[g.integers(0, n, m)] + g.normal(0, 1, (m, len(kinds))) * (g.random((m, 1)) < 0.5)
+    Q[g.random(Q.shape) < 0.1] = np.nan
+    Q[g.random(Q.shape) < 0.1] = 7.5  # outside [-pi, pi) for toroidal columns
+    Q[g.random(Q.shape) < 0.05] = -np.inf
+    u = g.random(m)
+    a, b = both(lambda: (tree.leaves(Q), tree.predict_proba(Q), tree.sample_next(Q, u)))
+    assert_same(a, b)
+    assert_same(a[2], sample_classes(a[1], u))
+
+
+# -- robots ----------------------------------------------------------------------------------
+@settings(max_examples=60, deadline=None)
+@given(SEEDS, st.integers(0, 50), st.integers(1, 12))
+def test_seg_argmin(seed, m, k):
+    g = np.random.default_rng(seed)
+    seg = np.sort(g.integers(0, k, m)).astype(np.int64)
+    key = g.integers(0, 4, m).astype(np.float64)  # many ties
+    key[g.random(m) < 0.05] = np.nan
+    key[g.random(m) < 0.1] = -0.0
+    tie = g.integers(0, 5, m).astype(np.int64)
+    a, b = both(lambda: seg_argmin(seg, key, tie, k))
+    assert_same(a, b)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10**6), st.integers(1, 14))
+def test_percepts_and_closest(seed, n):
+    ctx = random_mining_context(n, seed % 1000)
+    g = np.random.default_rng(seed)
+    idx = np.sort(g.choice(n, g.integers(1, n + 1), replace=False)).astype(np.int64)
+    pc = ctx.percepts(idx)
+    keep = g.random(len(pc.flat)) < 0.6
+    key = g.integers(0, 3, len(pc.flat)).astype(np.float64)
+
+    def run():
+        p = ctx.percepts(idx)
+        best = closest_percept(ctx.frame, p, keep)
+        by_key = closest_percept(ctx.frame, p, keep, key)
+        return p, best, by_key, ctx.percept_targets(idx, best)
+
+    a, b = both(run)
+    assert_same(a, b)
+
+
+def _mining_parts() -> list[tuple[str, str, dict]]:
+    parts = []
+    for kind, names in (
+        ("target", MINING.target_names()),
+        ("feature", MINING.feature_names()),
+        ("behavior", MINING.behavior_names()),
+    ):
+        for name in sorted(names):
+            for a in EXAMPLES.get(name, [{}]):
+                parts.append((kind, name, a))
+    return parts
+
+
+def _targets_for(ctx, idx, g) -> dict[str, TargetValues]:
+    k = len(idx)
+    base = ctx.frame.pos[idx]
+    pos = base + g.normal(0, 40, (k, 2))
+    on_agent = g.random(k) < 0.15
+    pos[on_agent] = base[on_agent]
+    valid = g.random(k) < 0.8
+    pos[~valid] = np.nan
+    ident = np.where(valid, g.choice(ctx.frame.p_id, k) if len(ctx.frame.p_id) else -1, -1)
+    t = TargetValues(pos, ident.astype(np.int64), valid)
+    threat = MINING.get_target("ClosestThreat").fn(ctx, idx)
+    return {"target": t, "threat": threat}
+
+
+@pytest.mark.parametrize(("kind", "name", "args"), _mining_parts())
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_every_mining_part_on_both_paths(kind, name, args, seed):
+    n = 14
+
+    def run():
+        ctx = random_mining_context(n, seed)
+        g = np.random.default_rng(seed + 100)
+        out = []
+        for idx in (np.arange(n, dtype=np.int64), np.array([0, 3, 4, 9], dtype=np.int64)):
+            if kind == "target":
+                out.append(MINING.get_target(name).fn(ctx, idx, **args))
+            elif kind == "feature":
+                v = MINING.get_feature(name).fn(ctx, idx, _targets_for(ctx, idx, g), **args)
+                out.append(np.asarray(v, dtype=np.float64))
+            else:
+                beh = MINING.get_behavior(name)
+                ctx.act = ActuatorFrame.zeros(n)
+                beh.start(ctx, idx, _targets_for(ctx, idx, g), args)
+                for _ in range(3):
+                    beh.step(ctx, idx, _targets_for(ctx, idx, g), args)
+                    ctx.tick += 1
+                a = ctx.act
+                out.append((a.vel, a.face, a.action, a.target, ctx.counter.copy()))
+                out.append((ctx.wander_heading.copy(), ctx.wander_next.copy()))
+        return out
+
+    a, b = both(run)
+    assert_same(a, b, f"{kind} {name}({args})")
