@@ -142,10 +142,15 @@ class KnnModel:
         return cls(k, nf, kinds, X, y, _weights(X, kinds))
 
 
+_MIN_SPAN = 0.5 / np.finfo(np.float64).max
+
+
 def _weights(X: np.ndarray, kinds: np.ndarray) -> np.ndarray:
     # Half the span: max - min of finite floats can overflow (e.g. -1e308 .. 1e308).
     span = X.max(axis=0) / 2.0 - X.min(axis=0) / 2.0 if X.shape[0] else np.zeros(X.shape[1])
-    w = np.where(span > 0.0, 0.5 / np.where(span > 0.0, span, 1.0), 0.0)
+    # A span too small to invert (subnormal: 0.5 / span overflows) is a constant feature.
+    live = span > _MIN_SPAN
+    w = np.where(live, 0.5 / np.where(live, span, 1.0), 0.0)
     w = np.where(kinds == _TOR, np.where(span > 0.0, 1.0 / math.pi, 0.0), w)
     return np.where(kinds == _CAT, np.where(span > 0.0, 1.0, 0.0), w)
 

@@ -49,6 +49,13 @@ def test_zero_range_features_are_ignored() -> None:
     assert m.weight[0] == 0.0
 
 
+def test_subnormal_range_features_count_as_constant() -> None:
+    # 0.5 / 1e-310 overflows; hypothesis found it. The feature is constant for all purposes.
+    m = _knn([[0.0, 0.0], [1e-310, 1.0]], [0, 1], [CONT, CONT])
+    assert m.weight[0] == 0.0 and np.isfinite(m.weight).all()
+    assert _predict(m, [[1e-310, 0.1], [0.0, 0.9]]) == [0, 1]
+
+
 def test_toroidal_distance_wraps_around_pi() -> None:
     m = _knn([3.0, 0.0], [0, 1], [TOR])
     # -3.1 is 0.18 rad from 3.0 across pi, but 6.1 "straight"; 0.0 is 3.1 away.
