@@ -25,6 +25,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from swarm_agent import accel
 from swarm_agent.context import BatchContext
 from swarm_agent.errors import HFAError, RegistryError
 from swarm_agent.exports import sub_feature
@@ -52,6 +53,7 @@ __all__ = [
 
 JOINT_SCHEMA = "hitab-swarm/joint"
 AGGREGATORS = ("any", "all", "count", "fraction", "min", "max", "mean", "sum")
+_AGG_CODE = {a: i for i, a in enumerate(AGGREGATORS)}  # the kernel's aggregator codes
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.:-]{0,63}$")
 
 
@@ -60,6 +62,10 @@ def aggregate(values: np.ndarray, seg: np.ndarray, n: int, agg: str) -> np.ndarr
     """Reduce ``values`` by segment ``seg`` (in [0, n)) with aggregator ``agg``; empty -> 0."""
     if agg not in AGGREGATORS:
         raise HFAError(f"unknown aggregator {agg!r} (known: {', '.join(AGGREGATORS)})")
+    kern = accel.kernels()
+    # (numpy's bincount of no entries is int64 zeros: the kernel covers non-empty batches)
+    if kern is not None and len(seg) and values.dtype == np.float64 and seg.dtype == np.int64:
+        return kern.aggregate(values, seg, n, _AGG_CODE[agg])
     cnt = np.bincount(seg, minlength=n).astype(np.float64)
     truth = (values != 0).astype(np.float64)
     if agg == "any":
@@ -136,6 +142,9 @@ class ControllerContext(BatchContext):
         if not 0 <= group < len(self.sources):
             raise HFAError(f"{self.ctype} has no group {group} (it has {len(self.sources)})")
         off = self._off[group]
+        kern = accel.kernels()
+        if kern is not None:
+            return kern.csr_take(off, self._rows[group], np.asarray(idx, dtype=np.int64))
         start, stop = off[idx], off[np.asarray(idx) + 1]
         lens = stop - start
         total = int(lens.sum())

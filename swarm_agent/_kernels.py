@@ -344,3 +344,59 @@ def move(vel, idx, disp, speed):
         scale = sp / max(dd, 1e-12) if dd > sp else 1.0
         vel[r, 0] = dx * scale
         vel[r, 1] = dy * scale
+
+
+# ---- controllers ---------------------------------------------------------------------------
+@_jit
+def csr_take(off, rows, idx):
+    """``rows`` entries of CSR rows ``idx`` (offsets ``off``) and the position in ``idx`` of
+    each entry's row."""
+    flat, seg = csr_gather(off, idx)
+    out = np.empty(len(flat), np.int64)
+    for i in range(len(flat)):
+        out[i] = rows[flat[i]]
+    return out, seg
+
+
+# aggregator codes, in controllers.AGGREGATORS order
+_ANY, _ALL, _COUNT, _FRACTION, _MIN, _MAX, _MEAN, _SUM = range(8)
+
+
+@_jit
+def aggregate(values, seg, n, agg):
+    """``controllers.aggregate``: per segment any/all/count/fraction/min/max/mean/sum, with
+    bincount's and ufunc.at's accumulation order (entry order); empty segments give 0."""
+    cnt = np.zeros(n)
+    acc = np.zeros(n)
+    m = len(seg)
+    if agg == _MIN or agg == _MAX:
+        acc[:] = np.inf if agg == _MIN else -np.inf
+    for i in range(m):
+        s = seg[i]
+        v = values[i]
+        cnt[s] += 1.0
+        if agg == _SUM or agg == _MEAN:
+            acc[s] += v
+        elif agg == _MIN:
+            if v != v or v < acc[s]:
+                acc[s] = v
+        elif agg == _MAX:
+            if v != v or v > acc[s]:
+                acc[s] = v
+        elif v != 0:
+            acc[s] += 1.0
+    out = np.empty(n)
+    for s in range(n):
+        c = cnt[s]
+        a = acc[s]
+        if agg == _ANY:
+            out[s] = 1.0 if a > 0 else 0.0
+        elif agg == _ALL:
+            out[s] = 1.0 if (a == c and c > 0) else 0.0
+        elif agg == _COUNT or agg == _SUM:
+            out[s] = a
+        elif agg == _FRACTION or agg == _MEAN:
+            out[s] = a / max(c, 1.0)
+        else:
+            out[s] = a if c > 0 else 0.0
+    return out

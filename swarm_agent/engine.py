@@ -129,7 +129,8 @@ class _TickCache:
 
     def __init__(self) -> None:
         self.tick = -1
-        self.entries: dict[Any, tuple[np.ndarray, np.ndarray]] = {}
+        #: key -> (values, which agents have one); None: every agent has one
+        self.entries: dict[Any, tuple[np.ndarray, np.ndarray | None]] = {}
 
     def get(self, key: Any, tick: int, n: int, idx: np.ndarray, compute: Any) -> np.ndarray:
         if tick != self.tick:
@@ -137,12 +138,19 @@ class _TickCache:
             self.tick = tick
         e = self.entries.get(key)
         if e is None:
+            if n <= WHOLE_BATCH:  # small batches: one call for every agent beats one per group
+                if len(idx) == 0:
+                    return np.zeros(0)
+                vals = np.zeros(n)
+                vals[:] = compute(np.arange(n))
+                self.entries[key] = (vals, None)
+                return vals[idx]
             e = self.entries[key] = (np.zeros(n), np.zeros(n, dtype=bool))
         vals, have = e
+        if have is None:  # computed for every agent
+            return vals[idx]
         missing = idx[~have[idx]]
         if len(missing):
-            if n <= WHOLE_BATCH:  # small batches: one call for every agent beats one per group
-                missing = np.flatnonzero(~have)
             vals[missing] = compute(missing)
             have[missing] = True
         return vals[idx]
@@ -206,7 +214,8 @@ class Runner:
         #: inputs: controllers' group features, and robots' features read by controllers)
         self.cache_features = cache_features
         self._cache = _TickCache()
-        self._targets_cache: dict[TargetRef, tuple[np.ndarray, ...]] = {}
+        #: target -> (pos, ident, valid, which agents have one or None: every agent)
+        self._targets_cache: dict[TargetRef, tuple[Any, ...]] = {}
         self._ttick = -1
         self.registry = registry
         self.library = library
@@ -488,6 +497,18 @@ class Runner:
             self._ttick = self.ctx.tick
         n = self.ctx.n
         e = self._targets_cache.get(t)
+        if e is None and n <= WHOLE_BATCH:  # small batches: resolve for every agent at once
+            if len(idx) == 0:
+                return TargetValues.empty(0)
+            tv = self._resolve(t, np.arange(n))
+            pos = np.full((n, 2), np.nan)
+            ident = np.full(n, -1, dtype=np.int64)
+            valid = np.zeros(n, dtype=bool)
+            pos[:] = tv.pos
+            ident[:] = tv.ident
+            valid[:] = tv.valid
+            self._targets_cache[t] = (pos, ident, valid, None)
+            return TargetValues(pos[idx], ident[idx], valid[idx])
         if e is None:
             e = self._targets_cache[t] = (
                 np.full((n, 2), np.nan),
@@ -496,10 +517,10 @@ class Runner:
                 np.zeros(n, dtype=bool),
             )
         pos, ident, valid, have = e
+        if have is None:  # resolved for every agent
+            return TargetValues(pos[idx], ident[idx], valid[idx])
         missing = idx[~have[idx]]
         if len(missing):
-            if n <= WHOLE_BATCH:
-                missing = np.flatnonzero(~have)
             tv = self._resolve(t, missing)
             pos[missing] = tv.pos
             ident[missing] = tv.ident

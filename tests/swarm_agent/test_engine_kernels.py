@@ -17,6 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_domain_mining import EXAMPLES, random_mining_context
 
+from controller_host.controllers import AGGREGATORS, ControllerContext, aggregate
 from swarm_agent import accel, rng
 from swarm_agent.domains.mining import MINING
 from swarm_agent.domains.robot import Percepts, closest_percept, seg_argmin
@@ -243,3 +244,27 @@ def test_every_mining_part_on_both_paths(kind, name, args, seed):
 
     a, b = both(run)
     assert_same(a, b, f"{kind} {name}({args})")
+
+
+# -- controllers -----------------------------------------------------------------------------
+@settings(max_examples=80, deadline=None)
+@given(SEEDS, st.integers(0, 40), st.integers(0, 8), st.sampled_from(AGGREGATORS))
+def test_aggregate(seed, m, n, agg):
+    g = np.random.default_rng(seed)
+    seg = np.sort(g.integers(0, max(n, 1), m if n else 0)).astype(np.int64)
+    vals = g.choice([0.0, -0.0, 1.0, -2.5, 3.25, 1e300, np.nan, np.inf, -np.inf], len(seg))
+    vals = np.where(g.random(len(seg)) < 0.5, g.normal(0, 10, len(seg)), vals)
+    with np.errstate(all="ignore"):  # numpy warns on NaN and infinities
+        a, b = both(lambda: aggregate(vals, seg, n, agg))
+    assert_same(a, b)
+
+
+@settings(max_examples=40, deadline=None)
+@given(SEEDS, st.integers(1, 8), st.integers(1, 3))
+def test_member_rows(seed, n, groups):
+    g = np.random.default_rng(seed)
+    members = [[list(g.integers(0, 50, g.integers(0, 5))) for _ in range(groups)] for _ in range(n)]
+    ctx = ControllerContext([f"c{i}" for i in range(n)], "T", [None] * groups, members, seed=1)
+    idx = np.sort(g.choice(n, g.integers(0, n + 1), replace=False)).astype(np.int64)
+    a, b = both(lambda: [ctx.member_rows(idx, gr) for gr in range(groups)])
+    assert_same(a, b)
