@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 import pymunk.batch as pb
-from bench_world import FIELDS, mirror_space
+from bench_world import FIELDS, mirror_input, mirror_space
 
 from swarm_cli.mining_batch import build, load_library
 
@@ -38,7 +38,7 @@ def measure(map_name: str, teams: int, behavior: str, warmup: int, steps: int) -
         t0 = time.perf_counter()
         batch.step()
         tick.append(time.perf_counter() - t0)
-        io[:] = world._physics._io
+        mirror_input(world, io)
         pb.set_space_bodies(mirror, FIELDS, buf)
         t0 = time.perf_counter()
         mirror.step(1.0)

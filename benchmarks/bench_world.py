@@ -46,6 +46,14 @@ def mirror_space(world: MiningWorld) -> pymunk.Space:
     return space
 
 
+def mirror_input(world: MiningWorld, io: np.ndarray) -> None:
+    """The positions and velocities the world's physics last stepped from, as batch records."""
+    ph = world._physics
+    pos, vel = ph.last_input
+    io[: world.n, ph._p : ph._p + 2] = pos
+    io[: world.n, ph._v : ph._v + 2] = vel
+
+
 def large_ratio(warmup: int, steps: int, seed: int) -> None:
     cfg = MiningConfig.large()
     world = MiningWorld(cfg, [ALLOCATIONS["hierarchy"]] * 4, seed)
@@ -69,7 +77,7 @@ def large_ratio(warmup: int, steps: int, seed: int) -> None:
         tick_wall.append(time.perf_counter() - w0)
         tick_cpu.append(time.thread_time() - c0)
         # Same inputs the world's physics just stepped from, into the mirror (untimed).
-        io[:] = world._physics._io
+        mirror_input(world, io)
         pb.set_space_bodies(mirror, FIELDS, buf)
         w0, c0 = time.perf_counter(), time.thread_time()
         mirror.step(1.0)

@@ -132,32 +132,69 @@ def _plan(queries, radius, ox, oy, grid):
 @_jit
 def _sweep(queries, plan, s_pts, ox, oy, owner_is_query, hx, hy, vrange, cos_half):
     """The candidate points of each query object that pass the owner's vision range and
-    field of view: (points (room for every candidate), offsets per query (Q + 1,)).
+    field of view: (points, offsets per query (Q + 1,), and each pair's owner-to-object dx,
+    dy and distance; arrays have room for every candidate).
 
     The owner of a pair is the query if ``owner_is_query``, else the point (archers observed
-    from the target's side).
+    from the target's side). The points' coordinates (and, when they own the pair, their
+    vision) are first copied into grid order, so the inner loop reads memory sequentially;
+    the float operations are the same, in the same order, as on the unsorted arrays.
     """
     runs, q_off, total = plan
     hit = np.empty(total, np.int64)
+    h_dx = np.empty(total)
+    h_dy = np.empty(total)
+    h_dist = np.empty(total)
     h_off = np.zeros(len(queries) + 1, np.int64)
+    k_pts = len(s_pts)
+    sx = np.empty(k_pts)
+    sy = np.empty(k_pts)
+    for e in range(k_pts):
+        sx[e], sy[e] = ox[s_pts[e]], oy[s_pts[e]]
     m = 0
+    if owner_is_query:
+        for j in range(len(queries)):
+            own = queries[j]
+            x0, y0 = ox[own], oy[own]
+            vr = vrange[own]
+            vr2 = vr * vr
+            hxo, hyo, cho = hx[own], hy[own], cos_half[own]
+            for k in range(q_off[j], q_off[j + 1]):
+                for e in range(runs[k, 0], runs[k, 1]):
+                    dx = sx[e] - x0
+                    dy = sy[e] - y0
+                    d2 = dx * dx + dy * dy
+                    # Branch-free: about half the candidates fail, at random; write, then keep.
+                    dist = math.sqrt(d2)
+                    ok = (own != s_pts[e]) & (d2 <= vr2)
+                    ok &= dx * hxo + dy * hyo >= cho * dist
+                    hit[m], h_dx[m], h_dy[m], h_dist[m] = s_pts[e], dx, dy, dist
+                    m += ok
+            h_off[j + 1] = m
+        return hit, h_off, h_dx, h_dy, h_dist
+    svr2 = np.empty(k_pts)
+    shx = np.empty(k_pts)
+    shy = np.empty(k_pts)
+    sch = np.empty(k_pts)
+    for e in range(k_pts):
+        p = s_pts[e]
+        svr2[e] = vrange[p] * vrange[p]
+        shx[e], shy[e], sch[e] = hx[p], hy[p], cos_half[p]
     for j in range(len(queries)):
-        q = queries[j]
+        obj = queries[j]
+        x1, y1 = ox[obj], oy[obj]
         for k in range(q_off[j], q_off[j + 1]):
             for e in range(runs[k, 0], runs[k, 1]):
-                p = s_pts[e]
-                own, obj = (q, p) if owner_is_query else (p, q)
-                dx = ox[obj] - ox[own]
-                dy = oy[obj] - oy[own]
+                dx = x1 - sx[e]
+                dy = y1 - sy[e]
                 d2 = dx * dx + dy * dy
-                vr = vrange[own]
-                # Branch-free: about half the candidates fail, at random; write, then keep.
-                ok = (own != obj) & (d2 <= vr * vr)
-                ok &= dx * hx[own] + dy * hy[own] >= cos_half[own] * math.sqrt(d2)
-                hit[m] = p
+                dist = math.sqrt(d2)
+                ok = (s_pts[e] != obj) & (d2 <= svr2[e])
+                ok &= dx * shx[e] + dy * shy[e] >= sch[e] * dist
+                hit[m], h_dx[m], h_dy[m], h_dist[m] = s_pts[e], dx, dy, dist
                 m += ok
         h_off[j + 1] = m
-    return hit, h_off
+    return hit, h_off, h_dx, h_dy, h_dist
 
 
 @_jit
@@ -219,8 +256,12 @@ def perceive(
     a_radius = np.full(len(a_queries), vrange[n_mining:].max() if n_arch else 0.0)
     a_grid = _grid(np.arange(n_mining, n), ox, oy)
     a_plan = _plan(a_queries, a_radius, ox, oy, a_grid)
-    m_hit, m_off = _sweep(m_queries, m_plan, m_grid[0], ox, oy, True, hx, hy, vrange, cos_half)
-    a_hit, a_off = _sweep(a_queries, a_plan, a_grid[0], ox, oy, False, hx, hy, vrange, cos_half)
+    m_hit, m_off, m_dx, m_dy, m_dist = _sweep(
+        m_queries, m_plan, m_grid[0], ox, oy, True, hx, hy, vrange, cos_half
+    )
+    a_hit, a_off, a_dx, a_dy, a_dist = _sweep(
+        a_queries, a_plan, a_grid[0], ox, oy, False, hx, hy, vrange, cos_half
+    )
     m_mining = m_off[-1]
     m = m_mining + a_off[-1]
     owner = np.empty(m, np.int64)
@@ -229,14 +270,12 @@ def perceive(
     dist = np.empty(m)
     flags = np.empty(m, np.int64)
     ptype = np.empty(m, np.int64)
-    # The sweep's float operations again: rel and dist are those the sweep judged.
+    # rel and dist are those the sweep judged.
     for i in range(n_mining):
         for j in range(m_off[i], m_off[i + 1]):
             o = m_hit[j]
-            dx = ox[o] - ox[i]
-            dy = oy[o] - oy[i]
-            owner[j], obj[j], rel[j, 0], rel[j, 1] = i, o, dx, dy
-            dist[j] = math.sqrt(dx * dx + dy * dy)
+            owner[j], obj[j], rel[j, 0], rel[j, 1] = i, o, m_dx[j], m_dy[j]
+            dist[j] = m_dist[j]
             flags[j] = m_flags[o]
             ptype[j] = o_type[o]
     if m > m_mining:  # stable counting sort of the archers' pairs by owner
@@ -252,10 +291,8 @@ def perceive(
                 p = a_hit[e]
                 j = start[p - n_mining]
                 start[p - n_mining] += 1
-                dx = ox[o] - ox[p]
-                dy = oy[o] - oy[p]
-                owner[j], obj[j], rel[j, 0], rel[j, 1] = p, o, dx, dy
-                dist[j] = math.sqrt(dx * dx + dy * dy)
+                owner[j], obj[j], rel[j, 0], rel[j, 1] = p, o, a_dx[e], a_dy[e]
+                dist[j] = a_dist[e]
                 flags[j] = obj_flags[o]  # archers see no archers: no FRIEND bits
                 ptype[j] = o_type[o]
 

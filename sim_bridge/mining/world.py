@@ -43,6 +43,7 @@ SNAPSHOT_FORMAT = "hitab-swarm/mining-world/1"
 # Types a mining team may contain (archers come from the config).
 TEAM_TYPES = ("infantry", "shield", "excavator", "spotter", "seeker")
 _FIELDS = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
+_VFIELDS = pb.BodyFields.VELOCITY
 
 
 class _Physics:
@@ -62,6 +63,13 @@ class _Physics:
         self._io = np.zeros((self.n + 1, self._stride))
         self._set = pb.Buffer()
         self._set.set_float_buf(self._io)
+        # Velocity-only records, for ticks where the space already holds every position.
+        vlayout = pb.get_body_layout(_VFIELDS)
+        self._vv = vlayout[pb.BodyFields.VELOCITY][0]
+        self._vio = np.zeros((self.n + 1, vlayout.float_stride))
+        self._vset = pb.Buffer()
+        self._vset.set_float_buf(self._vio)
+        self._known: np.ndarray | None = None  # positions the space holds, row order
         self._get = pb.Buffer()
         self.rebuild(pos, vel, frozen)
         self._check_order()
@@ -90,6 +98,7 @@ class _Physics:
         Bodies are not reused: besides the space's contact cache, a body carries hidden solver
         state (its bias velocity, opaque in pymunk) that positions and velocities miss.
         """
+        self._known = None  # fresh bodies: every position must be written
         self.bodies = [pymunk.Body(1.0, float("inf")) for _ in range(self.n)]
         self.shapes = []
         for b in self.bodies:
@@ -118,9 +127,24 @@ class _Physics:
         self.frozen = frozen.copy()
 
     def _write(self, pos: np.ndarray, vel: np.ndarray) -> None:
+        self.last_input = (pos, vel)  # what the next step starts from (benchmarks mirror it)
+        known = self._known
+        if known is not None:
+            # Positions mostly come straight back from the last step: write velocities in
+            # bulk and only the positions the rules moved (respawns, pinned agents) one by
+            # one. Setting a body's position to the value it holds would change nothing.
+            moved = np.flatnonzero((pos != known).any(axis=1))
+            if len(moved) <= self.n // 16:
+                self._vio[: self.n, self._vv : self._vv + 2] = vel
+                pb.set_space_bodies(self.space, _VFIELDS, self._vset)
+                for i in moved.tolist():
+                    self.bodies[i].position = (float(pos[i, 0]), float(pos[i, 1]))
+                known[moved] = pos[moved]
+                return
         self._io[: self.n, self._p : self._p + 2] = pos
         self._io[: self.n, self._v : self._v + 2] = vel
         pb.set_space_bodies(self.space, _FIELDS, self._set)
+        self._known = np.array(pos, dtype=np.float64, copy=True)
 
     def step(self, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Write state, advance one tick, read state back."""
@@ -129,10 +153,8 @@ class _Physics:
         self._get.clear()
         pb.get_space_bodies(self.space, _FIELDS, self._get)
         out = np.frombuffer(self._get.float_buf(), dtype=np.float64).reshape(self.n + 1, -1)
-        return (
-            out[: self.n, self._p : self._p + 2].copy(),
-            out[: self.n, self._v : self._v + 2].copy(),
-        )
+        self._known = out[: self.n, self._p : self._p + 2].copy()
+        return self._known.copy(), out[: self.n, self._v : self._v + 2].copy()
 
 
 def _validate_teams(teams: Sequence[Mapping[str, int]]) -> list[dict[str, int]]:
@@ -241,7 +263,16 @@ class MiningWorld:
         self._base = self._state_dict()
         self._log: list[tuple[np.ndarray, ...]] = []
         self._frame: SensorFrame | None = None
-        self._ids = np.arange(state.n, dtype=np.int64)
+        # Rows that never change (ids, type, team, max health): one read-only copy shared by
+        # every frame instead of four copies per tick.
+        self._static = {
+            "ids": np.arange(state.n, dtype=np.int64),
+            "type": state.type.copy(),
+            "team": state.team.copy(),
+            "max_health": state.table.max_health.copy(),
+        }
+        for a in self._static.values():
+            a.flags.writeable = False
         self._cos_half_fov = cos_half_fov(state.table.fov_deg)
         self._trig = HeadingTrig(state.heading)
         self.pending = ActuatorFrame.zeros(state.n)
@@ -281,7 +312,7 @@ class MiningWorld:
         """Readings and perception of every agent at the current tick (cached per tick)."""
         if self._frame is not None and self._frame.tick == self.tick:
             return self._frame
-        s = self.state
+        s, st = self.state, self._static
         hx, hy = self._trig.update(s.heading)
         p = perceive(
             pos=s.pos,
@@ -300,14 +331,14 @@ class MiningWorld:
         )
         self._frame = SensorFrame(
             tick=s.tick,
-            ids=self._ids.copy(),
-            type=s.type.copy(),
-            team=s.team.copy(),
+            ids=st["ids"],
+            type=st["type"],
+            team=st["team"],
             pos=s.pos.copy(),
             heading=s.heading.copy(),
             vel=s.vel.copy(),
             health=s.health.copy(),
-            max_health=s.table.max_health.copy(),
+            max_health=st["max_health"],
             disabled=s.disabled.copy(),
             attached=s.attached.copy(),
             mining=s.mining.copy(),
@@ -474,8 +505,10 @@ def subset_frame(frame: SensorFrame, rows: np.ndarray) -> SensorFrame:
 
 def slice_frame(frame: SensorFrame, a: int, b: int) -> SensorFrame:
     """Rows ``a .. b-1`` as views (cheap; for contiguous row blocks such as 'all archers')."""
-    lo, hi = np.searchsorted(frame.p_owner, (a, b))
-    owner = frame.p_owner[lo:hi]
+    po = frame.p_owner
+    lo = int(po.searchsorted(a)) if a > 0 else 0
+    hi = int(po.searchsorted(b)) if b < len(frame.ids) else len(po)
+    owner = po[lo:hi]
     return SensorFrame(
         tick=frame.tick,
         ids=frame.ids[a:b],

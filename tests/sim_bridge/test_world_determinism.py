@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 
+from sim_bridge.mining import world as world_mod
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.policies import AttackMined, BatchRunner, RandomPolicy
 from sim_bridge.mining.rules import STATE_ARRAYS
@@ -123,3 +124,41 @@ def test_snapshot_survives_npz_round_trip(tmp_path):
     restored = MiningWorld.restore({**snap, "base": base, "log": log})
     assert np.array_equal(restored.state.pos, world.state.pos)
     assert np.array_equal(restored.state.health, world.state.health)
+
+
+def test_velocity_only_writes_match_full_writes(monkeypatch):
+    """The physics writes only velocities (and the positions the rules moved) when the space
+    already holds every position; forcing a full write each tick gives the same trajectory,
+    through disabling, pinning and respawns."""
+    calls = {"velocity": 0}
+    set_bodies = world_mod.pb.set_space_bodies
+
+    def counting(space, fields, buf):
+        calls["velocity"] += fields == world_mod._VFIELDS
+        set_bodies(space, fields, buf)
+
+    monkeypatch.setattr(world_mod.pb, "set_space_bodies", counting)
+
+    def trajectory(full: bool) -> tuple[list[np.ndarray], int]:
+        world, runner = lethal_world(5)
+        calls["velocity"] = 0
+        ph = world._physics
+        write = type(ph)._write
+
+        def full_write(self, pos, vel):
+            self._known = None
+            write(self, pos, vel)
+
+        if full:
+            monkeypatch.setattr(type(ph), "_write", full_write)
+        out = []
+        for _ in range(300):
+            runner.step()
+            out.append(np.concatenate([world.state.pos, world.state.vel], axis=1))
+        monkeypatch.setattr(type(ph), "_write", write)
+        return out, calls["velocity"]
+
+    quick, n_fast = trajectory(False)
+    slow, n_slow = trajectory(True)
+    assert n_fast > 250 and n_slow == 0  # the fast path really ran, and really was bypassed
+    assert all(np.array_equal(a, b) for a, b in zip(quick, slow))
