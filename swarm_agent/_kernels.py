@@ -400,3 +400,76 @@ def aggregate(values, seg, n, agg):
         else:
             out[s] = a if c > 0 else 0.0
     return out
+
+
+# ---- mining: percept filters ---------------------------------------------------------------
+_ARCHER = 5  # ObjType.ARCHER (tests/swarm_agent/test_engine_kernels.py checks it)
+
+
+@_jit
+def _seen(t, fl, obs, tab_other, tab_archer, must_set, must_clear):
+    """Whether a percept of type ``t`` and flags ``fl`` passes a filter for an observer of
+    type ``obs``; a type table's last entry answers for codes beyond the table."""
+    tab = tab_archer if obs == _ARCHER else tab_other
+    last = len(tab) - 1
+    if not tab[t if 0 <= t < last else last]:
+        return False
+    return (fl & must_set) == must_set and (fl & must_clear) == 0
+
+
+@_jit
+def closest_seen(
+    off, idx, obs_type, p_type, p_flags, p_dist, p_id, filt, must_set, must_clear, pos, p_rel
+):
+    """Per agent ``idx[i]``, the closest percept passing the filter (ties to the smaller id;
+    none if a passing percept's distance is NaN), as (positions, ids, valid)."""
+    tab_other = filt[0]
+    tab_archer = filt[1]
+    k = len(idx)
+    tpos = np.full((k, 2), np.nan)
+    ident = np.full(k, -1, np.int64)
+    valid = np.zeros(k, np.bool_)
+    for i in range(k):
+        r = idx[i]
+        obs = obs_type[r]
+        best = -1
+        bv = 0.0
+        nan = False
+        for p in range(off[r], off[r + 1]):
+            if not _seen(p_type[p], p_flags[p], obs, tab_other, tab_archer, must_set, must_clear):
+                continue
+            v = p_dist[p]
+            if v != v:
+                nan = True
+                break
+            if best < 0 or v < bv or (v == bv and p_id[p] < p_id[best]):
+                best = p
+                bv = v
+        if best >= 0 and not nan:
+            tpos[i, 0] = pos[r, 0] + p_rel[best, 0]
+            tpos[i, 1] = pos[r, 1] + p_rel[best, 1]
+            ident[i] = p_id[best]
+            valid[i] = True
+    return tpos, ident, valid
+
+
+@_jit
+def count_seen(off, idx, obs_type, p_type, p_flags, p_dist, filt, must_set, must_clear, within):
+    """Per agent ``idx[i]``, how many percepts pass the filter (and, unless ``within`` is NaN,
+    lie within that distance), as float64."""
+    tab_other = filt[0]
+    tab_archer = filt[1]
+    out = np.zeros(len(idx))
+    use_d = within == within
+    for i in range(len(idx)):
+        r = idx[i]
+        obs = obs_type[r]
+        c = 0
+        for p in range(off[r], off[r + 1]):
+            if not _seen(p_type[p], p_flags[p], obs, tab_other, tab_archer, must_set, must_clear):
+                continue
+            if use_d and not p_dist[p] <= within:
+                continue
+            c += 1
+        out[i] = c
+    return out

@@ -32,7 +32,7 @@ from swarm_agent.learning.model import Model, model_from_arrays, next_states
 from swarm_agent.registry import AtomicBehavior, FeatureDef, Registry
 from swarm_agent.targets import TargetRef, TargetValues
 
-__all__ = ["BehaviorSource", "Node", "Runner", "group_by"]
+__all__ = ["BehaviorSource", "Node", "Runner", "everyone", "group_by"]
 
 _ATOMIC, _CHILD, _IDLE, _DONE, _FAILED = range(5)
 MAX_DEPTH = 16
@@ -40,6 +40,25 @@ MAX_DEPTH = 16
 #: at once: numpy's per-call cost dominates small batches, so one call per tick beats one per
 #: state group. Results are the same (resolvers and features are per-agent functions).
 WHOLE_BATCH = 2048
+
+
+_EVERYONE: dict[int, np.ndarray] = {}
+
+
+def everyone(n: int) -> np.ndarray:
+    """The shared, read-only ``np.arange(n)`` the engine passes for "every agent".
+
+    Being one object per size lets per-tick memos recognise it by identity (``idx is
+    everyone(n)``) and serve a whole-batch result without comparing or gathering rows.
+    """
+    a = _EVERYONE.get(n)
+    if a is None:
+        if len(_EVERYONE) > 256:
+            _EVERYONE.clear()
+        a = np.arange(n, dtype=np.int64)
+        a.flags.writeable = False
+        _EVERYONE[n] = a
+    return a
 
 
 class BehaviorSource(Protocol):
@@ -142,13 +161,13 @@ class _TickCache:
                 if len(idx) == 0:
                     return np.zeros(0)
                 vals = np.zeros(n)
-                vals[:] = compute(np.arange(n))
+                vals[:] = compute(everyone(n))
                 self.entries[key] = (vals, None)
-                return vals[idx]
+                return vals.copy() if idx is everyone(n) else vals[idx]
             e = self.entries[key] = (np.zeros(n), np.zeros(n, dtype=bool))
         vals, have = e
         if have is None:  # computed for every agent
-            return vals[idx]
+            return vals.copy() if idx is everyone(n) else vals[idx]
         missing = idx[~have[idx]]
         if len(missing):
             vals[missing] = compute(missing)
@@ -397,7 +416,7 @@ class Runner:
     # -- stepping -----------------------------------------------------------------------------
     def step(self, idx: np.ndarray | None = None) -> None:
         """One tick for agents ``idx`` (default: all): behaviors, then transitions."""
-        idx = np.arange(self.ctx.n) if idx is None else np.asarray(idx, dtype=np.int64)
+        idx = everyone(self.ctx.n) if idx is None else np.asarray(idx, dtype=np.int64)
         for r, sub in group_by(self.root_of[idx], idx):
             if r >= 0:
                 self._step_node(self.roots[r], sub, is_root=True)
@@ -500,7 +519,7 @@ class Runner:
         if e is None and n <= WHOLE_BATCH:  # small batches: resolve for every agent at once
             if len(idx) == 0:
                 return TargetValues.empty(0)
-            tv = self._resolve(t, np.arange(n))
+            tv = self._resolve(t, everyone(n))
             pos = np.full((n, 2), np.nan)
             ident = np.full(n, -1, dtype=np.int64)
             valid = np.zeros(n, dtype=bool)
@@ -508,6 +527,8 @@ class Runner:
             ident[:] = tv.ident
             valid[:] = tv.valid
             self._targets_cache[t] = (pos, ident, valid, None)
+            if idx is everyone(n):
+                return TargetValues(pos.copy(), ident.copy(), valid.copy())
             return TargetValues(pos[idx], ident[idx], valid[idx])
         if e is None:
             e = self._targets_cache[t] = (
@@ -518,6 +539,8 @@ class Runner:
             )
         pos, ident, valid, have = e
         if have is None:  # resolved for every agent
+            if idx is everyone(n):
+                return TargetValues(pos.copy(), ident.copy(), valid.copy())
             return TargetValues(pos[idx], ident[idx], valid[idx])
         missing = idx[~have[idx]]
         if len(missing):

@@ -17,16 +17,20 @@ Conventions:
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from swarm_agent import accel
 from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.domains.robot import (
+    Percepts,
     RobotContext,
     closest_percept,
+    count_percepts,
 )
 from swarm_agent.errors import TargetError
 from swarm_agent.hardware import Action, PerceptFlag
@@ -34,7 +38,7 @@ from swarm_agent.registry import Registry
 from swarm_agent.rng import stream_id
 from swarm_agent.targets import Scalar, TargetValues
 
-__all__ = ["MINING", "NO_TARGET_BEARING", "NO_TARGET_DISTANCE", "WANDER_STREAM"]
+__all__ = ["MINING", "NO_TARGET_BEARING", "NO_TARGET_DISTANCE", "WANDER_STREAM", "Seen"]
 
 MINING = Registry("mining")
 
@@ -125,32 +129,142 @@ def _has(flags: np.ndarray, bit: PerceptFlag) -> np.ndarray:
     return (flags & int(bit)) != 0
 
 
-def _flag_match(flags: np.ndarray, bit: PerceptFlag, want: bool | None) -> np.ndarray:
+def _flag_bits(want: bool | None, bit: PerceptFlag) -> tuple[int, int]:
+    """(must-set, must-clear) bits of "the flag is ``want``" (None: either)."""
     if want is None:
-        return np.ones(len(flags), dtype=bool)
-    return _has(flags, bit) == want
+        return 0, 0
+    return (int(bit), 0) if want else (0, int(bit))
 
 
-def _closest(
-    ctx: RobotContext, idx: np.ndarray, keep_fn: Callable[..., np.ndarray]
-) -> TargetValues:
-    """Closest perceived object per agent among those ``keep_fn(types, flags, observer_types)``."""
-    idx = np.asarray(idx, dtype=np.int64)
+#: A rule on percept types: (inside, codes) keeps types in ``codes`` (inside) or not in them.
+TypeRule = tuple[bool, tuple[int, ...]]
+
+
+@dataclass(frozen=True, slots=True)
+class Seen:
+    """Which percepts a closest-object target or a counting feature keeps.
+
+    Attributes:
+        types: rule on the percept's type.
+        archer_types: the rule for an archer observer instead (None: ``types``).
+        must_set: flag bits that must all be set.
+        must_clear: flag bits that must all be clear.
+        table: (2, L + 1) the rules as lookup tables by type code (row 1: archer observers;
+            the last column answers for codes >= L), what the compiled kernels read.
+    """
+
+    types: TypeRule
+    archer_types: TypeRule | None = None
+    must_set: int = 0
+    must_clear: int = 0
+    table: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        rules = (self.types, self.types if self.archer_types is None else self.archer_types)
+        last = 1 + max((c for _, codes in rules for c in codes if c >= 0), default=0)
+        tab = np.zeros((2, last + 1), dtype=bool)
+        for row, (inside, codes) in enumerate(rules):
+            tab[row] = not inside
+            tab[row, [c for c in codes if 0 <= c < last]] = inside
+        object.__setattr__(self, "table", tab)
+
+    def keep(self, t: np.ndarray, fl: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """Mask over percepts of types ``t`` and flags ``fl`` seen by observers of type ``obs``."""
+        m = _rule_mask(t, self.types)
+        if self.archer_types is not None:
+            m = np.where(obs == _ARCHER, _rule_mask(t, self.archer_types), m)
+        if self.must_set:
+            m &= (fl & self.must_set) == self.must_set
+        if self.must_clear:
+            m &= (fl & self.must_clear) == 0
+        return m
+
+
+def _rule_mask(t: np.ndarray, rule: TypeRule) -> np.ndarray:
+    inside, codes = rule
+    if not codes:
+        return np.full(len(t), not inside)
+    m = t == codes[0]
+    for c in codes[1:]:
+        m |= t == c
+    return m if inside else ~m
+
+
+@functools.lru_cache(maxsize=256)
+def _seen(
+    types: TypeRule, archer_types: TypeRule | None = None, must_set: int = 0, must_clear: int = 0
+) -> Seen:
+    return Seen(types, archer_types, must_set, must_clear)
+
+
+def seen_where(ctx: RobotContext, idx: np.ndarray, seen: Seen) -> tuple[Percepts, np.ndarray]:
+    """The observations of agents ``idx`` and the mask of those ``seen`` keeps."""
     pc = ctx.percepts(idx)
     f = ctx.frame
-    keep = keep_fn(f.p_type[pc.flat], f.p_flags[pc.flat], f.type[idx][pc.seg])
+    return pc, seen.keep(f.p_type[pc.flat], f.p_flags[pc.flat], f.type[idx][pc.seg])
+
+
+def _closest(ctx: RobotContext, idx: np.ndarray, seen: Seen) -> TargetValues:
+    """Closest perceived object per agent among those ``seen`` keeps (ties: smaller id)."""
+    idx = np.asarray(idx, dtype=np.int64)
+    f = ctx.frame
+    kern = accel.kernels()
+    if kern is not None:
+        return TargetValues(
+            *kern.closest_seen(
+                ctx.percept_offsets,
+                idx,
+                f.type,
+                f.p_type,
+                f.p_flags,
+                f.p_dist,
+                f.p_id,
+                seen.table,
+                seen.must_set,
+                seen.must_clear,
+                f.pos,
+                f.p_rel,
+            )
+        )
+    pc, keep = seen_where(ctx, idx, seen)
     return ctx.percept_targets(idx, closest_percept(f, pc, keep))
 
 
-def _type_filter(ctx: RobotContext, type_: Scalar | None, types: np.ndarray) -> np.ndarray:
+def count_seen(
+    ctx: RobotContext, idx: np.ndarray, seen: Seen, within: float | None = None
+) -> np.ndarray:
+    """(k,) how many percepts ``seen`` keeps per agent (within ``within`` if given)."""
+    idx = np.asarray(idx, dtype=np.int64)
+    f = ctx.frame
+    kern = accel.kernels()
+    if kern is not None:
+        w = math.nan if within is None else float(within)
+        ms, mc = seen.must_set, seen.must_clear
+        args = (f.type, f.p_type, f.p_flags, f.p_dist, seen.table, ms, mc, w)
+        return kern.count_seen(ctx.percept_offsets, idx, *args)
+    pc, keep = seen_where(ctx, idx, seen)
+    if within is not None:
+        keep &= f.p_dist[pc.flat] <= float(within)
+    return count_percepts(pc, keep)
+
+
+def _type_rule(ctx: RobotContext, type_: Scalar | None) -> TypeRule:
     """Percepts of the named type; ``any`` (or none) means any agent, ``object`` anything."""
     if type_ is None or type_ == "any":
-        return types != _ORE
+        return (False, (_ORE,))
     if type_ == "object":
-        return np.ones(len(types), dtype=bool)
+        return (False, ())
     if isinstance(type_, bool) or not isinstance(type_, str | int):
         raise TargetError(f"type={type_!r} must be a type name")
-    return types == ctx.type_code(type_)
+    return (True, (ctx.type_code(type_),))
+
+
+def _agents_only(rule: TypeRule) -> TypeRule:
+    """``rule`` without ore."""
+    inside, codes = rule
+    if inside:
+        return (True, tuple(c for c in codes if c != _ORE))
+    return (False, codes if _ORE in codes else (*codes, _ORE))
 
 
 # -- ground targets -----------------------------------------------------------------------------
@@ -160,15 +274,9 @@ def closest_ore(
 ) -> TargetValues:
     """Closest perceived ore deposit; optional mined= / attached= booleans filter on its flags."""
     m, a = _opt_bool(mined, "mined"), _opt_bool(attached, "attached")
-    return _closest(
-        ctx,
-        idx,
-        lambda t, fl, _o: (
-            (t == _ORE)
-            & _flag_match(fl, PerceptFlag.MINED, m)
-            & _flag_match(fl, PerceptFlag.ATTACHED, a)
-        ),
-    )
+    ms, mc = _flag_bits(m, PerceptFlag.MINED)
+    as_, ac = _flag_bits(a, PerceptFlag.ATTACHED)
+    return _closest(ctx, idx, _seen((True, (_ORE,)), None, ms | as_, mc | ac))
 
 
 @MINING.target("ClosestMinedOre")
@@ -194,12 +302,8 @@ def closest_visible(
     ctx: RobotContext, idx: np.ndarray, type: Scalar = "object", friend: Scalar | None = None
 ) -> TargetValues:
     """Closest perceived object of a type (name, 'any' agent or 'object'); friend= filters side."""
-    fr = _opt_bool(friend, "friend")
-    return _closest(
-        ctx,
-        idx,
-        lambda t, fl, _o: _type_filter(ctx, type, t) & _flag_match(fl, PerceptFlag.FRIEND, fr),
-    )
+    ms, mc = _flag_bits(_opt_bool(friend, "friend"), PerceptFlag.FRIEND)
+    return _closest(ctx, idx, _seen(_type_rule(ctx, type), None, ms, mc))
 
 
 @MINING.target("ClosestAgent", args=("type", "friend", "enabled"))
@@ -212,58 +316,41 @@ def closest_agent(
 ) -> TargetValues:
     """Closest perceived agent of a type; enabled=true skips disabled ones."""
     fr, en = _opt_bool(friend, "friend"), _opt_bool(enabled, "enabled")
-    en_want = None if not en else False  # enabled=true means "DISABLED bit not set"
+    ms, mc = _flag_bits(fr, PerceptFlag.FRIEND)
+    if en:  # enabled=true means "DISABLED bit not set"
+        mc |= int(PerceptFlag.DISABLED)
+    return _closest(ctx, idx, _seen(_agents_only(_type_rule(ctx, type)), None, ms, mc))
 
-    def keep(t: np.ndarray, fl: np.ndarray, _o: np.ndarray) -> np.ndarray:
-        return (
-            _type_filter(ctx, type, t)
-            & (t != _ORE)
-            & _flag_match(fl, PerceptFlag.FRIEND, fr)
-            & _flag_match(fl, PerceptFlag.DISABLED, en_want)
-        )
 
-    return _closest(ctx, idx, keep)
+_DISABLED = int(PerceptFlag.DISABLED)
+#: an archer's threat is the infantry; everyone else's is the archers
+_THREAT = Seen((True, (_ARCHER,)), (True, (_INFANTRY,)), must_clear=_DISABLED)
+_ATTACKABLE = Seen((True, (_ARCHER,)), (True, (_INFANTRY, _EXCAVATOR)), must_clear=_DISABLED)
+_SPOTTED = Seen((True, (_ARCHER,)), must_set=int(PerceptFlag.SPOTTED), must_clear=_DISABLED)
 
 
 @MINING.target("ClosestArcher")
 def closest_archer(ctx: RobotContext, idx: np.ndarray) -> TargetValues:
     """Closest perceived archer (disabled or not)."""
-    return _closest(ctx, idx, lambda t, _fl, _o: t == _ARCHER)
-
-
-def _threat_keep(t: np.ndarray, fl: np.ndarray, obs: np.ndarray) -> np.ndarray:
-    # an archer's threat is the infantry; everyone else's is the archers
-    want = np.where(obs == _ARCHER, _INFANTRY, _ARCHER)
-    return (t == want) & ~_has(fl, PerceptFlag.DISABLED)
+    return _closest(ctx, idx, _seen((True, (_ARCHER,))))
 
 
 @MINING.target("ClosestThreat")
 def closest_threat(ctx: RobotContext, idx: np.ndarray) -> TargetValues:
     """Closest enabled attacker of the other side (archers; infantry for an archer)."""
-    return _closest(ctx, idx, _threat_keep)
+    return _closest(ctx, idx, _THREAT)
 
 
 @MINING.target("ClosestAttackable")
 def closest_attackable(ctx: RobotContext, idx: np.ndarray) -> TargetValues:
     """Closest enabled agent it may attack (archers; infantry or excavators for an archer)."""
-
-    def keep(t: np.ndarray, fl: np.ndarray, obs: np.ndarray) -> np.ndarray:
-        prey = np.where(obs == _ARCHER, (t == _INFANTRY) | (t == _EXCAVATOR), t == _ARCHER)
-        return prey & ~_has(fl, PerceptFlag.DISABLED)
-
-    return _closest(ctx, idx, keep)
+    return _closest(ctx, idx, _ATTACKABLE)
 
 
 @MINING.target("ClosestSpotted")
 def closest_spotted(ctx: RobotContext, idx: np.ndarray) -> TargetValues:
     """Closest enabled archer that a spotter of this agent's team spots now."""
-    return _closest(
-        ctx,
-        idx,
-        lambda t, fl, _o: (
-            (t == _ARCHER) & _has(fl, PerceptFlag.SPOTTED) & ~_has(fl, PerceptFlag.DISABLED)
-        ),
-    )
+    return _closest(ctx, idx, _SPOTTED)
 
 
 @MINING.target("AttachedOre")

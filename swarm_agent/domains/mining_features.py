@@ -17,20 +17,21 @@ from swarm_agent.domains.mining import (
     NO_TARGET_BEARING,
     NO_TARGET_DISTANCE,
     _angle,
-    _flag_match,
+    _flag_bits,
     _has,
     _opt_bool,
     _rel,
+    _seen,
     _tv,
-    _type_filter,
+    _type_rule,
     _wrap,
     attached_ore,
     closest_threat,
+    count_seen,
 )
 from swarm_agent.domains.robot import (
     RobotContext,
     closest_percept,
-    count_percepts,
     seg_argmin,
 )
 from swarm_agent.hardware import PerceptFlag
@@ -38,6 +39,8 @@ from swarm_agent.learning.model import FeatureKind
 from swarm_agent.targets import Scalar, TargetValues
 
 __all__: list[str] = []
+
+_MINED_ORE = _seen((True, (_ORE,)), None, int(PerceptFlag.MINED))
 
 
 # -- features -----------------------------------------------------------------------------------
@@ -188,13 +191,8 @@ def num_visible(
     friend: Scalar | None = None,
 ):
     """How many objects of a type (name, 'any' agent, 'object') the agent perceives."""
-    fr = _opt_bool(friend, "friend")
-    pc = ctx.percepts(np.asarray(idx, dtype=np.int64))
-    f = ctx.frame
-    keep = _type_filter(ctx, type, f.p_type[pc.flat]) & _flag_match(
-        f.p_flags[pc.flat], PerceptFlag.FRIEND, fr
-    )
-    return count_percepts(pc, keep)
+    ms, mc = _flag_bits(_opt_bool(friend, "friend"), PerceptFlag.FRIEND)
+    return count_seen(ctx, idx, _seen(_type_rule(ctx, type), None, ms, mc))
 
 
 @MINING.feature("MinedOreWithin", kind=FeatureKind.CATEGORICAL, args=("distance",))
@@ -205,12 +203,7 @@ def mined_ore_within(
     distance: Scalar = 150.0,
 ):
     """1 if a deposit being mined is perceived within `distance` (the paper's 150-unit rules)."""
-    pc = ctx.percepts(np.asarray(idx, dtype=np.int64))
-    f = ctx.frame
-    fl = f.p_flags[pc.flat]
-    keep = (f.p_type[pc.flat] == _ORE) & _has(fl, PerceptFlag.MINED)
-    keep &= f.p_dist[pc.flat] <= float(distance)
-    return _b(count_percepts(pc, keep) > 0)
+    return _b(count_seen(ctx, idx, _MINED_ORE, float(distance)) > 0)
 
 
 @MINING.feature("ThreatDistance")

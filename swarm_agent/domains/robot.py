@@ -306,6 +306,11 @@ class RobotContext(BatchContext):
         return pos, valid
 
     # -- perception -------------------------------------------------------------------------
+    @property
+    def percept_offsets(self) -> np.ndarray:
+        """(n + 1,) CSR offsets: row i's observations are ``p_*[off[i]:off[i + 1]]``."""
+        return self._off
+
     def positions(self, idx: np.ndarray) -> np.ndarray:
         """(k, 2) positions of agents ``idx`` from the frame."""
         return self.frame.pos[idx]

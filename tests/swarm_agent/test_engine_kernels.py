@@ -19,7 +19,8 @@ from test_domain_mining import EXAMPLES, random_mining_context
 
 from controller_host.controllers import AGGREGATORS, ControllerContext, aggregate
 from swarm_agent import accel, rng
-from swarm_agent.domains.mining import MINING
+from swarm_agent.domains.mining import MINING, Seen, _closest, count_seen
+from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.domains.robot import Percepts, closest_percept, seg_argmin
 from swarm_agent.engine import finite_features, group_by
 from swarm_agent.hardware import ActuatorFrame
@@ -48,7 +49,7 @@ def both(fn: Callable[[], Any]) -> tuple[Any, Any]:
 
 
 def assert_same(a: Any, b: Any, where: str = "") -> None:
-    """Equal structure, dtypes, shapes and bytes (NaN included)."""
+    """Equal structure, dtypes, shapes and bytes (-0.0 is not 0.0; any NaN equals any NaN)."""
     if isinstance(a, TargetValues):
         a, b = (a.pos, a.ident, a.valid), (b.pos, b.ident, b.valid)
     if isinstance(a, Percepts):
@@ -61,11 +62,11 @@ def assert_same(a: Any, b: Any, where: str = "") -> None:
     if isinstance(a, np.ndarray):
         assert isinstance(b, np.ndarray), where
         assert a.dtype == b.dtype and a.shape == b.shape, (where, a.dtype, b.dtype)
-        assert np.ascontiguousarray(a).tobytes() == np.ascontiguousarray(b).tobytes(), (
-            where,
-            a,
-            b,
-        )
+        if a.dtype.kind == "f":  # NaN payloads and signs carry no meaning; everything else does
+            nan = np.isnan(a)
+            assert np.array_equal(nan, np.isnan(b)), (where, a, b)
+            a, b = a[~nan], b[~nan]
+        assert a.tobytes() == b.tobytes(), (where, a, b)
         return
     assert type(a) is type(b) and a == b, (where, a, b)
 
@@ -267,4 +268,31 @@ def test_member_rows(seed, n, groups):
     ctx = ControllerContext([f"c{i}" for i in range(n)], "T", [None] * groups, members, seed=1)
     idx = np.sort(g.choice(n, g.integers(0, n + 1), replace=False)).astype(np.int64)
     a, b = both(lambda: [ctx.member_rows(idx, gr) for gr in range(groups)])
+    assert_same(a, b)
+
+
+# -- mining percept filters ------------------------------------------------------------------
+def test_kernel_codes_mirror_the_enums():
+    from swarm_agent import _kernels
+
+    assert _kernels._ARCHER == ObjType.ARCHER
+    assert (_kernels._CAT, _kernels._CONT, _kernels._TOR) == tuple(FeatureKind)
+
+
+RULES = st.tuples(st.booleans(), st.lists(st.integers(0, 6), max_size=3).map(tuple))
+
+
+@settings(max_examples=80, deadline=None)
+@given(SEEDS, RULES, st.none() | RULES, st.integers(0, 31), st.integers(0, 31))
+def test_seen_filters_alike_with_odd_type_codes(seed, types, archer_types, ms, mc):
+    ctx = random_mining_context(12, seed % 997)
+    f = ctx.frame
+    g = np.random.default_rng(seed)
+    f.p_type = np.where(g.random(len(f.p_type)) < 0.2, g.integers(-3, 12, len(f.p_type)), f.p_type)
+    seen = Seen(types, archer_types, ms, mc)
+    idx = np.arange(12, dtype=np.int64)
+    for within in (None, 80.0):
+        a, b = both(lambda w=within: count_seen(ctx, idx, seen, w))
+        assert_same(a, b)
+    a, b = both(lambda: _closest(ctx, idx, seen))
     assert_same(a, b)
