@@ -270,16 +270,32 @@ def _arg(spec: FeatureSpec, key: str, default: Any = None) -> Any:
     return default
 
 
+#: id(spec) -> (spec, group, aggregator, sub-feature) of Group specs seen; holding the spec
+#: keeps its id from being reused while the entry lives
+_GROUP_ARGS: dict[int, tuple[FeatureSpec, int, str, FeatureSpec]] = {}
+
+
+def _group_args(spec: FeatureSpec) -> tuple[int, str, FeatureSpec]:
+    """A Group spec's group, aggregator and sub-feature, parsed once per spec object."""
+    e = _GROUP_ARGS.get(id(spec))
+    if e is None or e[0] is not spec:
+        g = int(_arg(spec, "group"))
+        agg = str(_arg(spec, "agg"))
+        _arg(spec, "feature")
+        if len(_GROUP_ARGS) >= 4096:
+            _GROUP_ARGS.clear()
+        e = _GROUP_ARGS[id(spec)] = (spec, g, agg, sub_feature(spec))
+    return e[1], e[2], e[3]
+
+
 @CONTROLLER_BASE.feature("Group", passthrough=True)
 def _group_feature(
     ctx: ControllerContext, idx: np.ndarray, *, spec: FeatureSpec, cols: Mapping[str, np.ndarray]
 ) -> np.ndarray:
     """Aggregate of one subordinate group's feature, flag or current behavior."""
-    g = int(_arg(spec, "group"))
-    agg = str(_arg(spec, "agg"))
-    _arg(spec, "feature")
+    g, agg, sub = _group_args(spec)
     rows, seg = ctx.member_rows(idx, g)
-    vals = ctx.sources[g].feature(rows, sub_feature(spec)) if len(rows) else np.zeros(0)
+    vals = ctx.sources[g].feature(rows, sub) if len(rows) else np.zeros(0)
     return aggregate(np.asarray(vals, dtype=np.float64), seg, len(idx), agg)
 
 

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from controller_host.controllers import ControllerContext, ControllerRegistry, Subordinates
-from swarm_agent.engine import Runner, _TickCache
+from swarm_agent.engine import Runner, _TickCache, group_by
 from swarm_agent.errors import HFAError
 from swarm_agent.hfa import FeatureSpec
 from swarm_agent.hierarchy_path import HierarchyView, controller_id, iter_nodes
@@ -65,15 +65,16 @@ class ControllerRunnerSource:
         if spec.name in ("@done", "@failed", "@behavior"):
             return AgentRunnerSource(runner).feature(rows, spec)
         out = np.zeros(len(rows))
-        for r in np.unique(runner.root_of[rows]):
+        roots = runner.root_of[rows]
+        for r, sel in group_by(roots, np.arange(len(rows))):
             if r < 0:
                 continue
-            node = runner.roots[int(r)]
-            labels = [f.label for f in node.features]
-            if spec.name not in labels:
+            node = runner.roots[r]
+            col = next((j for j, f in enumerate(node.features) if f.label == spec.name), -1)
+            if col < 0:
                 continue
-            sel = runner.root_of[rows] == r
-            out[sel] = runner.features(node, rows[sel])[:, labels.index(spec.name)]
+            sub = rows if len(sel) == len(rows) else rows[sel]
+            out[sel] = runner.features(node, sub)[:, col]
         return out
 
     def command(self, rows: np.ndarray, behavior: str, bindings: Mapping[str, TargetRef]) -> None:

@@ -473,3 +473,45 @@ def count_seen(off, idx, obs_type, p_type, p_flags, p_dist, filt, must_set, must
             c += 1
         out[i] = c
     return out
+
+
+@_jit
+def wander_due(idx, tick, wander_next, heading):
+    """Rows of ``idx`` due for a new random-walk heading (``tick >= next`` or no heading)."""
+    out = np.empty(len(idx), np.int64)
+    j = 0
+    for i in range(len(idx)):
+        r = idx[i]
+        if tick >= wander_next[r] or heading[r] != heading[r]:
+            out[j] = r
+            j += 1
+    return out[:j]
+
+
+@_jit
+def wander_walls(c, s, pos, idx, margin, width, height, speed, vel):
+    """``Wander``'s wall rule: the heading vectors (c, s), a component negated where the agent
+    is within ``margin`` of a wall and heading into it; ``vel[idx] = u * speed``. Returns
+    (u, whether any component was negated)."""
+    k = len(idx)
+    u = np.empty((k, 2))
+    hi_x = width - margin
+    hi_y = height - margin
+    flipped = False
+    for i in range(k):
+        r = idx[i]
+        x = c[i]
+        y = s[i]
+        if (pos[r, 0] < margin and x < 0) or (pos[r, 0] > hi_x and x > 0):
+            x = -x
+            flipped = True
+        if (pos[r, 1] < margin and y < 0) or (pos[r, 1] > hi_y and y > 0):
+            y = -y
+            flipped = True
+        u[i, 0] = x
+        u[i, 1] = y
+    for i in range(k):
+        r = idx[i]
+        vel[r, 0] = u[i, 0] * speed[r]
+        vel[r, 1] = u[i, 1] * speed[r]
+    return u, flipped

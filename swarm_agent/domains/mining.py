@@ -409,6 +409,20 @@ def wander(
     """Random walk: a new seeded heading every `period` ticks, turning back at the walls."""
     idx = np.asarray(idx, dtype=np.int64)
     per = max(1, int(period))
+    kern = accel.kernels()
+    if kern is not None and ctx.world_size is not None:
+        d_idx = kern.wander_due(idx, ctx.tick, ctx.wander_next, ctx.wander_heading)
+        if len(d_idx):
+            ctx.wander_heading[d_idx] = ctx.uniform(d_idx, WANDER_STREAM) * _TWO_PI - math.pi
+            ctx.wander_next[d_idx] = ctx.tick + per
+        h = ctx.wander_heading[idx]
+        w, ht = ctx.world_size
+        u, flipped = kern.wander_walls(
+            np.cos(h), np.sin(h), ctx.frame.pos, idx, float(margin), w, ht, ctx.speed, ctx.act.vel
+        )
+        if flipped:
+            ctx.wander_heading[idx] = _angle(u)
+        return
     due = (ctx.tick >= ctx.wander_next[idx]) | np.isnan(ctx.wander_heading[idx])
     if due.any():
         d_idx = idx[due]
