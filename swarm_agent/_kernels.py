@@ -377,11 +377,13 @@ def aggregate(values, seg, n, agg):
         cnt[s] += 1.0
         if agg == _SUM or agg == _MEAN:
             acc[s] += v
-        elif agg == _MIN:
-            if v != v or v < acc[s]:
+        elif agg == _MIN:  # np.minimum: the new value unless the old is smaller or NaN
+            a = acc[s]
+            if not (a < v or a != a):
                 acc[s] = v
         elif agg == _MAX:
-            if v != v or v > acc[s]:
+            a = acc[s]
+            if not (a > v or a != a):
                 acc[s] = v
         elif v != 0:
             acc[s] += 1.0
@@ -515,3 +517,78 @@ def wander_walls(c, s, pos, idx, margin, width, height, speed, vel):
         vel[r, 0] = u[i, 0] * speed[r]
         vel[r, 1] = u[i, 1] * speed[r]
     return u, flipped
+
+
+# ---- robots: hierarchy targets -------------------------------------------------------------
+@_jit
+def hier_keep(ids, lens, idx, frame_ids, sorted_ids, order, pos):
+    """``RobotContext.hier_members`` after the resolver, with the frame as the lookup: each
+    id's row (binary search over the frame's sorted ids), kept when it is a robot of the
+    frame other than the asker with a finite position. Returns (ids, seg, positions)."""
+    m = len(ids)
+    out_ids = np.empty(m, np.int64)
+    out_seg = np.empty(m, np.int64)
+    out_pos = np.empty((m, 2))
+    nsort = len(sorted_ids)
+    j = 0
+    e = 0
+    for i in range(len(lens)):
+        me = frame_ids[idx[i]]
+        for _ in range(lens[i]):
+            x = ids[e]
+            e += 1
+            if nsort == 0:
+                continue
+            lo = np.searchsorted(sorted_ids, x)
+            if lo > nsort - 1:
+                lo = nsort - 1
+            if sorted_ids[lo] != x:
+                continue
+            r = order[lo]
+            px = pos[r, 0]
+            py = pos[r, 1]
+            if x == me or px - px != 0.0 or py - py != 0.0:
+                continue
+            out_ids[j] = x
+            out_seg[j] = i
+            out_pos[j, 0] = px
+            out_pos[j, 1] = py
+            j += 1
+    return out_ids[:j], out_seg[:j], out_pos[:j]
+
+
+@_jit
+def select_nearest(ids, seg, pos, my_pos, farthest):
+    """``select_among``'s closest / farthest: per asker the candidate at the smallest
+    (largest) distance from ``my_pos``, ties to the smaller id, none if a candidate's distance
+    is NaN. ``seg`` ascending."""
+    k = len(my_pos)
+    tpos = np.full((k, 2), np.nan)
+    ident = np.full(k, -1, np.int64)
+    valid = np.zeros(k, np.bool_)
+    n = len(seg)
+    a = 0
+    while a < n:
+        s = seg[a]
+        b = a + 1
+        while b < n and seg[b] == s:
+            b += 1
+        best = -1
+        bv = 0.0
+        nan = False
+        for i in range(a, b):
+            d = math.hypot(pos[i, 0] - my_pos[s, 0], pos[i, 1] - my_pos[s, 1])
+            v = -d if farthest else d
+            if v != v:
+                nan = True
+                break
+            if best < 0 or v < bv or (v == bv and ids[i] < ids[best]):
+                best = i
+                bv = v
+        if best >= 0 and not nan:
+            tpos[s, 0] = pos[best, 0]
+            tpos[s, 1] = pos[best, 1]
+            ident[s] = ids[best]
+            valid[s] = True
+        a = b
+    return tpos, ident, valid

@@ -148,6 +148,16 @@ def select_among(
     ``first`` (first candidate) or ``centroid`` (mean position, ident -1).
     """
     k = len(my_pos)
+    kern = accel.kernels()
+    if (
+        kern is not None
+        and ids.size
+        and select in ("closest", "farthest")
+        and pos.dtype == np.float64
+        and ids.dtype == np.int64
+    ):
+        near = kern.select_nearest(ids, seg, pos, my_pos, select == "farthest")
+        return TargetValues(*near)
     tv = TargetValues.empty(k)
     if ids.size == 0:
         return tv
@@ -254,6 +264,7 @@ class RobotContext(BatchContext):
         self.wander_next = np.zeros(self.n, dtype=np.int64)
         self._off = self.frame.percept_slices()
         self._id_order: np.ndarray | None = None
+        self._sorted_ids = np.zeros(0, dtype=np.int64)
 
     # -- per tick ---------------------------------------------------------------------------
     def set_frame(self, frame: SensorFrame, act: ActuatorFrame | None = None) -> None:
@@ -288,14 +299,18 @@ class RobotContext(BatchContext):
     def rows_of(self, ids: np.ndarray) -> np.ndarray:
         """Frame rows of world ids (-1 for ids that are not robots of this frame)."""
         ids = np.asarray(ids, dtype=np.int64)
-        if self._id_order is None:
-            self._id_order = np.argsort(self.frame.ids, kind="stable")
-        order = self._id_order
-        sorted_ids = self.frame.ids[order]
+        order, sorted_ids = self._ids_sorted()
         if sorted_ids.size == 0:
             return np.full(ids.shape, -1, dtype=np.int64)
         j = np.clip(np.searchsorted(sorted_ids, ids), 0, len(order) - 1)
         return np.where(sorted_ids[j] == ids, order[j], -1).astype(np.int64)
+
+    def _ids_sorted(self) -> tuple[np.ndarray, np.ndarray]:
+        """(stable argsort of the frame's ids, the sorted ids), once per frame."""
+        if self._id_order is None:
+            self._id_order = np.argsort(self.frame.ids, kind="stable")
+            self._sorted_ids = self.frame.ids[self._id_order]
+        return self._id_order, self._sorted_ids
 
     def frame_lookup(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions of robots of this frame by world id (the batch-mode ``lookup``)."""
@@ -366,6 +381,11 @@ class RobotContext(BatchContext):
         if lens.sum() == 0:
             return empty
         ids = np.concatenate(lists).astype(np.int64, copy=False).ravel()
+        kern = accel.kernels()
+        if kern is not None and self.lookup is None and len(ids) == lens.sum():
+            order, sorted_ids = self._ids_sorted()
+            f = self.frame
+            return kern.hier_keep(ids, lens, idx, f.ids, sorted_ids, order, f.pos)
         seg = np.repeat(np.arange(len(idx), dtype=np.int64), lens)
         pos, valid = (self.lookup or self.frame_lookup)(ids)
         pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)

@@ -21,7 +21,7 @@ from controller_host.controllers import AGGREGATORS, ControllerContext, aggregat
 from swarm_agent import accel, rng
 from swarm_agent.domains.mining import MINING, Seen, _closest, count_seen
 from swarm_agent.domains.mining_types import ObjType
-from swarm_agent.domains.robot import Percepts, closest_percept, seg_argmin
+from swarm_agent.domains.robot import Percepts, closest_percept, seg_argmin, select_among
 from swarm_agent.engine import finite_features, group_by
 from swarm_agent.hardware import ActuatorFrame
 from swarm_agent.learning.model import FeatureKind, sample_classes
@@ -295,4 +295,40 @@ def test_seen_filters_alike_with_odd_type_codes(seed, types, archer_types, ms, m
         a, b = both(lambda w=within: count_seen(ctx, idx, seen, w))
         assert_same(a, b)
     a, b = both(lambda: _closest(ctx, idx, seen))
+    assert_same(a, b)
+
+
+# -- hierarchy targets -----------------------------------------------------------------------
+@settings(max_examples=40, deadline=None)
+@given(SEEDS, st.integers(1, 14), st.sampled_from(["closest", "farthest", "first", "centroid"]))
+def test_hier_members_and_resolve_hier(seed, n, select):
+    ctx = random_mining_context(n, seed % 991)
+    g = np.random.default_rng(seed)
+    f = ctx.frame
+    f.pos[g.random(n) < 0.15] = np.nan  # peers with no position
+    ids = f.ids.copy()
+    f.ids[g.random(n) < 0.2] = ids[0]  # duplicate world ids
+    extra = g.integers(90, 200, 3)  # and ids that are no robot of the frame
+
+    def resolver(c, idx, level, subpath):
+        return [np.concatenate([ids[(np.arange(n) + i) % 3 == level % 3], extra]) for i in idx]
+
+    ctx.hier_resolver = resolver
+    ctx.set_frame(f)
+    idx = np.sort(g.choice(n, g.integers(1, n + 1), replace=False)).astype(np.int64)
+    a, b = both(lambda: (ctx.hier_members(idx, 1, "x"), ctx.resolve_hier(idx, 2, "x", select)))
+    assert_same(a, b)
+
+
+@settings(max_examples=60, deadline=None)
+@given(SEEDS, st.integers(0, 30), st.integers(1, 8), st.booleans())
+def test_select_among(seed, m, k, farthest):
+    g = np.random.default_rng(seed)
+    seg = np.sort(g.integers(0, k, m)).astype(np.int64)
+    ids = g.integers(0, 6, m).astype(np.int64)
+    pos = g.integers(-3, 4, (m, 2)).astype(np.float64)  # equal distances: ties by id
+    pos[g.random(m) < 0.05] = np.nan
+    my = g.integers(-3, 4, (k, 2)).astype(np.float64)
+    mode = "farthest" if farthest else "closest"
+    a, b = both(lambda: select_among(ids, seg, pos, my, mode))
     assert_same(a, b)
