@@ -26,11 +26,15 @@ __all__ = [
     "move_pre",
     "perceive",
     "random_policy",
-    "rows_in_band",
     "rules_damage",
     "rules_mine",
     "rules_start",
     "sanitize",
+    "scatter_dirs",
+    "set_rows",
+    "wander_due",
+    "wander_set",
+    "wander_walls",
 ]
 
 # Type, action and flag codes (plain ints: numba freezes module globals at compile time).
@@ -737,12 +741,58 @@ def changed_rows(new, last):
 
 
 @_jit
-def rows_in_band(pos, lo, hi):
-    """Rows with a coordinate below ``lo`` or above ``hi`` (near a wall)."""
-    out = np.empty(len(pos), np.int64)
+def wander_due(next_change, tick):
+    """Rows whose wander heading changes this tick (``next_change <= tick``), ascending."""
+    out = np.empty(len(next_change), np.int64)
     k = 0
-    for i in range(len(pos)):
-        if pos[i, 0] < lo or pos[i, 1] < lo or pos[i, 0] > hi or pos[i, 1] > hi:
+    for i in range(len(next_change)):
+        if next_change[i] <= tick:
             out[k] = i
             k += 1
     return out[:k]
+
+
+@_jit
+def wander_set(heading, next_change, rows, new_heading, wait, tick):
+    """``heading[rows] = new_heading``; ``next_change[rows] = tick + wait``; returns the
+    rows' headings (contiguous, for numpy's cos and sin)."""
+    out = np.empty(len(rows))
+    for j in range(len(rows)):
+        i = rows[j]
+        heading[i] = new_heading[j]
+        next_change[i] = tick + wait[j]
+        out[j] = new_heading[j]
+    return out
+
+
+@_jit
+def wander_walls(pos, lo, hi, centre):
+    """Rows with a coordinate below ``lo`` or above ``hi`` (near a wall), and the (k, 2)
+    vectors from each to the map centre: (rows, inward)."""
+    rows = np.empty(len(pos), np.int64)
+    k = 0
+    for i in range(len(pos)):
+        if pos[i, 0] < lo or pos[i, 1] < lo or pos[i, 0] > hi or pos[i, 1] > hi:
+            rows[k] = i
+            k += 1
+    inward = np.empty((k, 2))
+    for j in range(k):
+        inward[j, 0] = centre - pos[rows[j], 0]
+        inward[j, 1] = centre - pos[rows[j], 1]
+    return rows[:k], inward
+
+
+@_jit
+def scatter_dirs(dir_x, dir_y, rows, cx, sy):
+    """``dir_x[rows] = cx``; ``dir_y[rows] = sy``."""
+    for j in range(len(rows)):
+        dir_x[rows[j]] = cx[j]
+        dir_y[rows[j]] = sy[j]
+
+
+@_jit
+def set_rows(a, rows, v):
+    """``a[rows] = v``; returns ``v``."""
+    for j in range(len(rows)):
+        a[rows[j]] = v[j]
+    return v

@@ -84,24 +84,24 @@ class _Wander:
             self.heading = self.rng.uniform(-np.pi, np.pi, size=n)
             self.next_change = frame.tick + self.rng.integers(30, 71, size=n)
             self.dir_x, self.dir_y = np.cos(self.heading), np.sin(self.heading)
-        due = np.flatnonzero(self.next_change <= frame.tick)
+        # Index work in kernels; the draws and cos / sin / arctan2 stay numpy (same streams,
+        # same last bits).
+        due = kernels.wander_due(self.next_change, frame.tick)
         if len(due):
-            self.heading[due] = self.rng.uniform(-np.pi, np.pi, size=len(due))
-            self.next_change[due] = frame.tick + self.rng.integers(30, 71, size=len(due))
-            self._turned(due)
+            u = self.rng.uniform(-np.pi, np.pi, size=len(due))
+            wait = self.rng.integers(30, 71, size=len(due))
+            h = kernels.wander_set(self.heading, self.next_change, due, u, wait, frame.tick)
+            self._turned(due, h)
         margin = 20.0
-        near_wall = kernels.rows_in_band(frame.pos, margin, self.size - margin)
-        if len(near_wall):
-            inward = self.size / 2.0 - frame.pos[near_wall]
-            self.heading[near_wall] = np.arctan2(inward[:, 1], inward[:, 0])
-            self._turned(near_wall)
+        near, inward = kernels.wander_walls(frame.pos, margin, self.size - margin, self.size / 2)
+        if len(near):  # arctan2 over the same (k, 2) layout as ever: strided columns
+            ang = np.arctan2(inward[:, 1], inward[:, 0])
+            self._turned(near, kernels.set_rows(self.heading, near, ang))
         return self.dir_x, self.dir_y
 
-    def _turned(self, rows: np.ndarray) -> None:
+    def _turned(self, rows: np.ndarray, h: np.ndarray) -> None:
         # Only turned rows: cos / sin of 555 headings every tick cost more than the rest.
-        h = self.heading[rows]
-        self.dir_x[rows] = np.cos(h)
-        self.dir_y[rows] = np.sin(h)
+        kernels.scatter_dirs(self.dir_x, self.dir_y, rows, np.cos(h), np.sin(h))
 
 
 class RandomPolicy:

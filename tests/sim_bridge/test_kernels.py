@@ -560,3 +560,55 @@ def test_policy_kernels_match_per_robot_reference(seed):
         want = ref(cfg, part, dx, dy)
         for field in ("vel", "face", "action", "target"):
             assert np.array_equal(getattr(out, field), getattr(want, field), equal_nan=True)
+
+
+class _NumpyWander:
+    """The wander rule in plain numpy (as it was before its index work moved to kernels)."""
+
+    def __init__(self, size: float, seed: int, n: int, tick: int) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.size = size
+        self.heading = self.rng.uniform(-np.pi, np.pi, size=n)
+        self.next_change = tick + self.rng.integers(30, 71, size=n)
+        self.dir_x, self.dir_y = np.cos(self.heading), np.sin(self.heading)
+
+    def directions(self, pos: np.ndarray, tick: int) -> None:
+        due = np.flatnonzero(self.next_change <= tick)
+        if len(due):
+            self.heading[due] = self.rng.uniform(-np.pi, np.pi, size=len(due))
+            self.next_change[due] = tick + self.rng.integers(30, 71, size=len(due))
+            self._turned(due)
+        near = np.flatnonzero(((pos < 20.0) | (pos > self.size - 20.0)).any(axis=1))
+        if len(near):
+            inward = self.size / 2.0 - pos[near]
+            self.heading[near] = np.arctan2(inward[:, 1], inward[:, 0])
+            self._turned(near)
+
+    def _turned(self, rows: np.ndarray) -> None:
+        h = self.heading[rows]
+        self.dir_x[rows] = np.cos(h)
+        self.dir_y[rows] = np.sin(h)
+
+
+@settings(max_examples=10, deadline=None)
+@given(SEEDS)
+def test_wander_kernels_match_numpy(seed):
+    cfg = MiningConfig.small()
+    rng = np.random.default_rng(seed)
+    n = 200
+    frame = MiningWorld(cfg, [{"infantry": 1}], 1).sense()
+    frame = dataclasses.replace(
+        frame, ids=np.arange(n), pos=rng.uniform(0.0, cfg.map_size, (n, 2)), tick=10
+    )
+    fast = AttackMined(cfg, seed).wander
+    fast.directions(frame)
+    ref = _NumpyWander(cfg.map_size, seed, n, 10)
+    ref.directions(frame.pos, 10)
+    for tick in range(11, 200):
+        pos = np.clip(frame.pos + rng.normal(0.0, 8.0, (n, 2)), 0.0, cfg.map_size)
+        frame = dataclasses.replace(frame, pos=pos, tick=tick)
+        fx, fy = fast.directions(frame)
+        ref.directions(pos, tick)
+        assert np.array_equal(fast.heading, ref.heading)
+        assert np.array_equal(fast.next_change, ref.next_change)
+        assert np.array_equal(fx, ref.dir_x) and np.array_equal(fy, ref.dir_y)
