@@ -108,15 +108,21 @@ def finite_matrix(x):
 
 
 @_jit
+def _draw(key, base):
+    """One of ``rng.uniform``'s draws: splitmix64 of ``key ^ base``, top 53 bits as a float."""
+    z = (key ^ base) + _GOLD
+    z = (z ^ (z >> _S30)) * _M1
+    z = (z ^ (z >> _S27)) * _M2
+    z = z ^ (z >> _S31)
+    return np.float64(z >> _S11) * _INV53
+
+
+@_jit
 def uniform(uid, base):
     """``rng.uniform``'s draws: splitmix64 of ``uid ^ base``, top 53 bits as a float."""
     out = np.empty(len(uid))
     for i in range(len(uid)):
-        z = (uid[i] ^ base) + _GOLD
-        z = (z ^ (z >> _S30)) * _M1
-        z = (z ^ (z >> _S27)) * _M2
-        z = z ^ (z >> _S31)
-        out[i] = np.float64(z >> _S11) * _INV53
+        out[i] = _draw(uid[i], base)
     return out
 
 
@@ -170,6 +176,37 @@ def sample_leaves(leaves, cdf, u):
                 c += 1
         out[r] = min(c, k - 1)
     return out
+
+
+@_jit
+def tree_moves(X, kinds, feature, thr, thr2, left, right, cdf, uid, idx, base, state):
+    """A node's transition for agents ``idx`` in ``state`` with a tree model, in one call:
+    ``finite_matrix(X)`` (in place), ``tree_leaves``, the draws ``uniform(uid[idx], base)``,
+    ``sample_leaves``, then the agents whose next state differs. Returns (rows, next states,
+    ok); ``ok`` False as ``tree_leaves``' (X is finite by then, nothing else done)."""
+    finite_matrix(X)
+    leaves, ok = tree_leaves(X, kinds, feature, thr, thr2, left, right)
+    m = X.shape[0]
+    if not ok:
+        return np.empty(0, np.int64), np.empty(0, np.int64), False
+    k = cdf.shape[1]
+    rows = np.empty(m, np.int64)
+    nxt = np.empty(m, np.int64)
+    j = 0
+    for r in range(m):
+        a = idx[r]
+        row = cdf[leaves[r]]
+        target = _draw(uid[a], base) * row[k - 1]
+        c = 0
+        for q in range(k):
+            if row[q] <= target:
+                c += 1
+        c = min(c, k - 1)
+        if c != state:
+            rows[j] = a
+            nxt[j] = c
+            j += 1
+    return rows[:j], nxt[:j], True
 
 
 @_jit

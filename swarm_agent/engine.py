@@ -29,6 +29,7 @@ from swarm_agent.context import BatchContext
 from swarm_agent.errors import HFAError, RegistryError, TargetError
 from swarm_agent.hfa import BUILTIN_FEATURES, DONE, FAILED, HFA, FeatureSpec, StateSpec
 from swarm_agent.learning.model import Model, model_from_arrays, next_states
+from swarm_agent.learning.tree import TreeModel
 from swarm_agent.registry import AtomicBehavior, FeatureDef, Registry
 from swarm_agent.targets import TargetRef, TargetValues
 
@@ -247,6 +248,9 @@ class Runner:
         #: agents under manual control (training): their top-level HFA does not transition.
         self.manual = np.zeros(n, dtype=bool)
         self._loose: dict[FeatureSpec, _Feature] = {}
+        #: the context draws as BatchContext does (uid as uint64), so the compiled transition
+        #: may make the draws itself
+        self._fused_draws = type(ctx).uniform is BatchContext.uniform and ctx.uid.dtype == np.uint64
 
     # -- compiling ----------------------------------------------------------------------------
     def _resolve_hfa(self, name: str) -> HFA | None:
@@ -432,6 +436,7 @@ class Runner:
             elif st.kind == _CHILD:
                 assert st.child is not None
                 self._step_node(st.child, sub)
+        k = accel.kernels() if self._fused_draws else None
         for s, sub in groups:
             model = node.models[s]
             if model is None:
@@ -440,7 +445,29 @@ class Runner:
                 sub = sub[~self.manual[sub]]
                 if len(sub) == 0:
                     continue
-            x = self.features(node, sub)
+            x = self._feature_matrix(node, sub)
+            if k is not None and type(model) is TreeModel and x.shape[1] == model.n_features:
+                # finite features, tree, draws, sampling and "who moves" in one compiled call
+                ctx = self.ctx
+                rows, nxt, ok = k.tree_moves(
+                    x,
+                    model.kinds,
+                    model.feature,
+                    model.threshold,
+                    model.threshold2,
+                    model.left,
+                    model.right,
+                    model.cdf,
+                    ctx.uid,
+                    sub,
+                    np.uint64(rng.draw_base(ctx.seed, ctx.tick, node.stream + s)),
+                    s,
+                )
+                if ok:
+                    if len(rows):
+                        self.transition(node, rows, nxt)
+                    continue
+            finite_features(x)  # (the numpy path, and toroidal values to wrap)
             nxt = next_states(model, x, self.ctx.uniform(sub, node.stream + s))
             moving = nxt != s
             if moving.any():
@@ -564,13 +591,18 @@ class Runner:
 
     def features(self, node: Node, idx: np.ndarray) -> np.ndarray:
         """(len(idx), n_features) feature matrix of ``node`` for agents ``idx``."""
+        x = self._feature_matrix(node, idx)
+        finite_features(x)
+        return x
+
+    def _feature_matrix(self, node: Node, idx: np.ndarray) -> np.ndarray:
+        """:meth:`features` before :func:`finite_features`."""
         if not node.features:
             return np.zeros((len(idx), 0))
         cols: dict[str, np.ndarray] = {}
         x = np.empty((len(idx), len(node.features)))
         for j, f in enumerate(node.features):
             cols[f.label] = x[:, j] = self._feature(f, node, idx, cols)
-        finite_features(x)
         return x
 
     def _feature(

@@ -19,13 +19,16 @@ from test_domain_mining import EXAMPLES, random_mining_context
 
 from controller_host.controllers import AGGREGATORS, ControllerContext, aggregate
 from swarm_agent import accel, rng
+from swarm_agent.context import BatchContext
 from swarm_agent.domains.mining import MINING, Seen, _closest, count_seen
 from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.domains.robot import Percepts, closest_percept, seg_argmin, select_among
-from swarm_agent.engine import finite_features, group_by
+from swarm_agent.engine import Runner, finite_features, group_by
 from swarm_agent.hardware import ActuatorFrame
+from swarm_agent.hfa import HFA, FeatureSpec, StateSpec
 from swarm_agent.learning.model import FeatureKind, sample_classes
 from swarm_agent.learning.tree import fit_tree
+from swarm_agent.registry import Registry
 from swarm_agent.targets import TargetValues
 
 SEEDS = st.integers(0, 2**32 - 1)
@@ -332,3 +335,94 @@ def test_select_among(seed, m, k, farthest):
     mode = "farthest" if farthest else "closest"
     a, b = both(lambda: select_among(ids, seg, pos, my, mode))
     assert_same(a, b)
+
+
+# -- engine: transitions ---------------------------------------------------------------------
+_TR = Registry("transition-test")
+
+
+@_TR.feature("Col", args=("j",))
+def _col(ctx, idx, targets, j):
+    return ctx.vals[idx, int(j)]
+
+
+@_TR.behavior("Hold")
+def _hold(ctx, idx, targets):
+    ctx.steps[idx] += 1
+
+
+class _OneHFA:
+    def __init__(self, hfa: HFA) -> None:
+        self.hfa = hfa
+
+    def get_hfa(self, name: str) -> HFA | None:
+        return self.hfa if name == self.hfa.name else None
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    SEEDS,
+    st.lists(st.sampled_from(list(FeatureKind)), min_size=1, max_size=3),
+    st.integers(1, 40),
+    st.integers(2, 4),
+)
+def test_runner_transitions_alike(seed, kinds, n, k):
+    """The compiled transition (features made finite, tree, draws, sampling, who moves in one
+    call) against the numpy one, over ticks with NaN, infinite and out-of-range angles."""
+    g = np.random.default_rng(seed)
+    feats = tuple(
+        FeatureSpec(f"c{j}", "Col", kind, args=(("j", j),)) for j, kind in enumerate(kinds)
+    )
+    models = []
+    for _ in range(k):
+        tree, _X = _random_tree(g, kinds, 30, k)
+        models.append(tree.to_arrays())
+    hfa = HFA(
+        name="T",
+        states=tuple(StateSpec("start" if i == 0 else f"s{i}", "Hold") for i in range(k)),
+        features=feats,
+        models=tuple(models),
+    )
+    vals = g.normal(0, 3, (12, n, len(kinds)))
+    vals[g.random(vals.shape) < 0.1] = np.nan
+    vals[g.random(vals.shape) < 0.05] = np.inf
+    vals[g.random(vals.shape) < 0.1] = 7.5  # outside [-pi, pi) for toroidal columns
+    uid = g.integers(0, 2**63, n, dtype=np.uint64)
+
+    def run():
+        ctx = BatchContext(n, seed=seed, uid=uid)
+        ctx.steps = np.zeros(n, dtype=np.int64)
+        runner = Runner(ctx, _TR, _OneHFA(hfa))
+        runner.command(np.arange(n), "T")
+        out = []
+        for t in range(12):
+            ctx.tick = t
+            ctx.vals = vals[t]
+            runner.step()
+            out.append((runner.roots[0].state.copy(), runner.roots[0].entered.copy()))
+        return out, ctx.steps
+
+    a, b = both(run)
+    assert_same(a, b)
+
+
+def test_mining_batch_alike():
+    """A learned mining run with controllers (small map) steps identically on both paths."""
+    import hashlib
+
+    from swarm_cli.mining_batch import build, load_library
+
+    lib = load_library()
+
+    def run():
+        b = build(map_name="small", teams=2, behavior="hierarchy", seed=4, library=lib)
+        h = hashlib.sha256()
+        for _ in range(120):
+            b.step()
+            o = b.out
+            for a in (o.vel, o.face, o.action, o.target, b.world.sense().pos):
+                h.update(np.ascontiguousarray(a).tobytes())
+        return h.hexdigest()
+
+    a, b = both(run)
+    assert a == b
