@@ -18,7 +18,7 @@ import json
 import math
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import msgpack
@@ -186,6 +186,20 @@ class FeatureSpec:
     kind: FeatureKind = FeatureKind.CONTINUOUS
     bind: tuple[tuple[str, TargetRef], ...] = ()
     args: tuple[tuple[str, Any], ...] = ()
+    #: the hash, computed on first use: specs key the engine's per-tick caches (tens of
+    #: lookups a tick), and hashing the fields walks the bindings and the enum each time
+    _hash: int | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __hash__(self) -> int:
+        h = self._hash
+        if h is None:  # the value the generated __hash__ gave
+            h = hash((self.label, self.name, self.kind, self.bind, self.args))
+            object.__setattr__(self, "_hash", h)
+        return h
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # rebuilt from the fields: a string's hash differs from process to process
+        return (type(self), (self.label, self.name, self.kind, self.bind, self.args))
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"label": self.label, "name": self.name, "kind": int(self.kind)}

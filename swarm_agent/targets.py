@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -76,6 +76,20 @@ class TargetRef:
     level: int = 0
     subpath: str = ""
     select: str = "closest"
+    #: the hash, computed on first use (refs key the engine's per-tick target cache)
+    _hash: int | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __hash__(self) -> int:
+        h = self._hash
+        if h is None:  # the value the generated __hash__ gave
+            h = hash((self.kind, self.name, self.args, self.level, self.subpath, self.select))
+            object.__setattr__(self, "_hash", h)
+        return h
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # rebuilt from the fields: a string's hash differs from process to process
+        fields = (self.kind, self.name, self.args, self.level, self.subpath, self.select)
+        return (type(self), fields)
 
     def __post_init__(self) -> None:
         if self.kind not in _KINDS:
