@@ -595,6 +595,24 @@ def hier_keep(ids, lens, idx, frame_ids, sorted_ids, order, pos):
 
 
 @_jit
+def hier_keep_csr(off, flat, idx, frame_ids, sorted_ids, order, pos):
+    """``hier_keep`` with row ``idx[i]``'s ids ``flat[off[idx[i]]:off[idx[i] + 1]]``."""
+    k = len(idx)
+    lens = np.empty(k, np.int64)
+    total = 0
+    for i in range(k):
+        lens[i] = off[idx[i] + 1] - off[idx[i]]
+        total += lens[i]
+    ids = np.empty(total, np.int64)
+    j = 0
+    for i in range(k):
+        for e in range(off[idx[i]], off[idx[i] + 1]):
+            ids[j] = flat[e]
+            j += 1
+    return hier_keep(ids, lens, idx, frame_ids, sorted_ids, order, pos)
+
+
+@_jit
 def select_nearest(ids, seg, pos, my_pos, farthest):
     """``select_among``'s closest / farthest: per asker the candidate at the smallest
     (largest) distance from ``my_pos``, ties to the smaller id, none if a candidate's distance

@@ -36,8 +36,9 @@ class IdHierResolver:
         self.row_ids = list(row_ids)
         self.world_id = dict(world_id)
         self._cache: dict[tuple[int, str], list[np.ndarray]] = {}
+        self._csr: dict[tuple[int, str], tuple[np.ndarray, np.ndarray]] = {}
 
-    def __call__(self, ctx: object, idx: np.ndarray, level: int, subpath: str) -> list[np.ndarray]:
+    def _per_row(self, level: int, subpath: str) -> list[np.ndarray]:
         key = (level, subpath)
         per_row = self._cache.get(key)
         if per_row is None:
@@ -48,4 +49,25 @@ class IdHierResolver:
                 ids = [self.world_id[x] for x in table.get(mid, ()) if x in self.world_id]
                 per_row.append(np.asarray(ids, dtype=np.int64) if ids else empty)
             self._cache[key] = per_row
+        return per_row
+
+    def __call__(self, ctx: object, idx: np.ndarray, level: int, subpath: str) -> list[np.ndarray]:
+        per_row = self._per_row(level, subpath)
         return [per_row[i] for i in idx]
+
+    def csr(self, level: int, subpath: str) -> tuple[np.ndarray, np.ndarray]:
+        """The same lists for every row as CSR ``(offsets (rows + 1,), ids)``: row i's ids are
+        ``ids[offsets[i]:offsets[i + 1]]`` (what :meth:`RobotContext.hier_members` gathers
+        from without building a list per call)."""
+        key = (level, subpath)
+        e = self._csr.get(key)
+        if e is None:
+            per_row = self._per_row(level, subpath)
+            lens = np.fromiter(map(len, per_row), dtype=np.int64, count=len(per_row))
+            off = np.zeros(len(per_row) + 1, dtype=np.int64)
+            np.cumsum(lens, out=off[1:])
+            flat = np.concatenate([*per_row, np.zeros(0, np.int64)]).astype(np.int64)
+            off.flags.writeable = False
+            flat.flags.writeable = False
+            e = self._csr[key] = (off, flat)
+        return e

@@ -374,14 +374,31 @@ class RobotContext(BatchContext):
         empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)))
         if self.hier_resolver is None or len(idx) == 0:
             return empty
-        lists = self.hier_resolver(self, idx, level, subpath)
-        if len(lists) != len(idx):
-            raise TargetError(f"hier_resolver returned {len(lists)} id lists for {len(idx)} agents")
-        lens = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
-        if lens.sum() == 0:
-            return empty
-        ids = np.concatenate(lists).astype(np.int64, copy=False).ravel()
         kern = accel.kernels()
+        csr = getattr(self.hier_resolver, "csr", None)
+        if csr is not None:  # every row's ids as (offsets, ids): gather instead of listing
+            off, flat = csr(level, subpath)
+            if kern is not None and self.lookup is None:
+                order, sorted_ids = self._ids_sorted()
+                f = self.frame
+                return kern.hier_keep_csr(off, flat, idx, f.ids, sorted_ids, order, f.pos)
+            starts = off[idx]
+            lens = off[idx + 1] - starts
+            total = int(lens.sum())
+            if total == 0:
+                return empty
+            run_start = np.cumsum(lens) - lens
+            ids = flat[np.arange(total, dtype=np.int64) - np.repeat(run_start - starts, lens)]
+        else:
+            lists = self.hier_resolver(self, idx, level, subpath)
+            if len(lists) != len(idx):
+                raise TargetError(
+                    f"hier_resolver returned {len(lists)} id lists for {len(idx)} agents"
+                )
+            lens = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
+            if lens.sum() == 0:
+                return empty
+            ids = np.concatenate(lists).astype(np.int64, copy=False).ravel()
         if kern is not None and self.lookup is None and len(ids) == lens.sum():
             order, sorted_ids = self._ids_sorted()
             f = self.frame

@@ -323,6 +323,51 @@ def test_hier_members_and_resolve_hier(seed, n, select):
     assert_same(a, b)
 
 
+class _CsrResolver:
+    """Fixed id lists per row, answered as lists and as CSR (like ``IdHierResolver``)."""
+
+    def __init__(self, per_row: list[np.ndarray]) -> None:
+        self.per_row = per_row
+
+    def __call__(self, ctx, idx, level, subpath):
+        return [self.per_row[i] for i in idx]
+
+    def csr(self, level, subpath):
+        lens = [len(a) for a in self.per_row]
+        off = np.concatenate(([0], np.cumsum(lens))).astype(np.int64)
+        return off, np.concatenate([*self.per_row, np.zeros(0, np.int64)]).astype(np.int64)
+
+
+@settings(max_examples=40, deadline=None)
+@given(SEEDS, st.integers(1, 14), st.sampled_from(["closest", "farthest", "first", "centroid"]))
+def test_hier_members_from_csr_alike(seed, n, select):
+    """A resolver that also answers as CSR gives what its lists give, on both paths."""
+    ctx = random_mining_context(n, seed % 991)
+    g = np.random.default_rng(seed)
+    f = ctx.frame
+    f.pos[g.random(n) < 0.15] = np.nan
+    ids = f.ids.copy()
+    f.ids[g.random(n) < 0.2] = ids[0]
+    ctx.set_frame(f)
+    pool = np.concatenate([ids, g.integers(90, 200, 3)])
+    per_row = [
+        pool[g.random(len(pool)) < 0.4].astype(np.int64) if g.random() < 0.8 else pool[:0]
+        for _ in range(n)
+    ]
+    idx = np.sort(g.choice(n, g.integers(1, n + 1), replace=False)).astype(np.int64)
+    res = _CsrResolver(per_row)
+
+    def run(use_csr):
+        ctx.hier_resolver = res if use_csr else res.__call__
+        return ctx.hier_members(idx, 1, "x"), ctx.resolve_hier(idx, 1, "x", select)
+
+    lists = both(lambda: run(False))
+    csr = both(lambda: run(True))
+    assert_same(lists[0], lists[1])
+    assert_same(lists[0], csr[0])
+    assert_same(lists[0], csr[1])
+
+
 @settings(max_examples=60, deadline=None)
 @given(SEEDS, st.integers(0, 30), st.integers(1, 8), st.booleans())
 def test_select_among(seed, m, k, farthest):
@@ -426,3 +471,21 @@ def test_mining_batch_alike():
 
     a, b = both(run)
     assert a == b
+
+
+def test_id_hier_resolver_csr_matches_lists():
+    from swarm_cli.mining_batch import build, load_library
+
+    b = build(map_name="small", teams=2, behavior="hierarchy", seed=4, library=load_library())
+    for _ in range(5):
+        b.step()
+    r = b.robots.ctx.hier_resolver
+    keys = list(r._cache)
+    assert keys
+    rows = np.arange(len(r.row_ids))
+    for level, subpath in keys:
+        off, flat = r.csr(level, subpath)
+        lists = r(None, rows, level, subpath)
+        assert len(off) == len(lists) + 1
+        for i, a in enumerate(lists):
+            assert_same(flat[off[i] : off[i + 1]], a)
