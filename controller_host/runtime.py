@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from controller_host.controllers import ControllerContext, ControllerRegistry, Subordinates
-from swarm_agent.engine import Runner, _TickCache, group_by
+from swarm_agent.engine import Node, Runner, _TickCache, group_by
 from swarm_agent.errors import HFAError
 from swarm_agent.hfa import FeatureSpec
 from swarm_agent.hierarchy_path import HierarchyView, controller_id, iter_nodes
@@ -59,23 +59,54 @@ class ControllerRunnerSource:
     def __init__(self, runtime: HierarchyRuntime, ctype: str) -> None:
         self.runtime = runtime
         self.ctype = ctype
+        #: (id(node), label) -> (node, column, whether the column is fixed within a tick)
+        self._cols: dict[tuple[int, str], tuple[Node, int, bool]] = {}
+        #: per tick of the runner: (id(node), column) -> (node, values, which rows have one)
+        self._memo: dict[tuple[int, int], tuple[Node, np.ndarray, np.ndarray]] = {}
+        self._memo_tick: int | None = None
 
     def feature(self, rows: np.ndarray, spec: FeatureSpec) -> np.ndarray:
         runner = self.runtime.controller_runners[self.ctype]
         if spec.name in ("@done", "@failed", "@behavior"):
             return AgentRunnerSource(runner).feature(rows, spec)
+        if runner.ctx.tick != self._memo_tick:
+            self._memo.clear()
+            self._memo_tick = runner.ctx.tick
         out = np.zeros(len(rows))
         roots = runner.root_of[rows]
         for r, sel in group_by(roots, np.arange(len(rows))):
             if r < 0:
                 continue
             node = runner.roots[r]
-            col = next((j for j, f in enumerate(node.features) if f.label == spec.name), -1)
+            col, fixed = self._column(runner, node, spec.name)
             if col < 0:
                 continue
             sub = rows if len(sel) == len(rows) else rows[sel]
-            out[sel] = runner.features(node, sub)[:, col]
+            if not fixed:
+                out[sel] = runner.features(node, sub)[:, col]
+                continue
+            # A column that only reads the runner's per-tick caches has one value per row and
+            # tick: compute it once for the rows asked, not the node's every feature per ask.
+            e = self._memo.get((id(node), col))
+            if e is None or e[0] is not node:
+                n = runner.ctx.n
+                e = self._memo[(id(node), col)] = (node, np.zeros(n), np.zeros(n, dtype=bool))
+            _, vals, have = e
+            missing = sub[~have[sub]]
+            if len(missing):
+                vals[missing] = runner.features(node, missing)[:, col]
+                have[missing] = True
+            out[sel] = vals[sub]
         return out
+
+    def _column(self, runner: Runner, node: Node, label: str) -> tuple[int, bool]:
+        e = self._cols.get((id(node), label))
+        if e is None or e[0] is not node:
+            labels = [f.label for f in node.features]
+            col = labels.index(label) if label in labels else -1
+            fixed = col >= 0 and runner.cache_features and _fixed(node, col, labels)
+            e = self._cols[(id(node), label)] = (node, col, fixed)
+        return e[1], e[2]
 
     def command(self, rows: np.ndarray, behavior: str, bindings: Mapping[str, TargetRef]) -> None:
         self.runtime.controller_runners[self.ctype].command(rows, behavior, bindings)
@@ -179,6 +210,23 @@ class HierarchyRuntime:
         self.step_controllers()
         if self.agents is not None:
             self.agents.step()
+
+
+def _fixed(node: Node, col: int, labels: list[str]) -> bool:
+    """Whether column ``col`` of ``node`` is fixed within a tick in a runner that caches its
+    features per tick: a registry feature (cached), or a composite of such columns; built-in
+    flags and times read the node's live state."""
+    f = node.features[col]
+    if f.builtin or f.fdef is None:
+        return False
+    if f.fdef.name != "Composite":
+        return True
+    of = dict(f.spec.args).get("of", ())
+    deps = (of,) if isinstance(of, str) else tuple(of)
+    return all(
+        d in labels and labels.index(d) < col and _fixed(node, labels.index(d), labels)
+        for d in deps
+    )
 
 
 def hash_id(text: str) -> int:
