@@ -32,6 +32,9 @@ __all__ = [
     "sanitize",
     "scatter_dirs",
     "set_rows",
+    "stage_actuation",
+    "stage_velocities",
+    "unpack_bodies",
     "wander_due",
     "wander_set",
     "wander_walls",
@@ -564,6 +567,58 @@ def sanitize(vel):
             v = vel[i, c]
             out[i, c] = v if math.isfinite(v) else 0.0
     return out
+
+
+@_jit
+def stage_actuation(vel, face, action, target):
+    """One tick's commands, copied: (velocities with NaN and infinities replaced by 0, faces,
+    actions, actions as int8 for the replay log, targets)."""
+    n = len(action)
+    v = np.empty((n, 2))
+    f = np.empty(n)
+    a = np.empty(n, np.int64)
+    a8 = np.empty(n, np.int8)
+    t = np.empty(n, np.int64)
+    for i in range(n):
+        for c in range(2):
+            x = vel[i, c]
+            v[i, c] = x if math.isfinite(x) else 0.0
+        f[i] = face[i]
+        a[i] = action[i]
+        a8[i] = action[i]  # wraps like numpy's astype(int8)
+        t[i] = target[i]
+    return v, f, a, a8, t
+
+
+@_jit
+def stage_velocities(pos, vel, known, vio, vcol):
+    """Copy ``vel`` into the batch records' velocity columns ``vcol, vcol + 1``; return the
+    rows whose position differs from ``known`` (NaN counts as differing) and copy those into
+    ``known``."""
+    n = len(pos)
+    moved = np.empty(n, np.int64)
+    k = 0
+    for i in range(n):
+        vio[i, vcol] = vel[i, 0]
+        vio[i, vcol + 1] = vel[i, 1]
+        if not (pos[i, 0] == known[i, 0] and pos[i, 1] == known[i, 1]):
+            known[i, 0], known[i, 1] = pos[i, 0], pos[i, 1]
+            moved[k] = i
+            k += 1
+    return moved[:k]
+
+
+@_jit
+def unpack_bodies(out, n, pcol, vcol):
+    """From n batch records: (positions, positions again, velocities), each (n, 2) and new."""
+    known = np.empty((n, 2))
+    pos = np.empty((n, 2))
+    vel = np.empty((n, 2))
+    for i in range(n):
+        known[i, 0], known[i, 1] = out[i, pcol], out[i, pcol + 1]
+        pos[i, 0], pos[i, 1] = out[i, pcol], out[i, pcol + 1]
+        vel[i, 0], vel[i, 1] = out[i, vcol], out[i, vcol + 1]
+    return known, pos, vel
 
 
 @_jit

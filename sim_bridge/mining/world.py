@@ -116,7 +116,7 @@ class _Physics:
 
         Loops only over rows whose state changes (agents getting disabled or recovering).
         """
-        for i in np.flatnonzero(frozen != self.frozen):
+        for i in kernels.changed_rows(frozen, self.frozen).tolist():  # also copies them over
             b = self.bodies[i]
             if frozen[i]:
                 b.body_type = pymunk.Body.KINEMATIC
@@ -124,7 +124,6 @@ class _Physics:
                 b.body_type = pymunk.Body.DYNAMIC
                 b.mass = 1.0  # switching to dynamic recomputes mass from (massless) shapes
                 b.moment = float("inf")
-        self.frozen = frozen.copy()
 
     def _write(self, pos: np.ndarray, vel: np.ndarray) -> None:
         self.last_input = (pos, vel)  # what the next step starts from (benchmarks mirror it)
@@ -133,13 +132,11 @@ class _Physics:
             # Positions mostly come straight back from the last step: write velocities in
             # bulk and only the positions the rules moved (respawns, pinned agents) one by
             # one. Setting a body's position to the value it holds would change nothing.
-            moved = np.flatnonzero((pos != known).any(axis=1))
+            moved = kernels.stage_velocities(pos, vel, known, self._vio, self._vv)
             if len(moved) <= self.n // 16:
-                self._vio[: self.n, self._vv : self._vv + 2] = vel
                 pb.set_space_bodies(self.space, _VFIELDS, self._vset)
                 for i in moved.tolist():
                     self.bodies[i].position = (float(pos[i, 0]), float(pos[i, 1]))
-                known[moved] = pos[moved]
                 return
         self._io[: self.n, self._p : self._p + 2] = pos
         self._io[: self.n, self._v : self._v + 2] = vel
@@ -153,8 +150,19 @@ class _Physics:
         self._get.clear()
         pb.get_space_bodies(self.space, _FIELDS, self._get)
         out = np.frombuffer(self._get.float_buf(), dtype=np.float64).reshape(self.n + 1, -1)
-        self._known = out[: self.n, self._p : self._p + 2].copy()
-        return self._known.copy(), out[: self.n, self._v : self._v + 2].copy()
+        self._known, pos, vel = kernels.unpack_bodies(out, self.n, self._p, self._v)
+        return pos, vel
+
+
+def _standard(act: ActuatorFrame) -> bool:
+    """An actuator frame of the dtypes the world's kernels are compiled for."""
+    return (
+        act.vel.dtype == np.float64
+        and act.vel.ndim == 2
+        and act.face.dtype == np.float64
+        and act.action.dtype == np.int64
+        and act.target.dtype == np.int64
+    )
 
 
 def _validate_teams(teams: Sequence[Mapping[str, int]]) -> list[dict[str, int]]:
@@ -363,11 +371,17 @@ class MiningWorld:
             self._built_tick = s.tick
             self._base = self._state_dict()
             self._log = []
-        vel = kernels.sanitize(np.asarray(act.vel, dtype=np.float64))  # a copy
-        face = np.array(act.face, dtype=np.float64)
-        action = np.array(act.action, dtype=np.int64)
-        target = np.array(act.target, dtype=np.int64)
-        self._log.append((vel, face, action.astype(np.int8), target))
+        if _standard(act):
+            vel, face, action, action8, target = kernels.stage_actuation(
+                act.vel, act.face, act.action, act.target
+            )
+        else:  # other dtypes or layouts (a user's frame): convert, then the same
+            vel = kernels.sanitize(np.asarray(act.vel, dtype=np.float64))  # a copy
+            face = np.array(act.face, dtype=np.float64)
+            action = np.array(act.action, dtype=np.int64)
+            target = np.array(act.target, dtype=np.int64)
+            action8 = action.astype(np.int8)
+        self._log.append((vel, face, action8, target))
 
         resolve_actions(s, action, target)
         self._move(vel, face)

@@ -612,3 +612,33 @@ def test_wander_kernels_match_numpy(seed):
         assert np.array_equal(fast.heading, ref.heading)
         assert np.array_equal(fast.next_change, ref.next_change)
         assert np.array_equal(fx, ref.dir_x) and np.array_equal(fy, ref.dir_y)
+
+
+def test_staging_kernel_matches_the_numpy_conversion():
+    """Standard frames are staged by a kernel, other dtypes by numpy: same log, same world."""
+    rng = np.random.default_rng(3)
+    cfg = MiningConfig.small()
+    a = MiningWorld(cfg, [{"infantry": 3, "shield": 2, "excavator": 1}], 4)
+    b = MiningWorld(cfg, [{"infantry": 3, "shield": 2, "excavator": 1}], 4)
+    n = a.n
+    for _ in range(40):
+        act = ActuatorFrame.zeros(n)
+        act.vel[:] = rng.normal(0.0, 2.0, (n, 2))
+        act.vel[rng.random((n, 2)) < 0.05] = np.nan
+        act.vel[rng.random((n, 2)) < 0.05] = np.inf
+        act.face[:] = np.where(rng.random(n) < 0.5, np.nan, rng.uniform(-4, 4, n))
+        act.action[:] = rng.integers(-3, 300, n)  # out of int8 range on purpose
+        act.target[:] = rng.integers(-1, n + 12, n)
+        act.vel[:] = act.vel.astype(np.float32)  # values that survive the float32 frame
+        other = ActuatorFrame(  # float32 / int32: the numpy path
+            vel=act.vel.astype(np.float32),
+            face=act.face.copy(),
+            action=act.action.astype(np.int32),
+            target=act.target.astype(np.int32),
+        )
+        a.step(act)
+        b.step(other)
+        assert np.array_equal(a.state.pos, b.state.pos)
+    for ea, eb in zip(a._log, b._log):
+        assert all(np.array_equal(x, y, equal_nan=True) for x, y in zip(ea, eb))
+        assert [x.dtype for x in ea] == [x.dtype for x in eb]
