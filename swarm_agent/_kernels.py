@@ -34,8 +34,10 @@ _INV53 = 1.0 / 9007199254740992.0
 @_jit
 def group_by(values, idx):
     """Groups of ``idx`` by ``values`` (small ints, -1 allowed), ascending, stable within a
-    group: (keys, bounds, members) with group g's members ``members[bounds[g]:bounds[g+1]]``.
-    The order equals a stable argsort's."""
+    group, packed in one array (each returned array costs ~1 µs to hand back): ``[g,
+    keys (g), bounds (g + 1), members (n)]`` with group j's members
+    ``members[bounds[j]:bounds[j + 1]]``, or ``[1, key]`` when every value is the same (the
+    members are ``idx``). The order equals a stable argsort's."""
     n = len(values)
     lo = values[0]
     hi = values[0]
@@ -45,6 +47,11 @@ def group_by(values, idx):
             lo = v
         elif v > hi:
             hi = v
+    if lo == hi:  # one group, whose members are idx as given: just [1, key]
+        out = np.empty(2, np.int64)
+        out[0] = 1
+        out[1] = lo
+        return out
     span = hi - lo + 1
     if span > 4 * n + 64:  # sparse values: sort instead of counting
         order = np.argsort(values, kind="mergesort")
@@ -53,21 +60,21 @@ def group_by(values, idx):
         for i in range(1, n):
             if sv[i] != sv[i - 1]:
                 g += 1
-        keys = np.empty(g, np.int64)
-        bounds = np.empty(g + 1, np.int64)
-        keys[0] = sv[0]
-        bounds[0] = 0
-        g = 1
+        out = np.empty(2 + 2 * g + n, np.int64)
+        out[0] = g
+        out[1] = sv[0]
+        out[1 + g] = 0
+        j = 1
         for i in range(1, n):
             if sv[i] != sv[i - 1]:
-                keys[g] = sv[i]
-                bounds[g] = i
-                g += 1
-        bounds[g] = n
-        members = np.empty(n, np.int64)
+                out[1 + j] = sv[i]
+                out[1 + g + j] = i
+                j += 1
+        out[1 + 2 * g] = n
+        m0 = 2 + 2 * g
         for i in range(n):
-            members[i] = idx[order[i]]
-        return keys, bounds, members
+            out[m0 + i] = idx[order[i]]
+        return out
     counts = np.zeros(span + 1, np.int64)
     for i in range(n):
         counts[values[i] - lo + 1] += 1
@@ -75,22 +82,22 @@ def group_by(values, idx):
     for c in range(1, span + 1):
         if counts[c] > 0:
             g += 1
-    keys = np.empty(g, np.int64)
-    bounds = np.empty(g + 1, np.int64)
+    out = np.empty(2 + 2 * g + n, np.int64)
+    out[0] = g
     j = 0
     for c in range(1, span + 1):
         if counts[c] > 0:
-            keys[j] = c - 1 + lo
-            bounds[j] = counts[c - 1]
+            out[1 + j] = c - 1 + lo
+            out[1 + g + j] = counts[c - 1]
             j += 1
         counts[c] += counts[c - 1]
-    bounds[g] = n
-    members = np.empty(n, np.int64)
+    out[1 + 2 * g] = n
+    m0 = 2 + 2 * g
     for i in range(n):
         c = values[i] - lo
-        members[counts[c]] = idx[i]
+        out[m0 + counts[c]] = idx[i]
         counts[c] += 1
-    return keys, bounds, members
+    return out
 
 
 @_jit

@@ -79,13 +79,15 @@ def group_by(values: np.ndarray, idx: np.ndarray) -> Iterator[tuple[int, np.ndar
         return
     k = accel.kernels()
     if k is not None and values.dtype == np.int64 and idx.dtype == np.int64:
-        keys, bounds, members = k.group_by(values, idx)
-        if len(keys) == 1:
-            yield int(keys[0]), idx
+        packed = k.group_by(values, idx)  # [g, keys, bounds, members]
+        g = int(packed[0])
+        if g == 1:
+            yield int(packed[1]), idx
             return
-        b = bounds.tolist()
-        for g, key in enumerate(keys.tolist()):
-            yield key, members[b[g] : b[g + 1]]
+        head = packed[1 : 2 * g + 2].tolist()
+        members = packed[2 * g + 2 :]
+        for j in range(g):
+            yield head[j], members[head[g + j] : head[g + j + 1]]
         return
     if (values == values[0]).all():
         yield int(values[0]), idx
