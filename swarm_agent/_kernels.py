@@ -189,13 +189,14 @@ def sample_leaves(leaves, cdf, u):
 def tree_moves(X, kinds, feature, thr, thr2, left, right, cdf, uid, idx, base, state):
     """A node's transition for agents ``idx`` in ``state`` with a tree model, in one call:
     ``finite_matrix(X)`` (in place), ``tree_leaves``, the draws ``uniform(uid[idx], base)``,
-    ``sample_leaves``, then the agents whose next state differs. Returns (rows, next states,
-    ok); ``ok`` False as ``tree_leaves``' (X is finite by then, nothing else done)."""
+    ``sample_leaves``, then the agents whose next state differs, packed in one array: ``[j,
+    rows (j), next states (j)]``; ``[-1]`` where ``tree_leaves`` is not ok (X is finite by
+    then, nothing else done)."""
     finite_matrix(X)
     leaves, ok = tree_leaves(X, kinds, feature, thr, thr2, left, right)
     m = X.shape[0]
     if not ok:
-        return np.empty(0, np.int64), np.empty(0, np.int64), False
+        return np.full(1, -1, np.int64)
     k = cdf.shape[1]
     rows = np.empty(m, np.int64)
     nxt = np.empty(m, np.int64)
@@ -213,7 +214,11 @@ def tree_moves(X, kinds, feature, thr, thr2, left, right, cdf, uid, idx, base, s
             rows[j] = a
             nxt[j] = c
             j += 1
-    return rows[:j], nxt[:j], True
+    out = np.empty(1 + 2 * j, np.int64)
+    out[0] = j
+    out[1 : 1 + j] = rows[:j]
+    out[1 + j :] = nxt[:j]
+    return out
 
 
 @_jit

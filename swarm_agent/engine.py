@@ -428,8 +428,10 @@ class Runner:
                 self._step_node(self.roots[r], sub, is_root=True)
 
     def _step_node(self, node: Node, idx: np.ndarray, *, is_root: bool = False) -> None:
-        cur = node.state[idx]
-        groups = list(group_by(cur, idx))
+        if len(node.states) == 1 and len(idx):  # (one state: everyone is in state 0)
+            groups: list[tuple[int, np.ndarray]] = [(0, idx)]
+        else:
+            groups = list(group_by(node.state[idx], idx))
         for s, sub in groups:
             st = node.states[s]
             if st.kind == _ATOMIC:
@@ -451,7 +453,7 @@ class Runner:
             if k is not None and type(model) is TreeModel and x.shape[1] == model.n_features:
                 # finite features, tree, draws, sampling and "who moves" in one compiled call
                 ctx = self.ctx
-                rows, nxt, ok = k.tree_moves(
+                moves = k.tree_moves(
                     x,
                     model.kinds,
                     model.feature,
@@ -465,9 +467,10 @@ class Runner:
                     np.uint64(rng.draw_base(ctx.seed, ctx.tick, node.stream + s)),
                     s,
                 )
-                if ok:
-                    if len(rows):
-                        self.transition(node, rows, nxt)
+                j = int(moves[0])  # [j, rows (j), next states (j)], or [-1]
+                if j >= 0:
+                    if j:
+                        self.transition(node, moves[1 : 1 + j], moves[1 + j : 1 + 2 * j])
                     continue
             finite_features(x)  # (the numpy path, and toroidal values to wrap)
             nxt = next_states(model, x, self.ctx.uniform(sub, node.stream + s))
