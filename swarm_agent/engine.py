@@ -423,11 +423,13 @@ class Runner:
     def step(self, idx: np.ndarray | None = None) -> None:
         """One tick for agents ``idx`` (default: all): behaviors, then transitions."""
         idx = everyone(self.ctx.n) if idx is None else np.asarray(idx, dtype=np.int64)
+        manual = bool(self.manual.any())
         for r, sub in group_by(self.root_of[idx], idx):
             if r >= 0:
-                self._step_node(self.roots[r], sub, is_root=True)
+                # agents under manual control hold still at the top level (only)
+                self._step_node(self.roots[r], sub, skip_manual=manual)
 
-    def _step_node(self, node: Node, idx: np.ndarray, *, is_root: bool = False) -> None:
+    def _step_node(self, node: Node, idx: np.ndarray, *, skip_manual: bool = False) -> None:
         if len(node.states) == 1 and len(idx):  # (one state: everyone is in state 0)
             groups: list[tuple[int, np.ndarray]] = [(0, idx)]
         else:
@@ -445,7 +447,7 @@ class Runner:
             model = node.models[s]
             if model is None:
                 continue
-            if is_root:
+            if skip_manual:
                 sub = sub[~self.manual[sub]]
                 if len(sub) == 0:
                     continue
