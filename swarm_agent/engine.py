@@ -554,9 +554,10 @@ class Runner:
             if len(idx) == 0:
                 return TargetValues.empty(0)
             tv = self._resolve(t, everyone(n))
-            pos = np.full((n, 2), np.nan)
-            ident = np.full(n, -1, dtype=np.int64)
-            valid = np.zeros(n, dtype=bool)
+            # (every element is assigned below: no need to fill first)
+            pos = np.empty((n, 2))
+            ident = np.empty(n, dtype=np.int64)
+            valid = np.empty(n, dtype=bool)
             pos[:] = tv.pos
             ident[:] = tv.ident
             valid[:] = tv.valid
