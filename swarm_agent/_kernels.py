@@ -364,6 +364,27 @@ def rel(tpos, valid, pos, idx):
 
 
 @_jit
+def target_distance(tpos, valid, pos, idx, radius, use_radius, none_value):
+    """``np.where(valid, d, none)`` (or ``|d - radius|`` for ``d``) of :func:`rel`'s lengths."""
+    k = len(idx)
+    out = np.empty(k)
+    for i in range(k):
+        if not valid[i]:
+            out[i] = none_value
+            continue
+        r = idx[i]
+        x = tpos[i, 0] - pos[r, 0]
+        y = tpos[i, 1] - pos[r, 1]
+        if x - x != 0.0:  # NaN or infinite
+            x = 0.0
+        if y - y != 0.0:
+            y = 0.0
+        d = math.hypot(x, y)
+        out[i] = abs(d - radius) if use_radius else d
+    return out
+
+
+@_jit
 def unit(v, d, fallback, has_fallback):
     """``mining._unit``: v / d where d > 1e-12, else the fallback row (default +x)."""
     k = len(d)

@@ -10,6 +10,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from swarm_agent import accel
 from swarm_agent.domains.mining import (
     _ORE,
     _TWO_PI,
@@ -64,10 +65,27 @@ def _b(x: np.ndarray) -> np.ndarray:
     return np.asarray(x, dtype=np.float64)
 
 
+def _target_distance(
+    ctx: RobotContext, idx: np.ndarray, tv: TargetValues, radius: float | None
+) -> np.ndarray | None:
+    """The kernel for ``where(valid, d, none)`` / ``where(valid, |d - radius|, none)`` of
+    :func:`_dist`'s distances (None: take the numpy path)."""
+    kern = accel.kernels()
+    if kern is None:
+        return None
+    r = 0.0 if radius is None else radius
+    idx = np.asarray(idx, dtype=np.int64)
+    pos = ctx.frame.pos
+    return kern.target_distance(
+        tv.pos, tv.valid, pos, idx, r, radius is not None, NO_TARGET_DISTANCE
+    )
+
+
 @MINING.feature("DistanceTo", params=("target",))
 def distance_to(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
     """Distance to the target (1e6 when there is none)."""
-    return _dist(ctx, idx, targets)[2]
+    d = _target_distance(ctx, idx, _tv(targets, "target", len(idx)), None)
+    return d if d is not None else _dist(ctx, idx, targets)[2]
 
 
 @MINING.feature("BearingTo", kind=FeatureKind.TOROIDAL, params=("target",))
@@ -108,6 +126,9 @@ def radius_error(
     ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], radius: Scalar = 50.0
 ):
     """|distance to target - radius| (1e6 when there is no target)."""
+    e = _target_distance(ctx, idx, _tv(targets, "target", len(idx)), float(radius))
+    if e is not None:
+        return e
     tv, _, d = _dist(ctx, idx, targets)
     return np.where(tv.valid, np.abs(d - float(radius)), NO_TARGET_DISTANCE)
 
