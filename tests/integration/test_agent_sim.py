@@ -138,6 +138,10 @@ def test_watchdog_goes_safe_and_a_new_command_clears_it(
             w.command(s, rid, 1, "Wander")
         assert wait_until(lambda: w.all_states(lambda st: st.status == "safe:watchdog"), 10)
         assert w.all_states(lambda st: st.stack[:1] == ("Stop",) and st.flags["safe"])
+        # In realtime mode the sim may still step the tick of the trip with the last Wander
+        # actuation (the Stop arrives a tick late): measure from two ticks later.
+        t_safe = {a: w.states.get(a).tick for a in w.ids}  # type: ignore[union-attr]
+        assert wait_until(lambda: w.all_states(lambda st: st.tick >= t_safe[st.id] + 2), 10)
         p0 = {a: w.states.get(a).pose for a in w.ids}  # type: ignore[union-attr]
         t0 = {a: w.states.get(a).tick for a in w.ids}  # type: ignore[union-attr]
         assert wait_until(lambda: w.all_states(lambda st: st.tick >= t0[st.id] + 5), 10)
