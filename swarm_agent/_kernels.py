@@ -263,6 +263,15 @@ def csr_gather(off, idx):
 
 
 @_jit
+def _run_end(seg, a):
+    """End (exclusive) of the run of equal values of ``seg`` that starts at ``a``."""
+    b = a + 1
+    while b < len(seg) and seg[b] == seg[a]:
+        b += 1
+    return b
+
+
+@_jit
 def seg_argmin(seg, key, tie, k):
     """``robot.seg_argmin``: per segment the first entry with the smallest key, then the
     smallest tie; -1 for empty segments and for segments holding a NaN key."""
@@ -271,9 +280,7 @@ def seg_argmin(seg, key, tie, k):
     a = 0
     while a < n:
         s = seg[a]
-        b = a + 1
-        while b < n and seg[b] == s:
-            b += 1
+        b = _run_end(seg, a)
         best = -1
         nan = False
         for i in range(a, b):
@@ -299,9 +306,7 @@ def closest_kept(flat, seg, keep, key, key_by_percept, p_id, k):
     a = 0
     while a < n:
         s = seg[a]
-        b = a + 1
-        while b < n and seg[b] == s:
-            b += 1
+        b = _run_end(seg, a)
         best = -1
         bv = 0.0
         nan = False
@@ -658,9 +663,7 @@ def select_nearest(ids, seg, pos, my_pos, farthest):
     a = 0
     while a < n:
         s = seg[a]
-        b = a + 1
-        while b < n and seg[b] == s:
-            b += 1
+        b = _run_end(seg, a)
         best = -1
         bv = 0.0
         nan = False
