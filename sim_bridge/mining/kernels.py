@@ -21,6 +21,7 @@ import numpy as np
 
 __all__ = [
     "attack_mined",
+    "bounded_u32",
     "changed_rows",
     "move_post",
     "move_pre",
@@ -31,13 +32,11 @@ __all__ = [
     "rules_start",
     "sanitize",
     "scatter_dirs",
-    "set_rows",
     "stage_actuation",
     "stage_velocities",
     "unpack_bodies",
-    "wander_due",
-    "wander_set",
-    "wander_walls",
+    "wander_plan",
+    "wander_turn",
 ]
 
 # Type, action and flag codes (plain ints: numba freezes module globals at compile time).
@@ -796,45 +795,81 @@ def changed_rows(new, last):
 
 
 @_jit
-def wander_due(next_change, tick):
-    """Rows whose wander heading changes this tick (``next_change <= tick``), ascending."""
-    out = np.empty(len(next_change), np.int64)
-    k = 0
-    for i in range(len(next_change)):
+def wander_plan(next_change, tick, pos, lo, hi, centre):
+    """The rows whose wander heading changes this tick (``next_change <= tick``), the rows
+    with a coordinate below ``lo`` or above ``hi`` (near a wall, both ascending), and the
+    (k, 2) vectors from each of those to the map centre: (due, near, inward)."""
+    n = len(next_change)
+    due = np.empty(n, np.int64)
+    near = np.empty(n, np.int64)
+    kd = 0
+    kn = 0
+    for i in range(n):
         if next_change[i] <= tick:
-            out[k] = i
-            k += 1
-    return out[:k]
+            due[kd] = i
+            kd += 1
+        if pos[i, 0] < lo or pos[i, 1] < lo or pos[i, 0] > hi or pos[i, 1] > hi:
+            near[kn] = i
+            kn += 1
+    inward = np.empty((kn, 2))
+    for j in range(kn):
+        inward[j, 0] = centre - pos[near[j], 0]
+        inward[j, 1] = centre - pos[near[j], 1]
+    return due[:kd], near[:kn], inward
 
 
 @_jit
-def wander_set(heading, next_change, rows, new_heading, wait, tick):
-    """``heading[rows] = new_heading``; ``next_change[rows] = tick + wait``; returns the
-    rows' headings (contiguous, for numpy's cos and sin)."""
-    out = np.empty(len(rows))
-    for j in range(len(rows)):
-        i = rows[j]
+def wander_turn(heading, next_change, tick, due, new_heading, wait, near, inward_angle):
+    """``heading[due] = new_heading``, ``next_change[due] = tick + wait``, then
+    ``heading[near] = inward_angle``. Returns (rows, their new headings): ``due`` then
+    ``near``, so a row in both appears twice and its last entry is its final heading."""
+    kd = len(due)
+    rows = np.empty(kd + len(near), np.int64)
+    h = np.empty(kd + len(near))
+    for j in range(kd):
+        i = due[j]
         heading[i] = new_heading[j]
         next_change[i] = tick + wait[j]
-        out[j] = new_heading[j]
-    return out
+        rows[j], h[j] = i, new_heading[j]
+    for j in range(len(near)):
+        i = near[j]
+        heading[i] = inward_angle[j]
+        rows[kd + j], h[kd + j] = i, inward_angle[j]
+    return rows, h
 
 
 @_jit
-def wander_walls(pos, lo, hi, centre):
-    """Rows with a coordinate below ``lo`` or above ``hi`` (near a wall), and the (k, 2)
-    vectors from each to the map centre: (rows, inward)."""
-    rows = np.empty(len(pos), np.int64)
-    k = 0
-    for i in range(len(pos)):
-        if pos[i, 0] < lo or pos[i, 1] < lo or pos[i, 0] > hi or pos[i, 1] > hi:
-            rows[k] = i
-            k += 1
-    inward = np.empty((k, 2))
-    for j in range(k):
-        inward[j, 0] = centre - pos[rows[j], 0]
-        inward[j, 1] = centre - pos[rows[j], 1]
-    return rows[:k], inward
+def bounded_u32(raw, state, low, rng_excl, k):
+    """Up to k draws of ``low + [0, rng_excl)`` exactly as numpy's ``Generator.integers``
+    makes them for a range below 2**32 (Lemire's method on 32-bit halves of the 64-bit
+    outputs ``raw``; the low half first, the high half kept for the next draw).
+
+    ``state`` is (has a kept half, that half), updated in place. Returns the accepted values;
+    fewer than k when ``raw`` ran out (only after a rejection, roughly one draw in 10**8).
+    """
+    mask = np.uint64(0xFFFFFFFF)
+    n_ex = np.uint64(rng_excl)
+    threshold = (mask - (n_ex - np.uint64(1))) % n_ex  # (UINT32_MAX - rng) % rng_excl
+    out = np.empty(k, np.int64)
+    r = 0
+    i = 0
+    while i < k:
+        if state[0] != 0:
+            v = state[1]
+            state[0] = 0
+        elif r < len(raw):
+            x = raw[r]
+            r += 1
+            v = x & mask
+            state[1] = x >> np.uint64(32)
+            state[0] = 1
+        else:
+            break
+        m = v * n_ex
+        if (m & mask) >= threshold:  # numpy: leftover < rng_excl and leftover < threshold
+            out[i] = low + np.int64(m >> np.uint64(32))
+            i += 1
+    return out[:i]
 
 
 @_jit
@@ -843,11 +878,3 @@ def scatter_dirs(dir_x, dir_y, rows, cx, sy):
     for j in range(len(rows)):
         dir_x[rows[j]] = cx[j]
         dir_y[rows[j]] = sy[j]
-
-
-@_jit
-def set_rows(a, rows, v):
-    """``a[rows] = v``; returns ``v``."""
-    for j in range(len(rows)):
-        a[rows[j]] = v[j]
-    return v

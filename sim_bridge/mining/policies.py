@@ -14,6 +14,7 @@ import numpy as np
 
 from sim_bridge.mining import kernels
 from sim_bridge.mining.constants import MiningConfig
+from sim_bridge.mining.draws import WanderDraws
 from sim_bridge.mining.world import MiningWorld, slice_actuators, slice_frame
 from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
@@ -33,6 +34,8 @@ __all__ = [
 
 _T_ARCHER = int(ObjType.ARCHER)
 _T_INFANTRY = int(ObjType.INFANTRY)
+_NO_F = np.zeros(0)
+_NO_I = np.zeros(0, dtype=np.int64)
 
 
 class Policy(Protocol):
@@ -71,7 +74,7 @@ class _Wander:
     """Random headings that change every 30-70 ticks; near a wall, head back inwards."""
 
     def __init__(self, config: MiningConfig, seed: int) -> None:
-        self.rng = np.random.default_rng(seed)
+        self.draws = WanderDraws(seed)
         self.size = config.map_size
         self.heading = np.zeros(0)
         self.next_change = np.zeros(0, dtype=np.int64)
@@ -79,29 +82,31 @@ class _Wander:
 
     def directions(self, frame: SensorFrame) -> tuple[np.ndarray, np.ndarray]:
         """(x, y) unit-vector components of each robot's wander heading this tick."""
-        n = frame.n
+        n, draws = frame.n, self.draws
         if len(self.heading) != n:
-            self.heading = self.rng.uniform(-np.pi, np.pi, size=n)
-            self.next_change = frame.tick + self.rng.integers(30, 71, size=n)
+            self.heading = draws.uniform(-np.pi, np.pi, n)
+            self.next_change = frame.tick + draws.integers(30, 71, n)
             self.dir_x, self.dir_y = np.cos(self.heading), np.sin(self.heading)
-        # Index work in kernels; the draws and cos / sin / arctan2 stay numpy (same streams,
-        # same last bits).
-        due = kernels.wander_due(self.next_change, frame.tick)
-        if len(due):
-            u = self.rng.uniform(-np.pi, np.pi, size=len(due))
-            wait = self.rng.integers(30, 71, size=len(due))
-            h = kernels.wander_set(self.heading, self.next_change, due, u, wait, frame.tick)
-            self._turned(due, h)
+        # Index work in kernels; the draws (numpy's streams) and cos / sin / arctan2 stay
+        # numpy, in the same order, so the values are those of the plain numpy rule.
         margin = 20.0
-        near, inward = kernels.wander_walls(frame.pos, margin, self.size - margin, self.size / 2)
-        if len(near):  # arctan2 over the same (k, 2) layout as ever: strided columns
-            ang = np.arctan2(inward[:, 1], inward[:, 0])
-            self._turned(near, kernels.set_rows(self.heading, near, ang))
+        due, near, inward = kernels.wander_plan(
+            self.next_change, frame.tick, frame.pos, margin, self.size - margin, self.size / 2
+        )
+        if len(due):
+            u = draws.uniform(-np.pi, np.pi, len(due))
+            wait = draws.integers(30, 71, len(due))
+        else:
+            u, wait = _NO_F, _NO_I
+        if len(due) or len(near):
+            # arctan2 over the same (k, 2) layout as ever: strided columns.
+            ang = np.arctan2(inward[:, 1], inward[:, 0]) if len(near) else _NO_F
+            rows, h = kernels.wander_turn(
+                self.heading, self.next_change, frame.tick, due, u, wait, near, ang
+            )
+            # Only turned rows: cos / sin of 555 headings every tick cost more than the rest.
+            kernels.scatter_dirs(self.dir_x, self.dir_y, rows, np.cos(h), np.sin(h))
         return self.dir_x, self.dir_y
-
-    def _turned(self, rows: np.ndarray, h: np.ndarray) -> None:
-        # Only turned rows: cos / sin of 555 headings every tick cost more than the rest.
-        kernels.scatter_dirs(self.dir_x, self.dir_y, rows, np.cos(h), np.sin(h))
 
 
 class RandomPolicy:

@@ -1,0 +1,64 @@
+"""The scripted wander's random draws: numpy's ``Generator.uniform`` and ``.integers``, bit for
+bit, at a fraction of their per-call cost.
+
+Why: the wander draws a few numbers for a few robots every tick, and ``Generator.integers``
+spends ~4 µs (warm) to ~15 µs (inside a tick, cold) per call on argument handling, more than
+the rest of the wander. The streams must not change: the demonstrators train against the
+scripted archers, so a different stream would be a different trained library.
+
+How: ``uniform(low, high)`` is numpy's ``low + (high - low) * random()``. ``integers`` for a
+range below 2**32 is Lemire's method on 32-bit draws, and PCG64 makes those by splitting one
+64-bit output, low half first, keeping the high half for the next 32-bit draw (numpy keeps it
+inside the bit generator; here it is kept in :attr:`WanderDraws.state`, since the 64-bit
+outputs come from ``random_raw``, which does not touch numpy's kept half). 64-bit draws
+(``random``) never use the kept half, in numpy or here. tests/sim_bridge/test_draws.py
+compares long interleaved sequences with numpy's own calls.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sim_bridge.mining import kernels
+
+__all__ = ["WanderDraws"]
+
+_U32_RANGE = 2**32 - 1  # numpy switches to a whole-32-bit draw at this range
+
+
+class WanderDraws:
+    """A seeded ``np.random.default_rng`` (PCG64) whose uniform and bounded-integer draws
+    are the same values numpy's own calls on that generator would give, in the same order.
+
+    Only these methods may draw from :attr:`rng`: numpy's own ``integers`` would not see the
+    32-bit half kept here.
+    """
+
+    def __init__(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+        if not isinstance(self.rng.bit_generator, np.random.PCG64):
+            raise TypeError("WanderDraws reproduces PCG64's 32-bit draws only")
+        self._raw = self.rng.bit_generator.random_raw
+        self.state = np.zeros(2, dtype=np.uint64)
+        """(1 if a 32-bit half is kept, that half)."""
+
+    def uniform(self, low: float, high: float, size: int) -> np.ndarray:
+        """``rng.uniform(low, high, size)``."""
+        return low + (high - low) * self.rng.random(size)
+
+    def integers(self, low: int, high: int, size: int) -> np.ndarray:
+        """``rng.integers(low, high, size)`` (int64, ``high`` excluded)."""
+        span = high - low
+        if not 1 <= span < _U32_RANGE:
+            raise ValueError(f"integers supports ranges of 1 to 2**32 - 2 values, got {span}")
+        if span == 1 or size == 0:  # numpy draws nothing for these
+            return np.full(size, low, dtype=np.int64)
+        # Exactly the 64-bit outputs numpy would take: one per two 32-bit draws.
+        out = self._bounded(low, span, size)
+        while len(out) < size:  # a rejection used a draw: take the missing ones
+            out = np.concatenate((out, self._bounded(low, span, size - len(out))))
+        return out
+
+    def _bounded(self, low: int, span: int, size: int) -> np.ndarray:
+        raw = self._raw((size - int(self.state[0]) + 1) // 2)
+        return kernels.bounded_u32(raw, self.state, low, span, size)
