@@ -42,8 +42,12 @@ class WanderDraws:
         self.state = np.zeros(2, dtype=np.uint64)
         """(1 if a 32-bit half is kept, that half)."""
 
+    def random(self, size: int) -> np.ndarray:
+        """``rng.random(size)``: the unit draws ``uniform`` scales."""
+        return self.rng.random(size)
+
     def uniform(self, low: float, high: float, size: int) -> np.ndarray:
-        """``rng.uniform(low, high, size)``."""
+        """``rng.uniform(low, high, size)``: numpy computes ``low + (high - low) * random()``."""
         return low + (high - low) * self.rng.random(size)
 
     def integers(self, low: int, high: int, size: int) -> np.ndarray:

@@ -23,6 +23,7 @@ __all__ = [
     "attack_mined",
     "bounded_u32",
     "changed_rows",
+    "changed_values",
     "move_post",
     "move_pre",
     "perceive",
@@ -608,16 +609,17 @@ def stage_velocities(pos, vel, known, vio, vcol):
 
 
 @_jit
-def unpack_bodies(out, n, pcol, vcol):
-    """From n batch records: (positions, positions again, velocities), each (n, 2) and new."""
-    known = np.empty((n, 2))
+def unpack_bodies(out, known, pcol, vcol):
+    """From the first n = len(known) batch records: (positions, velocities), each (n, 2) and
+    new; the positions are also copied into ``known``."""
+    n = len(known)
     pos = np.empty((n, 2))
     vel = np.empty((n, 2))
     for i in range(n):
         known[i, 0], known[i, 1] = out[i, pcol], out[i, pcol + 1]
         pos[i, 0], pos[i, 1] = out[i, pcol], out[i, pcol + 1]
         vel[i, 0], vel[i, 1] = out[i, vcol], out[i, vcol + 1]
-    return known, pos, vel
+    return pos, vel
 
 
 @_jit
@@ -795,6 +797,21 @@ def changed_rows(new, last):
 
 
 @_jit
+def changed_values(new, last):
+    """Rows where ``new`` differs from ``last`` (NaN counts as changed) and their new values;
+    copies them over."""
+    rows = np.empty(len(new), np.int64)
+    vals = np.empty(len(new), new.dtype)
+    k = 0
+    for i in range(len(new)):
+        if not new[i] == last[i]:
+            last[i] = new[i]
+            rows[k], vals[k] = i, new[i]
+            k += 1
+    return rows[:k], vals[:k]
+
+
+@_jit
 def wander_plan(next_change, tick, pos, lo, hi, centre):
     """The rows whose wander heading changes this tick (``next_change <= tick``), the rows
     with a coordinate below ``lo`` or above ``hi`` (near a wall, both ascending), and the
@@ -819,18 +836,20 @@ def wander_plan(next_change, tick, pos, lo, hi, centre):
 
 
 @_jit
-def wander_turn(heading, next_change, tick, due, new_heading, wait, near, inward_angle):
-    """``heading[due] = new_heading``, ``next_change[due] = tick + wait``, then
-    ``heading[near] = inward_angle``. Returns (rows, their new headings): ``due`` then
-    ``near``, so a row in both appears twice and its last entry is its final heading."""
+def wander_turn(heading, next_change, tick, due, unit, low, span, wait, near, inward_angle):
+    """``heading[due] = low + span * unit`` (numpy's uniform from its unit draws),
+    ``next_change[due] = tick + wait``, then ``heading[near] = inward_angle``. Returns (rows,
+    their new headings): ``due`` then ``near``, so a row in both appears twice and its last
+    entry is its final heading."""
     kd = len(due)
     rows = np.empty(kd + len(near), np.int64)
     h = np.empty(kd + len(near))
     for j in range(kd):
         i = due[j]
-        heading[i] = new_heading[j]
+        v = low + span * unit[j]
+        heading[i] = v
         next_change[i] = tick + wait[j]
-        rows[j], h[j] = i, new_heading[j]
+        rows[j], h[j] = i, v
     for j in range(len(near)):
         i = near[j]
         heading[i] = inward_angle[j]

@@ -110,9 +110,7 @@ class HeadingTrig:
 
     def update(self, heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(cos, sin) of ``heading``; the arrays are reused across calls."""
-        rows = kernels.changed_rows(heading, self.last)  # also copies the new values
+        rows, h = kernels.changed_values(heading, self.last)  # also copies them over
         if len(rows):
-            h = self.last[rows]
-            self.cos[rows] = np.cos(h)
-            self.sin[rows] = np.sin(h)
+            kernels.scatter_dirs(self.cos, self.sin, rows, np.cos(h), np.sin(h))
         return self.cos, self.sin

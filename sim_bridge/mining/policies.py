@@ -35,6 +35,7 @@ __all__ = [
 _T_ARCHER = int(ObjType.ARCHER)
 _T_INFANTRY = int(ObjType.INFANTRY)
 _NO_F = np.zeros(0)
+_SPAN = np.pi - -np.pi  # uniform(-pi, pi) = -pi + _SPAN * unit draw, as numpy computes it
 _NO_I = np.zeros(0, dtype=np.int64)
 
 
@@ -93,16 +94,25 @@ class _Wander:
         due, near, inward = kernels.wander_plan(
             self.next_change, frame.tick, frame.pos, margin, self.size - margin, self.size / 2
         )
-        if len(due):
-            u = draws.uniform(-np.pi, np.pi, len(due))
+        if len(due):  # uniform(-pi, pi), its affine step done in the kernel
+            unit = draws.random(len(due))
             wait = draws.integers(30, 71, len(due))
         else:
-            u, wait = _NO_F, _NO_I
+            unit, wait = _NO_F, _NO_I
         if len(due) or len(near):
             # arctan2 over the same (k, 2) layout as ever: strided columns.
             ang = np.arctan2(inward[:, 1], inward[:, 0]) if len(near) else _NO_F
             rows, h = kernels.wander_turn(
-                self.heading, self.next_change, frame.tick, due, u, wait, near, ang
+                self.heading,
+                self.next_change,
+                frame.tick,
+                due,
+                unit,
+                -np.pi,
+                _SPAN,
+                wait,
+                near,
+                ang,
             )
             # Only turned rows: cos / sin of 555 headings every tick cost more than the rest.
             kernels.scatter_dirs(self.dir_x, self.dir_y, rows, np.cos(h), np.sin(h))

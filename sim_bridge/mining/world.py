@@ -70,7 +70,13 @@ class _Physics:
         self._vset = pb.Buffer()
         self._vset.set_float_buf(self._vio)
         self._known: np.ndarray | None = None  # positions the space holds, row order
+        self._known_buf = np.zeros((self.n, 2))
+        # Records read back land in this array. pymunk appends into it and reallocates when
+        # fewer than three floats are left, so one spare record keeps it from ever growing
+        # (_check_order checks that a read stays in place).
+        self._out = np.zeros((self.n + 2, self._stride))
         self._get = pb.Buffer()
+        self._get.set_float_buf(self._out)
         self.rebuild(pos, vel, frozen)
         self._check_order()
 
@@ -80,6 +86,13 @@ class _Physics:
         ids = list(memoryview(buf.int_buf()).cast("P"))
         if ids[: self.n] != [b.id for b in self.bodies] or len(ids) != self.n + 1:
             raise RuntimeError("pymunk batch body order is not insertion order")
+        self._get.clear()
+        pb.get_space_bodies(self.space, _FIELDS, self._get)
+        arr = self._get._float_arr
+        if int(pb.ffi.cast("uintptr_t", arr.arr)) != self._out.ctypes.data:
+            raise RuntimeError("pymunk batch read did not stay in the preset buffer")
+        if arr.num != (self.n + 1) * self._stride:
+            raise RuntimeError("pymunk batch read an unexpected number of records")
 
     def _new_space(self) -> pymunk.Space:
         space = pymunk.Space()
@@ -141,7 +154,8 @@ class _Physics:
         self._io[: self.n, self._p : self._p + 2] = pos
         self._io[: self.n, self._v : self._v + 2] = vel
         pb.set_space_bodies(self.space, _FIELDS, self._set)
-        self._known = np.array(pos, dtype=np.float64, copy=True)
+        self._known_buf[:] = pos
+        self._known = self._known_buf
 
     def step(self, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Write state, advance one tick, read state back."""
@@ -149,8 +163,8 @@ class _Physics:
         self.space.step(1.0)
         self._get.clear()
         pb.get_space_bodies(self.space, _FIELDS, self._get)
-        out = np.frombuffer(self._get.float_buf(), dtype=np.float64).reshape(self.n + 1, -1)
-        self._known, pos, vel = kernels.unpack_bodies(out, self.n, self._p, self._v)
+        pos, vel = kernels.unpack_bodies(self._out, self._known_buf, self._p, self._v)
+        self._known = self._known_buf
         return pos, vel
 
 
