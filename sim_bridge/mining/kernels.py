@@ -102,6 +102,25 @@ def _grid(pts, ox, oy):
 
 
 @_jit
+def _subgrid(grid, lo, hi):
+    """The grid of the points ``lo <= p < hi`` of ``grid``, on its cells and in its order
+    (the order :func:`_grid` would give them on those cells)."""
+    s_pts, start, cx0, cy0, nrow = grid
+    ncell = len(start) - 1
+    sub_start = np.zeros(ncell + 1, np.int64)
+    sub_pts = np.empty(len(s_pts), np.int64)
+    k = 0
+    for c in range(ncell):
+        for e in range(start[c], start[c + 1]):
+            p = s_pts[e]
+            if lo <= p < hi:
+                sub_pts[k] = p
+                k += 1
+        sub_start[c + 1] = k
+    return sub_pts[:k], sub_start, cx0, cy0, nrow
+
+
+@_jit
 def _plan(queries, radius, ox, oy, grid):
     """Candidate runs of every query: in each grid column that the query's circle touches,
     the cells that the circle's chord there spans (a contiguous run of sorted points).
@@ -261,7 +280,7 @@ def perceive(
         (np.arange(n_mining if n_arch else 0), np.arange(n if n_arch else n_obj, n_obj))
     )
     a_radius = np.full(len(a_queries), vrange[n_mining:].max() if n_arch else 0.0)
-    a_grid = _grid(np.arange(n_mining, n), ox, oy)
+    a_grid = _subgrid(m_grid, n_mining, n)  # the archers, on the same cells
     a_plan = _plan(a_queries, a_radius, ox, oy, a_grid)
     m_hit, m_off, m_dx, m_dy, m_dist = _sweep(
         m_queries, m_plan, m_grid[0], ox, oy, True, hx, hy, vrange, cos_half
@@ -271,20 +290,39 @@ def perceive(
     )
     m_mining = m_off[-1]
     m = m_mining + a_off[-1]
+    # Spotting: an archer seen by an active spotter is SPOTTED for the spotter's whole team.
+    # Branch-free: slot team * n_arch + archer, or the spare last slot for non-archers.
+    spot = np.zeros(n_teams * n_arch + 1, np.bool_)
+    for i in range(n_mining):
+        if obj_type[i] == T_SPOTTER and not disabled[i]:
+            base = team[i] * n_arch - n_mining
+            for j in range(m_off[i], m_off[i + 1]):
+                o = m_hit[j]
+                spot[base + o if n_mining <= o < n else len(spot) - 1] = True
+    spot[-1] = False
     owner = np.empty(m, np.int64)
     obj = np.empty(m, np.int64)
     rel = np.empty((m, 2))
     dist = np.empty(m)
     flags = np.empty(m, np.int64)
     ptype = np.empty(m, np.int64)
-    # rel and dist are those the sweep judged.
+    # The mining observers' pairs stay where the sweep put them; rel and dist are those it
+    # judged. Flags and types are gathered; the plain copies go in loops of their own, which
+    # vectorize.
     for i in range(n_mining):
+        base = team[i] * n_arch - n_mining
         for j in range(m_off[i], m_off[i + 1]):
             o = m_hit[j]
-            owner[j], obj[j], rel[j, 0], rel[j, 1] = i, o, m_dx[j], m_dy[j]
-            dist[j] = m_dist[j]
-            flags[j] = m_flags[o]
+            owner[j] = i
+            seen = spot[base + o if n_mining <= o < n else len(spot) - 1]
+            flags[j] = m_flags[o] | F_SPOTTED * seen
             ptype[j] = o_type[o]
+    for j in range(m_mining):
+        obj[j] = m_hit[j]
+        dist[j] = m_dist[j]
+    for j in range(m_mining):
+        rel[j, 0] = m_dx[j]
+        rel[j, 1] = m_dy[j]
     if m > m_mining:  # stable counting sort of the archers' pairs by owner
         start = np.zeros(n_arch + 1, np.int64)
         for e in range(a_off[-1]):
@@ -303,21 +341,6 @@ def perceive(
                 flags[j] = obj_flags[o]  # archers see no archers: no FRIEND bits
                 ptype[j] = o_type[o]
 
-    # Spotting: an archer seen by an active spotter is SPOTTED for the spotter's whole team.
-    # Branch-free: slot team * n_arch + archer, or the spare last slot for non-archers.
-    spot = np.zeros(n_teams * n_arch + 1, np.bool_)
-    for i in range(n_mining):
-        if obj_type[i] == T_SPOTTER and not disabled[i]:
-            base = team[i] * n_arch - n_mining
-            for j in range(m_off[i], m_off[i + 1]):
-                o = obj[j]
-                spot[base + o if n_mining <= o < n else len(spot) - 1] = True
-    spot[-1] = False
-    for i in range(n_mining):
-        base = team[i] * n_arch - n_mining
-        for j in range(m_off[i], m_off[i + 1]):
-            o = obj[j]
-            flags[j] |= F_SPOTTED * spot[base + o if n_mining <= o < n else len(spot) - 1]
     spotted = spot[:-1].copy().reshape((n_teams, n_arch))
     return owner, obj, rel, dist, flags, ptype, spotted
 
