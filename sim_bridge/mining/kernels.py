@@ -614,21 +614,19 @@ def stage_actuation(vel, face, action, target):
 
 
 @_jit
-def stage_velocities(pos, vel, known, vio, vcol):
-    """Copy ``vel`` into the batch records' velocity columns ``vcol, vcol + 1``; return the
-    rows whose position differs from ``known`` (NaN counts as differing) and copy those into
-    ``known``."""
-    n = len(pos)
-    moved = np.empty(n, np.int64)
+def stage_velocities(pos, vel, known, vio, vcol, moved):
+    """Copy ``vel`` into the batch records' velocity columns ``vcol, vcol + 1``; fill
+    ``moved`` with the rows whose position differs from ``known`` (NaN counts as differing),
+    copy those into ``known``, and return their count."""
     k = 0
-    for i in range(n):
+    for i in range(len(pos)):
         vio[i, vcol] = vel[i, 0]
         vio[i, vcol + 1] = vel[i, 1]
         if not (pos[i, 0] == known[i, 0] and pos[i, 1] == known[i, 1]):
             known[i, 0], known[i, 1] = pos[i, 0], pos[i, 1]
             moved[k] = i
             k += 1
-    return moved[:k]
+    return k
 
 
 @_jit
@@ -646,12 +644,10 @@ def unpack_bodies(out, known, pcol, vcol):
 
 
 @_jit
-def move_pre(vel, vmax, disabled):
-    """Velocities clamped to max speed (zero while disabled), and the requested speeds."""
-    n = len(vel)
-    out = np.empty((n, 2))
-    speed = np.empty(n)
-    for i in range(n):
+def move_pre(vel, vmax, disabled, out, speed):
+    """Fills ``out`` with the velocities clamped to max speed (zero while disabled) and
+    ``speed`` with the requested speeds."""
+    for i in range(len(vel)):
         s = math.hypot(vel[i, 0], vel[i, 1])
         speed[i] = s
         if disabled[i]:
@@ -659,7 +655,6 @@ def move_pre(vel, vmax, disabled):
         else:
             scale = vmax[i] / max(s, 1e-300) if s > vmax[i] else 1.0
             out[i, 0], out[i, 1] = vel[i, 0] * scale, vel[i, 1] * scale
-    return out, speed
 
 
 @_jit
@@ -807,77 +802,71 @@ def attack_mined(
 
 
 @_jit
-def changed_rows(new, last):
-    """Rows where ``new`` differs from ``last`` (NaN counts as changed); copies them over."""
-    out = np.empty(len(new), np.int64)
+def changed_rows(new, last, rows):
+    """Fills ``rows`` with the rows where ``new`` differs from ``last`` (NaN counts as
+    changed) and copies those over; returns their count."""
     k = 0
     for i in range(len(new)):
         if not new[i] == last[i]:
             last[i] = new[i]
-            out[k] = i
+            rows[k] = i
             k += 1
-    return out[:k]
+    return k
 
 
 @_jit
-def changed_values(new, last):
-    """Rows where ``new`` differs from ``last`` (NaN counts as changed) and their new values;
-    copies them over."""
-    rows = np.empty(len(new), np.int64)
-    vals = np.empty(len(new), new.dtype)
+def changed_values(new, last, rows, vals):
+    """:func:`changed_rows`, also filling ``vals`` with the new values."""
     k = 0
     for i in range(len(new)):
         if not new[i] == last[i]:
             last[i] = new[i]
             rows[k], vals[k] = i, new[i]
             k += 1
-    return rows[:k], vals[:k]
+    return k
 
 
 @_jit
-def wander_plan(next_change, tick, pos, lo, hi, centre):
-    """The rows whose wander heading changes this tick (``next_change <= tick``), the rows
-    with a coordinate below ``lo`` or above ``hi`` (near a wall, both ascending), and the
-    (k, 2) vectors from each of those to the map centre: (due, near, inward)."""
-    n = len(next_change)
-    due = np.empty(n, np.int64)
-    near = np.empty(n, np.int64)
+def wander_plan(next_change, tick, pos, lo, hi, centre, due, near, inward):
+    """Fills ``due`` with the rows whose wander heading changes this tick
+    (``next_change <= tick``), ``near`` with the rows with a coordinate below ``lo`` or above
+    ``hi`` (near a wall, both ascending), and ``inward`` (n, 2) with the vectors from each of
+    those to the map centre. Returns the counts (due, near). Buffers, not new arrays: each
+    array a kernel returns costs a boxing, which in a tick costs more than this loop."""
     kd = 0
     kn = 0
-    for i in range(n):
+    for i in range(len(next_change)):
         if next_change[i] <= tick:
             due[kd] = i
             kd += 1
         if pos[i, 0] < lo or pos[i, 1] < lo or pos[i, 0] > hi or pos[i, 1] > hi:
             near[kn] = i
+            inward[kn, 0] = centre - pos[i, 0]
+            inward[kn, 1] = centre - pos[i, 1]
             kn += 1
-    inward = np.empty((kn, 2))
-    for j in range(kn):
-        inward[j, 0] = centre - pos[near[j], 0]
-        inward[j, 1] = centre - pos[near[j], 1]
-    return due[:kd], near[:kn], inward
+    return kd, kn
 
 
 @_jit
-def wander_turn(heading, next_change, tick, due, unit, low, span, wait, near, inward_angle):
+def wander_turn(
+    heading, next_change, tick, due, kd, unit, low, span, wait, near, kn, angle, rows, h
+):
     """``heading[due] = low + span * unit`` (numpy's uniform from its unit draws),
-    ``next_change[due] = tick + wait``, then ``heading[near] = inward_angle``. Returns (rows,
-    their new headings): ``due`` then ``near``, so a row in both appears twice and its last
-    entry is its final heading."""
-    kd = len(due)
-    rows = np.empty(kd + len(near), np.int64)
-    h = np.empty(kd + len(near))
+    ``next_change[due] = tick + wait``, then ``heading[near] = angle`` (the first ``kd`` /
+    ``kn`` entries). Fills ``rows`` / ``h`` with the turned rows and their new headings, due
+    then near (a row in both appears twice, its last entry its final heading); returns their
+    count."""
     for j in range(kd):
         i = due[j]
         v = low + span * unit[j]
         heading[i] = v
         next_change[i] = tick + wait[j]
         rows[j], h[j] = i, v
-    for j in range(len(near)):
+    for j in range(kn):
         i = near[j]
-        heading[i] = inward_angle[j]
-        rows[kd + j], h[kd + j] = i, inward_angle[j]
-    return rows, h
+        heading[i] = angle[j]
+        rows[kd + j], h[kd + j] = i, angle[j]
+    return kd + kn
 
 
 @_jit
@@ -916,7 +905,8 @@ def bounded_u32(raw, state, low, rng_excl, k):
 
 @_jit
 def scatter_dirs(dir_x, dir_y, rows, cx, sy):
-    """``dir_x[rows] = cx``; ``dir_y[rows] = sy``."""
-    for j in range(len(rows)):
+    """``dir_x[rows[j]] = cx[j]``; ``dir_y[rows[j]] = sy[j]`` for each entry of ``cx``
+    (``rows`` may be a longer buffer)."""
+    for j in range(len(cx)):
         dir_x[rows[j]] = cx[j]
         dir_y[rows[j]] = sy[j]

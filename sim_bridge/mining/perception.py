@@ -107,10 +107,13 @@ class HeadingTrig:
     def __init__(self, heading: np.ndarray) -> None:
         self.last = np.array(heading, dtype=np.float64)
         self.cos, self.sin = np.cos(self.last), np.sin(self.last)
+        self._rows = np.empty(len(self.last), np.int64)
+        self._vals = np.empty(len(self.last))
 
     def update(self, heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(cos, sin) of ``heading``; the arrays are reused across calls."""
-        rows, h = kernels.changed_values(heading, self.last)  # also copies them over
-        if len(rows):
-            kernels.scatter_dirs(self.cos, self.sin, rows, np.cos(h), np.sin(h))
+        k = kernels.changed_values(heading, self.last, self._rows, self._vals)  # copies too
+        if k:
+            h = self._vals[:k]
+            kernels.scatter_dirs(self.cos, self.sin, self._rows, np.cos(h), np.sin(h))
         return self.cos, self.sin

@@ -88,34 +88,54 @@ class _Wander:
             self.heading = draws.uniform(-np.pi, np.pi, n)
             self.next_change = frame.tick + draws.integers(30, 71, n)
             self.dir_x, self.dir_y = np.cos(self.heading), np.sin(self.heading)
+            # Kernel outputs go to buffers: a returned array costs more to box than its loop.
+            self._due, self._near = np.empty(n, np.int64), np.empty(n, np.int64)
+            self._inward = np.empty((n, 2))
+            self._rows, self._h = np.empty(2 * n, np.int64), np.empty(2 * n)
         # Index work in kernels; the draws (numpy's streams) and cos / sin / arctan2 stay
         # numpy, in the same order, so the values are those of the plain numpy rule.
         margin = 20.0
-        due, near, inward = kernels.wander_plan(
-            self.next_change, frame.tick, frame.pos, margin, self.size - margin, self.size / 2
+        kd, kn = kernels.wander_plan(
+            self.next_change,
+            frame.tick,
+            frame.pos,
+            margin,
+            self.size - margin,
+            self.size / 2,
+            self._due,
+            self._near,
+            self._inward,
         )
-        if len(due):  # uniform(-pi, pi), its affine step done in the kernel
-            unit = draws.random(len(due))
-            wait = draws.integers(30, 71, len(due))
+        if kd:  # uniform(-pi, pi), its affine step done in the kernel
+            unit = draws.random(kd)
+            wait = draws.integers(30, 71, kd)
         else:
             unit, wait = _NO_F, _NO_I
-        if len(due) or len(near):
-            # arctan2 over the same (k, 2) layout as ever: strided columns.
-            ang = np.arctan2(inward[:, 1], inward[:, 0]) if len(near) else _NO_F
-            rows, h = kernels.wander_turn(
+        if kd or kn:
+            if kn:  # arctan2 over the same (k, 2) layout as ever: strided columns
+                inward = self._inward[:kn]
+                ang = np.arctan2(inward[:, 1], inward[:, 0])
+            else:
+                ang = _NO_F
+            k = kernels.wander_turn(
                 self.heading,
                 self.next_change,
                 frame.tick,
-                due,
+                self._due,
+                kd,
                 unit,
                 -np.pi,
                 _SPAN,
                 wait,
-                near,
+                self._near,
+                kn,
                 ang,
+                self._rows,
+                self._h,
             )
             # Only turned rows: cos / sin of 555 headings every tick cost more than the rest.
-            kernels.scatter_dirs(self.dir_x, self.dir_y, rows, np.cos(h), np.sin(h))
+            h = self._h[:k]
+            kernels.scatter_dirs(self.dir_x, self.dir_y, self._rows, np.cos(h), np.sin(h))
         return self.dir_x, self.dir_y
 
 

@@ -70,6 +70,8 @@ class _Physics:
         self._vset = pb.Buffer()
         self._vset.set_float_buf(self._vio)
         self._known: np.ndarray | None = None  # positions the space holds, row order
+        self._rows = np.empty(self.n, np.int64)  # kernel output buffers (rows that changed)
+        self._moved = np.empty(self.n, np.int64)
         self._known_buf = np.zeros((self.n, 2))
         # Records read back land in this array. pymunk appends into it and reallocates when
         # fewer than three floats are left, so one spare record keeps it from ever growing
@@ -129,7 +131,8 @@ class _Physics:
 
         Loops only over rows whose state changes (agents getting disabled or recovering).
         """
-        for i in kernels.changed_rows(frozen, self.frozen).tolist():  # also copies them over
+        k = kernels.changed_rows(frozen, self.frozen, self._rows)  # also copies them over
+        for i in self._rows[:k].tolist() if k else ():
             b = self.bodies[i]
             if frozen[i]:
                 b.body_type = pymunk.Body.KINEMATIC
@@ -145,10 +148,10 @@ class _Physics:
             # Positions mostly come straight back from the last step: write velocities in
             # bulk and only the positions the rules moved (respawns, pinned agents) one by
             # one. Setting a body's position to the value it holds would change nothing.
-            moved = kernels.stage_velocities(pos, vel, known, self._vio, self._vv)
-            if len(moved) <= self.n // 16:
+            k = kernels.stage_velocities(pos, vel, known, self._vio, self._vv, self._moved)
+            if k <= self.n // 16:
                 pb.set_space_bodies(self.space, _VFIELDS, self._vset)
-                for i in moved.tolist():
+                for i in self._moved[:k].tolist() if k else ():
                     self.bodies[i].position = (float(pos[i, 0]), float(pos[i, 1]))
                 return
         self._io[: self.n, self._p : self._p + 2] = pos
@@ -297,6 +300,8 @@ class MiningWorld:
             a.flags.writeable = False
         self._cos_half_fov = cos_half_fov(state.table.fov_deg)
         self._trig = HeadingTrig(state.heading)
+        self._clamped = np.zeros((state.n, 2))  # move_pre's outputs, rewritten each tick
+        self._speed = np.zeros(state.n)
         self.pending = ActuatorFrame.zeros(state.n)
         """Staging frame that :class:`SimHardware` writes into; see :meth:`step_pending`."""
 
@@ -409,7 +414,8 @@ class MiningWorld:
 
     def _move(self, vel: np.ndarray, face: np.ndarray) -> None:
         s = self.state
-        vel, speed = kernels.move_pre(vel, s.table.max_speed, s.disabled)
+        kernels.move_pre(vel, s.table.max_speed, s.disabled, self._clamped, self._speed)
+        vel, speed = self._clamped, self._speed  # buffers, rewritten next tick
         # Heading along the clamped velocity: numpy's arctan2 (libm's differs in the last bit).
         along = np.arctan2(vel[:, 1], vel[:, 0])
         self._physics.freeze(s.disabled)

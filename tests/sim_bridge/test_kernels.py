@@ -441,7 +441,8 @@ def test_move_kernels_match_numpy(seed):
     vmax, disabled = rng.choice([0.75, 1.0], n), rng.random(n) < 0.3
     clean = np.nan_to_num(vel, nan=0.0, posinf=0.0, neginf=0.0)
     assert np.array_equal(kernels.sanitize(vel), clean)
-    out, speed = kernels.move_pre(clean, vmax, disabled)
+    out, speed = np.full((n, 2), np.nan), np.full(n, np.nan)
+    kernels.move_pre(clean, vmax, disabled, out, speed)
     want_speed = np.hypot(clean[:, 0], clean[:, 1])
     scale = np.where(want_speed > vmax, vmax / np.maximum(want_speed, 1e-300), 1.0)
     want = clean * scale[:, None]
