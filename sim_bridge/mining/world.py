@@ -21,7 +21,7 @@ import pymunk.batch as pb
 
 from sim_bridge.mining import kernels
 from sim_bridge.mining.constants import MiningConfig
-from sim_bridge.mining.perception import HeadingTrig, cos_half_fov, expand_runs, perceive
+from sim_bridge.mining.perception import HeadingTrig, cos_half_fov, expand_runs
 from sim_bridge.mining.rules import STATE_ARRAYS, WorldState, resolve_actions
 from swarm_agent.domains.mining_types import ObjType, type_code, type_name
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
@@ -341,20 +341,21 @@ class MiningWorld:
             return self._frame
         s, st = self.state, self._static
         hx, hy = self._trig.update(s.heading)
-        p = perceive(
-            pos=s.pos,
-            dep_pos=s.dep_pos,
-            heading_cos=hx,
-            heading_sin=hy,
-            vrange=s.table.vision_range,
-            cos_half_fov=self._cos_half_fov,
-            n_mining=s.n_mining,
-            type=s.type,
-            team=s.team,
-            n_teams=s.n_teams,
-            disabled=s.disabled,
-            attached=s.attached,
-            dep_mined=s.dep_mined,
+        # perception.perceive's kernel, called directly (one Python call and dataclass less).
+        owner, obj, rel, dist, flags, ptype, _ = kernels.perceive(
+            s.pos,
+            s.dep_pos,
+            hx,
+            hy,
+            s.table.vision_range,
+            self._cos_half_fov,
+            s.n_mining,
+            s.team,
+            s.n_teams,
+            s.type,
+            s.disabled,
+            s.dep_mined,
+            s.attached,
         )
         self._frame = SensorFrame(
             tick=s.tick,
@@ -370,12 +371,12 @@ class MiningWorld:
             attached=s.attached.copy(),
             mining=s.mining.copy(),
             ore=s.ore.copy(),
-            p_owner=p.owner,
-            p_type=p.type,
-            p_id=p.obj,
-            p_rel=p.rel,
-            p_dist=p.dist,
-            p_flags=p.flags,
+            p_owner=owner,
+            p_type=ptype,
+            p_id=obj,
+            p_rel=rel,
+            p_dist=dist,
+            p_flags=flags,
         )
         return self._frame
 
