@@ -136,11 +136,37 @@ class ControllerContext(BatchContext):
             flat = [r for c in range(self.n) for r in members[c][g]]
             self._rows.append(np.asarray(flat, dtype=np.int64))
             self._off.append(np.concatenate(([0], np.cumsum(lens))).astype(np.int64))
+        #: group -> (the idx array asked, rows, seg) of the last call for every controller
+        self._every: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def member_rows(self, idx: np.ndarray, group: int) -> tuple[np.ndarray, np.ndarray]:
-        """(member rows, position in ``idx`` of their controller) for controllers ``idx``."""
+        """(member rows, position in ``idx`` of their controller) for controllers ``idx``.
+
+        For every controller (``idx`` an arange over the rows, as the engine's per-tick caches
+        ask: the shared read-only ``engine.everyone``) the answer is fixed until
+        :meth:`set_members`: it is kept, read-only, and served again for the same ``idx``
+        object (a group feature asks once a tick; the kernel's two returned arrays cost a
+        Python-level call each to hand back).
+        """
+        e = self._every.get(group)
+        if e is not None and e[0] is idx:
+            return e[1], e[2]
         if not 0 <= group < len(self.sources):
             raise HFAError(f"{self.ctype} has no group {group} (it has {len(self.sources)})")
+        rows, seg = self._member_rows(idx, group)
+        if (
+            isinstance(idx, np.ndarray)
+            and not idx.flags.writeable
+            and len(idx) == self.n
+            and idx.dtype == np.int64
+            and bool((idx == np.arange(self.n)).all())
+        ):
+            rows.flags.writeable = False
+            seg.flags.writeable = False
+            self._every[group] = (idx, rows, seg)
+        return rows, seg
+
+    def _member_rows(self, idx: np.ndarray, group: int) -> tuple[np.ndarray, np.ndarray]:
         off = self._off[group]
         kern = accel.kernels()
         if kern is not None:
@@ -273,6 +299,10 @@ def _arg(spec: FeatureSpec, key: str, default: Any = None) -> Any:
 #: id(spec) -> (spec, group, aggregator, sub-feature) of Group specs seen; holding the spec
 #: keeps its id from being reused while the entry lives
 _GROUP_ARGS: dict[int, tuple[FeatureSpec, int, str, FeatureSpec]] = {}
+#: one object per distinct sub-feature: they key the subordinates' per-tick caches, and a dict
+#: finds an identical key without calling the dataclass __eq__ (Group features of different
+#: controllers aggregating the same sub-feature otherwise hold equal, distinct specs)
+_SUBS: dict[FeatureSpec, FeatureSpec] = {}
 
 
 def _group_args(spec: FeatureSpec) -> tuple[int, str, FeatureSpec]:
@@ -284,7 +314,10 @@ def _group_args(spec: FeatureSpec) -> tuple[int, str, FeatureSpec]:
         _arg(spec, "feature")
         if len(_GROUP_ARGS) >= 4096:
             _GROUP_ARGS.clear()
-        e = _GROUP_ARGS[id(spec)] = (spec, g, agg, sub_feature(spec))
+        sub = sub_feature(spec)
+        if len(_SUBS) >= 4096:
+            _SUBS.clear()
+        e = _GROUP_ARGS[id(spec)] = (spec, g, agg, _SUBS.setdefault(sub, sub))
     return e[1], e[2], e[3]
 
 

@@ -163,14 +163,16 @@ class _TickCache:
             if n <= WHOLE_BATCH:  # small batches: one call for every agent beats one per group
                 if len(idx) == 0:
                     return np.zeros(0)
+                every = everyone(n)
                 vals = np.zeros(n)
-                vals[:] = compute(everyone(n))
+                vals[:] = compute(every)
                 self.entries[key] = (vals, None)
-                return vals.copy() if idx is everyone(n) else vals[idx]
+                return vals.copy() if idx is every else vals[idx]
             e = self.entries[key] = (np.zeros(n), np.zeros(n, dtype=bool))
         vals, have = e
         if have is None:  # computed for every agent
-            return vals.copy() if idx is everyone(n) else vals[idx]
+            # (``_EVERYONE.get``: everyone(n)'s identity without a Python-level call)
+            return vals.copy() if idx is _EVERYONE.get(n) else vals[idx]
         missing = idx[~have[idx]]
         if len(missing):
             vals[missing] = compute(missing)
@@ -250,6 +252,10 @@ class Runner:
         #: agents under manual control (training): their top-level HFA does not transition.
         self.manual = np.zeros(n, dtype=bool)
         self._loose: dict[FeatureSpec, _Feature] = {}
+        #: one object per distinct target ref and feature spec compiled: they key the per-tick
+        #: caches, and a dict finds an identical key without calling the dataclass __eq__
+        #: (equal refs bound in different states are otherwise distinct objects)
+        self._interned: dict[Any, Any] = {}
         #: the context draws as BatchContext does (uid as uint64), so the compiled transition
         #: may make the draws itself
         self._fused_draws = type(ctx).uniform is BatchContext.uniform and ctx.uid.dtype == np.uint64
@@ -316,7 +322,7 @@ class Runner:
                 t = env[t.name]
             elif t.kind == "ground":
                 self.registry.get_target(t.name)  # fail early on unknown names
-            out.append((k, t))
+            out.append((k, self._interned.setdefault(t, t)))
         return tuple(out)
 
     def _compile_state(
@@ -359,6 +365,7 @@ class Runner:
         return st
 
     def _compile_feature(self, hfa: HFA, f: FeatureSpec, env: Mapping[str, TargetRef]) -> _Feature:
+        f = self._interned.setdefault(f, f)
         if f.name in BUILTIN_FEATURES:
             return _Feature(f.label, f.name, None, (), dict(f.args), f)
         fdef = self.registry.get_feature(f.name)
@@ -537,7 +544,11 @@ class Runner:
     def _targets(
         self, targets: tuple[tuple[str, TargetRef], ...], idx: np.ndarray
     ) -> dict[str, TargetValues]:
-        return {k: self.resolve(t, idx) for k, t in targets}
+        # (a loop, not a comprehension: on Python 3.11 that is one more call per use)
+        out: dict[str, TargetValues] = {}
+        for k, t in targets:
+            out[k] = self.resolve(t, idx)
+        return out
 
     def resolve(self, t: TargetRef, idx: np.ndarray) -> TargetValues:
         """Resolve a (ground, hier or self) target for agents ``idx``, once per agent and tick.
@@ -550,10 +561,12 @@ class Runner:
             self._ttick = self.ctx.tick
         n = self.ctx.n
         e = self._targets_cache.get(t)
+        every = _EVERYONE.get(n)  # everyone(n) if it exists (no Python-level call)
         if e is None and n <= WHOLE_BATCH:  # small batches: resolve for every agent at once
             if len(idx) == 0:
                 return TargetValues.empty(0)
-            tv = self._resolve(t, everyone(n))
+            every = everyone(n)
+            tv = self._resolve(t, every)
             # (every element is assigned below: no need to fill first)
             pos = np.empty((n, 2))
             ident = np.empty(n, dtype=np.int64)
@@ -562,7 +575,7 @@ class Runner:
             ident[:] = tv.ident
             valid[:] = tv.valid
             self._targets_cache[t] = (pos, ident, valid, None)
-            if idx is everyone(n):
+            if idx is every:
                 return TargetValues(pos.copy(), ident.copy(), valid.copy())
             return TargetValues(pos[idx], ident[idx], valid[idx])
         if e is None:
@@ -574,7 +587,7 @@ class Runner:
             )
         pos, ident, valid, have = e
         if have is None:  # resolved for every agent
-            if idx is everyone(n):
+            if idx is every:
                 return TargetValues(pos.copy(), ident.copy(), valid.copy())
             return TargetValues(pos[idx], ident[idx], valid[idx])
         missing = idx[~have[idx]]
