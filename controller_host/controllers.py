@@ -62,7 +62,7 @@ def aggregate(values: np.ndarray, seg: np.ndarray, n: int, agg: str) -> np.ndarr
     """Reduce ``values`` by segment ``seg`` (in [0, n)) with aggregator ``agg``; empty -> 0."""
     if agg not in AGGREGATORS:
         raise HFAError(f"unknown aggregator {agg!r} (known: {', '.join(AGGREGATORS)})")
-    kern = accel.kernels()
+    kern = accel.loaded or accel.kernels()
     # (numpy's bincount of no entries is int64 zeros: the kernel covers non-empty batches)
     if kern is not None and len(seg) and values.dtype == np.float64 and seg.dtype == np.int64:
         return kern.aggregate(values, seg, n, _AGG_CODE[agg])
@@ -168,7 +168,7 @@ class ControllerContext(BatchContext):
 
     def _member_rows(self, idx: np.ndarray, group: int) -> tuple[np.ndarray, np.ndarray]:
         off = self._off[group]
-        kern = accel.kernels()
+        kern = accel.loaded or accel.kernels()
         if kern is not None:
             return kern.csr_take(off, self._rows[group], np.asarray(idx, dtype=np.int64))
         start, stop = off[idx], off[np.asarray(idx) + 1]

@@ -185,21 +185,37 @@ def sample_leaves(leaves, cdf, u):
     return out
 
 
+_MASK32 = np.uint64(0xFFFFFFFF)
+
+
 @_jit
-def tree_moves(X, kinds, feature, thr, thr2, left, right, cdf, uid, idx, base, state):
+def _mix(x):
+    """``rng._mix`` (splitmix64) on one uint64."""
+    z = x + _GOLD
+    z = (z ^ (z >> _S30)) * _M1
+    z = (z ^ (z >> _S27)) * _M2
+    return z ^ (z >> _S31)
+
+
+@_jit
+def tree_moves(
+    X, kinds, feature, thr, thr2, left, right, cdf, uid, idx, tick_key, stream, state, out
+):
     """A node's transition for agents ``idx`` in ``state`` with a tree model, in one call:
-    ``finite_matrix(X)`` (in place), ``tree_leaves``, the draws ``uniform(uid[idx], base)``,
-    ``sample_leaves``, then the agents whose next state differs, packed in one array: ``[j,
-    rows (j), next states (j)]``; ``[-1]`` where ``tree_leaves`` is not ok (X is finite by
-    then, nothing else done)."""
+    ``finite_matrix(X)`` (in place), ``tree_leaves``, the draws ``uniform(uid[idx], base)``
+    with ``base = rng.draw_base(seed, tick, stream)`` from ``tick_key = rng.tick_key(seed,
+    tick)``, ``sample_leaves``, then the agents whose next state differs: their rows in
+    ``out[:j]`` and next states in ``out[m:m + j]`` (``out``: at least 2m entries, m =
+    len(idx)). Returns j, or -1 where ``tree_leaves`` is not ok (X is finite by then, nothing
+    else done). (The caller's buffer and an int: each returned array costs a Python-level
+    call to hand back, and most calls move nobody.)"""
     finite_matrix(X)
     leaves, ok = tree_leaves(X, kinds, feature, thr, thr2, left, right)
     m = X.shape[0]
     if not ok:
-        return np.full(1, -1, np.int64)
+        return -1
+    base = _mix(tick_key ^ (np.uint64(stream) & _MASK32))
     k = cdf.shape[1]
-    rows = np.empty(m, np.int64)
-    nxt = np.empty(m, np.int64)
     j = 0
     for r in range(m):
         a = idx[r]
@@ -211,14 +227,10 @@ def tree_moves(X, kinds, feature, thr, thr2, left, right, cdf, uid, idx, base, s
                 c += 1
         c = min(c, k - 1)
         if c != state:
-            rows[j] = a
-            nxt[j] = c
+            out[j] = a
+            out[m + j] = c
             j += 1
-    out = np.empty(1 + 2 * j, np.int64)
-    out[0] = j
-    out[1 : 1 + j] = rows[:j]
-    out[1 + j :] = nxt[:j]
-    return out
+    return j
 
 
 @_jit

@@ -77,7 +77,7 @@ def group_by(values: np.ndarray, idx: np.ndarray) -> Iterator[tuple[int, np.ndar
     if len(idx) == 1:
         yield int(values[0]), idx
         return
-    k = accel.kernels()
+    k = accel.loaded or accel.kernels()
     if k is not None and values.dtype == np.int64 and idx.dtype == np.int64:
         packed = k.group_by(values, idx)  # [g, keys, bounds, members]
         g = int(packed[0])
@@ -105,7 +105,7 @@ def finite_features(x: np.ndarray) -> None:
     """Make a float64 feature matrix finite in place, as ``np.nan_to_num(x, nan=0.0,
     posinf=1e6, neginf=-1e6)``: models need finite inputs, and training sees exactly what
     running sees."""
-    k = accel.kernels()
+    k = accel.loaded or accel.kernels()
     if k is not None:
         k.finite_matrix(x)
     elif not np.isfinite(x).all():
@@ -259,6 +259,10 @@ class Runner:
         #: the context draws as BatchContext does (uid as uint64), so the compiled transition
         #: may make the draws itself
         self._fused_draws = type(ctx).uniform is BatchContext.uniform and ctx.uid.dtype == np.uint64
+        #: tree_moves' output buffer (rows, next states), copied out before anything else runs
+        self._moves = np.empty(0, dtype=np.int64)
+        #: (seed, tick, rng.tick_key(seed, tick) as uint64): one per tick, not per transition
+        self._tkey: tuple[int, int, np.uint64] = (0, -1, np.uint64(0))
 
     # -- compiling ----------------------------------------------------------------------------
     def _resolve_hfa(self, name: str) -> HFA | None:
@@ -449,7 +453,7 @@ class Runner:
             elif st.kind == _CHILD:
                 assert st.child is not None
                 self._step_node(st.child, sub)
-        k = accel.kernels() if self._fused_draws else None
+        k = (accel.loaded or accel.kernels()) if self._fused_draws else None
         for s, sub in groups:
             model = node.models[s]
             if model is None:
@@ -461,8 +465,11 @@ class Runner:
             x = self._feature_matrix(node, sub)
             if k is not None and type(model) is TreeModel and x.shape[1] == model.n_features:
                 # finite features, tree, draws, sampling and "who moves" in one compiled call
-                ctx = self.ctx
-                moves = k.tree_moves(
+                m = len(sub)
+                out = self._moves
+                if len(out) < 2 * m:
+                    out = self._moves = np.empty(2 * m, dtype=np.int64)
+                j = k.tree_moves(
                     x,
                     model.kinds,
                     model.feature,
@@ -471,21 +478,30 @@ class Runner:
                     model.left,
                     model.right,
                     model.cdf,
-                    ctx.uid,
+                    self.ctx.uid,
                     sub,
-                    np.uint64(rng.draw_base(ctx.seed, ctx.tick, node.stream + s)),
+                    self._tick_key(),
+                    node.stream + s,
                     s,
+                    out,
                 )
-                j = int(moves[0])  # [j, rows (j), next states (j)], or [-1]
-                if j >= 0:
-                    if j:
-                        self.transition(node, moves[1 : 1 + j], moves[1 + j : 1 + 2 * j])
+                if j >= 0:  # rows out[:j], next states out[m:m + j]
+                    if j:  # (copied: the buffer is the next call's)
+                        self.transition(node, out[:j].copy(), out[m : m + j].copy())
                     continue
             finite_features(x)  # (the numpy path, and toroidal values to wrap)
             nxt = next_states(model, x, self.ctx.uniform(sub, node.stream + s))
             moving = nxt != s
             if moving.any():
                 self.transition(node, sub[moving], nxt[moving])
+
+    def _tick_key(self) -> np.uint64:
+        """``rng.tick_key`` of this tick (the compiled draws add each node's stream)."""
+        ctx = self.ctx
+        e = self._tkey
+        if e[1] != ctx.tick or e[0] != ctx.seed:
+            e = self._tkey = (ctx.seed, ctx.tick, np.uint64(rng.tick_key(ctx.seed, ctx.tick)))
+        return e[2]
 
     def transition(self, node: Node, idx: np.ndarray, nxt: np.ndarray) -> None:
         """Move agents ``idx`` of ``node`` to states ``nxt`` (exit, clear flags, enter)."""

@@ -14,7 +14,7 @@ import numpy as np
 
 from swarm_agent import accel
 
-__all__ = ["draw_base", "splitmix64", "stream_id", "uniform"]
+__all__ = ["draw_base", "splitmix64", "stream_id", "tick_key", "uniform"]
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
@@ -46,15 +46,20 @@ def _mix(x: int) -> int:
     return z ^ (z >> 31)
 
 
+def tick_key(seed: int, tick: int) -> int:
+    """The part of :func:`draw_base` shared by every stream of a tick."""
+    return _mix(_mix(seed & _MASK) ^ (tick & _MASK))
+
+
 def draw_base(seed: int, tick: int, stream: int) -> int:
     """The per-call key :func:`uniform` mixes into every agent's uid."""
-    return _mix(_mix(_mix(seed & _MASK) ^ (tick & _MASK)) ^ (stream & 0xFFFFFFFF))
+    return _mix(tick_key(seed, tick) ^ (stream & 0xFFFFFFFF))
 
 
 def uniform(seed: int, uid: np.ndarray, tick: int, stream: int) -> np.ndarray:
     """Uniform floats in [0, 1), one per entry of ``uid``, reproducible from the coordinates."""
     base = draw_base(seed, tick, stream)
-    k = accel.kernels()
+    k = accel.loaded or accel.kernels()
     if k is not None:
         return k.uniform(np.asarray(uid, dtype=np.uint64), np.uint64(base))
     with np.errstate(over="ignore"):

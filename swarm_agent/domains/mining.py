@@ -73,7 +73,7 @@ def _tv(targets: Mapping[str, TargetValues], name: str, k: int) -> TargetValues:
 
 def _rel(ctx: RobotContext, idx: np.ndarray, tv: TargetValues) -> tuple[np.ndarray, np.ndarray]:
     """(k, 2) vector from each agent to its target (zeros where invalid) and (k,) distance."""
-    kern = accel.kernels()
+    kern = accel.loaded or accel.kernels()
     if kern is not None:
         return kern.rel(tv.pos, tv.valid, ctx.frame.pos, np.asarray(idx, dtype=np.int64))
     v = np.where(tv.valid[:, None], tv.pos - ctx.frame.pos[idx], 0.0)
@@ -83,7 +83,7 @@ def _rel(ctx: RobotContext, idx: np.ndarray, tv: TargetValues) -> tuple[np.ndarr
 
 def _unit(v: np.ndarray, d: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
     """Unit vectors of v (rows with d == 0 get ``fallback``, default +x)."""
-    kern = accel.kernels()
+    kern = accel.loaded or accel.kernels()
     if kern is not None and v.dtype == np.float64:
         has = fallback is not None
         return kern.unit(v, d, fallback if has else v, has)
@@ -99,7 +99,7 @@ def _unit(v: np.ndarray, d: np.ndarray, fallback: np.ndarray | None = None) -> n
 
 def _move(ctx: RobotContext, idx: np.ndarray, disp: np.ndarray) -> None:
     """Ask for displacement ``disp`` this tick, shortened to the agent's speed."""
-    kern = accel.kernels()
+    kern = accel.loaded or accel.kernels()
     if kern is not None and disp.dtype == np.float64:
         kern.move(ctx.act.vel, np.asarray(idx, dtype=np.int64), disp, ctx.speed)
         return
@@ -208,7 +208,7 @@ def _closest(ctx: RobotContext, idx: np.ndarray, seen: Seen) -> TargetValues:
     """Closest perceived object per agent among those ``seen`` keeps (ties: smaller id)."""
     idx = np.asarray(idx, dtype=np.int64)
     f = ctx.frame
-    kern = accel.kernels()
+    kern = accel.loaded or accel.kernels()
     if kern is not None:
         return TargetValues(
             *kern.closest_seen(
@@ -236,7 +236,7 @@ def count_seen(
     """(k,) how many percepts ``seen`` keeps per agent (within ``within`` if given)."""
     idx = np.asarray(idx, dtype=np.int64)
     f = ctx.frame
-    kern = accel.kernels()
+    kern = accel.loaded or accel.kernels()
     if kern is not None:
         w = math.nan if within is None else float(within)
         ms, mc = seen.must_set, seen.must_clear
@@ -409,7 +409,7 @@ def wander(
     """Random walk: a new seeded heading every `period` ticks, turning back at the walls."""
     idx = np.asarray(idx, dtype=np.int64)
     per = max(1, int(period))
-    kern = accel.kernels()
+    kern = accel.loaded or accel.kernels()
     if kern is not None and ctx.world_size is not None:
         d_idx = kern.wander_due(idx, ctx.tick, ctx.wander_next, ctx.wander_heading)
         if len(d_idx):

@@ -70,7 +70,7 @@ def _target_distance(
 ) -> np.ndarray | None:
     """The kernel for ``where(valid, d, none)`` / ``where(valid, |d - radius|, none)`` of
     :func:`_dist`'s distances (None: take the numpy path)."""
-    kern = accel.kernels()
+    kern = accel.loaded or accel.kernels()
     if kern is None:
         return None
     r = 0.0 if radius is None else radius

@@ -113,7 +113,7 @@ def seg_argmin(seg: np.ndarray, key: np.ndarray, tie: np.ndarray, k: int) -> np.
     ``seg`` must be ascending (entries of one agent contiguous); -1 for segments with no entry.
     Linear time (``np.minimum.reduceat``), no sort.
     """
-    kern = accel.kernels()
+    kern = accel.loaded or accel.kernels()
     if kern is not None and key.dtype == np.float64 and tie.dtype == np.int64:
         return kern.seg_argmin(seg, key, tie, k)
     out = np.full(k, -1, dtype=np.int64)
@@ -148,7 +148,7 @@ def select_among(
     ``first`` (first candidate) or ``centroid`` (mean position, ident -1).
     """
     k = len(my_pos)
-    kern = accel.kernels()
+    kern = accel.loaded or accel.kernels()
     if (
         kern is not None
         and ids.size
@@ -192,7 +192,7 @@ def closest_percept(
     ``keep`` and ``key`` are (m,) over ``pc.flat``; ``key`` defaults to the percept distance.
     Ties go to the smaller world id, so the choice never depends on the order of observations.
     """
-    kern = accel.kernels()
+    kern = accel.loaded or accel.kernels()
     if kern is not None and keep.dtype == np.bool_:
         by_percept = key is None
         kv = frame.p_dist if by_percept else np.asarray(key, dtype=np.float64)
@@ -333,7 +333,7 @@ class RobotContext(BatchContext):
     def percepts(self, idx: np.ndarray) -> Percepts:
         """The observations of agents ``idx`` as flat percept indices with batch segments."""
         idx = np.asarray(idx, dtype=np.int64)
-        kern = accel.kernels()
+        kern = accel.loaded or accel.kernels()
         if kern is not None:
             return Percepts(len(idx), *kern.csr_gather(self._off, idx))
         starts = self._off[idx]
@@ -347,7 +347,7 @@ class RobotContext(BatchContext):
 
     def percept_targets(self, idx: np.ndarray, best: np.ndarray) -> TargetValues:
         """TargetValues of chosen percepts (``best`` from :func:`closest_percept`, -1 = none)."""
-        kern = accel.kernels()
+        kern = accel.loaded or accel.kernels()
         if kern is not None:
             f = self.frame
             idx = np.asarray(idx, dtype=np.int64)
@@ -374,7 +374,7 @@ class RobotContext(BatchContext):
         empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)))
         if self.hier_resolver is None or len(idx) == 0:
             return empty
-        kern = accel.kernels()
+        kern = accel.loaded or accel.kernels()
         csr = getattr(self.hier_resolver, "csr", None)
         if csr is not None:  # every row's ids as (offsets, ids): gather instead of listing
             off, flat = csr(level, subpath)

@@ -114,7 +114,7 @@ def sample_classes(proba: np.ndarray, u: np.ndarray) -> np.ndarray:
         raise ModelError(f"proba: expected shape (m, k>=1), got {p.shape}")
     if uu.shape != (p.shape[0],):
         raise ModelError(f"u: expected shape ({p.shape[0]},), got {uu.shape}")
-    k = accel.kernels()
+    k = accel.loaded or accel.kernels()
     if k is not None:
         return k.sample_classes(p, uu)
     cdf = np.cumsum(p, axis=1)

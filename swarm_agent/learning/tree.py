@@ -98,7 +98,7 @@ class TreeModel:
 
     def sample_next(self, X: np.ndarray, u: np.ndarray) -> np.ndarray:
         """``sample_classes(self.predict_proba(X), u)``, bit for bit, without the gather."""
-        k = accel.kernels()
+        k = accel.loaded or accel.kernels()
         if k is None:
             return sample_classes(self.predict_proba(X), u)
         leaves = self.leaves(X)
@@ -112,7 +112,7 @@ class TreeModel:
         Xa = np.asarray(X, dtype=np.float64)
         if Xa.ndim != 2 or Xa.shape[1] != self.n_features:
             raise ModelError(f"X: expected shape (m, {self.n_features}), got {Xa.shape}")
-        k = accel.kernels()
+        k = accel.loaded or accel.kernels()
         if k is not None:
             args = (self.kinds, self.feature, self.threshold, self.threshold2, self.left)
             leaves, ok = k.tree_leaves(Xa, *args, self.right)
