@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from controller_host.controllers import ControllerContext, ControllerRegistry, Subordinates
-from swarm_agent.engine import Node, Runner, _TickCache, group_by
+from swarm_agent.engine import Node, Runner, _TickCache, groups
 from swarm_agent.errors import HFAError
 from swarm_agent.hfa import FeatureSpec
 from swarm_agent.hierarchy_path import HierarchyView, controller_id, iter_nodes
@@ -74,7 +74,7 @@ class ControllerRunnerSource:
             self._memo_tick = runner.ctx.tick
         out = np.zeros(len(rows))
         roots = runner.root_of[rows]
-        for r, sel in group_by(roots, np.arange(len(rows))):
+        for r, sel in groups(roots, np.arange(len(rows))):
             if r < 0:
                 continue
             node = runner.roots[r]

@@ -33,7 +33,7 @@ from swarm_agent.learning.tree import TreeModel
 from swarm_agent.registry import AtomicBehavior, FeatureDef, Registry
 from swarm_agent.targets import TargetRef, TargetValues
 
-__all__ = ["BehaviorSource", "Node", "Runner", "everyone", "group_by"]
+__all__ = ["BehaviorSource", "Node", "Runner", "everyone", "group_by", "groups"]
 
 _ATOMIC, _CHILD, _IDLE, _DONE, _FAILED = range(5)
 MAX_DEPTH = 16
@@ -72,33 +72,33 @@ class BehaviorSource(Protocol):
 
 def group_by(values: np.ndarray, idx: np.ndarray) -> Iterator[tuple[int, np.ndarray]]:
     """Yield ``(value, idx[values == value])`` for each distinct value, in ascending order."""
+    yield from groups(values, idx)
+
+
+def groups(values: np.ndarray, idx: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """:func:`group_by` as a list (what the engine's loops use: a generator costs a
+    Python-level resume per group, tens a tick)."""
     if len(idx) == 0:
-        return
+        return []
     if len(idx) == 1:
-        yield int(values[0]), idx
-        return
+        return [(int(values[0]), idx)]
     k = accel.loaded or accel.kernels()
     if k is not None and values.dtype == np.int64 and idx.dtype == np.int64:
         packed = k.group_by(values, idx)  # [g, keys, bounds, members]
         g = int(packed[0])
         if g == 1:
-            yield int(packed[1]), idx
-            return
+            return [(int(packed[1]), idx)]
         head = packed[1 : 2 * g + 2].tolist()
         members = packed[2 * g + 2 :]
-        for j in range(g):
-            yield head[j], members[head[g + j] : head[g + j + 1]]
-        return
+        return [(head[j], members[head[g + j] : head[g + j + 1]]) for j in range(g)]
     if (values == values[0]).all():
-        yield int(values[0]), idx
-        return
+        return [(int(values[0]), idx)]
     order = np.argsort(values, kind="stable")
     sv = values[order]
     cuts = np.flatnonzero(np.diff(sv)) + 1
     starts = np.concatenate(([0], cuts))
     ends = np.concatenate((cuts, [len(sv)]))
-    for a, b in zip(starts, ends):
-        yield int(sv[a]), idx[order[a:b]]
+    return [(int(sv[a]), idx[order[a:b]]) for a, b in zip(starts, ends)]
 
 
 def finite_features(x: np.ndarray) -> None:
@@ -144,21 +144,50 @@ def _only_stays(model: Model, state: int) -> bool:
     return bool(np.all(leaves[:, state] == 1.0))
 
 
+class _Canon:
+    """One object per distinct (hashable) value: the canonical one is looked up by ``id``.
+
+    The per-tick caches are keyed by frozen dataclasses (target refs, feature specs) whose
+    ``__hash__`` is a Python-level call, tens of lookups a tick. Keyed by ``id(canonical)``
+    instead, a hit costs no call; the entry holds the canonical object, so its id cannot be
+    reused while the entry lives. Equal values meet in one entry through :meth:`of`, taken
+    only when an id is not found (the first use of an object in a tick).
+    """
+
+    __slots__ = ("objs",)
+
+    def __init__(self) -> None:
+        self.objs: dict[Any, Any] = {}
+
+    def of(self, x: Any) -> Any:
+        """The canonical object equal to ``x``."""
+        c = self.objs.get(x)
+        if c is None:
+            if len(self.objs) >= 4096:  # (only transient values get here that often)
+                self.objs.clear()
+            c = self.objs[x] = x
+        return c
+
+
 class _TickCache:
     """Feature values computed once per tick for whichever agents asked (full-n arrays)."""
 
-    __slots__ = ("entries", "tick")
+    __slots__ = ("canon", "entries", "tick")
 
     def __init__(self) -> None:
         self.tick = -1
-        #: key -> (values, which agents have one); None: every agent has one
-        self.entries: dict[Any, tuple[np.ndarray, np.ndarray | None]] = {}
+        #: id(canonical key) -> (key, values, which agents have one); None: every agent has one
+        self.entries: dict[int, tuple[Any, np.ndarray, np.ndarray | None]] = {}
+        self.canon = _Canon()
 
     def get(self, key: Any, tick: int, n: int, idx: np.ndarray, compute: Any) -> np.ndarray:
         if tick != self.tick:
             self.entries.clear()
             self.tick = tick
-        e = self.entries.get(key)
+        e = self.entries.get(id(key))
+        if e is None:
+            key = self.canon.of(key)
+            e = self.entries.get(id(key))
         if e is None:
             if n <= WHOLE_BATCH:  # small batches: one call for every agent beats one per group
                 if len(idx) == 0:
@@ -166,10 +195,10 @@ class _TickCache:
                 every = everyone(n)
                 vals = np.zeros(n)
                 vals[:] = compute(every)
-                self.entries[key] = (vals, None)
+                self.entries[id(key)] = (key, vals, None)
                 return vals.copy() if idx is every else vals[idx]
-            e = self.entries[key] = (np.zeros(n), np.zeros(n, dtype=bool))
-        vals, have = e
+            e = self.entries[id(key)] = (key, np.zeros(n), np.zeros(n, dtype=bool))
+        _, vals, have = e
         if have is None:  # computed for every agent
             # (``_EVERYONE.get``: everyone(n)'s identity without a Python-level call)
             return vals.copy() if idx is _EVERYONE.get(n) else vals[idx]
@@ -238,8 +267,10 @@ class Runner:
         #: inputs: controllers' group features, and robots' features read by controllers)
         self.cache_features = cache_features
         self._cache = _TickCache()
-        #: target -> (pos, ident, valid, which agents have one or None: every agent)
-        self._targets_cache: dict[TargetRef, tuple[Any, ...]] = {}
+        #: id(canonical target) -> (target, pos, ident, valid, which agents have one or None:
+        #: every agent); see _Canon
+        self._targets_cache: dict[int, tuple[Any, ...]] = {}
+        self._target_canon = _Canon()
         self._ttick = -1
         self.registry = registry
         self.library = library
@@ -418,7 +449,7 @@ class Runner:
     def stop(self, idx: np.ndarray) -> None:
         """Stop whatever agents ``idx`` run (exit hooks), leaving them idle."""
         idx = np.asarray(idx, dtype=np.int64)
-        for r, sub in group_by(self.root_of[idx], idx):
+        for r, sub in groups(self.root_of[idx], idx):
             if r >= 0:
                 self._exit(self.roots[r], sub)
         self.root_of[idx] = -1
@@ -435,17 +466,17 @@ class Runner:
         """One tick for agents ``idx`` (default: all): behaviors, then transitions."""
         idx = everyone(self.ctx.n) if idx is None else np.asarray(idx, dtype=np.int64)
         manual = bool(self.manual.any())
-        for r, sub in group_by(self.root_of[idx], idx):
+        for r, sub in groups(self.root_of[idx], idx):
             if r >= 0:
                 # agents under manual control hold still at the top level (only)
                 self._step_node(self.roots[r], sub, skip_manual=manual)
 
     def _step_node(self, node: Node, idx: np.ndarray, *, skip_manual: bool = False) -> None:
         if len(node.states) == 1 and len(idx):  # (one state: everyone is in state 0)
-            groups: list[tuple[int, np.ndarray]] = [(0, idx)]
+            by_state: list[tuple[int, np.ndarray]] = [(0, idx)]
         else:
-            groups = list(group_by(node.state[idx], idx))
-        for s, sub in groups:
+            by_state = groups(node.state[idx], idx)
+        for s, sub in by_state:
             st = node.states[s]
             if st.kind == _ATOMIC:
                 assert st.behavior is not None
@@ -454,7 +485,7 @@ class Runner:
                 assert st.child is not None
                 self._step_node(st.child, sub)
         k = (accel.loaded or accel.kernels()) if self._fused_draws else None
-        for s, sub in groups:
+        for s, sub in by_state:
             model = node.models[s]
             if model is None:
                 continue
@@ -505,7 +536,7 @@ class Runner:
 
     def transition(self, node: Node, idx: np.ndarray, nxt: np.ndarray) -> None:
         """Move agents ``idx`` of ``node`` to states ``nxt`` (exit, clear flags, enter)."""
-        for s, sub in group_by(node.state[idx], idx):
+        for s, sub in groups(node.state[idx], idx):
             self._exit_state(node, s, sub)
         node.done[idx] = False
         node.failed[idx] = False
@@ -514,7 +545,7 @@ class Runner:
     def _enter(self, node: Node, idx: np.ndarray, nxt: np.ndarray) -> None:
         node.state[idx] = nxt
         node.entered[idx] = self.ctx.tick
-        for s, sub in group_by(nxt, idx):
+        for s, sub in groups(nxt, idx):
             st = node.states[s]
             if st.kind == _ATOMIC:
                 assert st.behavior is not None
@@ -553,7 +584,7 @@ class Runner:
             self._exit(st.child, idx)
 
     def _exit(self, node: Node, idx: np.ndarray) -> None:
-        for s, sub in group_by(node.state[idx], idx):
+        for s, sub in groups(node.state[idx], idx):
             self._exit_state(node, s, sub)
 
     # -- features and targets -----------------------------------------------------------------
@@ -576,7 +607,10 @@ class Runner:
             self._targets_cache.clear()
             self._ttick = self.ctx.tick
         n = self.ctx.n
-        e = self._targets_cache.get(t)
+        e = self._targets_cache.get(id(t))
+        if e is None:
+            t = self._target_canon.of(t)
+            e = self._targets_cache.get(id(t))
         every = _EVERYONE.get(n)  # everyone(n) if it exists (no Python-level call)
         if e is None and n <= WHOLE_BATCH:  # small batches: resolve for every agent at once
             if len(idx) == 0:
@@ -590,18 +624,19 @@ class Runner:
             pos[:] = tv.pos
             ident[:] = tv.ident
             valid[:] = tv.valid
-            self._targets_cache[t] = (pos, ident, valid, None)
+            self._targets_cache[id(t)] = (t, pos, ident, valid, None)
             if idx is every:
                 return TargetValues(pos.copy(), ident.copy(), valid.copy())
             return TargetValues(pos[idx], ident[idx], valid[idx])
         if e is None:
-            e = self._targets_cache[t] = (
+            e = self._targets_cache[id(t)] = (
+                t,
                 np.full((n, 2), np.nan),
                 np.full(n, -1, dtype=np.int64),
                 np.zeros(n, dtype=bool),
                 np.zeros(n, dtype=bool),
             )
-        pos, ident, valid, have = e
+        _, pos, ident, valid, have = e
         if have is None:  # resolved for every agent
             if idx is every:
                 return TargetValues(pos.copy(), ident.copy(), valid.copy())
@@ -659,6 +694,12 @@ class Runner:
             return (self.ctx.tick - node.entered[idx]).astype(np.float64)
         assert f.fdef is not None
         fdef = f.fdef
+        if not self.cache_features:  # computed here: no closure, no call more per feature
+            if fdef.passthrough:
+                v = fdef.fn(self.ctx, idx, spec=f.spec, cols=cols)
+            else:
+                v = fdef.fn(self.ctx, idx, self._targets(f.targets, idx), **f.args)
+            return np.asarray(v, dtype=np.float64)
         if fdef.passthrough:
             if fdef.name == "Composite":  # reads this node's other columns: never cached
                 return np.asarray(fdef.fn(self.ctx, idx, spec=f.spec, cols=cols), np.float64)
@@ -671,8 +712,6 @@ class Runner:
                 v = fdef.fn(self.ctx, rows, self._targets(f.targets, rows), **f.args)
                 return np.asarray(v, dtype=np.float64)
 
-        if not self.cache_features:
-            return compute(idx)
         return self._cache.get(f.spec, self.ctx.tick, self.ctx.n, idx, compute)
 
     def feature_values(self, spec: FeatureSpec, idx: np.ndarray) -> np.ndarray:
