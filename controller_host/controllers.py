@@ -345,6 +345,14 @@ def _composite_feature(
         raise HFAError(
             f"composite {spec.label}: features {missing} must be defined before it in the HFA"
         )
+    kern = accel.loaded or accel.kernels()
+    k, m = (len(cols[labels[0]]) if labels else 0), len(labels)
+    if kern is not None and k and m and agg in _AGG_CODE:
+        # (the kernel's aggregate over the same entries, in the same order, as below)
+        x = np.empty((k, m))
+        for j, lb in enumerate(labels):
+            x[:, j] = cols[lb]
+        return kern.aggregate_rows(x, _AGG_CODE[agg])
     stack = np.stack([cols[lb] for lb in labels], axis=1)  # (k, m)
     k, m = stack.shape
     return aggregate(stack.reshape(-1), np.repeat(np.arange(k), m), k, agg)

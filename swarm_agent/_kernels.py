@@ -401,6 +401,27 @@ def target_distance(tpos, valid, pos, idx, radius, use_radius, none_value):
     return out
 
 
+_FMAX = np.finfo(np.float64).max
+
+
+@_jit
+def finite_diff(a, b):
+    """``np.nan_to_num(a - b)`` of two (k, 2) arrays: NaN -> 0, +-inf -> +-float max."""
+    k = a.shape[0]
+    out = np.empty((k, 2))
+    for i in range(k):
+        for j in range(2):
+            v = a[i, j] - b[i, j]
+            if v != v:
+                v = 0.0
+            elif v == np.inf:
+                v = _FMAX
+            elif v == -np.inf:
+                v = -_FMAX
+            out[i, j] = v
+    return out
+
+
 @_jit
 def unit(v, d, fallback, has_fallback):
     """``mining._unit``: v / d where d > 1e-12, else the fallback row (default +x)."""
@@ -489,6 +510,19 @@ def aggregate(values, seg, n, agg):
         else:
             out[s] = a if c > 0 else 0.0
     return out
+
+
+@_jit
+def aggregate_rows(x, agg):
+    """``controllers.aggregate(x.reshape(-1), np.repeat(np.arange(k), m), k, agg)`` of a
+    (k, m) C-contiguous array: per row, the aggregate of its m columns (what a composite
+    feature computes), without the Python-level stacking and repeat."""
+    k, m = x.shape
+    seg = np.empty(k * m, np.int64)
+    for r in range(k):
+        for j in range(m):
+            seg[r * m + j] = r
+    return aggregate(x.reshape(k * m), seg, k, agg)
 
 
 # ---- mining: percept filters ---------------------------------------------------------------

@@ -154,10 +154,13 @@ class _Canon:
     only when an id is not found (the first use of an object in a tick).
     """
 
-    __slots__ = ("objs",)
+    __slots__ = ("ids", "objs")
 
     def __init__(self) -> None:
         self.objs: dict[Any, Any] = {}
+        #: ids of the canonical objects (kept alive by ``objs``): ``id(x) in ids`` tells that
+        #: ``x`` is canonical without a call
+        self.ids: set[int] = set()
 
     def of(self, x: Any) -> Any:
         """The canonical object equal to ``x``."""
@@ -165,7 +168,9 @@ class _Canon:
         if c is None:
             if len(self.objs) >= 4096:  # (only transient values get here that often)
                 self.objs.clear()
+                self.ids.clear()
             c = self.objs[x] = x
+            self.ids.add(id(x))
         return c
 
 
@@ -185,7 +190,7 @@ class _TickCache:
             self.entries.clear()
             self.tick = tick
         e = self.entries.get(id(key))
-        if e is None:
+        if e is None and id(key) not in self.canon.ids:
             key = self.canon.of(key)
             e = self.entries.get(id(key))
         if e is None:
@@ -608,7 +613,7 @@ class Runner:
             self._ttick = self.ctx.tick
         n = self.ctx.n
         e = self._targets_cache.get(id(t))
-        if e is None:
+        if e is None and id(t) not in self._target_canon.ids:
             t = self._target_canon.of(t)
             e = self._targets_cache.get(id(t))
         every = _EVERYONE.get(n)  # everyone(n) if it exists (no Python-level call)

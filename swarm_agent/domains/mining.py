@@ -109,6 +109,15 @@ def _move(ctx: RobotContext, idx: np.ndarray, disp: np.ndarray) -> None:
     ctx.act.vel[idx] = disp * scale[:, None]
 
 
+def _finite_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.nan_to_num(a - b)`` of (k, 2) arrays (nan_to_num is a dozen Python-level calls)."""
+    kern = accel.loaded or accel.kernels()
+    f8 = a.dtype == np.float64 and b.dtype == np.float64
+    if kern is not None and f8 and a.shape == b.shape and a.shape[1:] == (2,):
+        return kern.finite_diff(a, b)
+    return np.nan_to_num(a - b)
+
+
 def _angle(v: np.ndarray) -> np.ndarray:
     return _wrap(np.arctan2(v[:, 1], v[:, 0]))
 
@@ -547,7 +556,7 @@ def _guard_point(
     Without a threat the point is `dist` from the target on the agent's side (plain following).
     """
     v, d = _rel(ctx, idx, tv)  # self -> target
-    tt = np.nan_to_num(th.pos - tv.pos) * sign  # target -> threat (or away)
+    tt = _finite_diff(th.pos, tv.pos) * sign  # target -> threat (or away)
     tt_d = np.hypot(tt[:, 0], tt[:, 1])
     both = tv.valid & th.valid & (tt_d > 1e-12)
     side = np.where(both[:, None], _unit(tt, tt_d), -_unit(v, d))
@@ -563,7 +572,7 @@ def keep_between(
     tv, th = _tv(targets, "target", k), _tv(targets, "threat", k)
     disp, _ = _guard_point(ctx, idx, tv, th, float(distance), 1.0)
     _move(ctx, idx, disp)
-    to_threat = np.nan_to_num(th.pos - ctx.frame.pos[idx])
+    to_threat = _finite_diff(th.pos, ctx.frame.pos[idx])
     ctx.act.face[idx] = np.where(th.valid, _angle(to_threat), np.nan)
 
 

@@ -263,6 +263,23 @@ def test_aggregate(seed, m, n, agg):
     assert_same(a, b)
 
 
+@settings(max_examples=60, deadline=None)
+@given(SEEDS, st.integers(0, 12), st.integers(1, 5), st.sampled_from(AGGREGATORS))
+def test_composite_feature(seed, k, m, agg):
+    from controller_host.controllers import _composite_feature, composite_feature
+
+    g = np.random.default_rng(seed)
+    x = g.choice([0.0, -0.0, 1.0, -2.5, 3.25, 1e300, np.nan, np.inf, -np.inf], (k, m))
+    x = np.where(g.random((k, m)) < 0.5, g.normal(0, 10, (k, m)), x)
+    labels = [f"c{j}" for j in range(m)]
+    cols = {lb: x[:, j] for j, lb in enumerate(labels)}  # views, as _feature_matrix builds
+    spec = composite_feature("comp", labels, agg)
+    idx = np.arange(k, dtype=np.int64)
+    with np.errstate(all="ignore"):
+        a, b = both(lambda: _composite_feature(None, idx, spec=spec, cols=cols))
+    assert_same(a, b)
+
+
 @settings(max_examples=40, deadline=None)
 @given(SEEDS, st.integers(1, 8), st.integers(1, 3))
 def test_member_rows(seed, n, groups):
@@ -272,6 +289,39 @@ def test_member_rows(seed, n, groups):
     idx = np.sort(g.choice(n, g.integers(0, n + 1), replace=False)).astype(np.int64)
     a, b = both(lambda: [ctx.member_rows(idx, gr) for gr in range(groups)])
     assert_same(a, b)
+
+
+def test_member_rows_for_everyone_are_kept_read_only_until_set_members():
+    from swarm_agent.engine import everyone
+
+    members = [[[3, 4], [1]], [[], [2, 0]], [[5], []]]
+    ctx = ControllerContext(["a", "b", "c"], "T", [None, None], members, seed=1)
+    every = everyone(3)
+    rows, seg = ctx.member_rows(every, 0)
+    assert rows.tolist() == [3, 4, 5] and seg.tolist() == [0, 0, 2]
+    assert not rows.flags.writeable and not seg.flags.writeable
+    again = ctx.member_rows(every, 0)
+    assert again[0] is rows and again[1] is seg
+    fresh = ctx.member_rows(np.arange(3), 0)  # a writable arange: computed, not the kept one
+    assert fresh[0] is not rows and fresh[0].tolist() == [3, 4, 5]
+    ctx.set_members([[[1], [1]], [[2], []], [[], []]])
+    assert ctx.member_rows(every, 0)[0].tolist() == [1, 2]
+
+
+@settings(max_examples=40, deadline=None)
+@given(SEEDS, st.integers(0, 12))
+def test_finite_diff(seed, k):
+    from swarm_agent.domains.mining import _finite_diff
+
+    g = np.random.default_rng(seed)
+    special = [0.0, -0.0, 1.0, 1e308, -1e308, np.nan, np.inf, -np.inf]
+    a, b = (
+        np.where(g.random((k, 2)) < 0.5, g.normal(0, 10, (k, 2)), g.choice(special, (k, 2)))
+        for _ in "ab"
+    )
+    with np.errstate(all="ignore"):
+        x, y = both(lambda: _finite_diff(a, b))
+    assert_same(x, y)
 
 
 # -- mining percept filters ------------------------------------------------------------------
