@@ -268,6 +268,8 @@ class JointBehavior:
 
 
 class _JointAtomic(AtomicBehavior):
+    steps = False  # (step does nothing: the subordinates run what they were sent)
+
     def __init__(self, joint: JointBehavior) -> None:
         self.name = joint.name
         self.joint = joint

@@ -30,7 +30,7 @@ from swarm_agent.errors import HFAError, RegistryError, TargetError
 from swarm_agent.hfa import BUILTIN_FEATURES, DONE, FAILED, HFA, FeatureSpec, StateSpec
 from swarm_agent.learning.model import Model, model_from_arrays, next_states
 from swarm_agent.learning.tree import TreeModel
-from swarm_agent.registry import AtomicBehavior, FeatureDef, Registry
+from swarm_agent.registry import AtomicBehavior, FeatureDef, FunctionBehavior, Registry
 from swarm_agent.targets import TargetRef, TargetValues
 
 __all__ = ["BehaviorSource", "Node", "Runner", "everyone", "group_by", "groups"]
@@ -90,7 +90,10 @@ def groups(values: np.ndarray, idx: np.ndarray) -> list[tuple[int, np.ndarray]]:
             return [(int(packed[1]), idx)]
         head = packed[1 : 2 * g + 2].tolist()
         members = packed[2 * g + 2 :]
-        return [(head[j], members[head[g + j] : head[g + j + 1]]) for j in range(g)]
+        out = []  # (a loop: a comprehension is one more call on Python 3.11)
+        for j in range(g):
+            out.append((head[j], members[head[g + j] : head[g + j + 1]]))
+        return out
     if (values == values[0]).all():
         return [(int(values[0]), idx)]
     order = np.argsort(values, kind="stable")
@@ -123,12 +126,15 @@ class _Feature:
 
 
 class _State:
-    __slots__ = ("args", "behavior", "child", "kind", "name", "targets")
+    __slots__ = ("args", "behavior", "child", "kind", "name", "step_fn", "targets")
 
     def __init__(self, name: str, kind: int) -> None:
         self.name = name
         self.kind = kind
         self.behavior: AtomicBehavior | None = None
+        #: a FunctionBehavior's step function, called as ``fn(ctx, idx, targets, **args)``
+        #: (what FunctionBehavior.step does, without its call), else None
+        self.step_fn: Any = None
         self.child: Node | None = None
         self.targets: tuple[tuple[str, TargetRef], ...] = ()
         self.args: dict[str, Any] = {}
@@ -197,7 +203,9 @@ class _TickCache:
             if n <= WHOLE_BATCH:  # small batches: one call for every agent beats one per group
                 if len(idx) == 0:
                     return np.zeros(0)
-                every = everyone(n)
+                every = _EVERYONE.get(n)
+                if every is None:
+                    every = everyone(n)
                 vals = np.zeros(n)
                 vals[:] = compute(every)
                 self.entries[id(key)] = (key, vals, None)
@@ -390,6 +398,8 @@ class Runner:
                 raise HFAError(f"{where}: {s.behavior} takes no argument(s) {sorted(bad)}")
             st.targets = targets
             st.args = dict(s.args)
+            if type(st.behavior) is FunctionBehavior:
+                st.step_fn = st.behavior._step
             return st
         child = self._resolve_hfa(s.behavior)
         if child is None:
@@ -469,8 +479,13 @@ class Runner:
     # -- stepping -----------------------------------------------------------------------------
     def step(self, idx: np.ndarray | None = None) -> None:
         """One tick for agents ``idx`` (default: all): behaviors, then transitions."""
-        idx = everyone(self.ctx.n) if idx is None else np.asarray(idx, dtype=np.int64)
-        manual = bool(self.manual.any())
+        if idx is None:
+            idx = _EVERYONE.get(self.ctx.n)
+            if idx is None:
+                idx = everyone(self.ctx.n)
+        else:
+            idx = np.asarray(idx, dtype=np.int64)
+        manual = True in self.manual  # (.any() is a Python-level call; ``in`` stays in C)
         for r, sub in groups(self.root_of[idx], idx):
             if r >= 0:
                 # agents under manual control hold still at the top level (only)
@@ -485,7 +500,10 @@ class Runner:
             st = node.states[s]
             if st.kind == _ATOMIC:
                 assert st.behavior is not None
-                st.behavior.step(self.ctx, sub, self._targets(st.targets, sub), st.args)
+                if st.step_fn is not None:
+                    st.step_fn(self.ctx, sub, self._targets(st.targets, sub), **st.args)
+                elif st.behavior.steps:
+                    st.behavior.step(self.ctx, sub, self._targets(st.targets, sub), st.args)
             elif st.kind == _CHILD:
                 assert st.child is not None
                 self._step_node(st.child, sub)
@@ -620,7 +638,8 @@ class Runner:
         if e is None and n <= WHOLE_BATCH:  # small batches: resolve for every agent at once
             if len(idx) == 0:
                 return TargetValues.empty(0)
-            every = everyone(n)
+            if every is None:
+                every = everyone(n)
             tv = self._resolve(t, every)
             # (every element is assigned below: no need to fill first)
             pos = np.empty((n, 2))

@@ -66,6 +66,9 @@ class AtomicBehavior:
     params: tuple[str, ...] = ()
     args: tuple[str, ...] = ()
     doc: str = ""
+    #: False when ``step`` does nothing (a joint behavior acts on entry only): the engine then
+    #: neither calls it nor resolves its targets each tick
+    steps: bool = True
 
     def start(
         self, ctx: Any, idx: np.ndarray, targets: Targets, args: Mapping[str, Scalar]

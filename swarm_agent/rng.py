@@ -8,6 +8,7 @@ contract between batch and distributed runs needs.
 
 from __future__ import annotations
 
+import functools
 import zlib
 
 import numpy as np
@@ -46,8 +47,10 @@ def _mix(x: int) -> int:
     return z ^ (z >> 31)
 
 
+@functools.lru_cache(maxsize=64)
 def tick_key(seed: int, tick: int) -> int:
-    """The part of :func:`draw_base` shared by every stream of a tick."""
+    """The part of :func:`draw_base` shared by every stream of a tick (memoised: the runners
+    of a batch ask for the same tick, and a hit is no Python-level call)."""
     return _mix(_mix(seed & _MASK) ^ (tick & _MASK))
 
 
