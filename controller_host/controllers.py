@@ -65,7 +65,9 @@ def aggregate(values: np.ndarray, seg: np.ndarray, n: int, agg: str) -> np.ndarr
     kern = accel.loaded or accel.kernels()
     # (numpy's bincount of no entries is int64 zeros: the kernel covers non-empty batches)
     if kern is not None and len(seg) and values.dtype == np.float64 and seg.dtype == np.int64:
-        return kern.aggregate(values, seg, n, _AGG_CODE[agg])
+        out = np.empty(n)
+        kern.aggregate(values, seg, _AGG_CODE[agg], out)
+        return out
     cnt = np.bincount(seg, minlength=n).astype(np.float64)
     truth = (values != 0).astype(np.float64)
     if agg == "any":
@@ -354,7 +356,9 @@ def _composite_feature(
         x = np.empty((k, m))
         for j, lb in enumerate(labels):
             x[:, j] = cols[lb]
-        return kern.aggregate_rows(x, _AGG_CODE[agg])
+        out = np.empty(k)
+        kern.aggregate_rows(x, _AGG_CODE[agg], out)
+        return out
     stack = np.stack([cols[lb] for lb in labels], axis=1)  # (k, m)
     k, m = stack.shape
     return aggregate(stack.reshape(-1), np.repeat(np.arange(k), m), k, agg)

@@ -32,12 +32,13 @@ _INV53 = 1.0 / 9007199254740992.0
 
 # ---- engine --------------------------------------------------------------------------------
 @_jit
-def group_by(values, idx):
+def group_by(values, idx, out):
     """Groups of ``idx`` by ``values`` (small ints, -1 allowed), ascending, stable within a
-    group, packed in one array (each returned array costs ~1 µs to hand back): ``[g,
-    keys (g), bounds (g + 1), members (n)]`` with group j's members
-    ``members[bounds[j]:bounds[j + 1]]``, or ``[1, key]`` when every value is the same (the
-    members are ``idx``). The order equals a stable argsort's."""
+    group, packed into the caller's ``out`` (at least 2 + 3n entries; a returned array costs
+    a Python-level call to hand back, an allocation by the caller does not): ``[g, keys (g),
+    bounds (g + 1), members (n)]`` with group j's members ``members[bounds[j]:bounds[j +
+    1]]``, or ``[1, key]`` when every value is the same (the members are ``idx``). Returns g.
+    The order equals a stable argsort's."""
     n = len(values)
     lo = values[0]
     hi = values[0]
@@ -48,10 +49,9 @@ def group_by(values, idx):
         elif v > hi:
             hi = v
     if lo == hi:  # one group, whose members are idx as given: just [1, key]
-        out = np.empty(2, np.int64)
         out[0] = 1
         out[1] = lo
-        return out
+        return 1
     span = hi - lo + 1
     if span > 4 * n + 64:  # sparse values: sort instead of counting
         order = np.argsort(values, kind="mergesort")
@@ -60,7 +60,6 @@ def group_by(values, idx):
         for i in range(1, n):
             if sv[i] != sv[i - 1]:
                 g += 1
-        out = np.empty(2 + 2 * g + n, np.int64)
         out[0] = g
         out[1] = sv[0]
         out[1 + g] = 0
@@ -74,7 +73,7 @@ def group_by(values, idx):
         m0 = 2 + 2 * g
         for i in range(n):
             out[m0 + i] = idx[order[i]]
-        return out
+        return g
     counts = np.zeros(span + 1, np.int64)
     for i in range(n):
         counts[values[i] - lo + 1] += 1
@@ -82,7 +81,6 @@ def group_by(values, idx):
     for c in range(1, span + 1):
         if counts[c] > 0:
             g += 1
-    out = np.empty(2 + 2 * g + n, np.int64)
     out[0] = g
     j = 0
     for c in range(1, span + 1):
@@ -97,7 +95,7 @@ def group_by(values, idx):
         c = values[i] - lo
         out[m0 + counts[c]] = idx[i]
         counts[c] += 1
-    return out
+    return g
 
 
 @_jit
@@ -357,12 +355,16 @@ def percept_targets(best, idx, pos, p_rel, p_id):
     return tpos, ident, valid
 
 
+#: Kernels that fill arrays the caller allocated (``v``, ``d``, ``out``...) rather than
+#: return them: every array a kernel returns is boxed through a Python-level call (numba
+#: unpickles its type, ~0.3-1 µs), an ``np.empty`` by the caller is a C call.
+
+
 @_jit
-def rel(tpos, valid, pos, idx):
-    """``mining._rel``: vectors to the targets (zero where invalid or non-finite), lengths."""
+def rel(tpos, valid, pos, idx, v, d):
+    """``mining._rel`` into ``v`` (k, 2) and ``d`` (k,): vectors to the targets (zero where
+    invalid or non-finite), lengths."""
     k = len(idx)
-    v = np.zeros((k, 2))
-    d = np.empty(k)
     for i in range(k):
         x = 0.0
         y = 0.0
@@ -377,14 +379,13 @@ def rel(tpos, valid, pos, idx):
         v[i, 0] = x
         v[i, 1] = y
         d[i] = math.hypot(x, y)
-    return v, d
 
 
 @_jit
-def target_distance(tpos, valid, pos, idx, radius, use_radius, none_value):
-    """``np.where(valid, d, none)`` (or ``|d - radius|`` for ``d``) of :func:`rel`'s lengths."""
+def target_distance(tpos, valid, pos, idx, radius, use_radius, none_value, out):
+    """``np.where(valid, d, none)`` (or ``|d - radius|`` for ``d``) of :func:`rel`'s lengths,
+    into ``out`` (k,)."""
     k = len(idx)
-    out = np.empty(k)
     for i in range(k):
         if not valid[i]:
             out[i] = none_value
@@ -398,7 +399,6 @@ def target_distance(tpos, valid, pos, idx, radius, use_radius, none_value):
             y = 0.0
         d = math.hypot(x, y)
         out[i] = abs(d - radius) if use_radius else d
-    return out
 
 
 _FMAX = np.finfo(np.float64).max
@@ -423,10 +423,10 @@ def finite_diff(a, b):
 
 
 @_jit
-def unit(v, d, fallback, has_fallback):
-    """``mining._unit``: v / d where d > 1e-12, else the fallback row (default +x)."""
+def unit(v, d, fallback, has_fallback, u):
+    """``mining._unit`` into ``u`` (k, 2): v / d where d > 1e-12, else the fallback row
+    (default +x)."""
     k = len(d)
-    u = np.empty((k, 2))
     for i in range(k):
         if d[i] > 1e-12:
             u[i, 0] = v[i, 0] / d[i]
@@ -437,7 +437,6 @@ def unit(v, d, fallback, has_fallback):
         else:
             u[i, 0] = 1.0
             u[i, 1] = 0.0
-    return u
 
 
 @_jit
@@ -471,9 +470,11 @@ _ANY, _ALL, _COUNT, _FRACTION, _MIN, _MAX, _MEAN, _SUM = range(8)
 
 
 @_jit
-def aggregate(values, seg, n, agg):
-    """``controllers.aggregate``: per segment any/all/count/fraction/min/max/mean/sum, with
-    bincount's and ufunc.at's accumulation order (entry order); empty segments give 0."""
+def aggregate(values, seg, agg, out):
+    """``controllers.aggregate`` into ``out`` (n,): per segment any/all/count/fraction/min/
+    max/mean/sum, with bincount's and ufunc.at's accumulation order (entry order); empty
+    segments give 0."""
+    n = len(out)
     cnt = np.zeros(n)
     acc = np.zeros(n)
     m = len(seg)
@@ -495,7 +496,6 @@ def aggregate(values, seg, n, agg):
                 acc[s] = v
         elif v != 0:
             acc[s] += 1.0
-    out = np.empty(n)
     for s in range(n):
         c = cnt[s]
         a = acc[s]
@@ -509,20 +509,19 @@ def aggregate(values, seg, n, agg):
             out[s] = a / max(c, 1.0)
         else:
             out[s] = a if c > 0 else 0.0
-    return out
 
 
 @_jit
-def aggregate_rows(x, agg):
+def aggregate_rows(x, agg, out):
     """``controllers.aggregate(x.reshape(-1), np.repeat(np.arange(k), m), k, agg)`` of a
-    (k, m) C-contiguous array: per row, the aggregate of its m columns (what a composite
-    feature computes), without the Python-level stacking and repeat."""
+    (k, m) C-contiguous array into ``out`` (k,): per row, the aggregate of its m columns (what
+    a composite feature computes), without the Python-level stacking and repeat."""
     k, m = x.shape
     seg = np.empty(k * m, np.int64)
     for r in range(k):
         for j in range(m):
             seg[r * m + j] = r
-    return aggregate(x.reshape(k * m), seg, k, agg)
+    aggregate(x.reshape(k * m), seg, agg, out)
 
 
 # ---- mining: percept filters ---------------------------------------------------------------
@@ -542,16 +541,33 @@ def _seen(t, fl, obs, tab_other, tab_archer, must_set, must_clear):
 
 @_jit
 def closest_seen(
-    off, idx, obs_type, p_type, p_flags, p_dist, p_id, filt, must_set, must_clear, pos, p_rel
+    off,
+    idx,
+    obs_type,
+    p_type,
+    p_flags,
+    p_dist,
+    p_id,
+    filt,
+    must_set,
+    must_clear,
+    pos,
+    p_rel,
+    tpos,
+    ident,
+    valid,
 ):
     """Per agent ``idx[i]``, the closest percept passing the filter (ties to the smaller id;
-    none if a passing percept's distance is NaN), as (positions, ids, valid)."""
+    none if a passing percept's distance is NaN), into (positions (k, 2), ids, valid): NaN,
+    -1, False where none."""
     tab_other = filt[0]
     tab_archer = filt[1]
     k = len(idx)
-    tpos = np.full((k, 2), np.nan)
-    ident = np.full(k, -1, np.int64)
-    valid = np.zeros(k, np.bool_)
+    for i in range(k):
+        tpos[i, 0] = np.nan
+        tpos[i, 1] = np.nan
+        ident[i] = -1
+        valid[i] = False
     for i in range(k):
         r = idx[i]
         obs = obs_type[r]
@@ -573,7 +589,6 @@ def closest_seen(
             tpos[i, 1] = pos[r, 1] + p_rel[best, 1]
             ident[i] = p_id[best]
             valid[i] = True
-    return tpos, ident, valid
 
 
 @_jit

@@ -84,12 +84,12 @@ def groups(values: np.ndarray, idx: np.ndarray) -> list[tuple[int, np.ndarray]]:
         return [(int(values[0]), idx)]
     k = accel.loaded or accel.kernels()
     if k is not None and values.dtype == np.int64 and idx.dtype == np.int64:
-        packed = k.group_by(values, idx)  # [g, keys, bounds, members]
-        g = int(packed[0])
+        packed = np.empty(2 + 3 * len(idx), dtype=np.int64)  # [g, keys, bounds, members]
+        g = k.group_by(values, idx, packed)
         if g == 1:
             return [(int(packed[1]), idx)]
         head = packed[1 : 2 * g + 2].tolist()
-        members = packed[2 * g + 2 :]
+        members = packed[2 * g + 2 : 2 * g + 2 + len(idx)]
         out = []  # (a loop: a comprehension is one more call on Python 3.11)
         for j in range(g):
             out.append((head[j], members[head[g + j] : head[g + j + 1]]))
@@ -305,8 +305,8 @@ class Runner:
         self._fused_draws = type(ctx).uniform is BatchContext.uniform and ctx.uid.dtype == np.uint64
         #: tree_moves' output buffer (rows, next states), copied out before anything else runs
         self._moves = np.empty(0, dtype=np.int64)
-        #: (seed, tick, rng.tick_key(seed, tick) as uint64): one per tick, not per transition
-        self._tkey: tuple[int, int, np.uint64] = (0, -1, np.uint64(0))
+        #: rng.tick_key(seed, tick) as uint64, set by step (once a tick, not per transition)
+        self._tkey = np.uint64(0)
 
     # -- compiling ----------------------------------------------------------------------------
     def _resolve_hfa(self, name: str) -> HFA | None:
@@ -486,6 +486,8 @@ class Runner:
         else:
             idx = np.asarray(idx, dtype=np.int64)
         manual = True in self.manual  # (.any() is a Python-level call; ``in`` stays in C)
+        if self._fused_draws:  # the compiled transitions' draws add each node's stream to it
+            self._tkey = np.uint64(rng.tick_key(self.ctx.seed, self.ctx.tick))
         for r, sub in groups(self.root_of[idx], idx):
             if r >= 0:
                 # agents under manual control hold still at the top level (only)
@@ -534,7 +536,7 @@ class Runner:
                     model.cdf,
                     self.ctx.uid,
                     sub,
-                    self._tick_key(),
+                    self._tkey,
                     node.stream + s,
                     s,
                     out,
@@ -548,14 +550,6 @@ class Runner:
             moving = nxt != s
             if moving.any():
                 self.transition(node, sub[moving], nxt[moving])
-
-    def _tick_key(self) -> np.uint64:
-        """``rng.tick_key`` of this tick (the compiled draws add each node's stream)."""
-        ctx = self.ctx
-        e = self._tkey
-        if e[1] != ctx.tick or e[0] != ctx.seed:
-            e = self._tkey = (ctx.seed, ctx.tick, np.uint64(rng.tick_key(ctx.seed, ctx.tick)))
-        return e[2]
 
     def transition(self, node: Node, idx: np.ndarray, nxt: np.ndarray) -> None:
         """Move agents ``idx`` of ``node`` to states ``nxt`` (exit, clear flags, enter)."""

@@ -75,7 +75,10 @@ def _rel(ctx: RobotContext, idx: np.ndarray, tv: TargetValues) -> tuple[np.ndarr
     """(k, 2) vector from each agent to its target (zeros where invalid) and (k,) distance."""
     kern = accel.loaded or accel.kernels()
     if kern is not None:
-        return kern.rel(tv.pos, tv.valid, ctx.frame.pos, np.asarray(idx, dtype=np.int64))
+        k = len(idx)
+        v, d = np.empty((k, 2)), np.empty(k)
+        kern.rel(tv.pos, tv.valid, ctx.frame.pos, np.asarray(idx, dtype=np.int64), v, d)
+        return v, d
     v = np.where(tv.valid[:, None], tv.pos - ctx.frame.pos[idx], 0.0)
     v = np.nan_to_num(v, nan=0.0, posinf=0.0, neginf=0.0)
     return v, np.hypot(v[:, 0], v[:, 1])
@@ -86,7 +89,9 @@ def _unit(v: np.ndarray, d: np.ndarray, fallback: np.ndarray | None = None) -> n
     kern = accel.loaded or accel.kernels()
     if kern is not None and v.dtype == np.float64:
         has = fallback is not None
-        return kern.unit(v, d, fallback if has else v, has)
+        u = np.empty((len(d), 2))
+        kern.unit(v, d, fallback if has else v, has, u)
+        return u
     u = np.zeros_like(v)
     ok = d > 1e-12
     u[ok] = v[ok] / d[ok, None]
@@ -119,7 +124,9 @@ def _finite_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _angle(v: np.ndarray) -> np.ndarray:
-    return _wrap(np.arctan2(v[:, 1], v[:, 0]))
+    # (``_wrap`` of the angle, inline: one Python-level call less)
+    a = np.asarray(np.arctan2(v[:, 1], v[:, 0]), dtype=np.float64)
+    return np.mod(a + math.pi, _TWO_PI) - math.pi
 
 
 def _opt_bool(v: Scalar | None, name: str) -> bool | None:
@@ -219,22 +226,26 @@ def _closest(ctx: RobotContext, idx: np.ndarray, seen: Seen) -> TargetValues:
     f = ctx.frame
     kern = accel.loaded or accel.kernels()
     if kern is not None:
-        return TargetValues(
-            *kern.closest_seen(
-                ctx.percept_offsets,
-                idx,
-                f.type,
-                f.p_type,
-                f.p_flags,
-                f.p_dist,
-                f.p_id,
-                seen.table,
-                seen.must_set,
-                seen.must_clear,
-                f.pos,
-                f.p_rel,
-            )
+        k = len(idx)
+        tv = TargetValues(np.empty((k, 2)), np.empty(k, dtype=np.int64), np.empty(k, dtype=bool))
+        kern.closest_seen(
+            ctx.percept_offsets,
+            idx,
+            f.type,
+            f.p_type,
+            f.p_flags,
+            f.p_dist,
+            f.p_id,
+            seen.table,
+            seen.must_set,
+            seen.must_clear,
+            f.pos,
+            f.p_rel,
+            tv.pos,
+            tv.ident,
+            tv.valid,
         )
+        return tv
     pc, keep = seen_where(ctx, idx, seen)
     return ctx.percept_targets(idx, closest_percept(f, pc, keep))
 

@@ -76,9 +76,9 @@ def _target_distance(
     r = 0.0 if radius is None else radius
     idx = np.asarray(idx, dtype=np.int64)
     pos = ctx.frame.pos
-    return kern.target_distance(
-        tv.pos, tv.valid, pos, idx, r, radius is not None, NO_TARGET_DISTANCE
-    )
+    out = np.empty(len(idx))
+    kern.target_distance(tv.pos, tv.valid, pos, idx, r, radius is not None, NO_TARGET_DISTANCE, out)
+    return out
 
 
 @MINING.feature("DistanceTo", params=("target",))
