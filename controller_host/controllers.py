@@ -325,6 +325,23 @@ def _group_args(spec: FeatureSpec) -> tuple[int, str, FeatureSpec]:
     return e[1], e[2], e[3]
 
 
+#: id(spec) -> (spec, labels, aggregator) of Composite specs seen (as _GROUP_ARGS)
+_COMPOSITE_ARGS: dict[int, tuple[FeatureSpec, tuple[str, ...], str]] = {}
+
+
+def _composite_args(spec: FeatureSpec) -> tuple[tuple[str, ...], str]:
+    """A Composite spec's labels and aggregator, parsed once per spec object."""
+    e = _COMPOSITE_ARGS.get(id(spec))
+    if e is None or e[0] is not spec:
+        of = _arg(spec, "of")
+        agg = str(_arg(spec, "agg"))
+        labels = (of,) if isinstance(of, str) else tuple(of)
+        if len(_COMPOSITE_ARGS) >= 4096:
+            _COMPOSITE_ARGS.clear()
+        e = _COMPOSITE_ARGS[id(spec)] = (spec, labels, agg)
+    return e[1], e[2]
+
+
 @CONTROLLER_BASE.feature("Group", passthrough=True)
 def _group_feature(
     ctx: ControllerContext, idx: np.ndarray, *, spec: FeatureSpec, cols: Mapping[str, np.ndarray]
@@ -341,9 +358,7 @@ def _composite_feature(
     ctx: ControllerContext, idx: np.ndarray, *, spec: FeatureSpec, cols: Mapping[str, np.ndarray]
 ) -> np.ndarray:
     """Aggregate over several of this controller's features (given by label)."""
-    of = _arg(spec, "of")
-    agg = str(_arg(spec, "agg"))
-    labels = (of,) if isinstance(of, str) else tuple(of)
+    labels, agg = _composite_args(spec)
     missing = [lb for lb in labels if lb not in cols]
     if missing:
         raise HFAError(

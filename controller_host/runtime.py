@@ -78,7 +78,11 @@ class ControllerRunnerSource:
             if r < 0:
                 continue
             node = runner.roots[r]
-            col, fixed = self._column(runner, node, spec.name)
+            c = self._cols.get((id(node), spec.name))  # (_column's hit path, inline)
+            if c is None or c[0] is not node:
+                self._column(runner, node, spec.name)
+                c = self._cols[(id(node), spec.name)]
+            _, col, fixed = c
             if col < 0:
                 continue
             sub = rows if len(sel) == len(rows) else rows[sel]

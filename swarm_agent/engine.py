@@ -503,7 +503,8 @@ class Runner:
             if st.kind == _ATOMIC:
                 assert st.behavior is not None
                 if st.step_fn is not None:
-                    st.step_fn(self.ctx, sub, self._targets(st.targets, sub), **st.args)
+                    tvs = self._targets(st.targets, sub) if st.targets else {}
+                    st.step_fn(self.ctx, sub, tvs, **st.args)
                 elif st.behavior.steps:
                     st.behavior.step(self.ctx, sub, self._targets(st.targets, sub), st.args)
             elif st.kind == _CHILD:
@@ -716,7 +717,8 @@ class Runner:
             if fdef.passthrough:
                 v = fdef.fn(self.ctx, idx, spec=f.spec, cols=cols)
             else:
-                v = fdef.fn(self.ctx, idx, self._targets(f.targets, idx), **f.args)
+                tvs = self._targets(f.targets, idx) if f.targets else {}
+                v = fdef.fn(self.ctx, idx, tvs, **f.args)
             return np.asarray(v, dtype=np.float64)
         if fdef.passthrough:
             if fdef.name == "Composite":  # reads this node's other columns: never cached

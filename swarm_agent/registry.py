@@ -238,10 +238,12 @@ class Registry:
             r = r.parent
 
     def _get(self, table: str, what: str, name: str) -> Any:
-        for r in self._chain():
+        r: Registry | None = self
+        while r is not None:  # (_chain's order, without a generator resume per registry)
             entries = getattr(r, table)
             if name in entries:
                 return entries[name]
+            r = r.parent
         known = ", ".join(sorted(self._names(table))) or "none"
         raise RegistryError(f"unknown {what} {name!r} in domain {self.name!r} (known: {known})")
 
