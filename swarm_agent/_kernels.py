@@ -131,6 +131,19 @@ def uniform(uid, base):
     return out
 
 
+@_jit
+def take_target(pos, ident, valid, idx, out_pos, out_ident, out_valid):
+    """``pos[idx], ident[idx], valid[idx]`` into the ``out_`` arrays: a cached target's rows
+    for a group (numpy's fancy indexing of the (n, 2) positions costs a few µs at a few
+    hundred rows, this loop well under one)."""
+    for j in range(len(idx)):
+        r = idx[j]
+        out_pos[j, 0] = pos[r, 0]
+        out_pos[j, 1] = pos[r, 1]
+        out_ident[j] = ident[r]
+        out_valid[j] = valid[r]
+
+
 # ---- decision trees ------------------------------------------------------------------------
 @_jit
 def tree_leaves(X, kinds, feature, thr, thr2, left, right):

@@ -104,6 +104,19 @@ def groups(values: np.ndarray, idx: np.ndarray) -> list[tuple[int, np.ndarray]]:
     return [(int(sv[a]), idx[order[a:b]]) for a, b in zip(starts, ends)]
 
 
+def _take_target(
+    pos: np.ndarray, ident: np.ndarray, valid: np.ndarray, idx: np.ndarray
+) -> TargetValues:
+    """Rows ``idx`` of a cached target (fresh arrays: callers may keep or change them)."""
+    k = accel.loaded or accel.kernels()
+    if k is None or not isinstance(idx, np.ndarray) or idx.dtype != np.int64 or idx.ndim != 1:
+        return TargetValues(pos[idx], ident[idx], valid[idx])
+    m = len(idx)
+    tv = TargetValues(np.empty((m, 2)), np.empty(m, dtype=np.int64), np.empty(m, dtype=bool))
+    k.take_target(pos, ident, valid, idx, tv.pos, tv.ident, tv.valid)
+    return tv
+
+
 def finite_features(x: np.ndarray) -> None:
     """Make a float64 feature matrix finite in place, as ``np.nan_to_num(x, nan=0.0,
     posinf=1e6, neginf=-1e6)``: models need finite inputs, and training sees exactly what
@@ -646,7 +659,7 @@ class Runner:
             self._targets_cache[id(t)] = (t, pos, ident, valid, None)
             if idx is every:
                 return TargetValues(pos.copy(), ident.copy(), valid.copy())
-            return TargetValues(pos[idx], ident[idx], valid[idx])
+            return _take_target(pos, ident, valid, idx)
         if e is None:
             e = self._targets_cache[id(t)] = (
                 t,
@@ -659,7 +672,7 @@ class Runner:
         if have is None:  # resolved for every agent
             if idx is every:
                 return TargetValues(pos.copy(), ident.copy(), valid.copy())
-            return TargetValues(pos[idx], ident[idx], valid[idx])
+            return _take_target(pos, ident, valid, idx)
         missing = idx[~have[idx]]
         if len(missing):
             tv = self._resolve(t, missing)
@@ -667,7 +680,7 @@ class Runner:
             ident[missing] = tv.ident
             valid[missing] = tv.valid
             have[missing] = True
-        return TargetValues(pos[idx], ident[idx], valid[idx])
+        return _take_target(pos, ident, valid, idx)
 
     def _resolve(self, t: TargetRef, idx: np.ndarray) -> TargetValues:
         if t.kind == "ground":

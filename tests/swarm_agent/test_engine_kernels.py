@@ -291,6 +291,21 @@ def test_member_rows(seed, n, groups):
     assert_same(a, b)
 
 
+@settings(max_examples=40, deadline=None)
+@given(SEEDS, st.integers(1, 40))
+def test_take_target(seed, n):
+    from swarm_agent.engine import _take_target
+
+    g = np.random.default_rng(seed)
+    pos = np.where(g.random((n, 2)) < 0.2, np.nan, g.normal(0, 100, (n, 2)))
+    ident = g.integers(-1, 99, n).astype(np.int64)
+    valid = g.random(n) < 0.5
+    idx = g.choice(n, g.integers(0, n + 1)).astype(np.int64)  # any order, repeats allowed
+    a, b = both(lambda: _take_target(pos, ident, valid, idx))
+    assert_same(a, b)
+    assert_same(a, _take_target(pos, ident, valid, list(idx)))  # (lists: numpy's indexing)
+
+
 def test_member_rows_for_everyone_are_kept_read_only_until_set_members():
     from swarm_agent.engine import everyone
 
