@@ -418,6 +418,18 @@ _FMAX = np.finfo(np.float64).max
 
 
 @_jit
+def _finite(v):
+    """``np.nan_to_num`` of one float: NaN -> 0, +-inf -> +-float max."""
+    if v != v:
+        return 0.0
+    if v == np.inf:
+        return _FMAX
+    if v == -np.inf:
+        return -_FMAX
+    return v
+
+
+@_jit
 def finite_diff(a, b):
     """``np.nan_to_num(a - b)`` of two (k, 2) arrays: NaN -> 0, +-inf -> +-float max."""
     k = a.shape[0]
@@ -464,6 +476,119 @@ def move(vel, idx, disp, speed):
         scale = sp / max(dd, 1e-12) if dd > sp else 1.0
         vel[r, 0] = dx * scale
         vel[r, 1] = dy * scale
+
+
+@_jit
+def _move_row(vel, r, dx, dy, speed):
+    """One row of :func:`move`."""
+    dd = math.hypot(dx, dy)
+    sp = speed[r]
+    scale = sp / max(dd, 1e-12) if dd > sp else 1.0
+    vel[r, 0] = dx * scale
+    vel[r, 1] = dy * scale
+
+
+@_jit
+def _rel_row(tpos, valid, pos, idx, i):
+    """One row of :func:`rel`: (x, y, length)."""
+    x = 0.0
+    y = 0.0
+    if valid[i]:
+        r = idx[i]
+        x = tpos[i, 0] - pos[r, 0]
+        y = tpos[i, 1] - pos[r, 1]
+        if x - x != 0.0:  # NaN or infinite
+            x = 0.0
+        if y - y != 0.0:
+            y = 0.0
+    return x, y, math.hypot(x, y)
+
+
+@_jit
+def approach(
+    tpos,
+    valid,
+    ident,
+    pos,
+    idx,
+    distance,
+    ranges,
+    inside,
+    vel,
+    speed,
+    v,
+    face_ok,
+    action,
+    target,
+    code,
+):
+    """``mining.follow`` (``inside`` < 0) and ``mining.attack`` but their facing angle, fused.
+
+    Writes :func:`rel`'s vectors into ``v``, moves each agent by ``unit(v) * gap`` (as
+    :func:`unit` then :func:`move`) and sets ``face_ok`` where the agent is to face its target;
+    the caller turns ``v`` into angles with numpy's ``arctan2`` (kept: numba's may round
+    differently). Follow: ``gap = max(d - distance, 0)``, face where ``gap == 0 and d > 0``
+    (``ranges``, ``action`` and ``target`` unused). Attack (``inside`` >= 0): in range
+    ``d <= ranges[r]``, ``gap`` 0 there and ``max(d - inside * ranges[r], 0)`` elsewhere,
+    face where in range and ``d > 0``, and ``action[r] = code`` / ``target[r] = ident`` in
+    range, NONE (0) / -1 elsewhere.
+    """
+    for i in range(len(idx)):
+        r = idx[i]
+        x, y, d = _rel_row(tpos, valid, pos, idx, i)
+        v[i, 0] = x
+        v[i, 1] = y
+        if inside < 0.0:
+            g = d - distance
+            if not (g >= 0.0 or g != g):  # np.maximum(g, 0.0)
+                g = 0.0
+            face_ok[i] = valid[i] and g == 0.0 and d > 0
+        else:
+            rng = ranges[r]
+            inr = valid[i] and d <= rng
+            if inr:
+                g = 0.0
+            else:
+                g = d - inside * rng
+                if not (g >= 0.0 or g != g):
+                    g = 0.0
+            face_ok[i] = inr and d > 0
+            action[r] = code if inr else 0
+            target[r] = ident[i] if inr else -1
+        if d > 1e-12:
+            ux = x / d
+            uy = y / d
+        else:
+            ux = 1.0
+            uy = 0.0
+        _move_row(vel, r, ux * g, uy * g, speed)
+
+
+@_jit
+def guard(tpos, tvalid, hpos, hvalid, pos, idx, dist, sign, vel, speed, v, d):
+    """``mining._guard_point`` then ``mining._move``, fused: :func:`rel`'s vectors and lengths
+    into ``v`` / ``d``, and each agent moved to the point ``dist`` from its target towards
+    (``sign`` +1) or away from (-1) its threat, or on its own side without a threat."""
+    for i in range(len(idx)):
+        r = idx[i]
+        x, y, dd = _rel_row(tpos, tvalid, pos, idx, i)
+        v[i, 0] = x
+        v[i, 1] = y
+        d[i] = dd
+        tx = _finite(hpos[i, 0] - tpos[i, 0]) * sign
+        ty = _finite(hpos[i, 1] - tpos[i, 1]) * sign
+        td = math.hypot(tx, ty)
+        if tvalid[i] and hvalid[i] and td > 1e-12:
+            sx = tx / td
+            sy = ty / td
+        elif dd > 1e-12:
+            sx = -(x / dd)
+            sy = -(y / dd)
+        else:
+            sx = -1.0
+            sy = -0.0
+        on = 1.0 if tvalid[i] else 0.0
+        _move_row(vel, r, (x + sx * dist) * on, (y + sy * dist) * on, speed)
 
 
 # ---- controllers ---------------------------------------------------------------------------

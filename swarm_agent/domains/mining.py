@@ -484,6 +484,30 @@ def follow(
 ) -> None:
     """Close in until within `distance` of the target, then hold and face it."""
     tv = _tv(targets, "target", len(idx))
+    kern = accel.loaded or accel.kernels()
+    if kern is not None:  # one fused call for the dozen numpy calls below but the angles
+        v, ok = np.empty((len(idx), 2)), np.empty(len(idx), dtype=bool)
+        a = ctx.act
+        rows = np.asarray(idx, dtype=np.int64)
+        kern.approach(
+            tv.pos,
+            tv.valid,
+            tv.ident,
+            ctx.frame.pos,
+            rows,
+            float(distance),
+            ctx.attack_range,
+            -1.0,
+            a.vel,
+            ctx.speed,
+            v,
+            ok,
+            a.action,
+            a.target,
+            0,
+        )
+        a.face[idx] = np.where(ok, _angle(v), np.nan)
+        return
     v, d = _rel(ctx, idx, tv)
     gap = np.maximum(d - float(distance), 0.0)
     _move(ctx, idx, _unit(v, d) * gap[:, None])
@@ -574,6 +598,38 @@ def _guard_point(
     return (v + side * dist) * tv.valid[:, None], v
 
 
+def _guard(
+    ctx: RobotContext, idx: np.ndarray, tv: TargetValues, th: TargetValues, dist: float, sign: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Move to :func:`_guard_point`'s point; returns (self -> target vectors, their lengths).
+
+    With the kernels, one fused call (rel, the point, the move: a dozen numpy calls less).
+    """
+    kern = accel.loaded or accel.kernels()
+    if kern is not None:
+        k = len(idx)
+        v, d = np.empty((k, 2)), np.empty(k)
+        rows = np.asarray(idx, dtype=np.int64)
+        kern.guard(
+            tv.pos,
+            tv.valid,
+            th.pos,
+            th.valid,
+            ctx.frame.pos,
+            rows,
+            dist,
+            sign,
+            ctx.act.vel,
+            ctx.speed,
+            v,
+            d,
+        )
+        return v, d
+    disp, v = _guard_point(ctx, idx, tv, th, dist, sign)
+    _move(ctx, idx, disp)
+    return v, np.hypot(v[:, 0], v[:, 1])
+
+
 @MINING.behavior("KeepBetween", params=("target", "threat"), args=("distance",))
 def keep_between(
     ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], distance: Scalar = 10.0
@@ -581,8 +637,7 @@ def keep_between(
     """Stand on the segment target-threat, `distance` from the target, facing the threat."""
     k = len(idx)
     tv, th = _tv(targets, "target", k), _tv(targets, "threat", k)
-    disp, _ = _guard_point(ctx, idx, tv, th, float(distance), 1.0)
-    _move(ctx, idx, disp)
+    _guard(ctx, idx, tv, th, float(distance), 1.0)
     to_threat = _finite_diff(th.pos, ctx.frame.pos[idx])
     ctx.act.face[idx] = np.where(th.valid, _angle(to_threat), np.nan)
 
@@ -594,8 +649,7 @@ def keep_behind(
     """Follow the target, `distance` from it, with the target between the threat and me."""
     k = len(idx)
     tv, th = _tv(targets, "target", k), _tv(targets, "threat", k)
-    disp, v = _guard_point(ctx, idx, tv, th, float(distance), -1.0)
-    _move(ctx, idx, disp)
+    v, _ = _guard(ctx, idx, tv, th, float(distance), -1.0)
     ctx.act.face[idx] = np.where(tv.valid, _angle(v), np.nan)
 
 
@@ -606,9 +660,7 @@ def shield(
     """Keep between the target and the threat and shield the target while close enough."""
     k = len(idx)
     tv, th = _tv(targets, "target", k), _tv(targets, "threat", k)
-    disp, v = _guard_point(ctx, idx, tv, th, float(distance), 1.0)
-    _move(ctx, idx, disp)
-    d = np.hypot(v[:, 0], v[:, 1])
+    _, d = _guard(ctx, idx, tv, th, float(distance), 1.0)
     on = tv.valid & (d <= ctx.shield_radius[idx])
     ctx.act.action[idx] = np.where(on, int(Action.SHIELD), int(Action.NONE))
     ctx.act.target[idx] = np.where(on, tv.ident, -1)
@@ -618,6 +670,30 @@ def shield(
 def attack(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> None:
     """Attack the target when in range (standing, facing it); otherwise close in."""
     tv = _tv(targets, "target", len(idx))
+    kern = accel.loaded or accel.kernels()
+    if kern is not None:  # one fused call for the numpy calls below but the angles
+        v, ok = np.empty((len(idx), 2)), np.empty(len(idx), dtype=bool)
+        a = ctx.act
+        rows = np.asarray(idx, dtype=np.int64)
+        kern.approach(
+            tv.pos,
+            tv.valid,
+            tv.ident,
+            ctx.frame.pos,
+            rows,
+            0.0,
+            ctx.attack_range,
+            0.8,
+            a.vel,
+            ctx.speed,
+            v,
+            ok,
+            a.action,
+            a.target,
+            int(Action.ATTACK),
+        )
+        a.face[idx] = np.where(ok, _angle(v), np.nan)
+        return
     v, d = _rel(ctx, idx, tv)
     rng_ = ctx.attack_range[idx]
     inr = tv.valid & (d <= rng_)
