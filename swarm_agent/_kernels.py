@@ -19,6 +19,7 @@ _jit = numba.njit(cache=True, nogil=True)
 # FeatureKind codes (plain ints: numba freezes module globals at compile time).
 _CAT, _CONT, _TOR = 0, 1, 2
 _PI = math.pi
+_TWO_PI = 2.0 * math.pi
 
 _GOLD = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -502,6 +503,25 @@ def _rel_row(tpos, valid, pos, idx, i):
         if y - y != 0.0:
             y = 0.0
     return x, y, math.hypot(x, y)
+
+
+@_jit
+def face_angles(ang, ok, idx, face):
+    """``face[idx] = np.where(ok, wrap(ang), nan)`` with ``mining._angle``'s wrap,
+    ``np.mod(ang + pi, 2 pi) - pi``: numpy's float remainder (``npy_divmod``: ``fmod``,
+    exact, then ``+ 2 pi`` where negative, +0 for a zero remainder), not numba's ``np.mod``.
+    The angles themselves come from numpy's ``arctan2`` (SIMD code numba would not match)."""
+    for i in range(len(idx)):
+        if ok[i]:
+            m = np.fmod(ang[i] + _PI, _TWO_PI)
+            if m != 0.0:
+                if m < 0.0:  # (the divisor is positive: the signs differ)
+                    m += _TWO_PI
+            else:
+                m = 0.0
+            face[idx[i]] = m - _PI
+        else:
+            face[idx[i]] = np.nan
 
 
 @_jit

@@ -129,6 +129,20 @@ def _angle(v: np.ndarray) -> np.ndarray:
     return np.mod(a + math.pi, _TWO_PI) - math.pi
 
 
+def _face(ctx: RobotContext, idx: np.ndarray, ok: np.ndarray, v: np.ndarray) -> None:
+    """``ctx.act.face[idx] = np.where(ok, _angle(v), nan)``: face along ``v`` where ``ok``.
+
+    With the kernels, numpy's ``arctan2`` then one call for the wrap, the choice and the
+    store (five numpy calls less).
+    """
+    kern = accel.loaded or accel.kernels()
+    if kern is not None and v.dtype == np.float64 and ctx.act.face.dtype == np.float64:
+        ang = np.arctan2(v[:, 1], v[:, 0])
+        kern.face_angles(ang, ok, np.asarray(idx, dtype=np.int64), ctx.act.face)
+        return
+    ctx.act.face[idx] = np.where(ok, _angle(v), np.nan)
+
+
 def _opt_bool(v: Scalar | None, name: str) -> bool | None:
     if v is None:
         return None
@@ -506,7 +520,7 @@ def follow(
             a.target,
             0,
         )
-        a.face[idx] = np.where(ok, _angle(v), np.nan)
+        _face(ctx, rows, ok, v)
         return
     v, d = _rel(ctx, idx, tv)
     gap = np.maximum(d - float(distance), 0.0)
@@ -639,7 +653,7 @@ def keep_between(
     tv, th = _tv(targets, "target", k), _tv(targets, "threat", k)
     _guard(ctx, idx, tv, th, float(distance), 1.0)
     to_threat = _finite_diff(th.pos, ctx.frame.pos[idx])
-    ctx.act.face[idx] = np.where(th.valid, _angle(to_threat), np.nan)
+    _face(ctx, idx, th.valid, to_threat)
 
 
 @MINING.behavior("KeepBehind", params=("target", "threat"), args=("distance",))
@@ -650,7 +664,7 @@ def keep_behind(
     k = len(idx)
     tv, th = _tv(targets, "target", k), _tv(targets, "threat", k)
     v, _ = _guard(ctx, idx, tv, th, float(distance), -1.0)
-    ctx.act.face[idx] = np.where(tv.valid, _angle(v), np.nan)
+    _face(ctx, idx, tv.valid, v)
 
 
 @MINING.behavior("Shield", params=("target", "threat"), args=("distance",))
@@ -692,7 +706,7 @@ def attack(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValue
             a.target,
             int(Action.ATTACK),
         )
-        a.face[idx] = np.where(ok, _angle(v), np.nan)
+        _face(ctx, rows, ok, v)
         return
     v, d = _rel(ctx, idx, tv)
     rng_ = ctx.attack_range[idx]

@@ -339,6 +339,39 @@ def test_finite_diff(seed, k):
     assert_same(x, y)
 
 
+@settings(max_examples=40, deadline=None)
+@given(SEEDS, st.integers(0, 12))
+def test_face_angles(seed, k):
+    """The facing kernel's wrap is numpy's float remainder, bit for bit (edge values too)."""
+    from swarm_agent.domains.mining import _face
+
+    g = np.random.default_rng(seed)
+    special = [0.0, -0.0, 1e-300, -1e-300, 1e308, -1e308, np.nan, np.inf, -np.inf]
+    v = np.where(g.random((k, 2)) < 0.6, g.normal(0, 10, (k, 2)), g.choice(special, (k, 2)))
+    ok = g.random(k) < 0.8
+    idx = g.permutation(k + 3)[:k].astype(np.int64)
+    ctx = random_mining_context(k + 3, seed % 1000)
+
+    def run():
+        ctx.act = ActuatorFrame.zeros(k + 3)
+        _face(ctx, idx, ok, v)
+        return ctx.act.face
+
+    with np.errstate(all="ignore"):
+        x, y = both(run)
+    assert_same(x, y)
+    a = g.uniform(-1e3, 1e3, 2000)
+    face = np.empty(len(a))
+    accel.force(True)
+    try:
+        accel.kernels().face_angles(a, np.ones(len(a), dtype=bool), np.arange(len(a)), face)
+    finally:
+        accel.force(None)
+    assert np.array_equal(
+        face.view(np.int64), (np.mod(a + math.pi, 2 * math.pi) - math.pi).view(np.int64)
+    )
+
+
 # -- mining percept filters ------------------------------------------------------------------
 def test_kernel_codes_mirror_the_enums():
     from swarm_agent import _kernels
