@@ -674,6 +674,18 @@ class Runner:
         if have is None:  # resolved for every agent
             if idx is every:
                 return TargetValues(pos.copy(), ident.copy(), valid.copy())
+            k = accel.loaded
+            if (
+                k is not None
+                and type(idx) is np.ndarray
+                and idx.dtype == np.int64
+                and idx.ndim == 1
+            ):
+                # _take_target's kernel path inline: the commonest hit, no call more per target
+                m = len(idx)
+                tv = TargetValues(np.empty((m, 2)), np.empty(m, dtype=np.int64), np.empty(m, bool))
+                k.take_target(pos, ident, valid, idx, tv.pos, tv.ident, tv.valid)
+                return tv
             return _take_target(pos, ident, valid, idx)
         missing = idx[~have[idx]]
         if len(missing):
@@ -714,18 +726,19 @@ class Runner:
     def _feature(
         self, f: _Feature, node: Node | None, idx: np.ndarray, cols: Mapping[str, np.ndarray]
     ) -> np.ndarray:
-        if f.builtin == "@done":
-            src = self.done if node is None else node.done
-            return src[idx].astype(np.float64)
-        if f.builtin == "@failed":
-            src = self.failed if node is None else node.failed
-            return src[idx].astype(np.float64)
-        if f.builtin == "@counter":
-            return self.ctx.counter[idx].astype(np.float64)
-        if f.builtin == "@time":
-            if node is None:
-                return np.zeros(len(idx))
-            return (self.ctx.tick - node.entered[idx]).astype(np.float64)
+        if f.builtin:  # (one test for the registry features, four string compares less)
+            if f.builtin == "@done":
+                src = self.done if node is None else node.done
+                return src[idx].astype(np.float64)
+            if f.builtin == "@failed":
+                src = self.failed if node is None else node.failed
+                return src[idx].astype(np.float64)
+            if f.builtin == "@counter":
+                return self.ctx.counter[idx].astype(np.float64)
+            if f.builtin == "@time":
+                if node is None:
+                    return np.zeros(len(idx))
+                return (self.ctx.tick - node.entered[idx]).astype(np.float64)
         assert f.fdef is not None
         fdef = f.fdef
         if not self.cache_features:  # computed here: no closure, no call more per feature
@@ -735,9 +748,17 @@ class Runner:
                 tvs = self._targets(f.targets, idx) if f.targets else {}
                 v = fdef.fn(self.ctx, idx, tvs, **f.args)
             return np.asarray(v, dtype=np.float64)
+        if fdef.passthrough and fdef.name == "Composite":  # reads this node's columns: not cached
+            return np.asarray(fdef.fn(self.ctx, idx, spec=f.spec, cols=cols), np.float64)
+        cache = self._cache
+        if cache.tick == self.ctx.tick:
+            # A hit on a value computed this tick for every agent, served here as
+            # _TickCache.get would (no closure to build, no call); anything else goes there.
+            e = cache.entries.get(id(f.spec))
+            if e is not None and e[2] is None:
+                vals = e[1]
+                return vals.copy() if idx is _EVERYONE.get(self.ctx.n) else vals[idx]
         if fdef.passthrough:
-            if fdef.name == "Composite":  # reads this node's other columns: never cached
-                return np.asarray(fdef.fn(self.ctx, idx, spec=f.spec, cols=cols), np.float64)
 
             def compute(rows: np.ndarray) -> np.ndarray:
                 return np.asarray(fdef.fn(self.ctx, rows, spec=f.spec, cols=cols), np.float64)
@@ -747,7 +768,7 @@ class Runner:
                 v = fdef.fn(self.ctx, rows, self._targets(f.targets, rows), **f.args)
                 return np.asarray(v, dtype=np.float64)
 
-        return self._cache.get(f.spec, self.ctx.tick, self.ctx.n, idx, compute)
+        return cache.get(f.spec, self.ctx.tick, self.ctx.n, idx, compute)
 
     def feature_values(self, spec: FeatureSpec, idx: np.ndarray) -> np.ndarray:
         """One feature, outside any HFA, for agents ``idx`` (what controllers ask of agents).
