@@ -100,6 +100,20 @@ def group_by(values, idx, out):
 
 
 @_jit
+def group_rows(full, idx, out):
+    """:func:`group_by` of ``full[idx]`` (an agent array read at the rows grouped), without
+    the caller's gather: the usual single group is found reading ``full`` in place."""
+    n = len(idx)
+    lo = full[idx[0]]
+    for i in range(1, n):
+        if full[idx[i]] != lo:
+            return group_by(full[idx], idx, out)
+    out[0] = 1
+    out[1] = lo
+    return 1
+
+
+@_jit
 def finite_matrix(x):
     """In place, ``np.nan_to_num(x, nan=0.0, posinf=1e6, neginf=-1e6)`` of a 2-D array."""
     for i in range(x.shape[0]):

@@ -104,6 +104,29 @@ def groups(values: np.ndarray, idx: np.ndarray) -> list[tuple[int, np.ndarray]]:
     return [(int(sv[a]), idx[order[a:b]]) for a, b in zip(starts, ends)]
 
 
+def groups_at(full: np.ndarray, idx: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """:func:`groups` of ``(full[idx], idx)``: the engine groups agents by per-agent arrays
+    (states, roots), and with the kernels the gather happens inside the compiled call (one
+    numpy fancy index less per group-by, tens a tick)."""
+    if len(idx) == 0:
+        return []
+    k = accel.loaded or accel.kernels()
+    if k is None or full.dtype != np.int64 or idx.dtype != np.int64:
+        return groups(full[idx], idx)
+    if len(idx) == 1:
+        return [(int(full[idx[0]]), idx)]
+    packed = np.empty(2 + 3 * len(idx), dtype=np.int64)  # as in groups
+    g = k.group_rows(full, idx, packed)
+    if g == 1:
+        return [(int(packed[1]), idx)]
+    head = packed[1 : 2 * g + 2].tolist()
+    members = packed[2 * g + 2 : 2 * g + 2 + len(idx)]
+    out = []
+    for j in range(g):
+        out.append((head[j], members[head[g + j] : head[g + j + 1]]))
+    return out
+
+
 def _take_target(
     pos: np.ndarray, ident: np.ndarray, valid: np.ndarray, idx: np.ndarray
 ) -> TargetValues:
@@ -477,7 +500,7 @@ class Runner:
     def stop(self, idx: np.ndarray) -> None:
         """Stop whatever agents ``idx`` run (exit hooks), leaving them idle."""
         idx = np.asarray(idx, dtype=np.int64)
-        for r, sub in groups(self.root_of[idx], idx):
+        for r, sub in groups_at(self.root_of, idx):
             if r >= 0:
                 self._exit(self.roots[r], sub)
         self.root_of[idx] = -1
@@ -503,7 +526,7 @@ class Runner:
         manual = bool(m[m.argmax()]) if len(m) else False
         if self._fused_draws:  # the compiled transitions' draws add each node's stream to it
             self._tkey = np.uint64(rng.tick_key(self.ctx.seed, self.ctx.tick))
-        for r, sub in groups(self.root_of[idx], idx):
+        for r, sub in groups_at(self.root_of, idx):
             if r >= 0:
                 # agents under manual control hold still at the top level (only)
                 self._step_node(self.roots[r], sub, skip_manual=manual)
@@ -512,7 +535,7 @@ class Runner:
         if len(node.states) == 1 and len(idx):  # (one state: everyone is in state 0)
             by_state: list[tuple[int, np.ndarray]] = [(0, idx)]
         else:
-            by_state = groups(node.state[idx], idx)
+            by_state = groups_at(node.state, idx)
         for s, sub in by_state:
             st = node.states[s]
             if st.kind == _ATOMIC:
@@ -569,7 +592,7 @@ class Runner:
 
     def transition(self, node: Node, idx: np.ndarray, nxt: np.ndarray) -> None:
         """Move agents ``idx`` of ``node`` to states ``nxt`` (exit, clear flags, enter)."""
-        for s, sub in groups(node.state[idx], idx):
+        for s, sub in groups_at(node.state, idx):
             self._exit_state(node, s, sub)
         node.done[idx] = False
         node.failed[idx] = False
@@ -617,7 +640,7 @@ class Runner:
             self._exit(st.child, idx)
 
     def _exit(self, node: Node, idx: np.ndarray) -> None:
-        for s, sub in groups(node.state[idx], idx):
+        for s, sub in groups_at(node.state, idx):
             self._exit_state(node, s, sub)
 
     # -- features and targets -----------------------------------------------------------------

@@ -23,7 +23,7 @@ from swarm_agent.context import BatchContext
 from swarm_agent.domains.mining import MINING, Seen, _closest, count_seen
 from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.domains.robot import Percepts, closest_percept, seg_argmin, select_among
-from swarm_agent.engine import Runner, finite_features, group_by
+from swarm_agent.engine import Runner, finite_features, group_by, groups, groups_at
 from swarm_agent.hardware import ActuatorFrame
 from swarm_agent.hfa import HFA, FeatureSpec, StateSpec
 from swarm_agent.learning.model import FeatureKind, sample_classes
@@ -83,6 +83,17 @@ def test_group_by(seed, n, span):
     idx = np.sort(g.choice(10 * n, n, replace=False)).astype(np.int64)
     a, b = both(lambda: list(group_by(values, idx)))
     assert_same(a, b)
+
+
+@settings(max_examples=60, deadline=None)
+@given(SEEDS, st.integers(0, 40), st.sampled_from([1, 2, 5, 1000, 10**9]))
+def test_groups_at(seed, n, span):
+    g = np.random.default_rng(seed)
+    full = g.integers(-1, span, 10 * n + 1).astype(np.int64)
+    idx = g.choice(10 * n + 1, n, replace=False).astype(np.int64)
+    a, b = both(lambda: groups_at(full, idx))
+    assert_same(a, b)
+    assert_same(a, groups(full[idx], idx))
 
 
 @settings(max_examples=40, deadline=None)
