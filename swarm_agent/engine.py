@@ -332,6 +332,8 @@ class Runner:
         #: agents under manual control (training): their top-level HFA does not transition.
         self.manual = np.zeros(n, dtype=bool)
         self._loose: dict[FeatureSpec, _Feature] = {}
+        #: id(spec) -> (spec, compiled): feature_values' lookups of the specs it was given
+        self._loose_ids: dict[int, tuple[FeatureSpec, _Feature]] = {}
         #: one object per distinct target ref and feature spec compiled: they key the per-tick
         #: caches, and a dict finds an identical key without calling the dataclass __eq__
         #: (equal refs bound in different states are otherwise distinct objects)
@@ -799,10 +801,17 @@ class Runner:
         Built-in flags read the agents' top-level flags (``@done``: the commanded behavior
         finished).
         """
-        f = self._loose.get(spec)
-        if f is None:
-            holder = HFA(name="_loose", states=(StateSpec("start"),), features=(spec,))
-            f = self._loose[spec] = self._compile_feature(holder, spec, {})
+        e = self._loose_ids.get(id(spec))  # (by id: FeatureSpec.__hash__ is a Python call)
+        if e is not None and e[0] is spec:
+            f = e[1]
+        else:
+            f = self._loose.get(spec)
+            if f is None:
+                holder = HFA(name="_loose", states=(StateSpec("start"),), features=(spec,))
+                f = self._loose[spec] = self._compile_feature(holder, spec, {})
+            if len(self._loose_ids) >= 4096:
+                self._loose_ids.clear()
+            self._loose_ids[id(spec)] = (spec, f)  # (holding spec: its id is not reused)
         return self._feature(f, None, np.asarray(idx, dtype=np.int64), {})
 
     # -- introspection ------------------------------------------------------------------------

@@ -307,10 +307,29 @@ def closest_ore(
     ctx: RobotContext, idx: np.ndarray, mined: Scalar | None = None, attached: Scalar | None = None
 ) -> TargetValues:
     """Closest perceived ore deposit; optional mined= / attached= booleans filter on its flags."""
+    # (the types in the key: 1 == 1.0 == True, but only the first two are booleans)
+    key = (type(mined), mined, type(attached), attached)
+    try:
+        seen = _ORE_SEEN.get(key)
+    except TypeError:  # an unhashable argument: _opt_bool's error
+        seen = _ore_seen(mined, attached)
+    if seen is None:
+        seen = _ore_seen(mined, attached)
+        if len(_ORE_SEEN) < 64:
+            _ORE_SEEN[key] = seen
+    return _closest(ctx, idx, seen)
+
+
+#: closest_ore's filters by argument values: parsing them costs four Python-level calls, and
+#: every tick asks again with the same few values
+_ORE_SEEN: dict[tuple[type, Scalar | None, type, Scalar | None], Seen] = {}
+
+
+def _ore_seen(mined: Scalar | None, attached: Scalar | None) -> Seen:
     m, a = _opt_bool(mined, "mined"), _opt_bool(attached, "attached")
     ms, mc = _flag_bits(m, PerceptFlag.MINED)
     as_, ac = _flag_bits(a, PerceptFlag.ATTACHED)
-    return _closest(ctx, idx, _seen((True, (_ORE,)), None, ms | as_, mc | ac))
+    return _seen((True, (_ORE,)), None, ms | as_, mc | ac)
 
 
 @MINING.target("ClosestMinedOre")
