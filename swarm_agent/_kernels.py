@@ -539,6 +539,18 @@ def face_angles(ang, ok, idx, face):
 
 
 @_jit
+def claim(valid, d, radius, idx, ident, code, action, target, near):
+    """``near = valid & (d <= radius[idx])``, then ``action[idx]`` / ``target[idx]`` ``code``
+    / ``ident`` where near, NONE (0) / -1 elsewhere (Shield's and Attach's np.where chain)."""
+    for i in range(len(idx)):
+        r = idx[i]
+        on = valid[i] and d[i] <= radius[r]
+        near[i] = on
+        action[r] = code if on else 0
+        target[r] = ident[i] if on else -1
+
+
+@_jit
 def approach(
     tpos,
     valid,

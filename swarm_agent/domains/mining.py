@@ -143,6 +143,29 @@ def _face(ctx: RobotContext, idx: np.ndarray, ok: np.ndarray, v: np.ndarray) -> 
     ctx.act.face[idx] = np.where(ok, _angle(v), np.nan)
 
 
+def _claim(
+    ctx: RobotContext,
+    idx: np.ndarray,
+    tv: TargetValues,
+    d: np.ndarray,
+    radius: np.ndarray,
+    code: Action,
+) -> np.ndarray:
+    """Action ``code`` on the target where it is valid and within ``radius`` (distance ``d``),
+    else none; returns where. With the kernels one call for the seven numpy ones below."""
+    kern = accel.loaded or accel.kernels()
+    if kern is not None and d.dtype == np.float64:
+        near = np.empty(len(idx), dtype=bool)
+        a = ctx.act
+        rows = np.asarray(idx, dtype=np.int64)
+        kern.claim(tv.valid, d, radius, rows, tv.ident, int(code), a.action, a.target, near)
+        return near
+    on = tv.valid & (d <= radius[idx])
+    ctx.act.action[idx] = np.where(on, int(code), int(Action.NONE))
+    ctx.act.target[idx] = np.where(on, tv.ident, -1)
+    return on
+
+
 def _opt_bool(v: Scalar | None, name: str) -> bool | None:
     if v is None:
         return None
@@ -694,9 +717,7 @@ def shield(
     k = len(idx)
     tv, th = _tv(targets, "target", k), _tv(targets, "threat", k)
     _, d = _guard(ctx, idx, tv, th, float(distance), 1.0)
-    on = tv.valid & (d <= ctx.shield_radius[idx])
-    ctx.act.action[idx] = np.where(on, int(Action.SHIELD), int(Action.NONE))
-    ctx.act.target[idx] = np.where(on, tv.ident, -1)
+    _claim(ctx, idx, tv, d, ctx.shield_radius, Action.SHIELD)
 
 
 @MINING.behavior("Attack", params=("target",))
@@ -743,10 +764,8 @@ def attach(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValue
     """Go to the deposit and attach to it once within reach."""
     tv = _tv(targets, "target", len(idx))
     v, d = _rel(ctx, idx, tv)
-    near = tv.valid & (d <= ctx.reach[idx])
+    near = _claim(ctx, idx, tv, d, ctx.reach, Action.ATTACH)
     _move(ctx, idx, v * (~near)[:, None])
-    ctx.act.action[idx] = np.where(near, int(Action.ATTACH), int(Action.NONE))
-    ctx.act.target[idx] = np.where(near, tv.ident, -1)
 
 
 @MINING.behavior("Mine")
