@@ -8,6 +8,9 @@ paper profile's projected wall time on this machine (50 runs x 100,000 steps x 1
 configurations over 2 cores, from per-configuration step rates).
 
     python benchmarks/bench_mining_learned.py [--warmup 200] [--steps 300]
+
+Last, the large map with 4 hierarchy teams is measured again part by part (world sense and
+step, robots, controllers, learned archers), each as a multiple of the bare pymunk step.
 """
 
 from __future__ import annotations
@@ -47,6 +50,58 @@ def measure(map_name: str, teams: int, behavior: str, warmup: int, steps: int) -
     return {"tick_ms": t * 1e3, "bare_ms": b * 1e3, "ratio": t / b, "steps_per_s": 1.0 / t}
 
 
+def parts(map_name: str, teams: int, behavior: str, warmup: int, steps: int) -> None:
+    """Where one configuration's tick goes: the world (sense, step) and the decision layer
+    (robots, controllers, learned archers), each as a multiple of the bare pymunk step."""
+    lib = load_library()
+    batch = build(map_name=map_name, teams=teams, behavior=behavior, seed=1, library=lib)
+    world = batch.world
+    for _ in range(warmup):
+        batch.step()
+    spent: dict[str, float] = {}
+    series: dict[str, list[float]] = {}
+
+    def timed(obj: object, name: str, label: str) -> None:
+        fn = getattr(obj, name)
+
+        def wrapper(*a: object, **k: object) -> object:
+            t0 = time.perf_counter()
+            out = fn(*a, **k)
+            spent[label] = spent.get(label, 0.0) + time.perf_counter() - t0
+            return out
+
+        setattr(obj, name, wrapper)  # instance attribute: shadows the method for this run
+
+    timed(world, "sense", "world.sense")
+    timed(world, "step", "world.step")
+    timed(batch.robots, "observe", "robots.observe")
+    timed(batch.robots, "step", "robots.step")
+    if batch.hierarchy is not None:
+        timed(batch.hierarchy, "step_controllers", "controllers")
+    if batch.archer_runtime is not None:
+        timed(batch.archer_runtime, "tick", "archers (learned)")
+    mirror = mirror_space(world)
+    buf = pb.Buffer()
+    io = np.zeros_like(world._physics._io)
+    buf.set_float_buf(io)
+    bare = []
+    for _ in range(steps):
+        spent.clear()
+        batch.step()
+        for k, v in spent.items():
+            series.setdefault(k, []).append(v)
+        mirror_input(world, io)
+        pb.set_space_bodies(mirror, FIELDS, buf)
+        t0 = time.perf_counter()
+        mirror.step(1.0)
+        bare.append(time.perf_counter() - t0)
+    b = statistics.median(bare)
+    print(f"parts of {map_name} / {teams} {behavior} (median us, x bare pymunk {b * 1e6:.0f} us):")
+    for k, v in series.items():
+        m = statistics.median(v)
+        print(f"  {k:<18} {m * 1e6:7.0f}  {m / b:5.2f}x")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--warmup", type=int, default=200)
@@ -64,6 +119,7 @@ def main() -> None:
                       f"{r['bare_ms']:9.3f} {r['ratio']:6.1f} {r['steps_per_s']:8.0f}")  # fmt: skip
     seconds = sum(50 * 100_000 / s for s in rates.values()) / 2  # two cores
     print(f"paper profile (50 x 100,000 steps x 12 configs, 2 cores): {seconds / 3600:.0f} h")
+    parts("large", 4, "hierarchy", args.warmup, args.steps)
 
 
 if __name__ == "__main__":
