@@ -392,40 +392,19 @@ def percept_targets(best, idx, pos, p_rel, p_id):
 def rel(tpos, valid, pos, idx, v, d):
     """``mining._rel`` into ``v`` (k, 2) and ``d`` (k,): vectors to the targets (zero where
     invalid or non-finite), lengths."""
-    k = len(idx)
-    for i in range(k):
-        x = 0.0
-        y = 0.0
-        if valid[i]:
-            r = idx[i]
-            x = tpos[i, 0] - pos[r, 0]
-            y = tpos[i, 1] - pos[r, 1]
-            if x - x != 0.0:  # NaN or infinite
-                x = 0.0
-            if y - y != 0.0:
-                y = 0.0
-        v[i, 0] = x
-        v[i, 1] = y
-        d[i] = math.hypot(x, y)
+    for i in range(len(idx)):
+        v[i, 0], v[i, 1], d[i] = _rel_row(tpos, valid, pos, idx, i)
 
 
 @_jit
 def target_distance(tpos, valid, pos, idx, radius, use_radius, none_value, out):
     """``np.where(valid, d, none)`` (or ``|d - radius|`` for ``d``) of :func:`rel`'s lengths,
     into ``out`` (k,)."""
-    k = len(idx)
-    for i in range(k):
+    for i in range(len(idx)):
         if not valid[i]:
             out[i] = none_value
             continue
-        r = idx[i]
-        x = tpos[i, 0] - pos[r, 0]
-        y = tpos[i, 1] - pos[r, 1]
-        if x - x != 0.0:  # NaN or infinite
-            x = 0.0
-        if y - y != 0.0:
-            y = 0.0
-        d = math.hypot(x, y)
+        d = _rel_row(tpos, valid, pos, idx, i)[2]
         out[i] = abs(d - radius) if use_radius else d
 
 
@@ -451,14 +430,7 @@ def finite_diff(a, b):
     out = np.empty((k, 2))
     for i in range(k):
         for j in range(2):
-            v = a[i, j] - b[i, j]
-            if v != v:
-                v = 0.0
-            elif v == np.inf:
-                v = _FMAX
-            elif v == -np.inf:
-                v = -_FMAX
-            out[i, j] = v
+            out[i, j] = _finite(a[i, j] - b[i, j])
     return out
 
 
@@ -483,14 +455,7 @@ def unit(v, d, fallback, has_fallback, u):
 def move(vel, idx, disp, speed):
     """``mining._move``: ``vel[idx] = disp`` shortened to each agent's speed."""
     for i in range(len(idx)):
-        r = idx[i]
-        dx = disp[i, 0]
-        dy = disp[i, 1]
-        dd = math.hypot(dx, dy)
-        sp = speed[r]
-        scale = sp / max(dd, 1e-12) if dd > sp else 1.0
-        vel[r, 0] = dx * scale
-        vel[r, 1] = dy * scale
+        _move_row(vel, idx[i], disp[i, 0], disp[i, 1], speed)
 
 
 @_jit

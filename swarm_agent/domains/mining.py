@@ -21,6 +21,7 @@ import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import ModuleType
 
 import numpy as np
 
@@ -534,6 +535,40 @@ def move_away(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetVa
     ctx.act.vel[idx] = u * ctx.speed[idx, None]
 
 
+def _approach(
+    ctx: RobotContext,
+    kern: ModuleType,
+    idx: np.ndarray,
+    tv: TargetValues,
+    distance: float,
+    inside: float,
+    code: int,
+) -> None:
+    """Follow (``inside`` < 0) or Attack on the kernel path: one fused ``approach`` call for
+    the move, range test and action, then the facing angles from numpy's ``arctan2``."""
+    v, ok = np.empty((len(idx), 2)), np.empty(len(idx), dtype=bool)
+    a = ctx.act
+    rows = np.asarray(idx, dtype=np.int64)
+    kern.approach(
+        tv.pos,
+        tv.valid,
+        tv.ident,
+        ctx.frame.pos,
+        rows,
+        distance,
+        ctx.attack_range,
+        inside,
+        a.vel,
+        ctx.speed,
+        v,
+        ok,
+        a.action,
+        a.target,
+        code,
+    )
+    _face(ctx, rows, ok, v)
+
+
 @MINING.behavior("Follow", params=("target",), args=("distance",))
 def follow(
     ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], distance: Scalar = 20.0
@@ -542,27 +577,7 @@ def follow(
     tv = _tv(targets, "target", len(idx))
     kern = accel.loaded or accel.kernels()
     if kern is not None:  # one fused call for the dozen numpy calls below but the angles
-        v, ok = np.empty((len(idx), 2)), np.empty(len(idx), dtype=bool)
-        a = ctx.act
-        rows = np.asarray(idx, dtype=np.int64)
-        kern.approach(
-            tv.pos,
-            tv.valid,
-            tv.ident,
-            ctx.frame.pos,
-            rows,
-            float(distance),
-            ctx.attack_range,
-            -1.0,
-            a.vel,
-            ctx.speed,
-            v,
-            ok,
-            a.action,
-            a.target,
-            0,
-        )
-        _face(ctx, rows, ok, v)
+        _approach(ctx, kern, idx, tv, float(distance), -1.0, 0)
         return
     v, d = _rel(ctx, idx, tv)
     gap = np.maximum(d - float(distance), 0.0)
@@ -726,27 +741,7 @@ def attack(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValue
     tv = _tv(targets, "target", len(idx))
     kern = accel.loaded or accel.kernels()
     if kern is not None:  # one fused call for the numpy calls below but the angles
-        v, ok = np.empty((len(idx), 2)), np.empty(len(idx), dtype=bool)
-        a = ctx.act
-        rows = np.asarray(idx, dtype=np.int64)
-        kern.approach(
-            tv.pos,
-            tv.valid,
-            tv.ident,
-            ctx.frame.pos,
-            rows,
-            0.0,
-            ctx.attack_range,
-            0.8,
-            a.vel,
-            ctx.speed,
-            v,
-            ok,
-            a.action,
-            a.target,
-            int(Action.ATTACK),
-        )
-        _face(ctx, rows, ok, v)
+        _approach(ctx, kern, idx, tv, 0.0, 0.8, int(Action.ATTACK))
         return
     v, d = _rel(ctx, idx, tv)
     rng_ = ctx.attack_range[idx]
