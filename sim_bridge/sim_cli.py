@@ -42,6 +42,7 @@ _RUN_EPILOG = """example:
 _RENDER_EPILOG = """example:
   swarm sim render run.npz --out frame.png --step 400 --vision
   swarm sim render run.npz --gif run.gif
+  swarm sim render fleet.mcap --out frame.png   # a 'swarm record --world W' recording
 """
 
 
@@ -89,7 +90,7 @@ def register(subparsers: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog=_RENDER_EPILOG,
     )
-    r.add_argument("file", help="recording made by 'swarm sim run --record'")
+    r.add_argument("file", help="recording: 'swarm sim run --record' .npz or 'swarm record' .mcap")
     r.add_argument("--out", metavar="FRAME.png", help="write one frame as PNG")
     r.add_argument("--step", type=int, metavar="K", help="tick to draw (default: last)")
     r.add_argument("--vision", action="store_true", help="draw vision circles")
@@ -175,6 +176,10 @@ def run_world(
 #: host's package, which this one may not import. Same keywords as :func:`simulate`.
 LIBRARY_RUNNER: Callable[..., dict[str, Any]] | None = None
 
+#: Loads a networked recording (``swarm record``'s .mcap) as a Recording; installed by the
+#: composition root like LIBRARY_RUNNER (the MCAP reader lives outside this package).
+MCAP_LOADER: Callable[[str], Any] | None = None
+
 
 def run(args: argparse.Namespace) -> int:
     """``swarm sim run``."""
@@ -233,7 +238,12 @@ def run_render(args: argparse.Namespace) -> int:
     from sim_bridge.mining.render import save_gif, save_png
 
     try:
-        rec = load_recording(args.file)
+        if args.file.endswith(".mcap"):
+            if MCAP_LOADER is None:
+                raise RecordingError(f"{args.file}: no MCAP reader installed (pip install mcap)")
+            rec = MCAP_LOADER(args.file)
+        else:
+            rec = load_recording(args.file)
     except RecordingError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

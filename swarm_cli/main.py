@@ -24,6 +24,9 @@ SUBCOMMANDS: dict[str, str] = {
     "up": "swarm_cli.up",
     "experiment": "swarm_cli.experiment",
     "train": "swarm_cli.train_cli",
+    "record": "swarm_cli.record",
+    "replay": "swarm_cli.record",
+    "demos": "swarm_cli.demos",
 }
 
 

@@ -53,7 +53,18 @@ def library_run(
     )
 
 
+def _load_mcap(path: str) -> Any:
+    from sim_bridge.mining.record import RecordingError
+
+    try:
+        from swarm_record.world_view import recording_from_mcap
+    except ImportError as exc:  # the optional 'record' extra is not installed
+        raise RecordingError(f"{path}: reading MCAP needs the 'record' extra ({exc})") from None
+    return recording_from_mcap(path)
+
+
 def register(sub: Any) -> None:
-    """Add ``swarm sim`` with library behaviors available to ``run``."""
+    """Add ``swarm sim`` with library behaviors available to ``run`` and MCAP to ``render``."""
     sim_cli.LIBRARY_RUNNER = library_run
+    sim_cli.MCAP_LOADER = _load_mcap
     sim_cli.register(sub)

@@ -1,0 +1,109 @@
+"""A recorded world as a batch :class:`~sim_bridge.mining.record.Recording`, for the renderer.
+
+``swarm sim render run.mcap`` draws the world from the recording's ``sim/<world>/snapshot``
+messages (positions, headings, health, types, ore deposits) and, where present, the snapshot's
+``x_team`` / ``x_ore_team`` extensions and the recorded ``sim/<world>/info`` reply (teams, map
+size), so a networked run is drawn exactly like a batch run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from sim_bridge.mining.constants import MiningConfig
+from sim_bridge.mining.record import RECORD_FORMAT, Recording, RecordingError
+from swarm_agent.domains.mining_types import ObjType
+from swarm_record.mcap_io import read_recording
+
+__all__ = ["recording_from_mcap"]
+
+
+def _config(map_size: float | None) -> MiningConfig:
+    for cfg in (MiningConfig.small(), MiningConfig.large()):
+        if map_size is None or cfg.map_size == map_size:
+            return cfg
+    return dataclasses.replace(MiningConfig.small(), map_size=float(map_size))
+
+
+def recording_from_mcap(path: str | Path, world: str | None = None) -> Recording:
+    """Every snapshot of ``world`` (default: the recorded world) as a Recording.
+
+    Raises RecordingError for a file without snapshots, or whose snapshots change bodies.
+    """
+    try:
+        f = read_recording(path)
+    except (OSError, ValueError) as exc:
+        raise RecordingError(f"{path}: {exc}") from None
+    w = world or f.world
+    if not w:
+        raise RecordingError(f"{path}: no world was recorded (swarm record --world W)")
+    snaps = [
+        json.loads(m.data)
+        for m in f.messages
+        if m.topic == f"sim/{w}/snapshot" and m.schema == "snapshot"
+    ]
+    if not snaps:
+        raise RecordingError(
+            f"{path}: no sim/{w}/snapshot messages (serve the world with --snapshot-every K)"
+        )
+    info = next(
+        (
+            json.loads(m.data)
+            for m in reversed(f.messages)
+            if m.topic == f"sim/{w}/info" and m.schema == "sim_info"
+        ),
+        {},
+    )
+    cfg = _config(info.get("map_size"))
+    first = snaps[0]
+    ids, n = first["ids"], len(first["ids"])
+    snaps = [s for s in snaps if s["ids"] == ids]  # a restarted world with other bodies: skip
+    try:
+        kind = np.array([int(ObjType[t.upper()]) for t in first["types"]], dtype=np.int64)
+    except KeyError as exc:
+        raise RecordingError(f"{path}: snapshot type {exc} is not a mining type") from None
+    if "x_team" in first and len(first["x_team"]) == n:
+        team = np.array(first["x_team"], dtype=np.int64)
+    else:
+        by_id = {r.get("id"): r.get("team", 0) for r in info.get("robots", [])}
+        team = np.array([int(by_id.get(i, -1)) for i in ids], dtype=np.int64)
+    t = len(snaps)
+    health = np.array([s["health"] for s in snaps], dtype=np.float32).reshape(t, n)
+    deps = [s["deposits"] for s in snaps]
+    k = min(len(d) for d in deps)
+    dep_pos = np.array([[d[1:3] for d in ds[:k]] for ds in deps], dtype=np.float32).reshape(t, k, 2)
+    dep_ore = np.array([[d[3] for d in ds[:k]] for ds in deps], dtype=np.float32).reshape(t, k)
+    ore_team = []
+    for s, ore in zip(snaps, dep_ore):
+        x = s.get("x_ore_team")
+        ore_team.append(x if isinstance(x, list) else [float(np.sum(cfg.deposit_ore - ore))])
+    width = max(len(x) for x in ore_team)
+    header = {
+        "format": RECORD_FORMAT,
+        "config": cfg.to_dict(),
+        "teams": [],
+        "seed": None,
+        "every": 0,
+        "n_mining": int(np.sum(kind != ObjType.ARCHER)),
+        "source": str(path),
+    }
+    return Recording(
+        header=header,
+        type=kind,
+        team=team,
+        spawn=np.zeros((0, 2), dtype=np.float32),
+        ticks=np.array([s["tick"] for s in snaps], dtype=np.int64),
+        pos=np.stack([np.array([s["x"], s["y"]], dtype=np.float32).T for s in snaps]),
+        heading=np.array([s["theta"] for s in snaps], dtype=np.float32).reshape(t, n),
+        health=health,
+        disabled=health <= 0.0,
+        mining=np.zeros((t, n), dtype=bool),
+        dep_pos=dep_pos,
+        dep_ore=dep_ore,
+        dep_mined=dep_ore < cfg.deposit_ore,
+        ore_team=np.array([x + [0.0] * (width - len(x)) for x in ore_team], dtype=np.float64),
+    )
