@@ -9,6 +9,7 @@ from pathlib import Path
 import jsonschema
 import pytest
 from mcap.exceptions import McapError
+from mcap.reader import make_reader
 
 from swarm_agent.wire import (
     Actuate,
@@ -171,22 +172,23 @@ def test_a_file_cut_anywhere_reads_up_to_its_last_complete_chunk(tmp_path: Path)
     sink = McapSink(path, schemas=all_schemas(), metadata={"fleet": "f", "world": "w"})
     key = "swarm/f/agent/a1/state"
     state = json.dumps(decode_payload(key, EXAMPLES[key].to_wire())[1]).encode()
-    ends = []
     for chunk in range(6):
         for i in range(20):
             sink.write("swarm/f/agent/a1/state", "state", state, 10**18 + chunk * 100 + i)
         sink.flush()
-        ends.append(path.stat().st_size)
     sink.close()
     data = path.read_bytes()
     assert read_recording(path).complete and len(read_recording(path).messages) == 120
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None and len(summary.chunk_indexes) == 6
+    ends = [c.chunk_start_offset + c.chunk_length for c in summary.chunk_indexes]
     cut = tmp_path / "cut.mcap"
     for n in range(ends[0] // 2, len(data) - 1, 97):
         cut.write_bytes(data[:n])
         f = read_recording(cut)
-        whole = sum(1 for e in ends if e <= n)
         assert not f.complete and f.problem
-        assert len(f.messages) == 20 * whole, n
+        assert len(f.messages) == 20 * sum(1 for e in ends if e <= n), n  # whole chunks only
     cut.write_bytes(data[:30])
     with pytest.raises(McapError):
         read_recording(cut)
