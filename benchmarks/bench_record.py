@@ -134,8 +134,10 @@ def main() -> int:
                 text=True,
             )
             assert rec.stdout is not None
-            while "RECORD_READY" not in rec.stdout.readline():
-                pass
+            while "RECORD_READY" not in (line := rec.stdout.readline()):
+                if not line:
+                    print("swarm record exited before RECORD_READY")
+                    return 1
             b_runs.append(_window(pids, args.seconds, rec.pid))
             rec.send_signal(signal.SIGTERM)
             done = rec.communicate(timeout=60)[0]

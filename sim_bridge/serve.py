@@ -375,10 +375,7 @@ class SimServer:
                 for k, (p, o) in enumerate(zip(s.dep_pos.tolist(), s.dep_ore.tolist()))
             ),
         )
-        # extensions a recording is drawn from (swarm sim render run.mcap): team per body (-1
-        # for archers) and ore mined per team; decoders ignore x_ fields
-        ext = {"x_team": s.team.tolist(), "x_ore_team": [float(x) for x in s.ore_team.tolist()]}
-        self._snap_pub.put(packb({"v": 1, "t": Snapshot.TAG, **snap.to_map(), **ext}))
+        self._snap_pub.put(snap.to_wire(check=False))
 
     # -- the loop -----------------------------------------------------------------------------
     def _wait_lockstep(self, frame: SensorFrame, stop: threading.Event) -> None:

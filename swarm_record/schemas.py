@@ -10,17 +10,24 @@ to name and plot fields. Bytes inside free-form values become ``{"$bytes": "<bas
 from __future__ import annotations
 
 import base64
+import dataclasses
 import json
 import math
+import types
+import typing
 from collections.abc import Mapping
 from typing import Any
+
+from swarm_agent.wire.messages import ACTION_KINDS, MESSAGE_TYPES, STATUS_BASES, TRAIN_OPS, Message
 
 __all__ = [
     "LIVELINESS_SCHEMA",
     "REJECT_SCHEMA",
     "SCHEMAS",
     "SCHEMA_ENCODING",
+    "annotation_schema",
     "from_json_value",
+    "message_schema",
     "schema_bytes",
     "to_json_value",
 ]
@@ -69,213 +76,212 @@ _TARGET_REF = {
 }
 _GROUP_OR_NODE: dict[str, Any] = {"type": "object"}  # recursive NODE: checked by the decoder
 
-SCHEMAS: dict[str, dict[str, Any]] = {
-    "state": _message(
-        "state",
-        "AgentState",
-        {
-            "id": _ID,
-            "type": _TYPE,
-            "tick": _NAT,
-            "ts": _NUM,
-            "stack": _STACK,
-            "flags": _FLAGS,
-            "features": _FEATURES,
-            "pose": _POSE,
-            "cmd_seq": {"type": "integer", "minimum": -1},
-            "status": {
-                "type": "string",
-                "pattern": "^(ok|idle|safe|training|failed)(:[A-Za-z0-9_.-]{1,64})?$",
-            },
+#: hand-refined field schemas (patterns, ranges) per message tag; other fields are derived
+#: from the dataclass annotations, so a field added to a message gets a schema too
+_REFINED: dict[str, dict[str, Any]] = {
+    "state": {
+        "id": _ID,
+        "type": _TYPE,
+        "tick": _NAT,
+        "ts": _NUM,
+        "stack": _STACK,
+        "flags": _FLAGS,
+        "features": _FEATURES,
+        "pose": _POSE,
+        "cmd_seq": {"type": "integer", "minimum": -1},
+        "status": {
+            "type": "string",
+            "pattern": f"^({'|'.join(STATUS_BASES)})(:[A-Za-z0-9_.-]{{1,64}})?$",
         },
-    ),
-    "cmd": _message(
-        "cmd",
-        "Command",
-        {
-            "seq": _NAT,
-            "behavior": _ID,
-            "bindings": {
-                "type": "object",
-                "maxProperties": 16,
-                "additionalProperties": _TARGET_REF,
-            },
-            "issued_by": {"type": "string", "pattern": "^[A-Za-z0-9_@/:.-]{1,128}$"},
-            "ts": _NUM,
-            "ttl": {"type": ["number", "null"], "exclusiveMinimum": 0},
-            "report": {"type": "array", "maxItems": 32, "items": _FREE},
-        },
-    ),
-    "role": _message(
-        "role",
-        "Role",
-        {
-            "id": _ID,
-            "type": _TYPE,
-            "hierarchy_version": _NAT,
-            "path": {"type": "string", "maxLength": 256},
-            "group": {"type": "integer", "minimum": -1},
-            "index": {"type": "integer", "minimum": -1},
-            "controller": {"anyOf": [{"const": ""}, _CTRL]},
-        },
-    ),
-    "hierarchy": _message(
-        "hierarchy",
-        "HierarchySnapshot",
-        {
-            "version": _NAT,
-            "root": {"anyOf": [{"type": "null"}, _GROUP_OR_NODE]},
-            "allocated": {"type": "object", "additionalProperties": _NAT},
-            "unallocated": {"type": "object", "additionalProperties": _NAT},
-        },
-    ),
-    "library": _message(
-        "library",
-        "LibraryEntry",
-        {
-            "name": _ID,
-            "version": {"type": "integer", "minimum": 1},
-            "kind": {"enum": ["hfa", "joint"]},
-            "doc": _FREE,
-            "sha256": {"type": "string", "pattern": "^[0-9a-f]{64}$"},
-        },
-    ),
-    "controller_state": _message(
-        "controller_state",
-        "ControllerState",
-        {
-            "id": _CTRL,
-            "type": _NODE_TYPE,
-            "tick": _NAT,
-            "ts": _NUM,
-            "stack": _STACK,
-            "features": _FEATURES,
-            "flags": _FLAGS,
-        },
-    ),
-    "sensors": _message(
-        "sensors",
-        "Sensors",
-        {
-            "id": _ID,
-            "type": _TYPE,
-            "tick": _NAT,
-            "pose": _POSE,
-            "vel": _VEL,
-            "health": _NUM,
-            "max_health": {"type": "number", "minimum": 0},
-            "disabled": _BOOL,
-            "perception": {
-                "type": "array",
-                "maxItems": 512,
-                "items": {
-                    "type": "array",
-                    "prefixItems": [_TYPE, _ID, _NUM, _NUM, {"type": "number", "minimum": 0}],
-                    "minItems": 5,
-                    "maxItems": 5,
-                },
-            },
-            "extra": {"type": "object", "maxProperties": 64, "additionalProperties": _NUM},
-        },
-    ),
-    "actuate": _message(
-        "actuate",
-        "Actuate",
-        {
-            "id": _ID,
-            "tick": _NAT,
-            "vel": _VEL,
-            "action": {
-                "type": "object",
-                "properties": {
-                    "kind": {
-                        "enum": ["none", "attack", "shield", "attach", "follow", "mine", "detach"]
-                    },
-                    "target": _ID,
-                },
-                "required": ["kind"],
-            },
-        },
-    ),
-    "clock": _message(
-        "clock",
-        "Clock",
-        {
-            "tick": _NAT,
-            "ts": {"type": "number", "minimum": 0},
-            "mode": {"enum": ["realtime", "lockstep"]},
-            "dt": {"type": "number", "exclusiveMinimum": 0},
-        },
-    ),
-    "host_tick": _message(
-        "host_tick",
-        "HostTick",
-        {
-            "tick": _NAT,
-            "ts": _NUM,
-            "seqs": {"type": "object", "additionalProperties": _NAT},
-        },
-    ),
-    "snapshot": _message(
-        "snapshot",
-        "Snapshot",
-        {
-            "tick": _NAT,
-            "ts": {"type": "number", "minimum": 0},
-            "ids": {"type": "array", "items": _ID, "maxItems": 1 << 16},
-            "types": {"type": "array", "items": _TYPE, "maxItems": 1 << 16},
-            "x": _COLUMN,
-            "y": _COLUMN,
-            "theta": _COLUMN,
-            "health": _COLUMN,
-            "deposits": {
-                "type": "array",
-                "items": {
-                    "type": "array",
-                    "prefixItems": [_ID, _NUM, _NUM, {"type": "number", "minimum": 0}],
-                    "minItems": 4,
-                    "maxItems": 4,
-                },
-            },
-        },
-    ),
-    "train_req": _message(
-        "train_req",
-        "TrainRequest",
-        {
-            "sid": _ID,
-            "op": {"enum": ["start", "switch", "keep", "undo", "fit", "save", "stop"]},
-            "args": _FREE,
-        },
-    ),
-    "train_rep": _message(
-        "train_rep",
-        "TrainReply",
-        {"ok": _BOOL, "error": {"type": "string", "maxLength": 4096}, "data": _FREE},
-    ),
-    "train_event": _message(
-        "train_event",
-        "TrainEvent",
-        {"sid": _ID, "seq": _NAT, "kind": _ID, "ts": _NUM, "data": _FREE},
-    ),
-    # sim/<world>/info: a plain map (docs/protocol.md §8), validated by sim_bridge's decode_info
-    "sim_info": {
-        "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": "SimInfo",
-        "type": "object",
-        "properties": {
-            "v": {"const": 1},
-            "world": _ID,
-            "tick": _NAT,
-            "map_size": {"type": "number", "minimum": 0},
-            "robots": {"type": "array", "items": {"type": "object"}},
-            "rejects": _NAT,
-            "ore": _NUM,
-            "ore_per_team": {"type": "array", "items": _NUM},
-        },
-        "required": ["v", "tick", "map_size", "robots"],
     },
+    "cmd": {
+        "seq": _NAT,
+        "behavior": _ID,
+        "bindings": {
+            "type": "object",
+            "maxProperties": 16,
+            "additionalProperties": _TARGET_REF,
+        },
+        "issued_by": {"type": "string", "pattern": "^[A-Za-z0-9_@/:.-]{1,128}$"},
+        "ts": _NUM,
+        "ttl": {"type": ["number", "null"], "exclusiveMinimum": 0},
+        "report": {"type": "array", "maxItems": 32, "items": _FREE},
+    },
+    "role": {
+        "id": _ID,
+        "type": _TYPE,
+        "hierarchy_version": _NAT,
+        "path": {"type": "string", "maxLength": 256},
+        "group": {"type": "integer", "minimum": -1},
+        "index": {"type": "integer", "minimum": -1},
+        "controller": {"anyOf": [{"const": ""}, _CTRL]},
+    },
+    "hierarchy": {
+        "version": _NAT,
+        "root": {"anyOf": [{"type": "null"}, _GROUP_OR_NODE]},
+        "allocated": {"type": "object", "additionalProperties": _NAT},
+        "unallocated": {"type": "object", "additionalProperties": _NAT},
+    },
+    "library": {
+        "name": _ID,
+        "version": {"type": "integer", "minimum": 1},
+        "kind": {"enum": ["hfa", "joint"]},
+        "doc": _FREE,
+        "sha256": {"type": "string", "pattern": "^[0-9a-f]{64}$"},
+    },
+    "controller_state": {
+        "id": _CTRL,
+        "type": _NODE_TYPE,
+        "tick": _NAT,
+        "ts": _NUM,
+        "stack": _STACK,
+        "features": _FEATURES,
+        "flags": _FLAGS,
+    },
+    "sensors": {
+        "id": _ID,
+        "type": _TYPE,
+        "tick": _NAT,
+        "pose": _POSE,
+        "vel": _VEL,
+        "health": _NUM,
+        "max_health": {"type": "number", "minimum": 0},
+        "disabled": _BOOL,
+        "perception": {
+            "type": "array",
+            "maxItems": 512,
+            "items": {
+                "type": "array",
+                "prefixItems": [_TYPE, _ID, _NUM, _NUM, {"type": "number", "minimum": 0}],
+                "minItems": 5,
+                "maxItems": 5,
+            },
+        },
+        "extra": {"type": "object", "maxProperties": 64, "additionalProperties": _NUM},
+    },
+    "actuate": {
+        "id": _ID,
+        "tick": _NAT,
+        "vel": _VEL,
+        "action": {
+            "type": "object",
+            "properties": {
+                "kind": {"enum": list(ACTION_KINDS)},
+                "target": _ID,
+            },
+            "required": ["kind"],
+        },
+    },
+    "clock": {
+        "tick": _NAT,
+        "ts": {"type": "number", "minimum": 0},
+        "mode": {"enum": ["realtime", "lockstep"]},
+        "dt": {"type": "number", "exclusiveMinimum": 0},
+    },
+    "host_tick": {
+        "tick": _NAT,
+        "ts": _NUM,
+        "seqs": {"type": "object", "additionalProperties": _NAT},
+    },
+    "snapshot": {
+        "tick": _NAT,
+        "ts": {"type": "number", "minimum": 0},
+        "ids": {"type": "array", "items": _ID, "maxItems": 1 << 16},
+        "types": {"type": "array", "items": _TYPE, "maxItems": 1 << 16},
+        "x": _COLUMN,
+        "y": _COLUMN,
+        "theta": _COLUMN,
+        "health": _COLUMN,
+        "deposits": {
+            "type": "array",
+            "items": {
+                "type": "array",
+                "prefixItems": [_ID, _NUM, _NUM, {"type": "number", "minimum": 0}],
+                "minItems": 4,
+                "maxItems": 4,
+            },
+        },
+    },
+    "train_req": {
+        "sid": _ID,
+        "op": {"enum": list(TRAIN_OPS)},
+        "args": _FREE,
+    },
+    "train_rep": {"ok": _BOOL, "error": {"type": "string", "maxLength": 4096}, "data": _FREE},
+    "train_event": {"sid": _ID, "seq": _NAT, "kind": _ID, "ts": _NUM, "data": _FREE},
 }
+
+_SIM_INFO: dict[str, Any] = {
+    # sim/<world>/info: a plain map (docs/protocol.md §8), validated by sim_bridge's decode_info
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "SimInfo",
+    "type": "object",
+    "properties": {
+        "v": {"const": 1},
+        "world": _ID,
+        "tick": _NAT,
+        "map_size": {"type": "number", "minimum": 0},
+        "robots": {"type": "array", "items": {"type": "object"}},
+        "rejects": _NAT,
+        "ore": _NUM,
+        "ore_per_team": {"type": "array", "items": _NUM},
+    },
+    "required": ["v", "tick", "map_size", "robots"],
+}
+
+
+def annotation_schema(tp: Any) -> dict[str, Any]:
+    """A JSON Schema for a message field's type annotation (str, int, tuples, maps, ...)."""
+    if tp is Any:
+        return {}
+    if tp is type(None):
+        return {"type": "null"}
+    simple = {str: "string", bool: "boolean", int: "integer", float: "number"}
+    if tp in simple:
+        return {"type": simple[tp]}
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (types.UnionType, typing.Union):
+        return {"anyOf": [annotation_schema(a) for a in args]}
+    if origin in (tuple, list):
+        if len(args) == 2 and args[1] is Ellipsis:
+            return {"type": "array", "items": annotation_schema(args[0])}
+        if origin is list:
+            return {"type": "array", "items": annotation_schema(args[0]) if args else {}}
+        return {
+            "type": "array",
+            "prefixItems": [annotation_schema(a) for a in args],
+            "minItems": len(args),
+            "maxItems": len(args),
+        }
+    if origin is dict:
+        return {"type": "object", "additionalProperties": annotation_schema(args[1])}
+    if dataclasses.is_dataclass(tp):
+        hints = typing.get_type_hints(tp)
+        return {
+            "type": "object",
+            "properties": {
+                f.name: annotation_schema(hints[f.name]) for f in dataclasses.fields(tp)
+            },
+        }
+    return {}
+
+
+def message_schema(cls: type[Message]) -> dict[str, Any]:
+    """The JSON Schema of one message class: refined fields, the rest from annotations."""
+    hints = typing.get_type_hints(cls)
+    refined = _REFINED.get(cls.TAG, {})
+    props = {
+        f.name: refined.get(f.name) or annotation_schema(hints[f.name])
+        for f in dataclasses.fields(cls)
+    }
+    return _message(cls.TAG, cls.__name__, props)
+
+
+SCHEMAS: dict[str, dict[str, Any]] = {
+    **{cls.TAG: message_schema(cls) for cls in MESSAGE_TYPES},
+    "sim_info": _SIM_INFO,
+}
+"""Schema name (the message tag, or ``sim_info``) -> JSON Schema."""
 
 LIVELINESS_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",

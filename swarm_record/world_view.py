@@ -1,9 +1,10 @@
 """A recorded world as a batch :class:`~sim_bridge.mining.record.Recording`, for the renderer.
 
 ``swarm sim render run.mcap`` draws the world from the recording's ``sim/<world>/snapshot``
-messages (positions, headings, health, types, ore deposits) and, where present, the snapshot's
-``x_team`` / ``x_ore_team`` extensions and the recorded ``sim/<world>/info`` reply (teams, map
-size), so a networked run is drawn exactly like a batch run.
+messages (positions, headings, health, types, ore deposits). Teams, knocked-out bodies, ore
+per team and the map size come from the snapshot where it carries them (``team``,
+``disabled``, ``ore``, ``map_size``), else from the recorded ``sim/<world>/info`` reply (teams
+of the robots, map size; health <= 0 as knocked out, ore mined as what the deposits lost).
 """
 
 from __future__ import annotations
@@ -58,29 +59,33 @@ def recording_from_mcap(path: str | Path, world: str | None = None) -> Recording
         ),
         {},
     )
-    cfg = _config(info.get("map_size"))
     first = snaps[0]
+    cfg = _config(first.get("map_size") or info.get("map_size"))
     ids, n = first["ids"], len(first["ids"])
     snaps = [s for s in snaps if s["ids"] == ids]  # a restarted world with other bodies: skip
     try:
         kind = np.array([int(ObjType[t.upper()]) for t in first["types"]], dtype=np.int64)
     except KeyError as exc:
         raise RecordingError(f"{path}: snapshot type {exc} is not a mining type") from None
-    if "x_team" in first and len(first["x_team"]) == n:
-        team = np.array(first["x_team"], dtype=np.int64)
+    if len(first.get("team", ())) == n:
+        team = np.array(first["team"], dtype=np.int64)
     else:
         by_id = {r.get("id"): r.get("team", 0) for r in info.get("robots", [])}
         team = np.array([int(by_id.get(i, -1)) for i in ids], dtype=np.int64)
     t = len(snaps)
     health = np.array([s["health"] for s in snaps], dtype=np.float32).reshape(t, n)
+    if all(len(s.get("disabled", ())) == n for s in snaps):
+        disabled = np.array([s["disabled"] for s in snaps], dtype=bool).reshape(t, n)
+    else:
+        disabled = health <= 0.0
     deps = [s["deposits"] for s in snaps]
     k = min(len(d) for d in deps)
     dep_pos = np.array([[d[1:3] for d in ds[:k]] for ds in deps], dtype=np.float32).reshape(t, k, 2)
     dep_ore = np.array([[d[3] for d in ds[:k]] for ds in deps], dtype=np.float32).reshape(t, k)
     ore_team = []
     for s, ore in zip(snaps, dep_ore):
-        x = s.get("x_ore_team")
-        ore_team.append(x if isinstance(x, list) else [float(np.sum(cfg.deposit_ore - ore))])
+        x = s.get("ore")
+        ore_team.append(x if isinstance(x, list) and x else [float(np.sum(cfg.deposit_ore - ore))])
     width = max(len(x) for x in ore_team)
     header = {
         "format": RECORD_FORMAT,
@@ -100,7 +105,7 @@ def recording_from_mcap(path: str | Path, world: str | None = None) -> Recording
         pos=np.stack([np.array([s["x"], s["y"]], dtype=np.float32).T for s in snaps]),
         heading=np.array([s["theta"] for s in snaps], dtype=np.float32).reshape(t, n),
         health=health,
-        disabled=health <= 0.0,
+        disabled=disabled,
         mining=np.zeros((t, n), dtype=bool),
         dep_pos=dep_pos,
         dep_ore=dep_ore,

@@ -207,3 +207,15 @@ def test_replay_renames_namespaces_and_refuses_the_recorded_fleet(tmp_path: Path
     Replayer(None, [f], ReplayConfig(fleet="f", same_fleet=True))  # type: ignore[arg-type]
     with pytest.raises(ReplayError, match="rate"):
         Replayer(None, [f], ReplayConfig(fleet="g", rate=0.0))  # type: ignore[arg-type]
+
+
+def test_every_field_of_every_message_type_has_a_schema() -> None:
+    # derived from the dataclasses: a field another change adds is covered without edits here
+    import dataclasses
+
+    from swarm_agent.wire.messages import MESSAGE_TYPES
+
+    for cls in MESSAGE_TYPES:
+        props = SCHEMAS[cls.TAG]["properties"]
+        assert set(props) == {"v", "t"} | {f.name for f in dataclasses.fields(cls)}, cls
+        assert SCHEMAS[cls.TAG]["title"] == cls.__name__
