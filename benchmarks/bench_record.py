@@ -162,6 +162,40 @@ def main() -> int:
             f"recording size: {statistics.median(mib_per_min):.1f} MiB per minute "
             f"(median; range {min(mib_per_min):.1f}-{max(mib_per_min):.1f})"
         )
+        light = tmp / "light.mcap"
+        rec = subprocess.run(
+            [
+                *SWARM,
+                "record",
+                "--fleet",
+                "mining",
+                "--world",
+                "w1",
+                "-o",
+                str(light),
+                "--progress",
+                "0",
+                "--skip",
+                "sensors",
+                "--duration",
+                str(args.seconds),
+                "--mode",
+                "client",
+                "--connect",
+                endpoint,
+            ],
+            cwd=REPO,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        res = json.loads(
+            next(x for x in rec.stdout.splitlines() if x.startswith("RECORD_DONE"))[12:]
+        )
+        print(
+            f"with --skip sensors: {res['bytes'] / 2**20 / (res['seconds'] / 60):.1f} MiB/minute"
+        )
         rp = subprocess.run(
             [
                 *SWARM,

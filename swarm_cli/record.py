@@ -32,6 +32,8 @@ examples:
   swarm record --fleet small --world small --connect tcp/127.0.0.1:7447 --mode client -o run.mcap
   swarm record --fleet f1 --connect tcp/127.0.0.1:7447 --mode client -o runs/f1.mcap \\
       --max-size 200 --rotate 5 --duration 600
+  swarm record --fleet mining --world w1 --skip sensors -o light.mcap --mode client \
+      --connect tcp/127.0.0.1:7447    # without per-robot perception: ~5x smaller
 """
 _REPLAY_EPILOG = """\
 examples:
@@ -89,6 +91,12 @@ def register(subparsers: Any) -> None:
         help="progress line interval (0: none)",
     )
     p.add_argument(
+        "--skip",
+        default="",
+        metavar="KINDS",
+        help="comma-separated key kinds not to record, e.g. sensors,actuate",
+    )
+    p.add_argument(
         "--no-catch-up",
         action="store_true",
         help="do not query hierarchy, library, controllers and sim info at start",
@@ -127,7 +135,6 @@ def register(subparsers: Any) -> None:
 
 def run_record(args: argparse.Namespace) -> int:
     """``swarm record``."""
-    from swarm_agent.wire.keys import KeyFormatError
     from swarm_record.recorder import RecordConfig, Recorder
 
     if args.max_size < 0 or not math.isfinite(args.max_size) or args.flush <= 0:
@@ -145,6 +152,7 @@ def run_record(args: argparse.Namespace) -> int:
         keep=args.rotate or 0,
         flush_s=args.flush,
         catch_up=not args.no_catch_up,
+        skip=frozenset(k.strip() for k in args.skip.split(",") if k.strip()),
     )
     stop = threading.Event()
     restore = install_signal_handlers(stop)
@@ -152,7 +160,7 @@ def run_record(args: argparse.Namespace) -> int:
         with open_session(options_from_args(args)) as session:
             try:
                 rec = Recorder(session, cfg)
-            except (KeyFormatError, OSError) as exc:
+            except (OSError, ValueError) as exc:  # a bad name (KeyFormatError), --skip, -o
                 print(f"swarm record: {exc}", file=sys.stderr)
                 return 2
             try:

@@ -145,6 +145,8 @@ class RecordConfig:
     flush_s: float = 1.0  # a chunk is closed at least this often: what a SIGKILL can lose
     queue: int = 1 << 17  # messages queued between Zenoh's threads and the writer (drop oldest)
     catch_up: bool = True  # query hierarchy, library, controller states and sim info at start
+    # key kinds not to record (e.g. "sensors": most of a mining fleet's bytes are perception)
+    skip: frozenset[str] = frozenset()
 
 
 class Recorder:
@@ -161,7 +163,10 @@ class Recorder:
             keys.validate_name(cfg.world, "world name")
         self.counter = RejectCounter()
         self.inbox: FifoInbox[tuple[int, int, str, str, bytes]] = FifoInbox(cfg.queue)
-        self.stats: dict[str, int] = {"messages": 0, "rejects": 0, "liveliness": 0}
+        self.stats: dict[str, int] = {"messages": 0, "rejects": 0, "liveliness": 0, "skipped": 0}
+        unknown = set(cfg.skip) - set(KIND_CLASSES) - {SIM_INFO}
+        if unknown:
+            raise ValueError(f"cannot skip unknown key kind(s) {sorted(unknown)}")
         self._latest: dict[str, tuple[str, bytes]] = {}  # sticky key -> (schema, json)
         self._live: dict[str, bytes] = {}  # live token key -> its liveliness JSON
         self.t_start = time.monotonic()
@@ -190,9 +195,13 @@ class Recorder:
         t = time.time_ns()
         if sample.kind != zenoh.SampleKind.PUT:
             return
+        key = str(sample.key_expr)
+        if self.cfg.skip and keys.key_kind(key) in self.cfg.skip:
+            self.stats["skipped"] += 1  # (a lost increment under a race only blurs a count)
+            return
         ts = sample.timestamp
         pub = t if ts is None else int(ts.get_time().timestamp() * 1e9)
-        self.inbox.put((t, pub, "put", str(sample.key_expr), bytes(sample.payload.to_bytes())))
+        self.inbox.put((t, pub, "put", key, bytes(sample.payload.to_bytes())))
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         t = time.time_ns()

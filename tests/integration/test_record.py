@@ -172,6 +172,20 @@ def test_replay_into_another_fleet_delivers_the_same_states_in_order(
     assert report["timing_error_ms"]["median"] >= 0.0
 
 
+def test_record_can_skip_key_kinds(fleet: Fleet) -> None:
+    out = fleet.tmp / "light.mcap"
+    popen = _record(fleet, out, "--duration", "2", "--skip", "sensors,actuate", name="rec-skip")
+    assert popen.wait(60) == 0
+    kinds = {m.schema for m in read_recording(out).messages}
+    assert "state" in kinds and not kinds & {"sensors", "actuate"}
+    done = next(x for x in fleet.procs.procs[-1].log().splitlines() if "RECORD_DONE" in x)
+    assert json.loads(done.split("RECORD_DONE ", 1)[1])["skipped"] > 0
+    bad = subprocess.run([*SWARM, "record", "--fleet", "small", "-o", str(out), "--skip", "nope",
+                          *fleet.zenoh_args()], cwd=REPO, capture_output=True, text=True,
+                         timeout=60)  # fmt: skip
+    assert bad.returncode == 2 and "nope" in bad.stderr
+
+
 def test_replay_refuses_the_recorded_fleet_unless_told(fleet: Fleet, recording: Path) -> None:
     out = subprocess.run(
         [*SWARM, "replay", str(recording), "--fleet", "small", *fleet.zenoh_args()],
