@@ -182,6 +182,9 @@ def run_record(args: argparse.Namespace) -> int:
             finally:
                 result = rec.close()
                 print(f"RECORD_DONE {json.dumps(result, sort_keys=True)}", flush=True)
+            if result["error"]:
+                print(f"swarm record: {result['error']}", file=sys.stderr)
+                return 1
     except zenoh.ZError as exc:
         print(f"swarm record: zenoh: {exc}", file=sys.stderr)
         return 1

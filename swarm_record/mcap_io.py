@@ -66,10 +66,14 @@ class McapSink:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fh: IO[bytes] = open(self.path, "wb")
-        self._writer = Writer(self._fh, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self._writer.start(profile=PROFILE, library="hitab-swarm recorder")
-        self._writer.add_metadata(PROFILE, {"format": FORMAT, **dict(metadata)})
-        self._fh.flush()
+        try:
+            self._writer = Writer(self._fh, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+            self._writer.start(profile=PROFILE, library="hitab-swarm recorder")
+            self._writer.add_metadata(PROFILE, {"format": FORMAT, **dict(metadata)})
+            self._fh.flush()
+        except BaseException:
+            self._close_quietly()
+            raise
         self._schema_docs = schemas
         self._schema_ids: dict[str, int] = {}
         self._channels: dict[str, int] = {}
@@ -108,16 +112,23 @@ class McapSink:
         """Bytes written to the file so far (closed chunks only)."""
         return self._final_size if self.closed else self._fh.tell()
 
+    def _close_quietly(self) -> None:
+        try:
+            self._fh.close()
+        except OSError:
+            pass  # the data that did not fit is reported by the write that failed
+
     def close(self) -> None:
         """Write the summary section and close the file."""
         if self.closed:
             return
         try:
             self._writer.finish()
+            self._fh.flush()
         finally:
             self._final_size = self._fh.tell()
             self.closed = True
-            self._fh.close()
+            self._close_quietly()
 
 
 class RotatingSink:

@@ -188,6 +188,7 @@ class Recorder:
         self._subs: list[Any] = []
         self._lock = threading.Lock()
         self.full = False  # the size limit stopped the recording
+        self.error = ""  # why writing failed (disk full, file removed...): recording stopped
         self._last_flush = time.monotonic()
 
     # -- zenoh side: stamp and queue only ----------------------------------------------------
@@ -301,8 +302,9 @@ class Recorder:
             sink.write(key, LIVELINESS, body, t, t)
 
     def poll(self, timeout: float = 0.05) -> bool:
-        """Write what is queued (waiting up to ``timeout``); False once the size limit is hit."""
-        if self.full:
+        """Write what is queued (waiting up to ``timeout``); False once writing must stop (the
+        size limit, or a write error: what reached the disk before it stays readable)."""
+        if self.full or self.error:
             return False
         item = self.inbox.get(timeout)
         try:
@@ -319,6 +321,10 @@ class Recorder:
         except SizeLimitReached as exc:
             log.warning("%s: recording stops", exc)
             self.full = True
+            return False
+        except OSError as exc:
+            self.error = f"cannot write {self.sink.sink.path}: {exc}"
+            log.error("%s: recording stops", self.error)
             return False
         return True
 
@@ -364,14 +370,20 @@ class Recorder:
             except zenoh.ZError:
                 pass
         self._subs.clear()
-        if not self.full:
+        if not self.full and not self.error:
             try:
                 for item in self.inbox.drain():
                     self._handle(item)
             except SizeLimitReached:
                 self.full = True
-        self.sink.close()
+            except OSError as exc:
+                self.error = f"cannot write {self.sink.sink.path}: {exc}"
+        try:
+            self.sink.close()
+        except OSError as exc:  # the summary did not fit: the chunks before it still read
+            self.error = self.error or f"cannot finish {self.sink.sink.path}: {exc}"
         return {
+            "error": self.error,
             **self.stats,
             "dropped": self.dropped,
             "bytes": self.sink.size,

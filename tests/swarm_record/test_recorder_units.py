@@ -32,27 +32,71 @@ from swarm_record.replay import ReplayConfig, Replayer, ReplayError, rename_key
 from swarm_record.schemas import SCHEMAS, from_json_value, to_json_value
 
 EXAMPLES = {
-    "swarm/f/agent/a1/state": AgentState("a1", "infantry", 3, 0.5, ("MineOre", "to_ore"),
-                                         {"done": False}, {"d": 1.5}, (1.0, 2.0, 0.1), 4, "ok"),
-    "swarm/f/agent/a1/cmd": Command(7, "MineOre", {"A": {"kind": "ground", "name": "ClosestOre",
-                                    "args": {"k": 1}}}, "Squad@0", 1.0, 2.0),
+    "swarm/f/agent/a1/state": AgentState(
+        "a1",
+        "infantry",
+        3,
+        0.5,
+        ("MineOre", "to_ore"),
+        {"done": False},
+        {"d": 1.5},
+        (1.0, 2.0, 0.1),
+        4,
+        "ok",
+    ),
+    "swarm/f/agent/a1/cmd": Command(
+        7,
+        "MineOre",
+        {"A": {"kind": "ground", "name": "ClosestOre", "args": {"k": 1}}},
+        "Squad@0",
+        1.0,
+        2.0,
+    ),
     "swarm/f/agent/a1/role": Role("a1", "infantry", 2, "0", 1, 0, "Squad@0"),
-    "swarm/f/hierarchy": HierarchySnapshot(2, {"type": "Squad", "path": "0", "groups": [
-        {"index": 0, "of": "infantry", "kind": "agent", "min": 1, "pref": 2, "max": None,
-         "members": ["a1"]}]}, {"infantry": 1}, {}),
+    "swarm/f/hierarchy": HierarchySnapshot(
+        2,
+        {
+            "type": "Squad",
+            "path": "0",
+            "groups": [
+                {
+                    "index": 0,
+                    "of": "infantry",
+                    "kind": "agent",
+                    "min": 1,
+                    "pref": 2,
+                    "max": None,
+                    "members": ["a1"],
+                }
+            ],
+        },
+        {"infantry": 1},
+        {},
+    ),
     "swarm/f/library/B": LibraryEntry.create("B", 1, "hfa", {"name": "B", "blob": b"\x00\x01"}),
-    "swarm/f/controller/Squad~0/state": ControllerState("Squad@0", "Squad", 5, 1.0, ("S",),
-                                                        {"n": 2.0}, {}),
+    "swarm/f/controller/Squad~0/state": ControllerState(
+        "Squad@0", "Squad", 5, 1.0, ("S",), {"n": 2.0}, {}
+    ),
     "swarm/f/tick": HostTick(4, 1.0, {"a1": 7}),
     "swarm/f/train/s1/event": TrainEvent("s1", 0, "sample", 2.0, {"state": "x"}),
-    "sim/w/robot/a1/sensors": Sensors("a1", "infantry", 9, (1.0, 2.0, 0.0), (0.1, 0.0), 1.0,
-                                      1.0, False, (("archer", "55", 3.0, 4.0, 5.0),),
-                                      {"team": 0.0}),
+    "sim/w/robot/a1/sensors": Sensors(
+        "a1",
+        "infantry",
+        9,
+        (1.0, 2.0, 0.0),
+        (0.1, 0.0),
+        1.0,
+        1.0,
+        False,
+        (("archer", "55", 3.0, 4.0, 5.0),),
+        {"team": 0.0},
+    ),
     "sim/w/robot/a1/actuate": Actuate("a1", 9, (0.5, 0.5)),
     "sim/w/clock": Clock(9, 0.9, "realtime", 0.1),
-    "sim/w/snapshot": Snapshot(9, 0.9, ("a1",), ("infantry",), (1.0,), (2.0,), (0.0,), (1.0,),
-                               (("200", 5.0, 6.0, 400.0),)),
-}  # fmt: skip
+    "sim/w/snapshot": Snapshot(
+        9, 0.9, ("a1",), ("infantry",), (1.0,), (2.0,), (0.0,), (1.0,), (("200", 5.0, 6.0, 400.0),)
+    ),
+}
 
 
 @pytest.mark.parametrize("key", sorted(EXAMPLES))
@@ -70,8 +114,12 @@ def test_schemas_refuse_what_the_decoders_refuse() -> None:
     _, value = decode_payload(
         "swarm/f/agent/a1/state", EXAMPLES["swarm/f/agent/a1/state"].to_wire()
     )
-    for bad in ({**value, "tick": -1}, {**value, "pose": [1.0, 2.0]}, {**value, "extra": 1},
-                {k: v for k, v in value.items() if k != "status"}):  # fmt: skip
+    for bad in (
+        {**value, "tick": -1},
+        {**value, "pose": [1.0, 2.0]},
+        {**value, "extra": 1},
+        {k: v for k, v in value.items() if k != "status"},
+    ):
         assert not jsonschema.Draft202012Validator(SCHEMAS["state"]).is_valid(bad)
 
 
@@ -110,10 +158,18 @@ def _feed(rec: Recorder, items: list[tuple[str, bytes]], t0: int = 10**18) -> No
 def test_hostile_payloads_are_recorded_raw_on_the_reject_channel(tmp_path: Path) -> None:
     rec = _recorder(tmp_path)
     good = EXAMPLES["swarm/f/agent/a1/state"].to_wire()
-    hostile = [b"", b"\x92\x01\x02", packb({"v": 2, "t": "state"}), b"\xff" * 70000,
-               packb({"v": 1, "t": "state", "id": "a1"})]  # fmt: skip
-    _feed(rec, [("swarm/f/agent/a1/state", x) for x in hostile]
-          + [("swarm/f/agent/a1/state", good), ("swarm/f/nonsense/key", good)])  # fmt: skip
+    hostile = [
+        b"",
+        b"\x92\x01\x02",
+        packb({"v": 2, "t": "state"}),
+        b"\xff" * 70000,
+        packb({"v": 1, "t": "state", "id": "a1"}),
+    ]
+    _feed(
+        rec,
+        [("swarm/f/agent/a1/state", x) for x in hostile]
+        + [("swarm/f/agent/a1/state", good), ("swarm/f/nonsense/key", good)],
+    )
     rec.inbox.put((10**18, 10**18, "alive", "swarm/f/alive/infantry/a1", b""))
     rec.inbox.put((10**18, 10**18, "alive", "swarm/f/alive/NOT A TYPE/a1", b""))
     rec.poll(0.0)
@@ -124,7 +180,12 @@ def test_hostile_payloads_are_recorded_raw_on_the_reject_channel(tmp_path: Path)
     assert f.complete
     rejects = [json.loads(m.data) for m in f.messages if m.schema == "reject"]
     assert [r["reason"] for r in rejects[: len(hostile)]] == [
-        "not_msgpack", "not_a_map", "version", "too_large", "missing_field"]  # fmt: skip
+        "not_msgpack",
+        "not_a_map",
+        "version",
+        "too_large",
+        "missing_field",
+    ]
     assert rejects[-2]["reason"] == "unknown_key"
     import base64
 
@@ -219,3 +280,48 @@ def test_every_field_of_every_message_type_has_a_schema() -> None:
         props = SCHEMAS[cls.TAG]["properties"]
         assert set(props) == {"v", "t"} | {f.name for f in dataclasses.fields(cls)}, cls
         assert SCHEMAS[cls.TAG]["title"] == cls.__name__
+
+
+def test_a_full_disk_at_start_is_a_clear_error() -> None:
+    cfg = RecordConfig(fleet="f", out=Path("/dev/full"), catch_up=False)
+    with pytest.raises(OSError, match="No space left"):
+        Recorder(None, cfg)  # type: ignore[arg-type]
+
+
+_FILL_UP = """
+import resource, signal, sys
+from pathlib import Path
+sys.path.insert(0, sys.argv[2])
+from swarm_record.recorder import RecordConfig, Recorder
+from tests.swarm_record.test_recorder_units import EXAMPLES, _feed
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG
+resource.setrlimit(resource.RLIMIT_FSIZE, (48 * 1024, 48 * 1024))
+rec = Recorder(None, RecordConfig(fleet="f", out=Path(sys.argv[1]), catch_up=False, flush_s=0.0))
+for _ in range(400):
+    _feed(rec, [("sim/w/robot/a1/sensors", EXAMPLES["sim/w/robot/a1/sensors"].to_wire())] * 50)
+    if rec.error:
+        break
+print("ERROR", rec.error)
+print("CLOSE", rec.close()["error"])
+"""
+
+
+def test_a_disk_that_fills_up_mid_run_stops_the_recording_and_keeps_what_was_written(
+    tmp_path: Path,
+) -> None:
+    import subprocess
+    import sys
+
+    repo = Path(__file__).resolve().parents[2]
+    out = tmp_path / "f.mcap"
+    p = subprocess.run(
+        [sys.executable, "-c", _FILL_UP, str(out), str(repo)],
+        cwd=repo,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert p.returncode == 0, p.stderr
+    assert "ERROR cannot write" in p.stdout and "File too large" in p.stdout
+    f = read_recording(out)  # what reached the disk before the failure reads back
+    assert len(f.messages) > 50 and {m.schema for m in f.messages} == {"sensors"}
