@@ -93,9 +93,10 @@ class _Decider:
 
     def __init__(self, hfa: HFA) -> None:
         self.hfa = hfa
-        self.models: list[Model | None] = [
-            None if m is None else model_from_arrays(m) for m in hfa.models
-        ] + [None] * (len(hfa.states) - len(hfa.models))
+        self.models: list[Model | None] = [None] * len(hfa.states)
+        for i, m in enumerate(hfa.models):
+            if m is not None:
+                self.models[i] = model_from_arrays(m)
 
     def next(self, state: int, x: Sequence[float]) -> int:
         model = self.models[state]

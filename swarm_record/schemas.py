@@ -272,7 +272,7 @@ def message_schema(cls: type[Message]) -> dict[str, Any]:
     refined = _REFINED.get(cls.TAG, {})
     props = {
         f.name: refined.get(f.name) or annotation_schema(hints[f.name])
-        for f in dataclasses.fields(cls)
+        for f in dataclasses.fields(typing.cast(Any, cls))
     }
     return _message(cls.TAG, cls.__name__, props)
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -24,8 +25,10 @@ __all__ = ["recording_from_mcap"]
 
 
 def _config(map_size: float | None) -> MiningConfig:
+    if map_size is None:
+        return MiningConfig.small()
     for cfg in (MiningConfig.small(), MiningConfig.large()):
-        if map_size is None or cfg.map_size == map_size:
+        if cfg.map_size == map_size:
             return cfg
     return dataclasses.replace(MiningConfig.small(), map_size=float(map_size))
 
@@ -51,7 +54,7 @@ def recording_from_mcap(path: str | Path, world: str | None = None) -> Recording
         raise RecordingError(
             f"{path}: no sim/{w}/snapshot messages (serve the world with --snapshot-every K)"
         )
-    info = next(
+    info: dict[str, Any] = next(
         (
             json.loads(m.data)
             for m in reversed(f.messages)
@@ -87,7 +90,7 @@ def recording_from_mcap(path: str | Path, world: str | None = None) -> Recording
         x = s.get("ore")
         ore_team.append(x if isinstance(x, list) and x else [float(np.sum(cfg.deposit_ore - ore))])
     width = max(len(x) for x in ore_team)
-    header = {
+    header: dict[str, Any] = {
         "format": RECORD_FORMAT,
         "config": cfg.to_dict(),
         "teams": [],
