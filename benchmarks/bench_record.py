@@ -67,6 +67,17 @@ def _window(pids: dict[int, str], seconds: float, extra: int | None = None) -> d
     return out
 
 
+def _run(env: dict[str, str], *args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [*SWARM, *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=300
+    )
+
+
+def _done(stdout: str, tag: str) -> dict:
+    """The JSON of the ``RECORD_DONE`` / ``REPLAY_DONE`` line."""
+    return json.loads(next(x for x in stdout.splitlines() if x.startswith(tag))[len(tag) + 1 :])
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--windows", type=int, default=4, help="A/B pairs")
@@ -141,7 +152,7 @@ def main() -> int:
             b_runs.append(_window(pids, args.seconds, rec.pid))
             rec.send_signal(signal.SIGTERM)
             done = rec.communicate(timeout=60)[0]
-            res = json.loads(next(x for x in done.splitlines() if x.startswith("RECORD_DONE"))[12:])
+            res = _done(done, "RECORD_DONE")
             mib_per_min.append(res["bytes"] / 2**20 / (res["seconds"] / 60))
             files.append(out)
             print(
@@ -163,58 +174,40 @@ def main() -> int:
             f"(median; range {min(mib_per_min):.1f}-{max(mib_per_min):.1f})"
         )
         light = tmp / "light.mcap"
-        rec = subprocess.run(
-            [
-                *SWARM,
-                "record",
-                "--fleet",
-                "mining",
-                "--world",
-                "w1",
-                "-o",
-                str(light),
-                "--progress",
-                "0",
-                "--skip",
-                "sensors",
-                "--duration",
-                str(args.seconds),
-                "--mode",
-                "client",
-                "--connect",
-                endpoint,
-            ],
-            cwd=REPO,
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=300,
+        rec = _run(
+            env,
+            "record",
+            "--fleet",
+            "mining",
+            "--world",
+            "w1",
+            "-o",
+            str(light),
+            "--progress",
+            "0",
+            "--skip",
+            "sensors",
+            "--duration",
+            str(args.seconds),
+            "--mode",
+            "client",
+            "--connect",
+            endpoint,
         )
-        res = json.loads(
-            next(x for x in rec.stdout.splitlines() if x.startswith("RECORD_DONE"))[12:]
-        )
-        print(
-            f"with --skip sensors: {res['bytes'] / 2**20 / (res['seconds'] / 60):.1f} MiB/minute"
-        )
-        rp = subprocess.run(
-            [
-                *SWARM,
-                "replay",
-                str(files[-1]),
-                "--fleet",
-                "mining-replay",
-                "--world",
-                "w1-replay",
-                "--mode",
-                "client",
-                "--connect",
-                endpoint,
-            ],
-            cwd=REPO,
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=300,
+        res = _done(rec.stdout, "RECORD_DONE")
+        print(f"with --skip sensors: {res['bytes'] / 2**20 / (res['seconds'] / 60):.1f} MiB/min")
+        rp = _run(
+            env,
+            "replay",
+            str(files[-1]),
+            "--fleet",
+            "mining-replay",
+            "--world",
+            "w1-replay",
+            "--mode",
+            "client",
+            "--connect",
+            endpoint,
         )
         line = next((x for x in rp.stdout.splitlines() if x.startswith("REPLAY_DONE")), None)
         if line is None:
