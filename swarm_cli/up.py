@@ -11,7 +11,8 @@ Ctrl-C / SIGTERM stops everything cleanly (agents first, router last) and exits 
 process (router, host, sim) dies, the rest is stopped and the exit status is 1. With
 ``--duration S`` the fleet runs headless for S seconds, then a summary is printed (roster,
 hierarchy, controller states, sim score if reported, reject counters, CPU and memory per role)
-and the exit status is 0.
+and the exit status is 0. ``--record DIR`` also runs ``swarm record`` (after the host and sim,
+before the agents; stopped after the host and sim), writing ``DIR/<fleet>.mcap``.
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ EPILOG = """\
 examples:
   swarm up deploy/fleets/small.toml --duration 20 --free-port
   swarm up deploy/fleets/mining-1team.toml --duration 30
+  swarm up deploy/fleets/mining-1team.toml --duration 60 --record runs/rec   # + MCAP
   swarm up deploy/fleets/mining-1team.toml --endpoint tcp/127.0.0.1:7500   # until Ctrl-C
 """
 
@@ -71,8 +73,14 @@ def _client(spec: FleetSpec, endpoint: str, config_flag: str) -> list[str]:
     return out
 
 
-def plan(spec: FleetSpec, endpoint: str, run_dir: Path) -> list[ProcPlan]:
-    """Every process of ``spec`` in start order (the inline hierarchy is written to run_dir)."""
+def plan(
+    spec: FleetSpec, endpoint: str, run_dir: Path, record: Path | None = None
+) -> list[ProcPlan]:
+    """Every process of ``spec`` in start order (the inline hierarchy is written to run_dir).
+
+    With ``record`` (a folder), ``swarm record`` writes the fleet and its world to
+    ``record/<fleet>.mcap`` (and the sim publishes snapshots, so the world can be drawn).
+    """
     router = [*SWARM, "router", "--listen", endpoint]
     if spec.router.config:
         router += ["--config", spec.router.config]
@@ -98,9 +106,17 @@ def plan(spec: FleetSpec, endpoint: str, run_dir: Path) -> list[ProcPlan]:
         sim = [*SWARM, "sim", "serve", "--world", spec.world, "--map", s.map,
                "--teams", str(s.teams), "--allocation", s.allocation, "--seed", str(s.seed),
                "--clock", s.clock, "--rate", str(s.rate)]  # fmt: skip
+        if record is not None and "--snapshot-every" not in s.args:
+            sim += ["--snapshot-every", "5"]
         out.append(
             ProcPlan("sim", "sim", (*sim, *s.args, *_client(spec, endpoint, "--zenoh-config")))
         )
+    if record is not None:
+        rec = [*SWARM, "record", "--fleet", spec.fleet, "-o", str(record / f"{spec.fleet}.mcap"),
+               "--progress", "30"]  # fmt: skip
+        if spec.sim is not None:
+            rec += ["--world", spec.world]
+        out.append(ProcPlan("record", "record", (*rec, *_client(spec, endpoint, "--zenoh-config"))))
     for g in spec.agents:
         hw = f"sim:{spec.world}" if g.hardware == "sim" else g.hardware
         ids = g.ids()
@@ -245,8 +261,8 @@ def _summary(session: zenoh.Session, spec: FleetSpec, children: list[_Child],
 
 
 def _stop(children: list[_Child], timeout: float = 8.0) -> None:
-    """SIGTERM in reverse start order by role (agents, then host/sim, then router)."""
-    for roles in (("agent",), ("host", "sim"), ("router",)):
+    """SIGTERM in reverse start order by role (agents, host/sim, the recorder, the router)."""
+    for roles in (("agent",), ("host", "sim"), ("record",), ("router",)):
         batch = [c for c in children if c.plan.role in roles and c.alive()]
         for c in batch:
             c.popen.send_signal(signal.SIGTERM)
@@ -262,13 +278,14 @@ def _stop(children: list[_Child], timeout: float = 8.0) -> None:
 
 
 def run_fleet(spec: FleetSpec, endpoint: str, *, duration: float | None, run_dir: Path,
-              ready_timeout: float = 60.0, out: TextIO = sys.stdout) -> int:  # fmt: skip
+              ready_timeout: float = 60.0, out: TextIO = sys.stdout,
+              record: Path | None = None) -> int:  # fmt: skip
     """Start ``spec``'s processes, run, stop; returns the exit status."""
     stop = threading.Event()
     restore = install_signal_handlers(stop)
     lock = threading.Lock()
     children: list[_Child] = []
-    procs = plan(spec, endpoint, run_dir)
+    procs = plan(spec, endpoint, run_dir, record)
     status = 0
 
     def start(role_names: tuple[str, ...]) -> list[_Child]:
@@ -292,6 +309,10 @@ def run_fleet(spec: FleetSpec, endpoint: str, *, duration: float | None, run_dir
                 raise RuntimeError(f"{c.plan.name} did not print {word}")
             if not c.alive():
                 raise RuntimeError(f"{c.plan.name} exited at start")
+        for c in start(("record",)):  # before the agents: the file sees every robot join
+            if not _wait(lambda c=c: c.seen("RECORD_READY") or not c.alive(), ready_timeout,
+                         stop) or not c.alive():  # fmt: skip
+                raise RuntimeError("swarm record did not start (see its output above)")
         opts = ZenohOptions(mode="client", connect=(endpoint,), scouting_multicast=False,
                             config_file=spec.router.client_config)  # fmt: skip
         with open_session(opts) as session:
@@ -348,6 +369,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     g.add_argument("--free-port", action="store_true", help="router on a free 127.0.0.1 port")
     p.add_argument("--run-dir", default=None, metavar="DIR", help="scratch files (default runs/up)")
     p.add_argument("--ready-timeout", type=float, default=60.0, metavar="SEC")
+    p.add_argument("--record", default=None, metavar="DIR",
+                   help="also record the fleet and its world to DIR/<fleet>.mcap")  # fmt: skip
     p.set_defaults(func=run)
 
 
@@ -365,5 +388,6 @@ def run(args: argparse.Namespace) -> int:
     if args.free_port:
         endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     run_dir = Path(args.run_dir or f"runs/up-{spec.fleet}")
+    record = None if args.record is None else Path(args.record)
     return run_fleet(spec, endpoint, duration=args.duration, run_dir=run_dir,
-                     ready_timeout=args.ready_timeout)  # fmt: skip
+                     ready_timeout=args.ready_timeout, record=record)  # fmt: skip
