@@ -97,6 +97,13 @@ def register(subparsers: Any) -> None:
         help="comma-separated key kinds not to record, e.g. sensors,actuate",
     )
     p.add_argument(
+        "--stats-every",
+        type=float,
+        default=5.0,
+        metavar="SEC",
+        help="query the host's stats this often (a replay serves them; 0: never)",
+    )
+    p.add_argument(
         "--no-catch-up",
         action="store_true",
         help="do not query hierarchy, library, controllers and sim info at start",
@@ -152,6 +159,7 @@ def run_record(args: argparse.Namespace) -> int:
         keep=args.rotate or 0,
         flush_s=args.flush,
         catch_up=not args.no_catch_up,
+        stats_every=args.stats_every,
         skip=frozenset(k.strip() for k in args.skip.split(",") if k.strip()),
     )
     stop = threading.Event()
@@ -237,10 +245,10 @@ def run_replay(args: argparse.Namespace) -> int:
                     flush=True,
                 )
                 result = rp.run(stop)
-                rp.linger(stop, args.linger)
+                print(f"REPLAY_DONE {json.dumps(result, sort_keys=True)}", flush=True)
+                rp.linger(stop, args.linger)  # still answering catch-up queries
             finally:
                 rp.close()
-            print(f"REPLAY_DONE {json.dumps(result, sort_keys=True)}", flush=True)
     except zenoh.ZError as exc:
         print(f"swarm replay: zenoh: {exc}", file=sys.stderr)
         return 1

@@ -22,7 +22,7 @@ import msgpack
 import zenoh
 
 from swarm_agent.wire import keys
-from swarm_agent.wire.codec import DecodeError, RejectCounter
+from swarm_agent.wire.codec import DecodeError, Limits, RejectCounter, as_value, unpack_map
 from swarm_agent.wire.messages import (
     Actuate,
     AgentState,
@@ -76,10 +76,12 @@ REJECT_TOPIC = "_rejects"
 LIVELINESS = "liveliness"
 REJECT = "reject"
 SIM_INFO = "sim_info"
+HOST_STATS = "host_stats"
+_HOST_STATS_LIMITS = Limits(1 << 20, max_str=4096, max_array=4096, max_map=4096)
 # kinds whose payload names the agent or robot of its key: a mismatch is a reject
 _ID_KINDS = ("state", "role", "sensors", "actuate")
 # kinds kept as "latest per key" and re-written at the start of every rotated part
-_STICKY = ("hierarchy", "library", "role", SIM_INFO, "controller_state")
+_STICKY = ("hierarchy", "library", "role", SIM_INFO, "controller_state", HOST_STATS)
 
 
 def all_schemas() -> dict[str, dict[str, Any]]:
@@ -95,6 +97,8 @@ def classify(key: str) -> str:
     p = key.split("/")
     if len(p) == 3 and p[0] == "sim" and p[2] == "info":
         return SIM_INFO
+    if len(p) == 4 and p[0] == "swarm" and p[2:] == ["host", "stats"]:
+        return HOST_STATS
     return "unknown"
 
 
@@ -115,6 +119,8 @@ def decode_payload(key: str, data: bytes) -> tuple[str, dict[str, Any]]:
             decode_info(data)
         except SimInfoError as exc:
             raise DecodeError("info", str(exc)) from None
+    elif schema == HOST_STATS:  # a diagnostic map whose fields may grow (protocol.md §7)
+        as_value(unpack_map(data, HOST_STATS, _HOST_STATS_LIMITS), HOST_STATS)
     else:
         cls = KIND_CLASSES[keys.key_kind(key)]
         msg = cls.from_wire(data)
@@ -145,6 +151,7 @@ class RecordConfig:
     flush_s: float = 1.0  # a chunk is closed at least this often: what a SIGKILL can lose
     queue: int = 1 << 17  # messages queued between Zenoh's threads and the writer (drop oldest)
     catch_up: bool = True  # query hierarchy, library, controller states and sim info at start
+    stats_every: float = 5.0  # query the host's stats this often (a replay serves them; 0: off)
     # key kinds not to record (e.g. "sensors": most of a mining fleet's bytes are perception)
     skip: frozenset[str] = frozenset()
 
@@ -164,7 +171,7 @@ class Recorder:
         self.counter = RejectCounter()
         self.inbox: FifoInbox[tuple[int, int, str, str, bytes]] = FifoInbox(cfg.queue)
         self.stats: dict[str, int] = {"messages": 0, "rejects": 0, "liveliness": 0, "skipped": 0}
-        unknown = set(cfg.skip) - set(KIND_CLASSES) - {SIM_INFO}
+        unknown = set(cfg.skip) - set(KIND_CLASSES) - {SIM_INFO, HOST_STATS}
         if unknown:
             raise ValueError(f"cannot skip unknown key kind(s) {sorted(unknown)}")
         self._latest: dict[str, tuple[str, bytes]] = {}  # sticky key -> (schema, json)
@@ -203,6 +210,19 @@ class Recorder:
         ts = sample.timestamp
         pub = t if ts is None else int(ts.get_time().timestamp() * 1e9)
         self.inbox.put((t, pub, "put", key, bytes(sample.payload.to_bytes())))
+
+    def _on_reply(self, reply: zenoh.Reply) -> None:
+        t = time.time_ns()
+        if reply.ok is not None:
+            data = bytes(reply.ok.payload.to_bytes())
+            self.inbox.put((t, t, "put", str(reply.ok.key_expr), data))
+
+    def query_stats(self) -> None:
+        """Ask the host for its stats; the reply is recorded when it comes (never blocks)."""
+        try:
+            self.session.get(f"swarm/{self.cfg.fleet}/host/stats", self._on_reply, timeout=2.0)
+        except zenoh.ZError as exc:
+            log.warning("host stats query failed: %s", exc)
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         t = time.time_ns()
@@ -351,11 +371,14 @@ class Recorder:
         every: float = 1.0,
     ) -> None:
         """Write until ``stop`` is set, ``duration`` s passed or the size limit is reached."""
-        last = time.monotonic()
+        last = next_stats = time.monotonic()
         while not stop.is_set():
             if not self.poll(0.05):
                 break
             now = time.monotonic()
+            if self.cfg.stats_every > 0 and now >= next_stats:
+                next_stats = now + self.cfg.stats_every
+                self.query_stats()
             if duration is not None and now - self.t_start >= duration:
                 break
             if progress is not None and now - last >= every:

@@ -32,7 +32,7 @@ from swarm_agent.wire.session import (
     QoS,
 )
 from swarm_record.mcap_io import RecordedMessage, RecordingFile
-from swarm_record.recorder import LIVELINESS, REJECT, SIM_INFO
+from swarm_record.recorder import HOST_STATS, LIVELINESS, REJECT, SIM_INFO
 from swarm_record.schemas import from_json_value
 
 __all__ = ["ReplayConfig", "ReplayError", "Replayer", "merge_parts", "rename_key"]
@@ -55,7 +55,7 @@ _QOS: dict[str, QoS] = {
     "host_tick": QOS_LOCKSTEP,
 }
 # served by queryables (latest value per key) as well as published
-_QUERYABLE = ("hierarchy", "library", "controller_state", SIM_INFO)
+_QUERYABLE = ("hierarchy", "library", "controller_state", SIM_INFO, HOST_STATS)
 
 
 class ReplayError(ValueError):
@@ -145,7 +145,12 @@ class Replayer:
     def declare_queryables(self) -> None:
         """Answer catch-up queries on the renamed fleet and world with the latest values."""
         f = self.cfg.fleet
-        sels = [keys.hierarchy_key(f), keys.library_selector(f), keys.controller_state_selector(f)]
+        sels = [
+            keys.hierarchy_key(f),
+            keys.library_selector(f),
+            keys.controller_state_selector(f),
+            f"swarm/{f}/host/stats",
+        ]
         if self.world:
             sels.append(f"sim/{self.world}/info")
         for sel in sels:
@@ -172,7 +177,7 @@ class Replayer:
         if m.schema in _QUERYABLE:
             with self._lock:
                 self._latest[key] = data
-            if m.schema == SIM_INFO:  # a query reply in the recording: served, not published
+            if m.schema in (SIM_INFO, HOST_STATS):  # query replies: served, not published
                 self.sent += 1
                 return
         pub = self._pubs.get(key)

@@ -230,6 +230,23 @@ _SIM_INFO: dict[str, Any] = {
 }
 
 
+_HOST_STATS: dict[str, Any] = {
+    # swarm/<fleet>/host/stats: the host's diagnostic map (docs/protocol.md §7), fields may grow
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "HostStats",
+    "type": "object",
+    "properties": {
+        "v": {"const": 1},
+        "t": {"const": "host_stats"},
+        "fleet": _ID,
+        "tick": _NAT,
+        "rejects_total": _NAT,
+        "roster": {},
+    },
+    "required": ["v", "t"],
+}
+
+
 def annotation_schema(tp: Any) -> dict[str, Any]:
     """A JSON Schema for a message field's type annotation (str, int, tuples, maps, ...)."""
     if tp is Any:
@@ -280,6 +297,7 @@ def message_schema(cls: type[Message]) -> dict[str, Any]:
 SCHEMAS: dict[str, dict[str, Any]] = {
     **{cls.TAG: message_schema(cls) for cls in MESSAGE_TYPES},
     "sim_info": _SIM_INFO,
+    "host_stats": _HOST_STATS,
 }
 """Schema name (the message tag, or ``sim_info``) -> JSON Schema."""
 

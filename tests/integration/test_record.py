@@ -15,6 +15,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import jsonschema
+import msgpack
 import pytest
 import zenoh
 
@@ -94,8 +95,8 @@ def test_recording_holds_every_kind_of_message_and_each_fits_its_schema(recordin
     kinds = {m.schema for m in f.messages}
     # agents' state and actuation, sim sensors / clock / snapshots, host roles and controller
     # states, catch-up replies (hierarchy, library, sim info), liveliness
-    assert {"state", "actuate", "sensors", "clock", "snapshot", "controller_state",
-            "hierarchy", "library", "sim_info", "liveliness"} <= kinds, kinds  # fmt: skip
+    assert {"state", "actuate", "sensors", "clock", "snapshot", "controller_state", "hierarchy",
+            "library", "sim_info", "host_stats", "liveliness"} <= kinds, kinds  # fmt: skip
     assert "reject" not in kinds  # a healthy fleet sends nothing the decoders refuse
     validators = _validators(f)
     for m in f.messages:
@@ -150,23 +151,29 @@ def test_replay_into_another_fleet_delivers_the_same_states_in_order(
         tok = s.liveliness().declare_subscriber(
             "swarm/small-replay/alive/**", lambda x: tokens.add(str(x.key_expr))
         )
-        live_states: list[int] = []
-        live = s.declare_subscriber("swarm/small/agent/*/state", lambda x: live_states.append(1))
-        out = subprocess.run(
+        proc = fleet.procs.spawn(
             [*SWARM, "replay", str(recording), "--fleet", "small-replay", "--world", "w-replay",
-             "--rate", "2", *fleet.zenoh_args()],
-            cwd=REPO, capture_output=True, text=True, timeout=120,
+             "--rate", "2", "--linger", "30", *fleet.zenoh_args()], "replay",
         )  # fmt: skip
-        assert out.returncode == 0, out.stdout + out.stderr
         assert wait_until(lambda: {k: len(v) for k, v in got.items()} ==
-                          {k: len(v) for k, v in want.items()}, 10)  # fmt: skip
-        for x in (sub, tok, live):
+                          {k: len(v) for k, v in want.items()}, 60)  # fmt: skip
+        proc.wait_for_line("REPLAY_DONE", timeout=30)
+        # a console arriving late catches up from the replay's queryables, as from a live host
+        served = {str(r.ok.key_expr): r.ok.payload.to_bytes()
+                  for sel in ("swarm/small-replay/hierarchy", "swarm/small-replay/host/stats",
+                              "sim/w-replay/info")
+                  for r in s.get(sel, timeout=5.0) if r.ok is not None}  # fmt: skip
+        assert set(served) == {"swarm/small-replay/hierarchy", "swarm/small-replay/host/stats",
+                               "sim/w-replay/info"}  # fmt: skip
+        assert msgpack.unpackb(served["sim/w-replay/info"])["world"] == "w-replay"
+        for x in (sub, tok):
             x.undeclare()
+        fleet.procs.stop(proc)
     assert got == want  # every agent's states, in the recorded order
     assert tokens == {f"swarm/small-replay/alive/{t}" for t in (
         "excavator/excavator-0", "infantry/infantry-0", "infantry/infantry-1",
         "spotter/spotter-0")}  # fmt: skip
-    done = next(x for x in out.stdout.splitlines() if x.startswith("REPLAY_DONE "))
+    done = next(x for x in proc.log().splitlines() if x.startswith("REPLAY_DONE "))
     report = json.loads(done[len("REPLAY_DONE ") :])
     assert report["messages"] == len(f.messages) and report["world"] == "w-replay"
     assert report["timing_error_ms"]["median"] >= 0.0
