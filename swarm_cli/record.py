@@ -32,8 +32,8 @@ examples:
   swarm record --fleet small --world small --connect tcp/127.0.0.1:7447 --mode client -o run.mcap
   swarm record --fleet f1 --connect tcp/127.0.0.1:7447 --mode client -o runs/f1.mcap \\
       --max-size 200 --rotate 5 --duration 600
-  swarm record --fleet mining --world w1 --skip sensors -o light.mcap --mode client \
-      --connect tcp/127.0.0.1:7447    # without per-robot perception: ~5x smaller
+  swarm record --fleet mining --world w1 --skip sensors -o light.mcap --mode client \\
+      --connect tcp/127.0.0.1:7447    # without per-robot perception: ~10x smaller
 """
 _REPLAY_EPILOG = """\
 examples:
