@@ -138,7 +138,7 @@ def decode_payload(key: str, data: bytes) -> tuple[str, dict[str, Any]]:
         raise DecodeError("", str(exc)) from None
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class RecordConfig:
     """What to record and where."""
 
@@ -193,7 +193,6 @@ class Recorder:
             on_new_file=self._carry_over,
         )
         self._subs: list[Any] = []
-        self._lock = threading.Lock()
         self.full = False  # the size limit stopped the recording
         self.error = ""  # why writing failed (disk full, file removed...): recording stopped
         self._last_flush = time.monotonic()

@@ -62,7 +62,7 @@ class ReplayError(ValueError):
     """A replay that must not run (same fleet without --same-fleet, empty recording...)."""
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class ReplayConfig:
     """How to replay."""
 
