@@ -5,12 +5,14 @@ Two checks per behavior of a library:
 * **refit**: learning the behavior again from its stored samples gives exactly the stored
   models (a change to the learner, or to how a document is read, shows up here);
 * **agreement**: each kept episode's recorded decisions, replayed through the newest learned
-  behavior: at every trainer ``switch`` the behavior's most likely next state must be the state
-  the trainer chose; at every ``keep`` and at every tick of the feature stream where the trainer
-  held the state (Start, flag states and the tick just before a switch excepted: Start is
-  transient by design, flags have no model, and a person reacts a tick late), it must stay.
-  ``agreement`` is the smaller of the two shares, so neither a behavior that never moves nor
-  one that always moves passes.
+  behavior. A decision is the trainer's ``switch`` (the behavior should go where the trainer
+  went), a ``keep``, or a tick of the feature stream where the trainer held the state (it
+  should stay; Start, flag states and the tick just before a switch excepted: Start is
+  transient by design, flags have no model, and a person reacts a tick late). A decision counts
+  as reproduced with the probability the learned behavior gives the trainer's choice (the
+  engine draws the next state from that leaf), so a leaf torn 50/50 between two demonstrated
+  answers reproduces half of each. ``agreement`` is the smaller of the switch share and the
+  stay share, so neither a behavior that never moves nor one that always moves passes.
 """
 
 from __future__ import annotations
@@ -29,8 +31,14 @@ from swarm_agent.library import Library, LibraryEntry
 from swarm_agent.training import fit_hfa
 from swarm_agent.wire.codec import canonical_hash
 
-__all__ = ["AgreementResult", "BehaviorReport", "RefitResult", "agreement", "check_library",
-           "refit_check"]  # fmt: skip
+__all__ = [
+    "AgreementResult",
+    "BehaviorReport",
+    "RefitResult",
+    "agreement",
+    "check_library",
+    "refit_check",
+]
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,9 +73,9 @@ class AgreementResult:
 
     episodes: int = 0
     switches: int = 0
-    switches_ok: int = 0
+    switches_ok: float = 0.0  # expected number reproduced (sum of the trainer's choice's p)
     stays: int = 0
-    stays_ok: int = 0
+    stays_ok: float = 0.0
     skipped: list[str] = field(default_factory=list)  # episodes that could not be replayed
     misses: list[dict[str, Any]] = field(default_factory=list)  # the first few disagreements
 
@@ -89,7 +97,7 @@ class AgreementResult:
 
 
 class _Decider:
-    """The learned behavior's most likely next state, from one state with features x."""
+    """The learned behavior's next-state distribution, from one state with features x."""
 
     def __init__(self, hfa: HFA) -> None:
         self.hfa = hfa
@@ -98,12 +106,17 @@ class _Decider:
             if m is not None:
                 self.models[i] = model_from_arrays(m)
 
-    def next(self, state: int, x: Sequence[float]) -> int:
+    def proba(self, state: int, x: Sequence[float]) -> np.ndarray:
         model = self.models[state]
+        out = np.zeros(len(self.hfa.states))
         if model is None:
-            return state  # no samples in this state: it stays
+            out[state] = 1.0  # no samples in this state: it stays
+            return out
         v = np.nan_to_num(np.array([x], dtype=np.float64), nan=0.0, posinf=1e6, neginf=-1e6)
-        return int(np.argmax(model.predict_proba(v)[0]))
+        p = np.asarray(model.predict_proba(v)[0], dtype=np.float64)
+        total = float(p.sum())
+        out[: len(p)] = p / total if total > 0 else p
+        return out
 
 
 def agreement(hfa: HFA, episodes: Sequence[Episode], *, keep_misses: int = 10) -> AgreementResult:
@@ -115,17 +128,27 @@ def agreement(hfa: HFA, episodes: Sequence[Episode], *, keep_misses: int = 10) -
     labels = [f.label for f in hfa.features]
 
     def check(kind: str, i: int, want: int, x: Sequence[float], ts: float) -> None:
-        got = decide.next(i, x)
-        ok = got == want
+        p = decide.proba(i, x)
+        ok = float(p[want])
         if kind == "switch":
             out.switches += 1
             out.switches_ok += ok
         else:
             out.stays += 1
             out.stays_ok += ok
-        if not ok and len(out.misses) < keep_misses:
-            out.misses.append({"kind": kind, "ts": ts, "state": names[i], "want": names[want],
-                               "got": names[got], "x": list(x)})  # fmt: skip
+        if ok < 0.5 and len(out.misses) < keep_misses:  # the behavior mostly does otherwise
+            got = int(np.argmax(p))
+            out.misses.append(
+                {
+                    "kind": kind,
+                    "ts": ts,
+                    "state": names[i],
+                    "want": names[want],
+                    "got": names[got],
+                    "p": round(ok, 4),
+                    "x": list(x),
+                }
+            )
 
     for ep in episodes:
         if ep.states != names or ep.features != labels:
@@ -166,17 +189,26 @@ class BehaviorReport:
         """What ``--json`` prints for this behavior."""
         a = self.agreement
         return {
-            "behavior": self.behavior, "version": self.version, "passed": self.passed,
-            "refit_ok": self.refit.ok, "samples": self.refit.samples,
-            "refit_detail": self.refit.detail, "episodes": a.episodes,
-            "switches": a.switches, "switches_ok": a.switches_ok, "stays": a.stays,
-            "stays_ok": a.stays_ok, "agreement": a.agreement, "skipped": a.skipped,
+            "behavior": self.behavior,
+            "version": self.version,
+            "passed": self.passed,
+            "refit_ok": self.refit.ok,
+            "samples": self.refit.samples,
+            "refit_detail": self.refit.detail,
+            "episodes": a.episodes,
+            "switches": a.switches,
+            "switches_ok": a.switches_ok,
+            "stays": a.stays,
+            "stays_ok": a.stays_ok,
+            "agreement": a.agreement,
+            "skipped": a.skipped,
             "misses": a.misses,
-        }  # fmt: skip
+        }
 
 
-def check_library(root: str | Path, *, behavior: str | None = None,
-                  min_agreement: float = 0.95) -> list[BehaviorReport]:  # fmt: skip
+def check_library(
+    root: str | Path, *, behavior: str | None = None, min_agreement: float = 0.95
+) -> list[BehaviorReport]:
     """Both checks on every ``hfa`` behavior of the library folder ``root`` (or one).
 
     Raises LookupError for an unknown ``behavior`` and EpisodeError for an unreadable episode.

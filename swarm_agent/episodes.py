@@ -18,6 +18,7 @@ file is written atomically (write, fsync, rename), like the library. Episodes ar
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import time
@@ -26,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from swarm_agent.hfa import HFA
 from swarm_agent.library import atomic_write
 from swarm_agent.wire.keys import validate_id, validate_name
 
@@ -43,6 +45,13 @@ __all__ = [
 EPISODE_FORMAT = "hitab-swarm/episode/1"
 MAX_EPISODE_BYTES = 256 << 20
 DECISION_OPS = ("switch", "keep")
+
+
+def _engine_finite(v: float) -> float:
+    """What a model sees for a feature value (the engine's ``finite_features``)."""
+    if math.isnan(v):
+        return 0.0
+    return max(-1e6, min(1e6, v)) if math.isinf(v) else v
 
 
 class EpisodeError(ValueError):
@@ -88,11 +97,28 @@ class Episode:
         """Plain data (what the file holds)."""
         return {
             "format": EPISODE_FORMAT,
-            **{k: getattr(self, k) for k in (
-                "behavior", "session", "target", "target_type", "states", "features", "source",
-                "fleet", "world", "started", "ended", "version", "sha256", "ops", "stream",
-                "snapshots")},
-        }  # fmt: skip
+            **{
+                k: getattr(self, k)
+                for k in (
+                    "behavior",
+                    "session",
+                    "target",
+                    "target_type",
+                    "states",
+                    "features",
+                    "source",
+                    "fleet",
+                    "world",
+                    "started",
+                    "ended",
+                    "version",
+                    "sha256",
+                    "ops",
+                    "stream",
+                    "snapshots",
+                )
+            },
+        }
 
     @classmethod
     def from_dict(cls, d: Any, where: str = "episode") -> Episode:
@@ -157,23 +183,73 @@ class EpisodeRecorder:
         clock: time source (seconds), for tests and batch trainers with simulated time.
     """
 
-    def __init__(self, *, behavior: str, session: str, target: str, target_type: str,
-                 states: Sequence[str], features: Sequence[str], source: str = "network",
-                 fleet: str | None = None, world: str | None = None, max_stream: int = 50_000,
-                 max_snapshots: int = 2_000, snapshot_every: float = 1.0,
-                 clock: Callable[[], float] = time.time) -> None:  # fmt: skip
+    def __init__(
+        self,
+        *,
+        behavior: str,
+        session: str,
+        target: str,
+        target_type: str,
+        states: Sequence[str],
+        features: Sequence[str],
+        source: str = "network",
+        fleet: str | None = None,
+        world: str | None = None,
+        max_stream: int = 50_000,
+        max_snapshots: int = 2_000,
+        snapshot_every: float = 1.0,
+        clock: Callable[[], float] = time.time,
+    ) -> None:
         validate_id(session, "session id")
         self.clock = clock
         self.episode = Episode(
-            behavior=validate_name(behavior, "behavior name"), session=session, target=target,
-            target_type=target_type, states=list(states), features=list(features),
-            source=source, fleet=fleet, world=world, started=clock(),
-        )  # fmt: skip
+            behavior=validate_name(behavior, "behavior name"),
+            session=session,
+            target=target,
+            target_type=target_type,
+            states=list(states),
+            features=list(features),
+            source=source,
+            fleet=fleet,
+            world=world,
+            started=clock(),
+        )
         self.max_stream, self.max_snapshots = max_stream, max_snapshots
         self.snapshot_every = snapshot_every
         self._stream_step = 1
         self._stream_seen = 0
         self._last_snapshot = -math.inf
+
+    @classmethod
+    def scripted(cls, hfa: HFA, *, session: str, **kw: Any) -> EpisodeRecorder:
+        """A recorder for a scripted demonstrator: time is its tick count (deterministic)."""
+        ticks = itertools.count()
+        rec = cls(
+            behavior=hfa.name,
+            session=session,
+            target="scripted",
+            target_type=hfa.agent_type,
+            states=[s.name for s in hfa.states],
+            features=[f.label for f in hfa.features],
+            source="scripted",
+            clock=lambda: float(next(ticks)),
+            **kw,
+        )
+        return rec
+
+    def restart(self) -> None:
+        """The trainer starts a new scene (the trainee is back at Start)."""
+        self.op("restart", state=0)
+
+    def trainer_tick(self, state: str, x: Sequence[float], choice: str | None) -> None:
+        """One tick of a scripted trainer: the feature row, and the op its choice makes
+        (``keep``, or a switch when ``choice`` names another state)."""
+        vec = [_engine_finite(float(v)) for v in x]
+        self.features(state, vec)
+        if choice == "keep":
+            self.op("keep", state=state, next=state, x=vec)
+        elif choice is not None and choice != state:
+            self.op("switch", state=state, next=choice, x=vec)
 
     def _state(self, s: str | int) -> str:
         states = self.episode.states
@@ -185,9 +261,18 @@ class EpisodeRecorder:
             raise EpisodeError(f"{s!r} is not a state of {self.episode.behavior}")
         return s
 
-    def op(self, op: str, *, state: str | int | None = None, next: str | int | None = None,
-           x: Sequence[float] | None = None, ok: bool = True, error: str = "",
-           ts: float | None = None, **extra: Any) -> None:  # fmt: skip
+    def op(
+        self,
+        op: str,
+        *,
+        state: str | int | None = None,
+        next: str | int | None = None,
+        x: Sequence[float] | None = None,
+        ok: bool = True,
+        error: str = "",
+        ts: float | None = None,
+        **extra: Any,
+    ) -> None:
         """One trainer op: ``state`` before, ``next`` after, ``x`` the features it used."""
         entry: dict[str, Any] = {
             "ts": self.clock() if ts is None else float(ts),
@@ -202,15 +287,25 @@ class EpisodeRecorder:
         entry.update({k: v for k, v in extra.items() if isinstance(v, int | float | str | bool)})
         self.episode.ops.append(entry)
 
-    def features(self, state: str | int, x: Sequence[float], *, tick: int | None = None,
-                 ts: float | None = None) -> None:  # fmt: skip
+    def features(
+        self,
+        state: str | int,
+        x: Sequence[float],
+        *,
+        tick: int | None = None,
+        ts: float | None = None,
+    ) -> None:
         """One row of the target's feature stream while the trainer holds it in ``state``."""
         self._stream_seen += 1
         if self._stream_seen % self._stream_step:
             return
         vec = _finite_vec(x, len(self.episode.features), "stream row")
-        row = {"ts": self.clock() if ts is None else float(ts), "tick": tick,
-               "state": self._state(state), "x": vec}  # fmt: skip
+        row = {
+            "ts": self.clock() if ts is None else float(ts),
+            "tick": tick,
+            "state": self._state(state),
+            "x": vec,
+        }
         st = self.episode.stream
         st.append(row)
         if len(st) >= self.max_stream:

@@ -83,8 +83,8 @@ def run_check(args: argparse.Namespace) -> int:
     print(head)
     for r in reports:
         a = r.agreement
-        sw = f"{a.switches_ok}/{a.switches} {_pct(a.switch_share)}" if a.switches else "-"
-        st = f"{a.stays_ok}/{a.stays} {_pct(a.stay_share)}" if a.stays else "-"
+        sw = f"{a.switches_ok:.1f}/{a.switches} {_pct(a.switch_share)}" if a.switches else "-"
+        st = f"{a.stays_ok:.1f}/{a.stays} {_pct(a.stay_share)}" if a.stays else "-"
         print(f"{r.behavior:<22} {r.version:>3} {r.refit.samples:>7} "
               f"{'same' if r.refit.ok else 'DIFF':>6} {a.episodes:>8} {sw:>14} {st:>16} "
               f"{_pct(a.agreement):>9}  {'ok' if r.passed else 'FAIL'}")  # fmt: skip
@@ -94,7 +94,7 @@ def run_check(args: argparse.Namespace) -> int:
             print(f"  skipped episode {s}")
         if not r.passed and a.misses:
             m = a.misses[0]
-            print(f"  first miss: {m['kind']} in {m['state']} wanted {m['want']}, "
+            print(f"  first miss: {m['kind']} in {m['state']} wanted {m['want']} (p {m['p']}), "
                   f"got {m['got']} at x={m['x']}")  # fmt: skip
     n_bad = sum(not r.passed for r in reports)
     print(f"{len(reports)} behaviors, {n_bad} failing (min agreement {args.min_agreement:g})")

@@ -209,3 +209,40 @@ def test_agreement_skips_episodes_of_another_shape() -> None:
                           states=["start", "up"], features=["y"])  # fmt: skip
     a = agreement(walker(), [rec.episode])
     assert a.episodes == 0 and a.agreement is None and "differ" in a.skipped[0]
+
+
+def test_a_scripted_trainer_records_one_row_a_tick_and_its_presses(tmp_path: Path) -> None:
+    rec = EpisodeRecorder.scripted(walker(), session="scripted-seed0")
+    rec.restart()
+    rec.trainer_tick("start", [0.0], "right")
+    rec.trainer_tick("right", [float("inf")], None)  # the engine's finite value is recorded
+    rec.trainer_tick("right", [1.0], "keep")
+    rec.trainer_tick("right", [float("nan")], "right")  # pressing the current state: no op
+    ep = rec.episode
+    assert ep.source == "scripted" and ep.target_type == "*"
+    assert [r["x"] for r in ep.stream] == [[0.0], [1e6], [1.0], [0.0]]
+    assert [r["ts"] for r in ep.stream] == sorted(r["ts"] for r in ep.stream)  # tick clock
+    ops = [(o["op"], o["state"], o["next"]) for o in ep.ops]
+    assert ops == [("restart", "start", None), ("switch", "start", "right"),
+                   ("keep", "right", "right")]  # fmt: skip
+
+
+def test_a_leaf_split_between_two_demonstrated_answers_reproduces_half_of_each() -> None:
+    # the trainer once switched right -> left at x = 3 and once kept going right at x = 3
+    rec = EpisodeRecorder(behavior="Walker", session="t", target="a", target_type="line",
+                          states=["start", "right", "left"], features=["x"])  # fmt: skip
+    rec.op("switch", state="start", next="right", x=[0.0])
+    rec.op("switch", state="right", next="left", x=[3.0])
+    rec.op("keep", state="right", next="right", x=[3.0])
+    from dataclasses import replace
+
+    from swarm_agent.hfa import Sample
+    from swarm_agent.training import fit_hfa
+
+    samples = (Sample(0, 1, (0.0,)), Sample(1, 1, (0.0,), True), Sample(1, 2, (3.0,)),
+               Sample(2, 2, (3.0,), True), Sample(1, 1, (3.0,), True))  # fmt: skip
+    hfa = fit_hfa(replace(walker(), samples=samples))
+    a = agreement(hfa, [rec.episode])
+    p_left = a.switches_ok - 1.0  # the start -> right switch is certain
+    assert 0.0 < p_left < 1.0 and a.switch_share is not None and a.switch_share < 0.95
+    assert a.stays == 1 and abs(a.stays_ok - (1.0 - p_left)) < 1e-12
