@@ -128,6 +128,14 @@ def test_sigkilled_recorder_leaves_a_file_readable_up_to_its_last_chunk(fleet: F
     for m in f.messages:
         assert validators[m.schema].is_valid(json.loads(m.data)), m.topic
     assert {"state", "sensors"} <= {m.schema for m in f.messages}
+    # what it holds replays (with a warning that the file was cut off)
+    rp = subprocess.run(
+        [*SWARM, "replay", str(out), "--fleet", "killed-replay", "--rate", "20",
+         *fleet.zenoh_args()], cwd=REPO, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert rp.returncode == 0 and "was cut off" in rp.stderr, rp.stderr
+    done = json.loads(rp.stdout.split("REPLAY_DONE ", 1)[1])
+    assert done["messages"] + done["skipped"] == len(f.messages)
 
 
 def test_replay_into_another_fleet_delivers_the_same_states_in_order(
