@@ -573,7 +573,12 @@ _MAX_BODIES = 1 << 16
 
 @dataclass(frozen=True, slots=True)
 class Snapshot(Message):
-    """Sim -> viewers: the whole world as parallel arrays (one entry per body)."""
+    """Sim -> viewers: the whole world as parallel arrays (one entry per body).
+
+    ``team`` is the body's team (-1 for the adversary: archers), ``disabled`` whether it is
+    knocked out; ``ore`` is the ore each team has mined so far and ``map_size`` the side of the
+    square world, so a viewer can draw the map from snapshots alone.
+    """
 
     TAG: ClassVar[str] = "snapshot"
     LIMITS: ClassVar[Limits] = Limits(16 << 20, max_str=64, max_array=_MAX_BODIES, max_map=16)
@@ -587,6 +592,10 @@ class Snapshot(Message):
     theta: tuple[float, ...] = ()  # radians
     health: tuple[float, ...] = ()
     deposits: tuple[tuple[str, float, float, float], ...] = ()  # id, x, y, amount left
+    team: tuple[int, ...] = ()  # per body: team index, -1 for archers (no team)
+    disabled: tuple[bool, ...] = ()  # per body
+    ore: tuple[float, ...] = ()  # ore mined per team (index = team), each >= 0
+    map_size: float = 0.0  # world side in world units (0: unknown)
 
     @classmethod
     def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
@@ -596,11 +605,15 @@ class Snapshot(Message):
             "ids": as_list(m["ids"], f"{p}.ids", _MAX_BODIES, _id),
             "types": as_list(m["types"], f"{p}.types", _MAX_BODIES, _type),
             "deposits": as_list(m["deposits"], f"{p}.deposits", _MAX_BODIES, _deposit),
+            "team": as_list(m["team"], f"{p}.team", _MAX_BODIES, lambda v, q: as_int(v, q, -1)),
+            "disabled": as_list(m["disabled"], f"{p}.disabled", _MAX_BODIES, as_bool),
+            "ore": as_list(m["ore"], f"{p}.ore", 1024, lambda v, q: as_float(v, q, 0.0)),
+            "map_size": as_float(m["map_size"], f"{p}.map_size", 0.0),
         }
         n = len(out["ids"])
         for name in ("x", "y", "theta", "health"):
             out[name] = as_float_seq(m[name], f"{p}.{name}", _MAX_BODIES)
-        for name in ("types", "x", "y", "theta", "health"):
+        for name in ("types", "x", "y", "theta", "health", "team", "disabled"):
             if len(out[name]) != n:
                 raise DecodeError(f"{p}.{name}", f"{len(out[name])} items, expected {n} (ids)")
         return out

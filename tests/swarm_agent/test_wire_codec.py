@@ -139,6 +139,10 @@ def snapshots(draw: st.DrawFn) -> Snapshot:
         draw(col(fin)),
         draw(col(fin)),
         draw(st.lists(deposits, max_size=3).map(tuple)),
+        draw(col(st.integers(-1, 8))),
+        draw(col(st.booleans())),
+        draw(st.lists(nonneg, max_size=4).map(tuple)),
+        draw(nonneg),
     )
 
 
@@ -393,6 +397,25 @@ def test_snapshot_columns_must_have_equal_length() -> None:
     m["health"] = [1.0, math.inf]
     with pytest.raises(DecodeError, match=r"snapshot\.health\[1\]: not a finite number"):
         Snapshot.from_wire(msgpack.packb(m))
+
+
+def test_snapshot_team_columns_and_ore_are_checked() -> None:
+    s = Snapshot(
+        1, 0.0, ("a", "b"), ("miner", "archer"), (0.0, 1.0), (0.0, 1.0), (0.0, 0.0), (1.0, 1.0),
+        (), (0, -1), (False, True), (3.5,), 580.0,
+    )  # fmt: skip
+    assert Snapshot.from_wire(s.to_wire()) == s
+    base = {"v": 1, "t": "snapshot", **s.to_map()}
+    with pytest.raises(DecodeError, match=r"snapshot\.team: 1 items, expected 2"):
+        Snapshot.from_wire(msgpack.packb({**base, "team": [0]}))
+    with pytest.raises(DecodeError, match=r"snapshot\.team\[1\]"):
+        Snapshot.from_wire(msgpack.packb({**base, "team": [0, -2]}))
+    with pytest.raises(DecodeError, match=r"snapshot\.disabled\[0\]: not a bool"):
+        Snapshot.from_wire(msgpack.packb({**base, "disabled": [1, 0]}))
+    with pytest.raises(DecodeError, match=r"snapshot\.ore\[0\]"):
+        Snapshot.from_wire(msgpack.packb({**base, "ore": [-1.0]}))
+    with pytest.raises(DecodeError, match=r"snapshot\.map_size"):
+        Snapshot.from_wire(msgpack.packb({**base, "map_size": -5.0}))
 
 
 def test_hierarchy_shape_is_checked_recursively() -> None:
