@@ -374,6 +374,7 @@ class SimServer:
                 (str(self.n + k), float(p[0]), float(p[1]), float(o))
                 for k, (p, o) in enumerate(zip(s.dep_pos.tolist(), s.dep_ore.tolist()))
             ),
+            max_health=tuple(s.table.max_health.tolist()),
             team=tuple(s.team.tolist()),
             disabled=tuple(s.disabled.tolist()),
             ore=tuple(float(x) for x in s.ore_team.tolist()),

@@ -575,7 +575,7 @@ _MAX_BODIES = 1 << 16
 class Snapshot(Message):
     """Sim -> viewers: the whole world as parallel arrays (one entry per body).
 
-    ``team`` is the body's team (-1 for the adversary: archers), ``disabled`` whether it is
+    ``max_health`` is each body's full health, ``team`` the body's team (-1 for the adversary: archers), ``disabled`` whether it is
     knocked out; ``ore`` is the ore each team has mined so far and ``map_size`` the side of the
     square world, so a viewer can draw the map from snapshots alone.
     """
@@ -592,6 +592,7 @@ class Snapshot(Message):
     theta: tuple[float, ...] = ()  # radians
     health: tuple[float, ...] = ()
     deposits: tuple[tuple[str, float, float, float], ...] = ()  # id, x, y, amount left
+    max_health: tuple[float, ...] = ()  # per body, >= 0
     team: tuple[int, ...] = ()  # per body: team index, -1 for archers (no team)
     disabled: tuple[bool, ...] = ()  # per body
     ore: tuple[float, ...] = ()  # ore mined per team (index = team), each >= 0
@@ -611,9 +612,9 @@ class Snapshot(Message):
             "map_size": as_float(m["map_size"], f"{p}.map_size", 0.0),
         }
         n = len(out["ids"])
-        for name in ("x", "y", "theta", "health"):
+        for name in ("x", "y", "theta", "health", "max_health"):
             out[name] = as_float_seq(m[name], f"{p}.{name}", _MAX_BODIES)
-        for name in ("types", "x", "y", "theta", "health", "team", "disabled"):
+        for name in ("types", "x", "y", "theta", "health", "max_health", "team", "disabled"):
             if len(out[name]) != n:
                 raise DecodeError(f"{p}.{name}", f"{len(out[name])} items, expected {n} (ids)")
         return out

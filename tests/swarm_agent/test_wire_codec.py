@@ -139,6 +139,7 @@ def snapshots(draw: st.DrawFn) -> Snapshot:
         draw(col(fin)),
         draw(col(fin)),
         draw(st.lists(deposits, max_size=3).map(tuple)),
+        draw(col(nonneg)),
         draw(col(st.integers(-1, 8))),
         draw(col(st.booleans())),
         draw(st.lists(nonneg, max_size=4).map(tuple)),
@@ -402,7 +403,7 @@ def test_snapshot_columns_must_have_equal_length() -> None:
 def test_snapshot_team_columns_and_ore_are_checked() -> None:
     s = Snapshot(
         1, 0.0, ("a", "b"), ("miner", "archer"), (0.0, 1.0), (0.0, 1.0), (0.0, 0.0), (1.0, 1.0),
-        (), (0, -1), (False, True), (3.5,), 580.0,
+        (), (1.0, 1.0), (0, -1), (False, True), (3.5,), 580.0,
     )  # fmt: skip
     assert Snapshot.from_wire(s.to_wire()) == s
     base = {"v": 1, "t": "snapshot", **s.to_map()}
