@@ -138,6 +138,10 @@ class AgentProcess:
         #: per robot, features its current command asks it to report (a trainer's draft)
         self._reported: list[list[FeatureSpec]] = [[] for _ in range(self.n)]
         self._view: tuple[int, HierarchyView | None] = (-1, None)
+        #: per robot, Command.issued_by of its last applied command ("" before the first)
+        self.commander: list[str] = [""] * self.n
+        #: behavior name -> library version the runner runs (a refused hot push keeps the old)
+        self.running_version: dict[str, int] = {}
         self.stats: dict[str, int] = {
             "ticks": 0,
             "commands_applied": 0,
@@ -149,6 +153,7 @@ class AgentProcess:
             "feature_errors": 0,
             "step_errors": 0,
             "library_ignored": 0,
+            "library_refused": 0,
         }
 
     # -- commands -----------------------------------------------------------------------------
@@ -197,6 +202,7 @@ class AgentProcess:
                     self.runner.registry.get_feature(spec.name)
             for r in rows:
                 self._reported[r] = report
+                self.commander[r] = cmd.issued_by
             bindings = bindings_from_wire(cmd.bindings)
             for ref in bindings.values():
                 if ref.kind == "ground":  # the engine checks these only when it resolves them
@@ -248,8 +254,18 @@ class AgentProcess:
         if added:
             self._lib_version += 1
             hfa = self.library.get_hfa(msg.name)
-            if hfa is not None:
-                self.runner.refresh(hfa)
+            newest = self.library.entry(msg.name)
+            if hfa is not None and newest is not None:
+                try:  # robots running it move to it (restarting from Start if its states changed)
+                    self.runner.refresh(hfa)
+                except EngineError as exc:  # never a crash: they keep running the old version
+                    self.stats["library_refused"] += 1
+                    self.counter.count("library", "unusable", f"{msg.name} v{msg.version}: {exc}")
+                    kept = self.running_version.get(msg.name, 0)
+                    log.warning("library %s v%d refused (robots keep v%d): %s",
+                                msg.name, msg.version, kept, exc)  # fmt: skip
+                else:
+                    self.running_version[msg.name] = newest.version
         return added
 
     def _absorb_library(self) -> None:
@@ -330,10 +346,25 @@ class AgentProcess:
         return out
 
     def status(self, row: int) -> str:
-        """``safe:watchdog``, ``idle`` (no behavior) or ``ok``."""
+        """``safe:watchdog``, ``training:<sid>`` (a trainer commands it), ``idle`` or ``ok``."""
         if self.safe:
             return "safe:watchdog"
+        by = self.commander[row]
+        if by.startswith("trainer:"):
+            return f"training:{by[8:]}"
         return "idle" if self.runner.root_of[row] < 0 else "ok"
+
+    def version(self, row: int) -> int:
+        """Library version of the top-level behavior robot ``row`` runs (0: none / atomic)."""
+        r = int(self.runner.root_of[row])
+        if r < 0:
+            return 0
+        name = self.runner.roots[r].hfa.name
+        v = self.running_version.get(name)
+        if v is None:
+            e = self.library.entry(name)
+            v = 0 if e is None or e.kind != "hfa" else e.version
+        return v
 
     def state_payloads(self, frame: SensorFrame, ts: float) -> list[bytes]:
         """One AgentState payload per robot for the observed ``frame``."""
@@ -360,6 +391,8 @@ class AgentProcess:
                         "pose": pose,
                         "cmd_seq": int(self.applied_seq[i]),
                         "status": self.status(i),
+                        "version": self.version(i),
+                        "commander": self.commander[i],
                         "x_rejects": rejects,
                     }
                 )

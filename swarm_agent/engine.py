@@ -294,6 +294,11 @@ class Node:
                 yield from st.child.walk()
 
 
+def _same_shape(a: HFA, b: HFA) -> bool:
+    """Whether ``b`` compiles to the same nodes as ``a`` (only models or samples differ)."""
+    return a.states == b.states and a.features == b.features and a.params == b.params
+
+
 class Runner:
     """Runs commanded behaviors for the N agents of one context.
 
@@ -326,6 +331,8 @@ class Runner:
         n = ctx.n
         self.roots: list[Node] = []
         self._root_keys: dict[tuple[str, tuple[tuple[str, TargetRef], ...]], int] = {}
+        #: per root, the key it was compiled for (kept when a trainer drops it from _root_keys)
+        self._key_of_root: list[tuple[str, tuple[tuple[str, TargetRef], ...]]] = []
         self.root_of = np.full(n, -1, dtype=np.int64)
         self.done = np.zeros(n, dtype=bool)
         self.failed = np.zeros(n, dtype=bool)
@@ -480,6 +487,7 @@ class Runner:
             node = self.compile(hfa, dict(bindings or {}), path=path)
             self.roots.append(node)
             self._root_keys[key] = len(self.roots) - 1
+            self._key_of_root.append(key)
         return self._root_keys[key]
 
     def command(
@@ -508,11 +516,38 @@ class Runner:
         self.root_of[idx] = -1
 
     def refresh(self, hfa: HFA) -> None:
-        """Install new models of ``hfa`` in every compiled node that runs it (after a refit)."""
-        for root in self.roots:
-            for node in root.walk():
-                if node.hfa.name == hfa.name:
-                    node.set_models(hfa)
+        """Install a new version of ``hfa`` in every compiled node that runs it.
+
+        Same states, features and params (a refit): the new models go in place and agents keep
+        their states. Otherwise (a hot push that changed the automaton) every root containing it
+        is recompiled first -- a version that cannot be compiled raises and changes nothing --
+        and the agents running such a root restart it from Start with the same bindings: the
+        old state indices, timers and child nodes mean nothing in the new automaton.
+        """
+        stale = [
+            r
+            for r, root in enumerate(self.roots)
+            if any(n.hfa.name == hfa.name and not _same_shape(n.hfa, hfa) for n in root.walk())
+        ]
+        fresh: dict[int, Node] = {}
+        for r in stale:
+            name, binds = self._key_of_root[r]
+            top = hfa if name == hfa.name else self.behavior_hfa(name)
+            fresh[r] = self.compile(top, dict(binds), path=self.roots[r].path)
+        for r, root in enumerate(self.roots):
+            if r not in fresh:
+                for node in root.walk():
+                    if node.hfa.name == hfa.name:
+                        node.set_models(hfa)
+        for r, node in fresh.items():
+            idx = np.flatnonzero(self.root_of == r)
+            if len(idx):
+                self._exit(self.roots[r], idx)
+            self.roots[r] = node
+            if len(idx):
+                self.done[idx] = False
+                self.failed[idx] = False
+                self._enter(node, idx, np.zeros(len(idx), dtype=np.int64))
 
     # -- stepping -----------------------------------------------------------------------------
     def step(self, idx: np.ndarray | None = None) -> None:

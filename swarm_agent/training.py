@@ -106,22 +106,44 @@ class TrainingSession:
         self.journal = None if journal is None else Path(journal)
         self.hfa = fit_hfa(hfa) if hfa.samples else hfa
         self.samples: list[Sample] = list(hfa.samples)
-        self._groups: list[int] = []  # sizes of recorded groups, for undo
+        #: recorded groups, for undo: (samples in the group, state index before it)
+        self._groups: list[tuple[int, int]] = []
         self._flag_cols = [j for j, f in enumerate(hfa.features) if f.name in ("@done", "@failed")]
+        r = int(runner.root_of[self.agent])
+        #: what the agent ran before (behavior, bindings), run again when the session closes
+        self.previous = None if r < 0 else runner._key_of_root[r]
         self._install()
         self.take_over()
 
     # -- plumbing -----------------------------------------------------------------------------
     def _install(self) -> None:
-        """(Re)compile the draft for the agent and start it from Start."""
-        lib = self.runner.library
-        self._scratch = Library()
-        self._scratch.put(self.hfa)
-        # The draft shadows any library version with the same name for this runner.
-        self.runner.library = _Overlay(self._scratch, lib)
+        """(Re)compile the draft for the agent and start it from Start.
+
+        The draft shadows any library version with the same name for this runner, through one
+        overlay per runner shared by its sessions (not one more wrapper per session)."""
+        ov = self.runner.library
+        if not isinstance(ov, _Overlay):
+            ov = self.runner.library = _Overlay(ov)
+        owner = ov.owners.get(self.hfa.name)
+        if owner is not None and owner is not self:
+            raise TrainingError(
+                f"another session is training a draft named {self.hfa.name!r} on this runner"
+            )
+        ov.put(self.hfa, self)
+        self._forget_compiled()
+        try:
+            self.runner.command([self.agent], self.hfa.name, self.bindings)
+        except Exception:
+            ov.drop(self.hfa.name)
+            self._forget_compiled()
+            if ov.empty:
+                self.runner.library = ov.base
+            raise
+
+    def _forget_compiled(self) -> None:
+        """Drop compiled roots of the draft's name, so the next command compiles afresh."""
         for k in [k for k in self.runner._root_keys if k[0] == self.hfa.name]:
             del self.runner._root_keys[k]
-        self.runner.command([self.agent], self.hfa.name, self.bindings)
 
     @property
     def node(self) -> Node:
@@ -170,7 +192,7 @@ class TrainingSession:
             self.samples.append(Sample(j, j, tuple(fd), True))
             added += 1
         if added:
-            self._groups.append(added)
+            self._groups.append((added, i))
         if i != j:
             self.runner.transition(node, np.array([self.agent]), np.array([j]))
         self._save_journal()
@@ -182,22 +204,29 @@ class TrainingSession:
         if self.hfa.states[i].is_flag:
             return
         self.samples.append(Sample(i, i, tuple(float(v) for v in self.features()), True))
-        self._groups.append(1)
+        self._groups.append((1, i))
         self._save_journal()
 
     def undo(self) -> int:
-        """Remove the last recorded group of samples; returns how many were removed."""
+        """Remove the last recorded group of samples and put the agent back in the state it was
+        in before it (so redoing the switch records the same transition); returns how many
+        samples were removed."""
         if not self._groups:
             return 0
-        k = self._groups.pop()
+        k, before = self._groups.pop()
         del self.samples[-k:]
+        node = self.node
+        if int(node.state[self.agent]) != before:
+            self.runner.transition(node, np.array([self.agent]), np.array([before]))
         self._save_journal()
         return k
 
     def fit(self) -> HFA:
         """Learn the transition models from the samples and install them in the runner."""
         self.hfa = fit_hfa(replace(self.hfa, samples=tuple(self.samples), models=()))
-        self._scratch.put(self.hfa)
+        ov = self.runner.library
+        if isinstance(ov, _Overlay):
+            ov.put(self.hfa, self)
         self.runner.refresh(self.hfa)
         self._save_journal()
         return self.hfa
@@ -218,11 +247,33 @@ class TrainingSession:
         """Fit and save the behavior to ``library`` (a new version)."""
         return library.put(self.fit())
 
-    def close(self) -> None:
-        """End the session: the runner goes back to the real library."""
+    @property
+    def released(self) -> bool:
+        """Whether the agent runs the draft on its own."""
+        return not bool(self.runner.manual[self.agent])
+
+    def values(self) -> dict[str, float]:
+        """The draft's features for the agent by label, measured now."""
+        return {f.label: float(v) for f, v in zip(self.hfa.features, self.features())}
+
+    def close(self, *, hand_back: bool = False) -> None:
+        """End the session: the draft leaves the runner (the real library shows again) and,
+        with ``hand_back``, the agent runs again what it ran before the session."""
         self.runner.manual[self.agent] = False
-        if isinstance(self.runner.library, _Overlay):
-            self.runner.library = self.runner.library.base
+        ov = self.runner.library
+        if isinstance(ov, _Overlay) and ov.owners.get(self.hfa.name) is self:
+            ov.drop(self.hfa.name)
+            if ov.empty:
+                self.runner.library = ov.base
+            base = getattr(ov.base, "get_hfa", None)
+            if base is not None and base(self.hfa.name) is not None:
+                self._forget_compiled()  # the next command runs the library's version
+        if hand_back:
+            if self.previous is None:
+                self.runner.stop(np.array([self.agent]))
+            else:
+                name, binds = self.previous
+                self.runner.command([self.agent], name, dict(binds))
 
     def counts(self) -> dict[str, int]:
         """Samples recorded per state name."""
@@ -234,14 +285,27 @@ class TrainingSession:
 
 
 class _Overlay:
-    """A library view where the session's draft shadows the real library."""
+    """A runner's library view where its sessions' drafts shadow the real library."""
 
-    def __init__(self, top: Library, base: object) -> None:
-        self.top = top
+    def __init__(self, base: object) -> None:
         self.base = base
+        self.drafts: dict[str, HFA] = {}
+        self.owners: dict[str, object] = {}
+
+    @property
+    def empty(self) -> bool:
+        return not self.drafts
+
+    def put(self, hfa: HFA, owner: object) -> None:
+        self.drafts[hfa.name] = hfa
+        self.owners[hfa.name] = owner
+
+    def drop(self, name: str) -> None:
+        self.drafts.pop(name, None)
+        self.owners.pop(name, None)
 
     def get_hfa(self, name: str) -> HFA | None:
-        h = self.top.get_hfa(name)
+        h = self.drafts.get(name)
         if h is not None:
             return h
         get = getattr(self.base, "get_hfa", None)

@@ -18,6 +18,7 @@ from swarm_agent.wire.codec import WireError
 
 __all__ = [
     "CONTROLLER_ID_RE",
+    "HOST_QUERYABLES",
     "ID_RE",
     "TYPE_RE",
     "KeyFormatError",
@@ -34,6 +35,7 @@ __all__ = [
     "controller_state_selector",
     "escape_controller_id",
     "hierarchy_key",
+    "host_key",
     "host_tick_key",
     "key_kind",
     "library_key",
@@ -247,6 +249,18 @@ def train_event_selector(fleet: str) -> str:
     return f"{_fleet(fleet)}/train/*/event"
 
 
+HOST_QUERYABLES = ("stats", "vocabulary", "library_index", "op")
+"""The host's own queryables under ``swarm/<fleet>/host/``."""
+
+
+def host_key(fleet: str, what: str) -> str:
+    """A host queryable: ``swarm/<fleet>/host/<what>``, ``what`` in :data:`HOST_QUERYABLES`
+    (``vocabulary``, ``library_index``: catalogues; ``op``: library and session operations)."""
+    if what not in HOST_QUERYABLES:
+        raise KeyFormatError(f"unknown host queryable {what!r} (known: {HOST_QUERYABLES})")
+    return f"{_fleet(fleet)}/host/{what}"
+
+
 def parse_train_key(key: str) -> tuple[str, str, str]:
     """``swarm/<fleet>/train/<sid>/<op|event>`` -> ``(fleet, sid, kind)``."""
     p = _split(key, 5, ("swarm", None, "train", None, None), "training")
@@ -327,6 +341,8 @@ def key_kind(key: str) -> str:
             return "library"
         if p[2] == "controller" and len(p) == 5 and p[4] == "state":
             return "controller_state"
+        if p[2] == "host" and len(p) == 4 and p[3] in HOST_QUERYABLES:
+            return f"host_{p[3]}"
         if p[2] == "train" and len(p) == 5 and p[4] in ("op", "event"):
             return f"train_{p[4]}"
     if len(p) >= 3 and p[0] == "sim":

@@ -37,6 +37,7 @@ from swarm_agent.wire.keys import CONTROLLER_ID_RE, ID_RE, TYPE_RE, key_kind
 
 __all__ = [
     "ACTION_KINDS",
+    "HOST_OPS",
     "MESSAGE_TYPES",
     "STATUS_BASES",
     "TARGETED_ACTIONS",
@@ -48,6 +49,7 @@ __all__ = [
     "Command",
     "ControllerState",
     "HierarchySnapshot",
+    "HostRequest",
     "HostTick",
     "LibraryEntry",
     "Message",
@@ -67,7 +69,11 @@ STATUS_BASES = ("ok", "idle", "safe", "training", "failed")
 _STATUS_RE = re.compile(r"(ok|idle|safe|training|failed)(:[A-Za-z0-9_.-]{1,64})?")
 ACTION_KINDS = ("none", "attack", "shield", "attach", "follow", "mine", "detach")
 TARGETED_ACTIONS = ("attack", "shield", "attach", "follow")
-TRAIN_OPS = ("start", "switch", "keep", "undo", "fit", "save", "stop")
+TRAIN_OPS = (
+    "start", "switch", "keep", "undo", "fit", "save", "stop", "release", "take_over", "status",
+)  # fmt: skip
+HOST_OPS = ("behavior", "rollback", "set_behavior", "put_joint", "sessions")
+"""Library and session operations on ``swarm/<fleet>/host/op`` (:class:`HostRequest`)."""
 # controller / hierarchy node types may be capitalized ("Mining"), unlike agent types
 _NODE_TYPE_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
 _PATH_RE = re.compile(r"[A-Za-z0-9_@/.-]{0,256}")
@@ -142,11 +148,18 @@ class AgentState(Message):
     features: dict[str, float] = field(default_factory=dict)  # feature name -> value, <= 256
     pose: tuple[float, float, float] = (0.0, 0.0, 0.0)  # x, y (world units), theta (rad)
     cmd_seq: int = -1  # seq of the last applied Command, -1 before the first
-    status: str = "ok"  # "<base>[:<detail>]", base in STATUS_BASES
+    status: str = "ok"  # "<base>[:<detail>]", base in STATUS_BASES ("training:<sid>")
+    version: int = 0  # library version of the top-level behavior it runs (0: none / not one)
+    commander: str = ""  # Command.issued_by of the last applied command ("" before the first)
 
     @classmethod
     def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
+        cmdr = m["commander"]
         return {
+            "version": as_int(m["version"], f"{p}.version", 0),
+            "commander": ""
+            if cmdr == ""
+            else as_str(cmdr, f"{p}.commander", 128, pattern=_ISSUER_RE),
             "id": _id(m["id"], f"{p}.id"),
             "type": _type(m["type"], f"{p}.type"),
             "tick": _tick(m["tick"], f"{p}.tick"),
@@ -633,6 +646,28 @@ class TrainRequest(Message):
 
 
 @dataclass(frozen=True, slots=True)
+class HostRequest(Message):
+    """Trainer -> host (``get`` payload on ``host/op``): one library or session operation.
+
+    The answer is a :class:`TrainReply` (``ok``, ``error``, ``data``)."""
+
+    TAG: ClassVar[str] = "host_req"
+    LIMITS: ClassVar[Limits] = Limits(
+        1 << 20, max_str=1 << 16, max_bin=1 << 16, max_array=4096, max_map=1024, max_depth=16
+    )
+
+    op: str  # one of HOST_OPS
+    args: dict[str, Any] = field(default_factory=dict)  # op arguments (checked by the host)
+
+    @classmethod
+    def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
+        return {
+            "op": as_str(m["op"], f"{p}.op", 16, choices=HOST_OPS),
+            "args": _doc(m["args"], f"{p}.args", cls.LIMITS.max_depth),
+        }
+
+
+@dataclass(frozen=True, slots=True)
 class TrainReply(Message):
     """Host -> trainer: the answer to one TrainRequest."""
 
@@ -698,6 +733,7 @@ class TrainEvent(Message):
 MESSAGE_TYPES: tuple[type[Message], ...] = (
     AgentState, Command, Role, HierarchySnapshot, LibraryEntry, ControllerState,
     Sensors, Actuate, Clock, Snapshot, TrainRequest, TrainReply, TrainEvent, HostTick,
+    HostRequest,
 )  # fmt: skip
 
 

@@ -666,3 +666,101 @@ def test_group_by_partitions_in_ascending_order() -> None:
     assert [(v, s.tolist()) for v, s in group_by(np.array([2, 2]), np.array([4, 5]))] == [
         (2, [4, 5])
     ]
+
+
+# -- hot pushes ------------------------------------------------------------------------------
+
+
+def _approach3() -> HFA:
+    """Approach: go right until x > 3, then idle (three states)."""
+    h = HFA(
+        name="Approach",
+        states=(
+            StateSpec("start"),
+            StateSpec("go", "Move", bind=(("target", ground("Right")),)),
+            StateSpec("rest", "Idle"),
+        ),
+        features=(FeatureSpec("x", "X", CONT),),
+        samples=(
+            Sample(0, 1, (0.0,)),
+            Sample(1, 1, (0.0,), True),
+            Sample(1, 2, (4.0,)),
+            Sample(2, 2, (4.0,), True),
+        ),
+    )
+    return fit_hfa(h)
+
+
+def _approach2(behavior: str = "Move") -> HFA:
+    """A new version with two states: go left from Start, forever."""
+    h = HFA(
+        name="Approach",
+        states=(
+            StateSpec("start"),
+            StateSpec("back", behavior, bind=(("target", ground("Left")),)),
+        ),
+        features=(FeatureSpec("x", "X", CONT), FeatureSpec("pos", "Positive", CAT)),
+        samples=(Sample(0, 1, (0.0, 0.0)), Sample(1, 1, (0.0, 0.0), True)),
+    )
+    return fit_hfa(h)
+
+
+def test_a_hot_push_that_changes_the_states_restarts_the_agents_from_start() -> None:
+    world, runner = _runner(2, _approach3())
+    runner.command([0, 1], "Approach")
+    for _ in range(8):
+        _tick(world, runner)
+    node = runner.roots[runner.root_of[0]]
+    assert node.state.tolist() == [2, 2]  # both resting in the third state
+    runner.library.put(_approach2())  # type: ignore[union-attr]
+    runner.refresh(runner.library.get_hfa("Approach"))  # type: ignore[union-attr]
+    fresh = runner.roots[runner.root_of[0]]
+    assert [s.name for s in fresh.states] == ["start", "back"]
+    assert fresh.state.tolist() == [0, 0]
+    x0 = world.x.copy()
+    for _ in range(3):
+        _tick(world, runner)  # the old IndexError: state 2's model in a 2-state HFA
+    assert fresh.state.tolist() == [1, 1]
+    assert (world.x < x0).all()  # running the new version (going left)
+
+
+def test_a_refit_keeps_the_agents_where_they_are() -> None:
+    world, runner = _runner(1, _approach3())
+    runner.command([0], "Approach")
+    for _ in range(8):
+        _tick(world, runner)
+    before = runner.roots[runner.root_of[0]]
+    runner.refresh(fit_hfa(_approach3()))
+    assert runner.roots[runner.root_of[0]] is before and before.state.tolist() == [2]
+
+
+def test_a_hot_push_of_a_child_restarts_the_roots_that_contain_it() -> None:
+    child = reach()
+    world, runner = _runner(1, child, top())
+    runner.command([0], "Top")
+    _tick(world, runner)
+    _tick(world, runner)
+    assert runner.stack(0) == ["Top", "reach", "go"]
+    new = fit_hfa(HFA(name="Reach", params=("A",), states=(
+        StateSpec("start"), StateSpec("hold", "Idle")),
+        samples=(Sample(0, 1, ()), Sample(1, 1, (), True))))  # fmt: skip
+    runner.library.put(new)  # type: ignore[union-attr]
+    runner.refresh(new)
+    root = runner.roots[runner.root_of[0]]
+    assert root.state.tolist() == [0]
+    for _ in range(3):
+        _tick(world, runner)
+    assert runner.stack(0) == ["Top", "reach", "hold"]
+
+
+def test_a_version_that_cannot_be_compiled_is_refused_and_changes_nothing() -> None:
+    world, runner = _runner(1, _approach3())
+    runner.command([0], "Approach")
+    for _ in range(8):
+        _tick(world, runner)
+    node = runner.roots[runner.root_of[0]]
+    with pytest.raises(RegistryError, match="Fly"):
+        runner.refresh(_approach2("Fly"))
+    assert runner.roots[runner.root_of[0]] is node and node.state.tolist() == [2]
+    assert len(node.models) == 3
+    _tick(world, runner)

@@ -420,3 +420,49 @@ def test_fit_hfa_handles_the_full_float_range(learner: str) -> None:
     )
     f = fit_hfa(h)
     assert HFA.from_dict(f.to_dict()) == f
+
+
+# -- undo, overlays, hand-back -----------------------------------------------------------------
+
+
+def test_undo_restores_the_state_so_redo_records_the_same_transition() -> None:
+    _, _, s = _session(walker())
+    s.switch("right")
+    first = list(s.samples)
+    assert s.undo() == 2 and s.samples == [] and s.state == "start"
+    s.switch("right")  # redo: the Start -> right transition again, not only a default
+    assert s.samples == first
+    s.keep_going()
+    s.switch("stop")
+    assert s.undo() == 2 and s.state == "right"
+    assert s.undo() == 1 and s.state == "right"
+
+
+def test_sessions_share_one_overlay_and_closing_one_keeps_the_others_draft() -> None:
+    lib = Library()
+    world = Line(2)
+    runner = Runner(world, REG, lib)
+    a = TrainingSession(runner, 0, walker())
+    other = HFA("Other", states=(StateSpec("start"), StateSpec("go", "Push", args=(("dv", 1.0),))),
+                features=(FeatureSpec("x", "X"),))  # fmt: skip
+    b = TrainingSession(runner, 1, other)
+    assert runner.library.base is lib  # type: ignore[union-attr]  # one wrapper, not two
+    with pytest.raises(TrainingError, match="Walker"):
+        TrainingSession(runner, 1, walker())
+    a.close()
+    assert runner.library.get_hfa("Other") is not None  # type: ignore[union-attr]
+    b.switch("go")
+    b.close()
+    assert runner.library is lib
+
+
+def test_close_with_hand_back_runs_what_the_agent_ran_before() -> None:
+    lib = Library()
+    lib.put(reach())
+    world = Line(1)
+    runner = Runner(world, REG, lib)
+    runner.command([0], "Reach", {"A": ground("Goal")})
+    s = TrainingSession(runner, 0, walker())
+    assert runner.stack(0)[0] == "Walker"
+    s.close(hand_back=True)
+    assert runner.stack(0)[:2] == ["Reach", "start"]

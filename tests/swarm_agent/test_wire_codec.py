@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from swarm_agent.wire import keys
 from swarm_agent.wire.codec import PROTOCOL_VERSION, DecodeError, EncodeError, RejectCounter
 from swarm_agent.wire.messages import (
+    HOST_OPS,
     MESSAGE_TYPES,
     TRAIN_OPS,
     Action,
@@ -25,6 +26,7 @@ from swarm_agent.wire.messages import (
     Command,
     ControllerState,
     HierarchySnapshot,
+    HostRequest,
     HostTick,
     LibraryEntry,
     Message,
@@ -155,6 +157,8 @@ MESSAGES: dict[type[Message], st.SearchStrategy[Any]] = {
         vec3,
         st.integers(-1, 2**40),
         status,
+        st.integers(0, 2**31),
+        st.one_of(st.just(""), cids, st.just("trainer:s1")),
     ),
     Command: st.builds(
         Command,
@@ -213,6 +217,7 @@ MESSAGES: dict[type[Message], st.SearchStrategy[Any]] = {
     ),
     Snapshot: snapshots(),
     TrainRequest: st.builds(TrainRequest, ids, st.sampled_from(TRAIN_OPS), free_maps),
+    HostRequest: st.builds(HostRequest, st.sampled_from(HOST_OPS), free_maps),
     TrainReply: st.builds(TrainReply, st.booleans(), st.text(max_size=30), free_maps),
     TrainEvent: st.builds(TrainEvent, ids, st.integers(0, 2**40), ids, fin, free_maps),
     HostTick: st.builds(
@@ -599,3 +604,19 @@ def test_command_bindings_carry_ground_target_arguments() -> None:
     bad = Command(3, "Follow", {"target": dict(ref, args={"type": [1, 2]})}, "Mining@0", 1.5)
     with pytest.raises(EncodeError):
         bad.to_wire()
+
+
+def test_agent_state_version_and_commander_are_checked() -> None:
+    ok = AgentState("a1", "miner", 0, 0.0, version=3, commander="trainer:s1",
+                    status="training:s1")  # fmt: skip
+    assert AgentState.from_wire(ok.to_wire()) == ok
+    with pytest.raises(EncodeError, match="version"):
+        AgentState("a1", "miner", 0, 0.0, version=-1).to_wire()
+    with pytest.raises(EncodeError, match="commander"):
+        AgentState("a1", "miner", 0, 0.0, commander="no spaces allowed").to_wire()
+
+
+def test_host_request_refuses_unknown_ops() -> None:
+    assert HostRequest.from_wire(HostRequest("rollback", {"name": "A"}).to_wire()).op == "rollback"
+    with pytest.raises(EncodeError, match="op"):
+        HostRequest("drop_tables", {}).to_wire()
