@@ -191,6 +191,10 @@ class NetSubordinates:
             )
 
 
+START_GRACE_S = 20.0
+"""Seconds after start during which an unformable hierarchy is logged at INFO, not WARNING."""
+
+
 class NetHierarchy:
     """The host's hierarchy side: scaled tree, roles, controller runtime over the network.
 
@@ -236,6 +240,7 @@ class NetHierarchy:
         self.memory: dict[str, tuple[str, int]] = {}  # agent -> last slot (path, group)
         self.controller_errors = 0
         self.lockstep_timeouts = 0
+        self._born = time.monotonic()
         self._missing_before = 0
         self._unsendable_before = 0
         self._cmds: list[tuple[str, Command]] = []
@@ -258,7 +263,11 @@ class NetHierarchy:
             scaled = scale(self.spec, counts)
             self.assigned = assign(scaled, ids, previous=self._remembered())
         except InsufficientAgents as exc:
-            log.warning("hierarchy v%d: no hierarchy (%s)", self.version, exc)
+            # while a fleet starts, agents connect one by one: too few is expected, not news
+            starting = time.monotonic() - self._born < START_GRACE_S
+            (log.info if starting else log.warning)(
+                "hierarchy v%d: no hierarchy (%s)", self.version, exc
+            )
             self.assigned = None
         if self.assigned is None:
             snap = HierarchySnapshot(self.version, None, {}, {**counts, **foreign})

@@ -16,7 +16,7 @@ import secrets
 import socket
 import sys
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from swarm_agent.wire.keys import KeyFormatError, validate_name
@@ -47,7 +47,7 @@ class ConsoleConfig:
     push_rate: float = 10.0
     stats_period: float = 1.0
     trainer_timeout: float = 5.0
-    zenoh: ZenohOptions = ZenohOptions()
+    zenoh: ZenohOptions = field(default_factory=ZenohOptions)
 
     def __post_init__(self) -> None:
         validate_name(self.fleet)
@@ -110,22 +110,26 @@ def serve(cfg: ConsoleConfig, *, ready: Any = None, stop: threading.Event | None
         with open_session(cfg.zenoh) as session:
             model = FleetModel(cfg.fleet, cfg.world)
             link = FleetLink(
-                session, model, stats_period=cfg.stats_period,
+                session,
+                model,
+                stats_period=cfg.stats_period,
                 trainer_timeout=cfg.trainer_timeout,
-            )  # fmt: skip
+            )
             link.start()
             try:
                 app = build_app(model, link, scfg)
                 server = uvicorn.Server(
-                    uvicorn.Config(app, log_level="warning", ws="websockets", lifespan="off")
+                    uvicorn.Config(app, log_level="warning", ws="websockets-sansio", lifespan="off")
                 )
                 if stop is not None:
                     threading.Thread(
                         target=lambda: (stop.wait(), setattr(server, "should_exit", True)),
                         daemon=True,
                     ).start()
-                print(f"CONSOLE_READY url={url} fleet={cfg.fleet} world={cfg.world or '-'}",
-                      flush=True)  # fmt: skip
+                print(
+                    f"CONSOLE_READY url={url} fleet={cfg.fleet} world={cfg.world or '-'}",
+                    flush=True,
+                )
                 if ready is not None:
                     ready(url)
                 server.run(sockets=[sock])
@@ -151,14 +155,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--fleet", required=True, help="fleet name (the swarm/<fleet>/ namespace)")
     p.add_argument("--world", default="", help="sim world name for the map (sim/<world>/)")
-    p.add_argument("--http", default="127.0.0.1:8080", metavar="HOST:PORT",
-                   help="address to serve on (default 127.0.0.1:8080; port 0: any free one)")  # fmt: skip
-    p.add_argument("--token", default=None,
-                   help="require this token (default: none on loopback, generated otherwise)")  # fmt: skip
-    p.add_argument("--push-rate", type=float, default=10.0, metavar="HZ",
-                   help="WebSocket updates per second (default 10)")  # fmt: skip
-    p.add_argument("--trainer-timeout", type=float, default=5.0, metavar="SEC",
-                   help="how long a training or library query may take")  # fmt: skip
+    p.add_argument(
+        "--http",
+        default="127.0.0.1:8080",
+        metavar="HOST:PORT",
+        help="address to serve on (default 127.0.0.1:8080; port 0: any free one)",
+    )
+    p.add_argument(
+        "--token",
+        default=None,
+        help="require this token (default: none on loopback, generated otherwise)",
+    )
+    p.add_argument(
+        "--push-rate",
+        type=float,
+        default=10.0,
+        metavar="HZ",
+        help="WebSocket updates per second (default 10)",
+    )
+    p.add_argument(
+        "--trainer-timeout",
+        type=float,
+        default=5.0,
+        metavar="SEC",
+        help="how long a training or library query may take",
+    )
     add_zenoh_args(p, default_mode="client", config_flag="--zenoh-config")
     p.set_defaults(func=run)
 
@@ -193,7 +214,9 @@ def run(args: argparse.Namespace) -> int:
         import starlette  # noqa: F401
         import uvicorn  # noqa: F401
     except ImportError as exc:
-        print(f"swarm console: {exc}; install the extra: pip install 'hitab-swarm[console]'",
-              file=sys.stderr)  # fmt: skip
+        print(
+            f"swarm console: {exc}; install the extra: pip install 'hitab-swarm[console]'",
+            file=sys.stderr,
+        )
         return 2
     return serve(cfg)

@@ -7,6 +7,11 @@ Start order, with readiness checks instead of sleeps: the router (``ROUTER_READY
 and sim (``HOST_READY``, ``SIM_READY``), then the agents (their liveliness tokens, seen through
 a session of this process).
 
+With ``--console`` the web console (``swarm console``) starts too, after the host and sim, with
+the sim's snapshots turned on (``--snapshot-every``); its URL is printed. While the fleet runs,
+a one-line status is printed every ``--status-every`` seconds (agents live, allocated, ore,
+rejects).
+
 Ctrl-C / SIGTERM stops everything cleanly (agents first, router last) and exits 0; if a core
 process (router, host, sim) dies, the rest is stopped and the exit status is 1. With
 ``--duration S`` the fleet runs headless for S seconds, then a summary is printed (roster,
@@ -42,14 +47,16 @@ from swarm_agent.wire.session import (
 )
 from swarm_cli.fleet import FleetSpec, FleetSpecError, load_fleet
 
-__all__ = ["ProcPlan", "plan", "register", "run"]
+__all__ = ["ConsoleOptions", "ProcPlan", "plan", "register", "run"]
 
 SWARM = (sys.executable, "-m", "swarm_cli.main")
-CORE = ("router", "host", "sim")
+CORE = ("router", "host", "sim", "console")
 
 EPILOG = """\
 examples:
   swarm up deploy/fleets/small.toml --duration 20 --free-port
+  swarm up deploy/fleets/small.toml --free-port --console            # open the printed URL
+  swarm up deploy/fleets/small.toml --console --http 127.0.0.1:8090
   swarm up deploy/fleets/mining-1team.toml --duration 30
   swarm up deploy/fleets/mining-1team.toml --endpoint tcp/127.0.0.1:7500   # until Ctrl-C
 """
@@ -60,8 +67,17 @@ class ProcPlan:
     """One process to start: its display name, role and command line."""
 
     name: str  # prefix in the streamed log ("agent infantry-3")
-    role: str  # router | host | sim | agent
+    role: str  # router | host | sim | console | agent
     cmd: tuple[str, ...]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ConsoleOptions:
+    """``swarm up --console``: where the console serves and how often the sim snapshots."""
+
+    http: str = "127.0.0.1:8080"
+    snapshot_every: int = 2  # sim ticks between Snapshots (10 Hz sim: 5 map updates a second)
+    token: str | None = None
 
 
 def _client(spec: FleetSpec, endpoint: str, config_flag: str) -> list[str]:
@@ -71,7 +87,9 @@ def _client(spec: FleetSpec, endpoint: str, config_flag: str) -> list[str]:
     return out
 
 
-def plan(spec: FleetSpec, endpoint: str, run_dir: Path) -> list[ProcPlan]:
+def plan(
+    spec: FleetSpec, endpoint: str, run_dir: Path, console: ConsoleOptions | None = None
+) -> list[ProcPlan]:
     """Every process of ``spec`` in start order (the inline hierarchy is written to run_dir)."""
     router = [*SWARM, "router", "--listen", endpoint]
     if spec.router.config:
@@ -98,8 +116,19 @@ def plan(spec: FleetSpec, endpoint: str, run_dir: Path) -> list[ProcPlan]:
         sim = [*SWARM, "sim", "serve", "--world", spec.world, "--map", s.map,
                "--teams", str(s.teams), "--allocation", s.allocation, "--seed", str(s.seed),
                "--clock", s.clock, "--rate", str(s.rate)]  # fmt: skip
+        if console is not None and "--snapshot-every" not in s.args:
+            sim += ["--snapshot-every", str(console.snapshot_every)]
         out.append(
             ProcPlan("sim", "sim", (*sim, *s.args, *_client(spec, endpoint, "--zenoh-config")))
+        )
+    if console is not None:
+        con = [*SWARM, "console", "--fleet", spec.fleet, "--http", console.http]
+        if spec.sim is not None:
+            con += ["--world", spec.world]
+        if console.token:
+            con += ["--token", console.token]
+        out.append(
+            ProcPlan("console", "console", (*con, *_client(spec, endpoint, "--zenoh-config")))
         )
     for g in spec.agents:
         hw = f"sim:{spec.world}" if g.hardware == "sim" else g.hardware
@@ -244,9 +273,27 @@ def _summary(session: zenoh.Session, spec: FleetSpec, children: list[_Child],
           f"RSS {total[1]:7.1f} MiB", file=out)  # fmt: skip
 
 
+def _status_line(session: zenoh.Session, spec: FleetSpec) -> str:
+    """``[up] status``: agents live, allocated, ore, rejects (a query each; ~ms on loopback)."""
+    live = _count_alive(session, spec.fleet)
+    raw = _get_one(session, host_stats_key(spec.fleet))
+    st = msgpack.unpackb(raw, raw=False) if raw else {}
+    allocated = sum(st.get("allocated", {}).values()) if st else "?"
+    ore = "-"
+    if spec.sim is not None:
+        raw = _get_one(session, f"sim/{spec.world}/info")
+        info = msgpack.unpackb(raw, raw=False) if raw else {}
+        if "ore" in info:
+            ore = f"{info['ore']:g}"
+    rejects = st.get("rejects_total", "?") if st else "?"
+    tick = st.get("tick", "?") if st else "?"
+    return (f"[up] status: {live}/{spec.robot_count} agents live, {allocated} allocated, "
+            f"ore {ore}, host rejects {rejects}, host tick {tick}")  # fmt: skip
+
+
 def _stop(children: list[_Child], timeout: float = 8.0) -> None:
-    """SIGTERM in reverse start order by role (agents, then host/sim, then router)."""
-    for roles in (("agent",), ("host", "sim"), ("router",)):
+    """SIGTERM in reverse start order by role (agents, then host/sim/console, then router)."""
+    for roles in (("agent",), ("console",), ("host", "sim"), ("router",)):
         batch = [c for c in children if c.plan.role in roles and c.alive()]
         for c in batch:
             c.popen.send_signal(signal.SIGTERM)
@@ -262,13 +309,14 @@ def _stop(children: list[_Child], timeout: float = 8.0) -> None:
 
 
 def run_fleet(spec: FleetSpec, endpoint: str, *, duration: float | None, run_dir: Path,
-              ready_timeout: float = 60.0, out: TextIO = sys.stdout) -> int:  # fmt: skip
+              ready_timeout: float = 60.0, out: TextIO = sys.stdout,
+              console: ConsoleOptions | None = None, status_every: float = 5.0) -> int:  # fmt: skip
     """Start ``spec``'s processes, run, stop; returns the exit status."""
     stop = threading.Event()
     restore = install_signal_handlers(stop)
     lock = threading.Lock()
     children: list[_Child] = []
-    procs = plan(spec, endpoint, run_dir)
+    procs = plan(spec, endpoint, run_dir, console)
     status = 0
 
     def start(role_names: tuple[str, ...]) -> list[_Child]:
@@ -292,6 +340,13 @@ def run_fleet(spec: FleetSpec, endpoint: str, *, duration: float | None, run_dir
                 raise RuntimeError(f"{c.plan.name} did not print {word}")
             if not c.alive():
                 raise RuntimeError(f"{c.plan.name} exited at start")
+        for c in start(("console",)):
+            if not _wait(lambda c=c: c.seen("CONSOLE_READY") or not c.alive(), ready_timeout,
+                         stop) or not c.alive():  # fmt: skip
+                raise RuntimeError("the console did not start (see its output above)")
+            url = next(x for x in c.lines if "CONSOLE_READY" in x).split("url=")[1].split()[0]
+            with lock:
+                print(f"[up] console: {url}", file=out, flush=True)
         opts = ZenohOptions(mode="client", connect=(endpoint,), scouting_multicast=False,
                             config_file=spec.router.client_config)  # fmt: skip
         with open_session(opts) as session:
@@ -307,6 +362,7 @@ def run_fleet(spec: FleetSpec, endpoint: str, *, duration: float | None, run_dir
                 live = "all" if ok else "not all"
                 print(f"[up] {n} agent processes started, {live} robots live", file=out, flush=True)
             t0 = time.monotonic()
+            next_status = t0 + status_every
             cpu0 = {c.popen.pid: c.cpu_rss()[0] for c in children}
             while not stop.is_set():
                 dead = core_dead()
@@ -320,6 +376,11 @@ def run_fleet(spec: FleetSpec, endpoint: str, *, duration: float | None, run_dir
                     with lock:
                         _summary(session, spec, children, cpu0, time.monotonic() - t0, out)
                     break
+                if status_every > 0 and time.monotonic() >= next_status:
+                    line = _status_line(session, spec)
+                    with lock:
+                        print(line, file=out, flush=True)
+                    next_status = time.monotonic() + status_every
                 stop.wait(0.2)
     except RuntimeError as exc:
         with lock:
@@ -348,6 +409,37 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     g.add_argument("--free-port", action="store_true", help="router on a free 127.0.0.1 port")
     p.add_argument("--run-dir", default=None, metavar="DIR", help="scratch files (default runs/up)")
     p.add_argument("--ready-timeout", type=float, default=60.0, metavar="SEC")
+    p.add_argument(
+        "--console",
+        action="store_true",
+        help="also start the web console (swarm console) and print its URL",
+    )
+    p.add_argument(
+        "--http",
+        default="127.0.0.1:8080",
+        metavar="HOST:PORT",
+        help="with --console: where it serves (port 0: a free one)",
+    )
+    p.add_argument(
+        "--console-token",
+        default=None,
+        metavar="TOKEN",
+        help="with --console: require this token (needed off loopback)",
+    )
+    p.add_argument(
+        "--snapshot-every",
+        type=int,
+        default=2,
+        metavar="K",
+        help="with --console: sim ticks between world snapshots (default 2)",
+    )
+    p.add_argument(
+        "--status-every",
+        type=float,
+        default=5.0,
+        metavar="SEC",
+        help="print a one-line fleet status this often (0: never)",
+    )
     p.set_defaults(func=run)
 
 
@@ -364,6 +456,14 @@ def run(args: argparse.Namespace) -> int:
     endpoint = args.endpoint or spec.router.endpoint
     if args.free_port:
         endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    if args.snapshot_every < 1:
+        print("swarm up: --snapshot-every must be >= 1", file=sys.stderr)
+        return 2
+    console = None
+    if args.console:
+        console = ConsoleOptions(http=args.http, snapshot_every=args.snapshot_every,
+                                 token=args.console_token)  # fmt: skip
     run_dir = Path(args.run_dir or f"runs/up-{spec.fleet}")
     return run_fleet(spec, endpoint, duration=args.duration, run_dir=run_dir,
-                     ready_timeout=args.ready_timeout)  # fmt: skip
+                     ready_timeout=args.ready_timeout, console=console,
+                     status_every=args.status_every)  # fmt: skip

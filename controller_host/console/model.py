@@ -263,7 +263,9 @@ class FleetModel:
                 "y": [round(msg.y[i], 1) for i in archers],
                 "disabled": [bool(msg.disabled[i]) if msg.disabled else False for i in archers],
             },
-            "deposits": [[d[0], round(d[1], 1), round(d[2], 1), round(d[3], 2)] for d in msg.deposits],
+            "deposits": [
+                [d[0], round(d[1], 1), round(d[2], 1), round(d[3], 2)] for d in msg.deposits
+            ],
         }
         with self._lock:
             self.counters["snapshots"] += 1
@@ -294,8 +296,10 @@ class FleetModel:
             self.counters["events"] += 1
             self._seq += 1
             self.events.append(
-                (self._seq, {"sid": sid, "seq": msg.seq, "kind": msg.kind, "ts": msg.ts,
-                             "data": msg.data})  # fmt: skip
+                (
+                    self._seq,
+                    {"sid": sid, "seq": msg.seq, "kind": msg.kind, "ts": msg.ts, "data": msg.data},
+                )
             )
 
     def touch_library(self, n: int) -> None:
@@ -325,7 +329,9 @@ class FleetModel:
             out: dict[str, Any] = {"t": "frame", "seq": self._seq, "now": self._clock(),
                                    "full": since == 0}  # fmt: skip
             robots = {
-                k: dict(r) for k, r in self.robots.items() if self._stamp.get(("robot", k), 0) > since
+                k: dict(r)
+                for k, r in self.robots.items()
+                if self._stamp.get(("robot", k), 0) > since
             }
             ctrls = {
                 k: dict(c)

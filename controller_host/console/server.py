@@ -272,7 +272,7 @@ class ConsoleApp:
         body = await self.body(request)
         version = body.get("version")
         if type(version) is not int or version < 1:
-            raise ApiError(400, f"body needs \"version\": an integer >= 1, got {version!r}")
+            raise ApiError(400, f'body needs "version": an integer >= 1, got {version!r}')
         t = self.trainer()
         return _json(await self.call(t.rollback, name, version))
 
@@ -286,7 +286,7 @@ class ConsoleApp:
         beh = _name(body.get("behavior"), "behavior")
         bindings = body.get("bindings")
         if bindings is not None and not isinstance(bindings, dict):
-            raise ApiError(400, "\"bindings\" must be an object {param: target}")
+            raise ApiError(400, '"bindings" must be an object {param: target}')
         t = self.trainer()
         return _json(await self.call(t.set_behavior, cid, beh, bindings))
 
@@ -309,7 +309,7 @@ class ConsoleApp:
             raise ApiError(400, f"unknown field(s) {extra}; allowed: {sorted(allowed)}")
         agent, ctrl = body.get("agent"), body.get("controller")
         if (agent is None) == (ctrl is None):
-            raise ApiError(400, "give exactly one of \"agent\" (a robot id) or \"controller\"")
+            raise ApiError(400, 'give exactly one of "agent" (a robot id) or "controller"')
         if agent is not None:
             if not isinstance(agent, str) or self.model.robot(agent) is None:
                 raise ApiError(404, f"unknown robot {agent!r}")
@@ -318,7 +318,7 @@ class ConsoleApp:
         draft, lib = body.get("behavior"), body.get("library")
         if (draft is None) == (lib is None):
             raise ApiError(
-                400, "give exactly one of \"behavior\" (a new draft) or \"library\" (a name)"
+                400, 'give exactly one of "behavior" (a new draft) or "library" (a name)'
             )
         if draft is not None:
             _check_draft(draft)
@@ -326,7 +326,7 @@ class ConsoleApp:
             _name(lib, "library behavior")
         bindings = body.get("bindings") or {}
         if not isinstance(bindings, dict):
-            raise ApiError(400, "\"bindings\" must be an object {param: target}")
+            raise ApiError(400, '"bindings" must be an object {param: target}')
         sid = body.get("sid")
         if sid is not None and (not isinstance(sid, str) or not _ID.fullmatch(sid)):
             raise ApiError(400, f"session id {sid!r} must match {_ID.pattern}")
@@ -338,27 +338,34 @@ class ConsoleApp:
         self.lessons[les.sid] = les
         return _json(await self.call(les.status))
 
-    async def session(self, request: Request) -> Response:
-        sid = request.path_params["sid"]
-        if sid not in self.lessons and _ID.fullmatch(sid):
+    async def attach(self, sid: str) -> Any:
+        """The Lesson of ``sid``: this console's, or re-attached (a session started elsewhere)."""
+        if not _ID.fullmatch(sid):
+            raise ApiError(400, f"session id {sid!r} must match {_ID.pattern}")
+        if sid not in self.lessons:
             t = self.trainer()
-            self.lessons[sid] = await self.call(t.lesson, sid)
-        les = self.lesson(sid)
+            try:
+                self.lessons[sid] = await self.call(t.lesson, sid)
+            except ApiError as exc:
+                if exc.status == 422:
+                    raise ApiError(404, f"no training session {sid!r}: {exc.message}") from None
+                raise
+        return self.lesson(sid)
+
+    async def session(self, request: Request) -> Response:
+        les = await self.attach(request.path_params["sid"])
         return _json(await self.call(les.status))
 
     async def session_op(self, request: Request) -> Response:
         sid, op = request.path_params["sid"], request.path_params["op"]
         if op not in LESSON_OPS:
             raise ApiError(404, f"unknown session op {op!r} (ops: {', '.join(LESSON_OPS)})")
-        if sid not in self.lessons and _ID.fullmatch(sid):
-            t = self.trainer()
-            self.lessons[sid] = await self.call(t.lesson, sid)
-        les = self.lesson(sid)
+        les = await self.attach(sid)
         body = await self.body(request)
         if op == "switch":
             state = body.get("state")
             if not isinstance(state, str) or not state:
-                raise ApiError(400, "switch needs {\"state\": <state name>}")
+                raise ApiError(400, 'switch needs {"state": <state name>}')
             if state not in les.states:
                 raise ApiError(400, f"no state {state!r} in {les.behavior} (states: {les.states})")
             out = await self.call(les.switch, state)
@@ -378,7 +385,7 @@ def _name(v: Any, what: str = "behavior name") -> str:
 def _check_draft(doc: Any) -> None:
     """Structural check of a draft HFA document before it goes to the host."""
     if not isinstance(doc, dict):
-        raise ApiError(400, "\"behavior\" must be an HFA document (an object)")
+        raise ApiError(400, '"behavior" must be an HFA document (an object)')
     from swarm_agent.errors import EngineError
     from swarm_agent.hfa import HFA
 
@@ -396,9 +403,7 @@ class _Guard:
 
     def __init__(self, app: Any, cfg: ServerConfig) -> None:
         self.app, self.cfg = app, cfg
-        hosts = {h for h in _LOOPBACK}
-        hosts.add(cfg.host)
-        self.hosts = hosts
+        self.hosts = {*_LOOPBACK, cfg.host}
 
     def _token_of(self, scope: dict[str, Any]) -> str | None:
         headers = {k.decode("latin-1"): v.decode("latin-1") for k, v in scope["headers"]}

@@ -135,7 +135,7 @@ function renderSelection() {
       · ${r.status} · under <code>${r.controller || "no controller"}</code></div>`;
   } else {
     const c = store.controllers[sel.id];
-    el.innerHTML = `<div class="sel-title"><span class="dot ctrl"></span><b>${sel.id}</b> <span class="muted">controller</span>
+    el.innerHTML = `<div class="sel-title"><span class="dot cdot"></span><b>${sel.id}</b> <span class="muted">controller</span>
       <button class="link" id="sel-clear" title="clear the selection">×</button></div>
       <div class="sel-body">state <code>${c ? (c.stack || []).join(" › ") : "?"}</code></div>`;
   }

@@ -38,7 +38,7 @@ function node(n, store, placed, sel) {
   }).join("");
   const cls = sel === `controller:${cid}` ? " selected" : "";
   return `<ul class="tnode"><li><div class="ctrl${cls}" data-kind="controller" data-id="${esc(cid)}">
-    <span class="dot ctrl"></span><b>${esc(cid)}</b> <code class="state">${esc(state)}</code>
+    <span class="dot cdot"></span><b>${esc(cid)}</b> <code class="state">${esc(state)}</code>
     <div class="feats">${feats}</div></div><ul>${groups}</ul></li></ul>`;
 }
 
