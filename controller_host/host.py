@@ -32,10 +32,12 @@ import zenoh
 
 from controller_host.controllers import controller_library
 from controller_host.demo_library import root_behavior_for, seed_library
+from controller_host.host_ops import HostOps
 from controller_host.net_subordinates import NetHierarchy
 from controller_host.roster import Roster
 from controller_host.spec import HierarchySpec, load_spec, spec_from_mapping
 from controller_host.training_service import TrainingService
+from swarm_agent.errors import EngineError
 from swarm_agent.wire import AgentState, RejectCounter, decode_or_count
 from swarm_agent.wire.codec import packb
 from swarm_agent.wire.keys import (
@@ -47,13 +49,14 @@ from swarm_agent.wire.keys import (
     controller_state_key,
     controller_state_selector,
     hierarchy_key,
+    host_key,
     host_tick_key,
     library_key,
     library_selector,
     parse_agent_key,
     train_op_selector,
 )
-from swarm_agent.wire.messages import HostTick, LibraryEntry
+from swarm_agent.wire.messages import Command, HostTick, LibraryEntry
 from swarm_agent.wire.session import (
     QOS_BULK,
     QOS_COMMAND,
@@ -74,7 +77,7 @@ log = logging.getLogger(__name__)
 
 def host_stats_key(fleet: str) -> str:
     """The host's statistics queryable: ``swarm/<fleet>/host/stats`` (msgpack map)."""
-    return f"{hierarchy_key(fleet).rsplit('/', 1)[0]}/host/stats"
+    return host_key(fleet, "stats")
 
 
 @dataclass(frozen=True, slots=True)
@@ -93,12 +96,17 @@ class HostConfig:
     seed: int = 0  # controllers' random streams
     command_ttl: float | None = None  # Command.ttl (None: agents' own watchdog)
     journal_dir: Path | None = None  # training journals (default: <library>/.training)
+    max_training_sessions: int = 8  # open training sessions at once (a start past it: refused)
+    formation_grace: float = 5.0  # seconds after start before an unformable hierarchy warns
 
     def __post_init__(self) -> None:
         if self.rate <= 0:
             raise ValueError(f"rate must be > 0 Hz, got {self.rate}")
         if self.clock not in ("realtime", "lockstep"):
             raise ValueError(f"clock must be realtime or lockstep, got {self.clock!r}")
+        if self.max_training_sessions < 1:
+            n = self.max_training_sessions
+            raise ValueError(f"max_training_sessions must be >= 1, got {n}")
 
 
 class HostProcess:
@@ -117,6 +125,7 @@ class HostProcess:
             seed=config.seed,
             ttl=config.command_ttl,
             lockstep_timeout=config.lockstep_timeout,
+            formation_grace=config.formation_grace,
         )
         self.states: LatestMap[AgentState] = LatestMap()
         self._alive: FifoInbox[tuple[str, bool]] = FifoInbox(65536)
@@ -125,8 +134,12 @@ class HostProcess:
         self.library.listeners.append(self._lib_out.append)
         self._lib_wire: dict[tuple[str, int], bytes] = {}
         self._pubs: dict[str, zenoh.Publisher] = {}
-        self.counters = {"state_msgs": 0, "commands_sent": 0, "queries": 0, "rescales": 0}
+        self.counters = {"state_msgs": 0, "commands_sent": 0, "commands_held": 0, "queries": 0,
+                         "rescales": 0}  # fmt: skip
         self.training = TrainingService(self)
+        self.ops = HostOps(self)
+        #: per robot, the newest command a controller sent it (handed back after training)
+        self.last_commands: dict[str, Command] = {}
         self._decl: list[Any] = []
         self._queryables: dict[str, Any] = {}
 
@@ -143,6 +156,9 @@ class HostProcess:
             ("controller", controller_state_selector(f)),
             ("stats", host_stats_key(f)),
             ("train", train_op_selector(f)),
+            ("vocabulary", host_key(f, "vocabulary")),
+            ("library_index", host_key(f, "library_index")),
+            ("op", host_key(f, "op")),
         ):
             # a ring: a query flood drops the oldest instead of stalling zenoh's network thread
             self._queryables[name] = s.declare_queryable(key, zenoh.handlers.RingChannel(1024))
@@ -224,7 +240,24 @@ class HostProcess:
         self.training.on_states(updated)
         self._serve_queries()
         while self._lib_out:
-            self._publish_library(self._lib_out.pop(0))
+            entry = self._lib_out.pop(0)
+            self._publish_library(entry)
+            self._refresh_controllers(entry)
+        self.hs.check_formation()
+
+    def _refresh_controllers(self, entry: Any) -> None:
+        """A new HFA version reaches the controllers running it (as it reaches the robots)."""
+        rt = self.hs.runtime
+        hfa = self.library.get_hfa(entry.name) if entry.kind == "hfa" else None
+        if rt is None or hfa is None:
+            return
+        for ctype, runner in rt.controller_runners.items():
+            try:
+                runner.refresh(hfa)
+            except (EngineError, ValueError) as exc:
+                self.rejects.count("library", "unusable", f"{entry.name} v{entry.version}: {exc}")
+                log.warning("%s controllers keep running the old %s: %s", ctype, entry.name, exc)
+        self.flush_commands()
 
     def tick(self, t: int) -> None:
         """One controller tick at ``t``: step, send commands, publish controller states."""
@@ -239,6 +272,12 @@ class HostProcess:
     def flush_commands(self) -> None:
         """Publish every queued Command (latest-wins per agent on the agent side)."""
         for aid, cmd in self.hs.take_commands():
+            if not cmd.issued_by.startswith("trainer:"):
+                self.last_commands[aid] = cmd
+                if self.training.owns_agent(aid):  # the session owns it: held until the stop
+                    self.training.hold(aid, cmd)
+                    self.counters["commands_held"] += 1
+                    continue
             self._put(agent_cmd_key(self.cfg.fleet, aid), cmd.to_wire(check=False), QOS_COMMAND)
             self.counters["commands_sent"] += 1
 
@@ -248,6 +287,7 @@ class HostProcess:
         self.counters["rescales"] += 1
         for aid in change.left:
             self.states.pop(aid)
+            self.last_commands.pop(aid, None)
             pub = self._pubs.pop(agent_cmd_key(self.cfg.fleet, aid), None)
             if pub is not None:
                 pub.undeclare()
@@ -335,8 +375,10 @@ class HostProcess:
                                 query.reply(k, payload)
                     elif name == "stats":
                         query.reply(host_stats_key(f), packb(self.stats()))
-                    else:
+                    elif name == "train":
                         self.training.handle(query)
+                    else:
+                        self.ops.handle(name, query)
                 except zenoh.ZError as exc:  # the querier went away: nothing to do
                     log.debug("reply to %s failed: %s", query.key_expr, exc)
                 finally:
@@ -382,6 +424,14 @@ def add_host_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--command-ttl", type=float, default=None, metavar="SEC", help="Command.ttl")
     p.add_argument("--seed", type=int, default=0, help="controllers' random seed")
+    p.add_argument(
+        "--max-training-sessions", type=int, default=8, metavar="N",
+        help="training sessions open at once (a start past it is refused)",
+    )  # fmt: skip
+    p.add_argument(
+        "--formation-grace", type=float, default=5.0, metavar="SEC",
+        help="seconds after start before an unformable hierarchy is a warning (agents connect)",
+    )  # fmt: skip
     add_zenoh_args(p, config_flag="--zenoh-config")
 
 
@@ -416,6 +466,8 @@ def config_from_args(args: argparse.Namespace) -> HostConfig:
         seed=args.seed,
         command_ttl=args.command_ttl,
         journal_dir=None,
+        max_training_sessions=getattr(args, "max_training_sessions", 8),
+        formation_grace=getattr(args, "formation_grace", 5.0),
     )
 
 

@@ -205,6 +205,9 @@ class NetHierarchy:
         seed: controllers' random streams.
         ttl: ``Command.ttl`` for controller commands.
         lockstep_timeout: seconds to wait for every agent's state of a tick.
+        formation_grace: seconds after start during which an unformable hierarchy is normal
+            (agents are still connecting): logged once at info instead of a warning.
+        clock: monotonic time source (tests pass a fake).
     """
 
     def __init__(
@@ -216,8 +219,17 @@ class NetHierarchy:
         seed: int = 0,
         ttl: float | None = None,
         lockstep_timeout: float = 1.0,
+        formation_grace: float = 0.0,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.spec = spec
+        self.clock = clock
+        self.started = clock()
+        self.formation_grace = float(formation_grace)
+        self.unformable = ""  # why the last rescale formed no hierarchy ("" when it did)
+        self._told_forming = False
+        self._warned_unformable = ""
+        self.root_bindings: dict[str, TargetRef] = {}
         self.library = library
         self.root_behavior = root_behavior
         self.seed = seed
@@ -258,13 +270,14 @@ class NetHierarchy:
             scaled = scale(self.spec, counts)
             self.assigned = assign(scaled, ids, previous=self._remembered())
         except InsufficientAgents as exc:
-            log.warning("hierarchy v%d: no hierarchy (%s)", self.version, exc)
+            self._unformable(str(exc))
             self.assigned = None
         if self.assigned is None:
             snap = HierarchySnapshot(self.version, None, {}, {**counts, **foreign})
             self.view = None
             self.allocated = {}
         else:
+            self.unformable = ""
             d = self.assigned.to_dict()
             d["unallocated"] = {**d["unallocated"], **foreign}
             snap = HierarchySnapshot(self.version, **d)
@@ -276,6 +289,23 @@ class NetHierarchy:
         self._build(states)
         self._roles = self._role_payloads()
         return self.snapshot_wire
+
+    def _unformable(self, why: str) -> None:
+        """No hierarchy can be formed: within the grace period after start (agents are still
+        connecting) say so once at info; after it, warn (once per distinct reason)."""
+        self.unformable = why
+        if self.clock() - self.started < self.formation_grace:
+            if not self._told_forming:
+                self._told_forming = True
+                log.info("hierarchy v%d: waiting for agents to connect (%s)", self.version, why)
+        elif why != self._warned_unformable:
+            self._warned_unformable = why
+            log.warning("hierarchy v%d: no hierarchy (%s)", self.version, why)
+
+    def check_formation(self) -> None:
+        """Warn once the grace period is over if the hierarchy is still unformable."""
+        if self.unformable and self.assigned is None:
+            self._unformable(self.unformable)
 
     def _remembered(self) -> ScaledHierarchy | None:
         """The last assignment plus every absent agent's last slot, for sticky re-admission."""
@@ -326,7 +356,7 @@ class NetHierarchy:
                 agent_source=self.subs,
             )
             if self.root_behavior:
-                self.runtime.command_root(self.root_behavior)
+                self.runtime.command_root(self.root_behavior, self.root_bindings)
         except (EngineError, ValueError) as exc:
             self._error(f"cannot run root behavior {self.root_behavior!r}: {exc}")
 

@@ -113,6 +113,17 @@ class ControllerRunnerSource:
         return e[1], e[2]
 
     def command(self, rows: np.ndarray, behavior: str, bindings: Mapping[str, TargetRef]) -> None:
+        held = self.runtime.held
+        if held:  # controllers under training: their parent's command waits for the session end
+            keep = []
+            for r in np.asarray(rows).tolist():
+                if (self.ctype, r) in held:
+                    held[(self.ctype, r)] = (behavior, dict(bindings))
+                else:
+                    keep.append(r)
+            if not keep:
+                return
+            rows = np.asarray(keep, dtype=np.int64)
         self.runtime.controller_runners[self.ctype].command(rows, behavior, bindings)
 
 
@@ -194,6 +205,9 @@ class HierarchyRuntime:
             ctx = ControllerContext(self.ids[t], t, sources, members, seed=seed, uid=uid)
             self.controller_runners[t] = Runner(ctx, self.registry, library, cache_features=True)
         self.root_type = hierarchy["type"]
+        #: (controller type, row) under a training session -> the command its parent sent
+        #: meanwhile (behavior, bindings), or None; run when the session hands it back
+        self.held: dict[tuple[str, int], tuple[str, dict[str, TargetRef]] | None] = {}
 
     def command_root(self, behavior: str, bindings: Mapping[str, TargetRef] | None = None) -> None:
         """Make the top controller run ``behavior``."""

@@ -125,6 +125,10 @@ class Library:
                 return e
         return None
 
+    def versions(self, name: str) -> list[LibraryEntry]:
+        """Every stored version of ``name``, oldest first ([] if unknown)."""
+        return list(self._entries.get(name, ()))
+
     def get_hfa(self, name: str, version: int | None = None) -> HFA | None:
         """The HFA called ``name`` (newest version unless given), or None."""
         e = self.entry(name, version)
