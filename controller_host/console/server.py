@@ -117,7 +117,7 @@ class ConsoleApp:
             return await asyncio.to_thread(fn, *args, **kwargs)
         except TrainerError as exc:
             text = str(exc)
-            timeout = "did not answer" in text or "timed out" in text or "timeout" in text
+            timeout = "no answer from the host" in text or ": zenoh: " in text
             raise ApiError(504 if timeout else 422, text) from None
 
     async def body(self, request: Request) -> dict[str, Any]:

@@ -163,7 +163,7 @@ export function showTab(name) {
 
 const teach = new TeachPanel($("#teach"), store, { toast, onUpdate, showTab });
 const library = new LibraryPanel($("#library"), store, { toast, onUpdate });
-window.__console = { store, teach, library, select, showTab };
+window.__console = { store, teach, library, select, showTab, map };
 
 get("/api/stats").then((s) => {
   $("#fleet-name").textContent = `fleet ${s.host.fleet || "?"}`;

@@ -122,15 +122,34 @@ export class TeachPanel {
       const div = h("div", { class: "draft-item" }, nm, " runs ", bsel, binds, " ", rm);
       stateRows.push(row); states.append(div);
     };
-    const feats = vocab.features || [];
+    const scope = isCtrl ? "controller" : "agent";
+    const agentFeats = (vocab.features || []).filter((f) => (f.scope || "agent") === "agent");
+    const feats = (vocab.features || []).filter((f) => [scope, "builtin"].includes(f.scope || "agent"));
+    const groupsOf = isCtrl ? ((vocab.controllers || {})[type] || {}).groups || [] : [];
     const addFeature = (fname = null) => {
       const lbl = h("input", { value: `f${featRows.length + 1}`, size: 8, "aria-label": "feature label", class: "feature-label" });
       const fsel = select(feats.map((f) => ({ value: f.name, label: f.name, title: f.doc })), fname ?? (feats[0] && feats[0].name), { "aria-label": "feature", class: "feature-name" });
       const binds = h("span", {});
       const row = { lbl, fsel, binds, pickers: {}, args: null };
       const redraw = () => {
-        binds.innerHTML = ""; row.pickers = {};
+        binds.innerHTML = ""; row.pickers = {}; row.args = null;
         const f = feats.find((x) => x.name === fsel.value) || {};
+        if (f.name === "Group") {  // a group feature: one agent feature aggregated over a group
+          const gsel = select(groupsOf.map((g, i) => ({ value: String(g.index ?? i), label: `group ${g.index ?? i} (${g.of})` })), undefined, { "aria-label": "group" });
+          const sub = select(agentFeats.map((x) => ({ value: x.name, title: x.doc })), "DistanceTo", { "aria-label": "group feature" });
+          const agg = select((vocab.aggregators || ["max"]).map((a) => ({ value: a })), "max", { "aria-label": "aggregator" });
+          const subBinds = h("span", {});
+          const rb = () => {
+            subBinds.innerHTML = ""; row.pickers = {};
+            const sf = agentFeats.find((x) => x.name === sub.value) || {};
+            for (const p of sf.params || []) { row.pickers[p] = targetPicker(vocab, { label: `${p} of group feature`, initial: defaultTarget(vocab, "spotter") }); subBinds.append(` ${p} = `, row.pickers[p]); }
+          };
+          sub.addEventListener("change", rb); rb();
+          binds.append(" ", agg, " of ", sub, " over ", gsel, subBinds);
+          row.args = { value: () => ({ group: Number(gsel.value), feature: sub.value, agg: agg.value }) };
+          if (!lbl.dataset.touched) lbl.value = `g${featRows.indexOf(row) + 1}`;
+          return;
+        }
         for (const p of f.params || []) {
           row.pickers[p] = targetPicker(vocab, { slots: slots(), hier: isCtrl, label: `${p} of feature`, initial: slots().length ? { kind: "param", name: slots()[0] } : defaultTarget(vocab, type) });
           binds.append(` ${p} = `, row.pickers[p]);
@@ -170,6 +189,7 @@ export class TeachPanel {
     if (!isCtrl && has("GoTo") && has("Stop")) { addState("go", "GoTo"); addState("hold", "Stop"); }
     else { addState("a", behaviors[0].value); addState("b", behaviors[Math.min(1, behaviors.length - 1)].value); }
     if (feats.some((f) => f.name === "DistanceTo") && !isCtrl) addFeature("DistanceTo");
+    else if (feats.some((f) => f.name === "Group")) addFeature("Group");
     else if (feats.length) addFeature();
     box.append(h("div", { class: "row" }, h("button", { class: "primary", id: "start-draft", onclick: () => {
       const doc = {
