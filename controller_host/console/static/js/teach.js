@@ -24,7 +24,7 @@ export class TeachPanel {
   onUpdate(p) {
     if (p.tab) { this.visible = p.tab === "teach"; if (this.visible) this.render(); }
     if (p.selection && !this.lesson) this.render();
-    if (p.libChanged && this.visible && !this.lesson) { this.vocab = null; this.render(); }
+    if (p.libChanged) { this.vocab = null; if (this.visible && !this.lesson) this.render(); }
     if (p.events && this.lesson) {
       const mine = this.store.events.filter((e) => e.sid === this.lesson.sid);
       if (mine.length && mine[mine.length - 1].kind === "stopped") this.poll(true);
@@ -49,7 +49,7 @@ export class TeachPanel {
     const type = isCtrl ? sel.id.split("@")[0] : (this.store.robots[sel.id] || {}).type;
     this.target = { ...sel, type };
     card.append(h("div", { class: "card-head" }, h("h2", {}, "Teach "), h("b", {}, sel.id), h("span", { class: "muted" }, isCtrl ? `controller ${type}` : `robot, ${type}`)));
-    const fitsType = (at) => at === "*" || at === type;
+    const fitsType = (at) => fits(at, type, isCtrl);
     const libHfas = (vocab.hfas || []).filter((x) => fitsType(x.agent_type));
     // what to train: a library behavior (corrective) or a new draft
     const modeLib = h("input", { type: "radio", name: "teach-mode", value: "library", id: "mode-library" });
@@ -95,7 +95,7 @@ export class TeachPanel {
     const slots = () => params.value.split(",").map((s) => s.trim()).filter(Boolean);
     const behaviors = [
       ...(vocab.behaviors || []).map((b) => ({ value: b.name, label: b.name, title: b.doc, group: "atomic behaviors", params: b.params || [] })),
-      ...(vocab.hfas || []).filter((x) => x.agent_type === "*" || x.agent_type === type).map((x) => ({ value: x.name, label: `${x.name} v${x.version}`, group: "library behaviors", params: x.params || [] })),
+      ...(vocab.hfas || []).filter((x) => fits(x.agent_type, type, isCtrl)).map((x) => ({ value: x.name, label: `${x.name} v${x.version}`, group: "library behaviors", params: x.params || [] })),
       ...(isCtrl ? (vocab.joint || []).filter((j) => j.controller_type === type).map((j) => ({ value: j.name, label: `${j.name} v${j.version}`, group: "joint behaviors", params: [] })) : []),
       { value: "@done", label: "done (flag)", group: "flags", params: [] },
       { value: "@failed", label: "failed (flag)", group: "flags", params: [] },
@@ -319,6 +319,9 @@ export class TeachPanel {
     const sc = card.querySelector(".samples"); if (sc) sc.scrollTop = sc.scrollHeight;
   }
 }
+
+// a controller runs HFAs made for its type; a robot those for its type or any ("*")
+const fits = (at, type, isCtrl) => at === type || (!isCtrl && at === "*");
 
 function featureKind(feats, name) {
   const f = feats.find((x) => x.name === name) || {};
