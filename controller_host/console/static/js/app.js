@@ -29,6 +29,7 @@ export function serverNow() { return Date.now() / 1000 + store.clockOffset; }
 export function select(kind, id) {
   store.selection = id ? { kind, id } : null;
   renderSelection();
+  schedule({ frame: {}, libChanged: false, selection: true });  // redraw with the selection
   for (const fn of listeners) fn({ selection: true });
 }
 
@@ -73,22 +74,29 @@ let pending = null;
 function schedule(change) {
   // render at most once per animation frame, whatever the push rate
   const first = pending === null;
-  pending = pending || { libChanged: false, events: false };
+  pending = pending || { libChanged: false, events: false, selection: false };
   pending.libChanged ||= change.libChanged;
+  pending.selection ||= change.selection === true;
   pending.events ||= !!change.frame.events;
   if (first) requestAnimationFrame(() => { const p = pending; pending = null; render(p); });
 }
 
 const map = new MapView($("#map"), (id) => select("robot", id));
 
+// the map follows every frame; the tree and the table are text for people: a few times a
+// second is enough, and rebuilding them on every frame of a 100-robot fleet costs the page
+// more than the frames themselves (a selection change shows at once)
+const slow = { tree: 0, table: 0 };
 function render(p) {
   map.draw(store);
-  renderTree($("#tree"), store, select);
-  renderTable($("#robots tbody"), store, select);
+  const now = performance.now();
+  const selChanged = p.selection === true;
+  if (selChanged || now - slow.tree > 500) { renderTree($("#tree"), store, select); slow.tree = now; }
+  if (selChanged || now - slow.table > 250) { renderTable($("#robots tbody"), store, select); slow.table = now; }
   renderStats();
   renderSelection();
   if (p.events) renderEvents();
-  for (const fn of listeners) fn(p);
+  for (const fn of listeners) fn({ ...p, selection: false });  // select() told them already
 }
 
 function chip(label, value, title = "") {
@@ -148,7 +156,8 @@ function renderEvents() {
     const d = e.data || {};
     const extra = [d.state && `state ${d.state}`, d.samples !== undefined && `${Array.isArray(d.samples) ? d.samples.length : d.samples} samples`,
       d.version && `v${d.version}`, d.name].filter(Boolean).join(" · ");
-    return `<li><code>${e.sid}</code> <b>${e.kind}</b> <span class="muted">${extra}</span></li>`;
+    const t = e.ts ? new Date(e.ts * 1000).toLocaleTimeString() : "";
+    return `<li><span class="muted small">${t}</span> <code>${e.sid}</code> <b>${e.kind}</b> <span class="muted">${extra}</span></li>`;
   }).join("") || `<li class="muted">none yet</li>`;
 }
 

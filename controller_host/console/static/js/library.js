@@ -31,16 +31,18 @@ export class LibraryPanel {
     const card = h("div", { class: "card", id: "lib-list" }, h("div", { class: "card-head" }, h("h2", {}, "Behaviors"), h("span", { class: "muted" }, `${this.index.length} in the library`)));
     for (const b of [...this.index].sort((a, c) => a.name.localeCompare(c.name))) {
       const running = Object.values(this.store.robots).filter((r) => r.alive && r.stack[0] === b.name);
+      const ctrls = Object.values(this.store.controllers).filter((c) => c.stack[0] === b.name).map((c) => c.id);
       const item = h("div", { class: "lib-item", "data-name": b.name },
         h("div", { class: "lib-title" }, h("b", {}, b.name), h("span", { class: "kind" }, b.kind), h("span", { class: "ver" }, `latest v${b.latest}`),
-          running.length ? h("span", { class: "muted small" }, `running on ${running.length} robot(s): ${summarise(running)}`) : null));
+          running.length ? h("span", { class: "muted small" }, `running on ${running.length} robot(s): ${summarise(running)}`) : null,
+          ctrls.length ? h("span", { class: "muted small" }, `running on ${ctrls.join(", ")}`) : null));
       const table = h("table", { class: "versions" }, h("thead", {}, h("tr", {}, h("th", {}, "version"), h("th", {}, "samples"), h("th", {}, "states"), h("th", {}, "saved"), h("th", {}, "sha256"), h("th", {}, ""))));
       const tb = h("tbody", {});
       for (const v of [...b.versions].sort((x, y) => y.version - x.version)) {
         const latest = v.version === b.latest;
         tb.append(h("tr", { "data-version": v.version },
-          h("td", {}, `v${v.version}`, latest ? h("span", { class: "muted small" }, " (running)") : null, v.note ? h("span", { class: "muted small" }, ` ${v.note}`) : null),
-          h("td", {}, String(v.samples ?? "–")), h("td", {}, (v.states || []).join(", ")),
+          h("td", {}, `v${v.version}`, latest ? h("span", { class: "muted small" }, " (latest)") : null, v.note ? h("span", { class: "muted small" }, ` ${v.note}`) : null),
+          h("td", {}, b.kind === "joint" ? "–" : String(v.samples ?? "–")), h("td", {}, (v.states || []).join(", ") || "–"),
           h("td", {}, v.saved_at ? new Date(v.saved_at * 1000).toLocaleTimeString() : "–"),
           h("td", {}, h("code", {}, (v.sha256 || "").slice(0, 10))),
           h("td", {}, latest ? "" : h("button", { class: "rollback", onclick: () => this.rollback(b.name, v.version) }, `roll back to v${v.version}`))));

@@ -1,6 +1,6 @@
 // The world map on a canvas: deposits, archers, robots by type (shape) and team (colour).
 export const TEAM_COLORS = ["#2f7bd8", "#d8572f", "#3a9b4a", "#9b3ab0", "#c29a12", "#1b9aa0"];
-const TYPE_SHAPES = { excavator: "square", infantry: "triangle", spotter: "diamond", miner: "circle" };
+const TYPE_SHAPES = { excavator: "square", infantry: "triangle", spotter: "diamond", shield: "circle" };
 
 export class MapView {
   constructor(canvas, onPick) {
@@ -19,6 +19,9 @@ export class MapView {
       if (best) onPick(best.id);
     });
     this.legendDone = false;
+    this.zoomed = true;
+    const btn = document.getElementById("map-zoom");
+    if (btn) btn.onclick = () => { this.zoomed = !this.zoomed; this._v = null; btn.textContent = this.zoomed ? "whole map" : "zoom to robots"; };
   }
 
   draw(store) {
@@ -32,10 +35,12 @@ export class MapView {
       return;
     }
     const size = w.map_size || Math.max(1, ...w.robots.x, ...w.robots.y);
-    const s = (W - 20) / size;
-    const X = (x) => 10 + x * s, Y = (y) => H - 10 - y * s;  // world y up
-    ctx.strokeStyle = "#d9d4c5"; ctx.lineWidth = 1;
-    ctx.strokeRect(10, 10, W - 20, H - 20);
+    const [x0, y0, side] = this.view(store, size);
+    const s = (W - 20) / side;
+    const X = (x) => 10 + (x - x0) * s, Y = (y) => H - 10 - (y - y0) * s;  // world y up
+    ctx.save();
+    ctx.beginPath(); ctx.rect(10, 10, W - 20, H - 20); ctx.clip();
+    this.drawGrid(ctx, X, Y, x0, y0, side, s);
     for (const [, x, y, amount] of w.deposits) {  // deposits: gold, size by ore left
       ctx.beginPath();
       ctx.fillStyle = amount > 0 ? "#e2b33c" : "#ddd5bd";
@@ -65,13 +70,50 @@ export class MapView {
         ctx.beginPath(); ctx.strokeStyle = "#111"; ctx.lineWidth = 2;
         ctx.arc(x, y, r + 5, 0, 2 * Math.PI); ctx.stroke();
       }
-      if (id === sel) {
-        ctx.fillStyle = "#111"; ctx.font = "bold 12px system-ui";
-        ctx.fillText(id, x + r + 6, y - r - 2);
-      }
-      this.hits.push({ id, x, y });
+      this.hits.push({ id, x, y, r });
     }
+    const hit = sel && this.hits.find((h) => h.id === sel);
+    if (hit) {  // the selected robot's name on top of everything, on a white halo
+      ctx.font = "bold 13px system-ui"; ctx.lineWidth = 4; ctx.strokeStyle = "rgba(255,255,255,0.9)";
+      ctx.strokeText(sel, hit.x + hit.r + 7, hit.y - hit.r - 3);
+      ctx.fillStyle = "#111"; ctx.fillText(sel, hit.x + hit.r + 7, hit.y - hit.r - 3);
+    }
+    ctx.restore();
+    ctx.strokeStyle = "#d9d4c5"; ctx.lineWidth = 1;
+    ctx.strokeRect(10, 10, W - 20, H - 20);
+    ctx.fillStyle = "#777"; ctx.font = "11px system-ui";
+    ctx.fillText(this.zoomed ? `zoomed on the robots with agents · ${Math.round(side)} units across` : `whole map · ${Math.round(side)} units across`, 16, H - 16);
     if (!this.legendDone) this.legend(R);
+  }
+
+  // the square of the world shown: the whole map, or the robots that run agents (and a margin)
+  view(store, size) {
+    const R = store.world.robots;
+    if (!this.zoomed) return [0, 0, size];
+    let lo = [Infinity, Infinity], hi = [-Infinity, -Infinity];
+    for (let i = 0; i < R.ids.length; i++) {
+      const a = store.robots[R.ids[i]];
+      if (!a || !a.alive) continue;
+      lo = [Math.min(lo[0], R.x[i]), Math.min(lo[1], R.y[i])];
+      hi = [Math.max(hi[0], R.x[i]), Math.max(hi[1], R.y[i])];
+    }
+    if (!isFinite(lo[0])) return [0, 0, size];
+    const side = Math.min(size, 50 * Math.ceil(Math.max(200, hi[0] - lo[0] + 120, hi[1] - lo[1] + 120) / 50));
+    const want = [(lo[0] + hi[0]) / 2 - side / 2, (lo[1] + hi[1]) / 2 - side / 2];
+    // move the view smoothly: a jump every frame is hard to follow
+    const cur = this._v && this._v[2] === side ? this._v : [...want, side];
+    const k = 0.15;
+    const v = [cur[0] + (want[0] - cur[0]) * k, cur[1] + (want[1] - cur[1]) * k, side];
+    v[0] = Math.max(0, Math.min(size - side, v[0])); v[1] = Math.max(0, Math.min(size - side, v[1]));
+    this._v = v;
+    return v;
+  }
+
+  drawGrid(ctx, X, Y, x0, y0, side, s) {
+    const step = side > 600 ? 100 : 50;
+    ctx.strokeStyle = "#ebe7dc"; ctx.lineWidth = 1;
+    for (let g = Math.ceil(x0 / step) * step; g <= x0 + side; g += step) { ctx.beginPath(); ctx.moveTo(X(g), Y(y0)); ctx.lineTo(X(g), Y(y0 + side)); ctx.stroke(); }
+    for (let g = Math.ceil(y0 / step) * step; g <= y0 + side; g += step) { ctx.beginPath(); ctx.moveTo(X(x0), Y(g)); ctx.lineTo(X(x0 + side), Y(g)); ctx.stroke(); }
   }
 
   legend(R) {
@@ -97,7 +139,7 @@ function shape(ctx, kind, x, y, r, theta, fill, stroke) {
   ctx.beginPath();
   if (kind === "square") ctx.rect(-r, -r, 2 * r, 2 * r);
   else if (kind === "triangle") { ctx.moveTo(r * 1.3, 0); ctx.lineTo(-r, r); ctx.lineTo(-r, -r); ctx.closePath(); }
-  else if (kind === "diamond") { ctx.moveTo(r * 1.2, 0); ctx.lineTo(0, r); ctx.lineTo(-r * 1.2, 0); ctx.lineTo(0, -r); ctx.closePath(); }
+  else if (kind === "diamond") { ctx.moveTo(r * 1.6, 0); ctx.lineTo(0, r * 0.8); ctx.lineTo(-r, 0); ctx.lineTo(0, -r * 0.8); ctx.closePath(); }
   else ctx.arc(0, 0, r, 0, 2 * Math.PI);
   ctx.fillStyle = fill; ctx.fill();
   ctx.strokeStyle = stroke; ctx.lineWidth = 1.5; ctx.stroke();

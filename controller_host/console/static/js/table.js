@@ -39,8 +39,14 @@ export function renderTable(tbody, store, select) {
       `<span class="status s-${r.alive ? r.status.split(":")[0] : "gone"}">${r.alive ? r.status : "gone"}</span>`,
       commander(r), health(r), age(r),
     ];
-    const html = cells.map((c, i) => `<td class="c${i}">${c}</td>`).join("");
-    if (tr._html !== html) { tr.innerHTML = html; tr._html = html; }
+    if (!tr._cells) {
+      tr.innerHTML = cells.map((_, i) => `<td class="c${i}"></td>`).join("");
+      tr._cells = [...tr.children]; tr._html = [];
+    }
+    cells.forEach((c, i) => {  // only cells whose content changed are touched
+      const v = String(c);
+      if (tr._html[i] !== v) { tr._cells[i].innerHTML = v; tr._html[i] = v; }
+    });
     tr.classList.toggle("selected", !!(store.selection && store.selection.kind === "robot" && store.selection.id === r.id));
   }
   for (const [id, tr] of rows) if (!seen.has(id)) { tr.remove(); rows.delete(id); }
