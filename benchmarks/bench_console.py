@@ -164,14 +164,15 @@ def main() -> int:
         lat = [x * 1000 for x in w.latency]
         print(f"WS client: {frames / args.latency_seconds:.1f} frames/s, "
               f"{statistics.mean(w.per_frame):.0f} robots per frame; state -> client "
-              f"p50 {pct(lat, 0.5):.0f} ms, p99 {pct(lat, 0.99):.0f} ms (n={len(lat)})")  # fmt: skip
+              f"p50 {pct(lat, 0.5):.0f} ms, p99 {pct(lat, 0.99):.0f} ms "
+              f"(n={len(lat)})")  # fmt: skip
         if not args.no_browser:
             page_latency(base, args.latency_seconds)
 
         # -- 1. save -> new version on the 100 infantry
         tgt = {"kind": "ground", "name": "ClosestAgent", "args": {"type": "excavator"}}
-        st = _post(http, "/api/sessions",
-                   {"agent": "spotter-0", "library": "Approach", "bindings": {"target": tgt}})  # fmt: skip
+        body = {"agent": "spotter-0", "library": "Approach", "bindings": {"target": tgt}}
+        st = _post(http, "/api/sessions", body)
         sid = st["sid"]
         _post(http, f"/api/sessions/{sid}/switch", {"state": "go"})
         times = []

@@ -26,6 +26,9 @@ def test_up_small_fleet_runs_headless_and_prints_the_roster(tmp_path: Path) -> N
     assert re.search(r"roster: 4 live agents", log), log[-3000:]
     assert "root Squad@0" in log and "SquadControl/" in log
     assert re.search(r"host: rejects 0 ", log)
+    # the one-line status while it runs (every 5 s by default)
+    status = r"\[up\] status: 4/4 agents live, \d allocated, ore [\d.]+, host rejects 0"
+    assert re.search(status, log), log[-3000:]
     for name in ("router", "host", "sim", "agent spotter-0", "agent infantry-1"):
         assert f"[{name}] " in log  # every process's output is prefixed
     assert f"127.0.0.1:{port}" in log and ":7447" not in log
