@@ -241,7 +241,7 @@ def _post(http: httpx.Client, path: str, body: dict[str, Any]) -> dict[str, Any]
     r = http.post(path, json=body)
     if r.status_code != 200:
         raise SystemExit(f"POST {path}: {r.status_code} {r.text}")
-    return r.json()  # type: ignore[no-any-return]
+    return r.json()
 
 
 def _wait_url(log: Path, up: subprocess.Popen[bytes]) -> str:

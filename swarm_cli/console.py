@@ -15,7 +15,6 @@ import ipaddress
 import secrets
 import socket
 import sys
-import threading
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -87,8 +86,8 @@ def _bind(host: str, port: int) -> socket.socket:
     return sock
 
 
-def serve(cfg: ConsoleConfig, *, ready: Any = None, stop: threading.Event | None = None) -> int:
-    """Run the console until SIGINT/SIGTERM (or ``stop``); ``ready(url)`` once listening."""
+def serve(cfg: ConsoleConfig, *, ready: Any = None) -> int:
+    """Run the console until SIGINT/SIGTERM; ``ready(url)`` is called once it listens."""
     import uvicorn
     import zenoh
 
@@ -121,11 +120,6 @@ def serve(cfg: ConsoleConfig, *, ready: Any = None, stop: threading.Event | None
                 server = uvicorn.Server(
                     uvicorn.Config(app, log_level="warning", ws="websockets-sansio", lifespan="off")
                 )
-                if stop is not None:
-                    threading.Thread(
-                        target=lambda: (stop.wait(), setattr(server, "should_exit", True)),
-                        daemon=True,
-                    ).start()
                 print(
                     f"CONSOLE_READY url={url} fleet={cfg.fleet} world={cfg.world or '-'}",
                     flush=True,

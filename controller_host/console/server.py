@@ -456,7 +456,7 @@ def build_app(model: FleetModel, link: FleetLink | None, cfg: ServerConfig) -> A
     def api(fn: Any) -> Any:
         async def handler(request: Request) -> Response:
             try:
-                return await fn(request)  # type: ignore[no-any-return]
+                return await fn(request)
             except ApiError as exc:
                 return JSONResponse({"error": exc.message}, status_code=exc.status)
 

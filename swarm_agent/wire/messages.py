@@ -588,9 +588,10 @@ _MAX_BODIES = 1 << 16
 class Snapshot(Message):
     """Sim -> viewers: the whole world as parallel arrays (one entry per body).
 
-    ``max_health`` is each body's full health, ``team`` the body's team (-1 for the adversary: archers), ``disabled`` whether it is
-    knocked out; ``ore`` is the ore each team has mined so far and ``map_size`` the side of the
-    square world, so a viewer can draw the map from snapshots alone.
+    ``max_health`` is each body's full health, ``team`` the body's team (-1 for the adversary:
+    archers), ``disabled`` whether it is knocked out; ``ore`` is the ore each team has mined so
+    far and ``map_size`` the side of the square world, so a viewer draws the map from snapshots
+    alone.
     """
 
     TAG: ClassVar[str] = "snapshot"

@@ -297,7 +297,8 @@ export class TeachPanel {
       h("span", {}, "teaching ", h("b", {}, st.behavior), " on ", h("b", {}, st.target)),
       h("span", { class: "pill", id: "lesson-state" }, `state: ${st.state}`),
       released ? h("span", { class: "pill released" }, "released: runs on its own") : h("span", { class: "pill" }, "you are in control")));
-    card.append(h("div", { class: "hint" }, "Press a state's button (or its number key) when the robot should change to it; ", h("b", {}, "keep"), " records that it should stay where it is."));
+    const who = st.target_kind === "controller" ? "the controller" : "the robot";
+    card.append(h("div", { class: "hint" }, `Press a state's button (or its number key) when ${who} should change to it; `, h("b", {}, "keep"), " records that it should stay in its state."));
     const row = h("div", { class: "row", id: "state-buttons" });
     states.forEach((s, i) => row.append(h("button", { class: `state-btn${s === st.state ? " current" : ""}`, "data-state": s, disabled: released, onclick: () => this.op("switch", { state: s }) }, s, h("kbd", {}, String(i + 1)))));
     card.append(row);
