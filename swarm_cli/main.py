@@ -24,6 +24,7 @@ SUBCOMMANDS: dict[str, str] = {
     "up": "swarm_cli.up",
     "experiment": "swarm_cli.experiment",
     "train": "swarm_cli.train_cli",
+    "trainer": "swarm_cli.trainer",
 }
 
 

@@ -6,6 +6,8 @@ and bad input refused with a reason and counted."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import tomllib
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -306,3 +308,59 @@ def test_malformed_host_ops_are_refused_and_counted(fleet: Fleet) -> None:
         with pytest.raises(TrainerError, match="no behavior"):
             tc.rollback("Nothing", 1)
         assert _stats(s)["rejects"]["host_op"] == before + 5
+
+
+def _cli(fleet: Fleet, *args: str) -> subprocess.CompletedProcess[str]:
+    cmd = [*SWARM, "trainer", args[0], "--fleet", FLEET, *_client(fleet.router), *args[1:]]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=60, check=False)
+
+
+def test_swarm_trainer_subcommands_drive_a_session_from_the_shell(
+    fleet: Fleet, tmp_path: Path
+) -> None:
+    v = _cli(fleet, "vocab", "--json")
+    assert v.returncode == 0, v.stderr
+    assert "GoTo" in {b["name"] for b in json.loads(v.stdout)["behaviors"]}
+    lib = _cli(fleet, "library")
+    assert lib.returncode == 0 and "Approach" in lib.stdout and "SquadSearch" in lib.stdout
+    draft = tmp_path / "draft.json"
+    draft.write_text(approach2().to_json(), encoding="utf-8")
+    bind = "target=ClosestAgent(type=excavator)"
+    st = _cli(fleet, "start", "--agent", "infantry-1", "--behavior", str(draft),
+              "--bind", bind, "--sid", "cli1", "--json")  # fmt: skip
+    assert st.returncode == 0, st.stderr
+    assert json.loads(st.stdout)["states"] == ["start", "go"]
+    assert "cli1" in _cli(fleet, "sessions").stdout
+    assert wait_until(lambda: _cli(fleet, "switch", "--sid", "cli1", "go").returncode == 0, 20)
+    status = _cli(fleet, "status", "--sid", "cli1", "--json")
+    assert json.loads(status.stdout)["samples"][0]["next"] == "go"
+    assert _cli(fleet, "undo", "--sid", "cli1").returncode == 0
+    stop = _cli(fleet, "stop", "--sid", "cli1", "--json")
+    assert json.loads(stop.stdout)["target"] == "infantry-1"
+    bad = _cli(fleet, "switch", "--sid", "cli1", "go")
+    assert bad.returncode == 1 and "no training session 'cli1'" in bad.stderr
+    worse = _cli(fleet, "start", "--agent", "infantry-1", "--library", "Approach",
+                 "--bind", "target=((")  # fmt: skip
+    assert worse.returncode == 2 and "--bind target" in worse.stderr
+    for name in ("vocab", "start", "switch", "rollback", "put-joint", "take-over"):
+        h = subprocess.run([*SWARM, "trainer", name, "--help"], capture_output=True, text=True,
+                           timeout=60, check=False)  # fmt: skip
+        assert h.returncode == 0 and f"example:\n  swarm trainer {name} --fleet" in h.stdout
+
+
+def test_the_example_lesson_teaches_guard_and_the_infantry_run_it(fleet: Fleet) -> None:
+    script = Path(__file__).resolve().parents[2] / "examples" / "lessons" / "approach.py"
+    with open_session(fleet.router.options()) as s:
+        watch = States(s)
+        r = subprocess.run([sys.executable, str(script), "--fleet", FLEET, "--connect",
+                            fleet.router.endpoint, "--seconds", "6", "--deploy"],
+                           capture_output=True, text=True, timeout=120, check=False)  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        out = json.loads(r.stdout)
+        assert out["name"] == "Guard" and out["version"] == 1 and out["samples"] >= 4
+        assert out["running"]["behavior"] == "SquadGuard"
+        assert wait_until(lambda: all((st := watch.get(a)) is not None and st.stack[:1] == (
+            "Guard",) and st.version == 1 for a in ("infantry-0", "infantry-1")), 15)  # fmt: skip
+        idx = {b["name"]: b for b in TrainerClient(s, FLEET).library()}
+        assert idx["Guard"]["versions"][0]["states"] == ["start", "go", "hold"]
+        TrainerClient(s, FLEET).set_behavior("Squad@0", "SquadControl")
