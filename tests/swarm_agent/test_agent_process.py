@@ -13,8 +13,10 @@ from swarm_agent.agent_io import bindings_from_wire, bindings_to_wire
 from swarm_agent.agent_process import AgentProcess
 from swarm_agent.drivers import DriverError, DriverOptions, LoopbackDriver, load_driver
 from swarm_agent.errors import TargetError
+from swarm_agent.hfa import HFA, FeatureSpec, Sample, StateSpec
 from swarm_agent.targets import ground, hier, param, self_target
-from swarm_agent.wire.messages import AgentState, Command
+from swarm_agent.training import fit_hfa
+from swarm_agent.wire.messages import AgentState, Command, LibraryEntry
 
 
 class FakeClock:
@@ -214,3 +216,41 @@ def test_a_trainers_command_makes_the_agent_report_the_drafts_features() -> None
     assert p.offer(0, _cmd(2, "Stop", report=(bad.to_dict(),)))
     _tick(p, hw)
     assert p.stats["bad_commands"] == 1
+
+
+def _entry(version: int, hfa: object) -> LibraryEntry:
+    return LibraryEntry.create("Patrol", version, "hfa", hfa.to_dict())  # type: ignore[attr-defined]
+
+
+def _patrol(*states: StateSpec) -> object:
+    h = HFA("Patrol", states=(StateSpec("start"), *states), features=(FeatureSpec("t", "@time"),))
+    return fit_hfa(h.with_samples([Sample(0, len(states), (0.0,)),
+                                   Sample(len(states), len(states), (0.0,), True)]))  # fmt: skip
+
+
+def test_states_report_training_version_and_commander() -> None:
+    p, hw, _ = _proc(2)
+    assert p.add_library_entry(_entry(1, _patrol(StateSpec("a", "Stop"), StateSpec("b", "Wander"))))
+    p.offer(0, Command(1, "Patrol", issued_by="Squad@0"))
+    p.offer(1, Command(1, "Wander", issued_by="trainer:les1"))
+    _tick(p, hw)
+    st = [AgentState.from_wire(b) for b in p.state_payloads(hw.read(0.0), 0.0)]  # type: ignore[arg-type]
+    assert (st[0].status, st[0].version, st[0].commander) == ("ok", 1, "Squad@0")
+    assert (st[1].status, st[1].version, st[1].commander) == ("training:les1", 0, "trainer:les1")
+
+
+def test_a_hot_push_with_other_states_moves_robots_and_an_unusable_one_is_refused() -> None:
+    p, hw, _ = _proc(1)
+    p.add_library_entry(_entry(1, _patrol(StateSpec("a", "Stop"), StateSpec("b", "Wander"))))
+    p.offer(0, Command(1, "Patrol", issued_by="Squad@0"))
+    for _ in range(3):
+        _tick(p, hw)
+    assert p.runner.stack(0)[:2] == ["Patrol", "b"]  # the third state
+    assert p.add_library_entry(_entry(2, _patrol(StateSpec("only", "Wander"))))
+    for _ in range(3):
+        _tick(p, hw)  # (was: IndexError in the engine's model lookup, the robot process died)
+    assert p.runner.stack(0)[:2] == ["Patrol", "only"] and p.version(0) == 2
+    assert p.add_library_entry(_entry(3, _patrol(StateSpec("x", "Fly"))))
+    assert p.stats["library_refused"] == 1 and p.counter.by_kind() == {"library": 1}
+    _tick(p, hw)
+    assert p.runner.stack(0)[:2] == ["Patrol", "only"] and p.version(0) == 2
