@@ -243,3 +243,17 @@ def test_controller_trained_by_demonstration_on_group_features() -> None:
     assert s.samples[-1].x == (2 / 3,)
     hfa = s.fit()
     assert hfa.models[1] is not None and hfa.models[0] is not None
+
+
+def test_a_controller_under_training_holds_its_parents_commands() -> None:
+    from controller_host.runtime import ControllerRunnerSource
+
+    _world, _agents, rt = _team()
+    parent_side = ControllerRunnerSource(rt, "T")  # how a parent's joint behavior commands T
+    ctl = rt.controller_runners["T"]
+    rt.held[("T", 0)] = None  # a training session owns T's row 0
+    parent_side.command(np.array([0]), "Out", {})
+    assert ctl.root_of[0] == -1 and rt.held[("T", 0)] == ("Out", {})
+    del rt.held[("T", 0)]
+    parent_side.command(np.array([0]), "Out", {})
+    assert ctl.stack(0)[0] == "Out"

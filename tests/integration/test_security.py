@@ -18,7 +18,14 @@ import pytest
 import zenoh
 
 from swarm_agent.wire import keys
-from swarm_agent.wire.messages import AgentState, Command, TrainEvent, TrainReply, TrainRequest
+from swarm_agent.wire.messages import (
+    AgentState,
+    Command,
+    HostRequest,
+    TrainEvent,
+    TrainReply,
+    TrainRequest,
+)
 from swarm_agent.wire.session import ZenohOptions, free_tcp_port, open_session
 
 from .harness import REPO, Procs, start_router, wait_until
@@ -199,3 +206,30 @@ def test_rendered_profile_paths_exist() -> None:
     for name in ("certs/server.pem", "certs/server.key", "certs/ca.pem"):
         assert f'"{name}"' in text
     assert isinstance(Path(ZDIR / "mkcerts.sh").stat().st_mode, int)
+
+
+def test_only_trainer_reaches_the_hosts_catalogue_and_library_ops(
+    secure: dict[str, ZenohOptions],
+) -> None:
+    op_key = keys.host_key(FLEET, "op")
+
+    def serve(query: zenoh.Query) -> None:
+        query.reply(query.key_expr, TrainReply.success({"sessions": []}).to_wire())
+
+    with (
+        open_session(secure["host"]) as host,
+        open_session(secure["trainer"]) as trainer,
+        open_session(secure["robot"]) as robot,
+    ):
+        host.declare_queryable(f"swarm/{FLEET}/host/**", serve)
+        request = HostRequest("sessions", {}).to_wire()
+
+        def ask(session: zenoh.Session, key: str) -> list[TrainReply]:
+            replies = session.get(key, payload=request, timeout=1.0)
+            return [TrainReply.from_wire(r.ok.payload) for r in replies if r.ok is not None]
+
+        got: list[TrainReply] = []
+        assert wait_until(lambda: got.extend(ask(trainer, op_key)) or bool(got), timeout=6.0)
+        assert got[0].data == {"sessions": []}
+        assert ask(trainer, keys.host_key(FLEET, "vocabulary"))
+        assert ask(robot, op_key) == []  # a robot cannot roll the library back
