@@ -56,6 +56,7 @@ def _features(reg: Registry, scope: str) -> list[dict[str, Any]]:
             {
                 "name": name,
                 "kind": f.kind.name.lower(),
+                "kind_code": int(f.kind),  # what an HFA document's feature "kind" holds
                 "params": list(f.params),
                 "args": list(f.args),
                 "doc": f.doc,
@@ -78,6 +79,7 @@ def vocabulary(host: HostProcess) -> dict[str, Any]:
         {
             "name": n,
             "kind": k.name.lower(),
+            "kind_code": int(k),
             "params": [],
             "args": [],
             "doc": "built in",

@@ -137,7 +137,9 @@ def test_the_catalogue_comes_from_the_host(fleet: Fleet) -> None:
         v = tc.vocabulary()
         names = {b["name"]: b for b in v["behaviors"]}
         assert names["GoTo"]["params"] == ["target"]
-        assert {"DistanceTo", "Group", "@done"} <= {f["name"] for f in v["features"]}
+        feats = {f["name"]: f for f in v["features"]}
+        assert {"DistanceTo", "Group", "@done"} <= set(feats)
+        assert (feats["DistanceTo"]["kind"], feats["DistanceTo"]["kind_code"]) == ("continuous", 1)
         assert "ClosestAgent" in {t["name"] for t in v["targets"]}
         assert {h["name"] for h in v["hfas"]} >= {"Approach", "SquadControl"}
         assert {j["name"] for j in v["joint"]} >= {"SquadSearch", "SquadRegroup"}
