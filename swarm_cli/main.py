@@ -25,6 +25,7 @@ SUBCOMMANDS: dict[str, str] = {
     "experiment": "swarm_cli.experiment",
     "train": "swarm_cli.train_cli",
     "console": "swarm_cli.console",
+    "trainer": "swarm_cli.trainer",
 }
 
 
