@@ -326,6 +326,7 @@ const fits = (at, type, isCtrl) => at === type || (!isCtrl && at === "*");
 
 function featureKind(feats, name) {
   const f = feats.find((x) => x.name === name) || {};
+  if (typeof f.kind_code === "number") return f.kind_code;  // what the document's kind holds
   if (typeof f.kind === "number") return f.kind;
   const k = Array.isArray(f.kinds) ? f.kinds[0] : f.kind;
   return { categorical: 0, continuous: 1, toroidal: 2 }[k] ?? 1;
