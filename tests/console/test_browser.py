@@ -130,6 +130,12 @@ def test_watch_teach_save_rollback_correct(page: Page, fleet: ConsoleFleet, tmp_
     expect(first.nth(2)).to_have_text("go")
     assert float(first.nth(3).inner_text()) > 0  # the feature value it recorded, by label
     _shot(pg, tmp_path, "teach.png")
+    pg.keyboard.press("r")  # release: the draft runs on its own while we watch
+    expect(pg.locator("#lesson .pill.released")).to_be_visible()
+    expect(pg.locator("#state-buttons [data-state=go]")).to_be_disabled()
+    pg.keyboard.press("t")  # take over: back in control from the state it is in
+    expect(pg.locator("#lesson")).to_contain_text("you are in control")
+    expect(pg.locator("#state-buttons [data-state=go]")).to_be_enabled()
     pg.keyboard.press("s")
     expect(pg.locator("#toast")).to_contain_text("saved Approach v2")
     pg.keyboard.press("Escape")  # stop: infantry-0 goes back to its controller
