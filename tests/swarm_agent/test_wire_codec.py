@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from swarm_agent.wire import keys
 from swarm_agent.wire.codec import PROTOCOL_VERSION, DecodeError, EncodeError, RejectCounter
 from swarm_agent.wire.messages import (
+    HOST_OPS,
     MESSAGE_TYPES,
     TRAIN_OPS,
     Action,
@@ -25,6 +26,7 @@ from swarm_agent.wire.messages import (
     Command,
     ControllerState,
     HierarchySnapshot,
+    HostRequest,
     HostTick,
     LibraryEntry,
     Message,
@@ -139,6 +141,11 @@ def snapshots(draw: st.DrawFn) -> Snapshot:
         draw(col(fin)),
         draw(col(fin)),
         draw(st.lists(deposits, max_size=3).map(tuple)),
+        draw(col(nonneg)),
+        draw(col(st.integers(-1, 8))),
+        draw(col(st.booleans())),
+        draw(st.lists(nonneg, max_size=4).map(tuple)),
+        draw(nonneg),
     )
 
 
@@ -155,6 +162,8 @@ MESSAGES: dict[type[Message], st.SearchStrategy[Any]] = {
         vec3,
         st.integers(-1, 2**40),
         status,
+        st.integers(0, 2**31),
+        st.one_of(st.just(""), cids, st.just("trainer:s1")),
     ),
     Command: st.builds(
         Command,
@@ -213,6 +222,7 @@ MESSAGES: dict[type[Message], st.SearchStrategy[Any]] = {
     ),
     Snapshot: snapshots(),
     TrainRequest: st.builds(TrainRequest, ids, st.sampled_from(TRAIN_OPS), free_maps),
+    HostRequest: st.builds(HostRequest, st.sampled_from(HOST_OPS), free_maps),
     TrainReply: st.builds(TrainReply, st.booleans(), st.text(max_size=30), free_maps),
     TrainEvent: st.builds(TrainEvent, ids, st.integers(0, 2**40), ids, fin, free_maps),
     HostTick: st.builds(
@@ -393,6 +403,25 @@ def test_snapshot_columns_must_have_equal_length() -> None:
     m["health"] = [1.0, math.inf]
     with pytest.raises(DecodeError, match=r"snapshot\.health\[1\]: not a finite number"):
         Snapshot.from_wire(msgpack.packb(m))
+
+
+def test_snapshot_team_columns_and_ore_are_checked() -> None:
+    s = Snapshot(
+        1, 0.0, ("a", "b"), ("miner", "archer"), (0.0, 1.0), (0.0, 1.0), (0.0, 0.0), (1.0, 1.0),
+        (), (1.0, 1.0), (0, -1), (False, True), (3.5,), 580.0,
+    )  # fmt: skip
+    assert Snapshot.from_wire(s.to_wire()) == s
+    base = {"v": 1, "t": "snapshot", **s.to_map()}
+    with pytest.raises(DecodeError, match=r"snapshot\.team: 1 items, expected 2"):
+        Snapshot.from_wire(msgpack.packb({**base, "team": [0]}))
+    with pytest.raises(DecodeError, match=r"snapshot\.team\[1\]"):
+        Snapshot.from_wire(msgpack.packb({**base, "team": [0, -2]}))
+    with pytest.raises(DecodeError, match=r"snapshot\.disabled\[0\]: not a bool"):
+        Snapshot.from_wire(msgpack.packb({**base, "disabled": [1, 0]}))
+    with pytest.raises(DecodeError, match=r"snapshot\.ore\[0\]"):
+        Snapshot.from_wire(msgpack.packb({**base, "ore": [-1.0]}))
+    with pytest.raises(DecodeError, match=r"snapshot\.map_size"):
+        Snapshot.from_wire(msgpack.packb({**base, "map_size": -5.0}))
 
 
 def test_hierarchy_shape_is_checked_recursively() -> None:
@@ -599,3 +628,19 @@ def test_command_bindings_carry_ground_target_arguments() -> None:
     bad = Command(3, "Follow", {"target": dict(ref, args={"type": [1, 2]})}, "Mining@0", 1.5)
     with pytest.raises(EncodeError):
         bad.to_wire()
+
+
+def test_agent_state_version_and_commander_are_checked() -> None:
+    ok = AgentState("a1", "miner", 0, 0.0, version=3, commander="trainer:s1",
+                    status="training:s1")  # fmt: skip
+    assert AgentState.from_wire(ok.to_wire()) == ok
+    with pytest.raises(EncodeError, match="version"):
+        AgentState("a1", "miner", 0, 0.0, version=-1).to_wire()
+    with pytest.raises(EncodeError, match="commander"):
+        AgentState("a1", "miner", 0, 0.0, commander="no spaces allowed").to_wire()
+
+
+def test_host_request_refuses_unknown_ops() -> None:
+    assert HostRequest.from_wire(HostRequest("rollback", {"name": "A"}).to_wire()).op == "rollback"
+    with pytest.raises(EncodeError, match="op"):
+        HostRequest("drop_tables", {}).to_wire()
