@@ -27,6 +27,8 @@ SUBCOMMANDS: dict[str, str] = {
     "record": "swarm_cli.record",
     "replay": "swarm_cli.record",
     "demos": "swarm_cli.demos",
+    "console": "swarm_cli.console",
+    "trainer": "swarm_cli.trainer",
 }
 
 

@@ -37,6 +37,7 @@ from swarm_agent.wire.keys import CONTROLLER_ID_RE, ID_RE, TYPE_RE, key_kind
 
 __all__ = [
     "ACTION_KINDS",
+    "HOST_OPS",
     "MESSAGE_TYPES",
     "STATUS_BASES",
     "TARGETED_ACTIONS",
@@ -48,6 +49,7 @@ __all__ = [
     "Command",
     "ControllerState",
     "HierarchySnapshot",
+    "HostRequest",
     "HostTick",
     "LibraryEntry",
     "Message",
@@ -67,7 +69,11 @@ STATUS_BASES = ("ok", "idle", "safe", "training", "failed")
 _STATUS_RE = re.compile(r"(ok|idle|safe|training|failed)(:[A-Za-z0-9_.-]{1,64})?")
 ACTION_KINDS = ("none", "attack", "shield", "attach", "follow", "mine", "detach")
 TARGETED_ACTIONS = ("attack", "shield", "attach", "follow")
-TRAIN_OPS = ("start", "switch", "keep", "undo", "fit", "save", "stop")
+TRAIN_OPS = (
+    "start", "switch", "keep", "undo", "fit", "save", "stop", "release", "take_over", "status",
+)  # fmt: skip
+HOST_OPS = ("behavior", "rollback", "set_behavior", "put_joint", "sessions")
+"""Library and session operations on ``swarm/<fleet>/host/op`` (:class:`HostRequest`)."""
 # controller / hierarchy node types may be capitalized ("Mining"), unlike agent types
 _NODE_TYPE_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
 _PATH_RE = re.compile(r"[A-Za-z0-9_@/.-]{0,256}")
@@ -142,11 +148,18 @@ class AgentState(Message):
     features: dict[str, float] = field(default_factory=dict)  # feature name -> value, <= 256
     pose: tuple[float, float, float] = (0.0, 0.0, 0.0)  # x, y (world units), theta (rad)
     cmd_seq: int = -1  # seq of the last applied Command, -1 before the first
-    status: str = "ok"  # "<base>[:<detail>]", base in STATUS_BASES
+    status: str = "ok"  # "<base>[:<detail>]", base in STATUS_BASES ("training:<sid>")
+    version: int = 0  # library version of the top-level behavior it runs (0: none / not one)
+    commander: str = ""  # Command.issued_by of the last applied command ("" before the first)
 
     @classmethod
     def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
+        cmdr = m["commander"]
         return {
+            "version": as_int(m["version"], f"{p}.version", 0),
+            "commander": ""
+            if cmdr == ""
+            else as_str(cmdr, f"{p}.commander", 128, pattern=_ISSUER_RE),
             "id": _id(m["id"], f"{p}.id"),
             "type": _type(m["type"], f"{p}.type"),
             "tick": _tick(m["tick"], f"{p}.tick"),
@@ -573,7 +586,13 @@ _MAX_BODIES = 1 << 16
 
 @dataclass(frozen=True, slots=True)
 class Snapshot(Message):
-    """Sim -> viewers: the whole world as parallel arrays (one entry per body)."""
+    """Sim -> viewers: the whole world as parallel arrays (one entry per body).
+
+    ``max_health`` is each body's full health, ``team`` the body's team (-1 for the adversary:
+    archers), ``disabled`` whether it is knocked out; ``ore`` is the ore each team has mined so
+    far and ``map_size`` the side of the square world, so a viewer draws the map from snapshots
+    alone.
+    """
 
     TAG: ClassVar[str] = "snapshot"
     LIMITS: ClassVar[Limits] = Limits(16 << 20, max_str=64, max_array=_MAX_BODIES, max_map=16)
@@ -587,6 +606,11 @@ class Snapshot(Message):
     theta: tuple[float, ...] = ()  # radians
     health: tuple[float, ...] = ()
     deposits: tuple[tuple[str, float, float, float], ...] = ()  # id, x, y, amount left
+    max_health: tuple[float, ...] = ()  # per body, >= 0
+    team: tuple[int, ...] = ()  # per body: team index, -1 for archers (no team)
+    disabled: tuple[bool, ...] = ()  # per body
+    ore: tuple[float, ...] = ()  # ore mined per team (index = team), each >= 0
+    map_size: float = 0.0  # world side in world units (0: unknown)
 
     @classmethod
     def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
@@ -596,11 +620,15 @@ class Snapshot(Message):
             "ids": as_list(m["ids"], f"{p}.ids", _MAX_BODIES, _id),
             "types": as_list(m["types"], f"{p}.types", _MAX_BODIES, _type),
             "deposits": as_list(m["deposits"], f"{p}.deposits", _MAX_BODIES, _deposit),
+            "team": as_list(m["team"], f"{p}.team", _MAX_BODIES, lambda v, q: as_int(v, q, -1)),
+            "disabled": as_list(m["disabled"], f"{p}.disabled", _MAX_BODIES, as_bool),
+            "ore": as_list(m["ore"], f"{p}.ore", 1024, lambda v, q: as_float(v, q, 0.0)),
+            "map_size": as_float(m["map_size"], f"{p}.map_size", 0.0),
         }
         n = len(out["ids"])
-        for name in ("x", "y", "theta", "health"):
+        for name in ("x", "y", "theta", "health", "max_health"):
             out[name] = as_float_seq(m[name], f"{p}.{name}", _MAX_BODIES)
-        for name in ("types", "x", "y", "theta", "health"):
+        for name in ("types", "x", "y", "theta", "health", "max_health", "team", "disabled"):
             if len(out[name]) != n:
                 raise DecodeError(f"{p}.{name}", f"{len(out[name])} items, expected {n} (ids)")
         return out
@@ -628,6 +656,28 @@ class TrainRequest(Message):
         return {
             "sid": as_str(m["sid"], f"{p}.sid", 64, pattern=ID_RE),
             "op": as_str(m["op"], f"{p}.op", 16, choices=TRAIN_OPS),
+            "args": _doc(m["args"], f"{p}.args", cls.LIMITS.max_depth),
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class HostRequest(Message):
+    """Trainer -> host (``get`` payload on ``host/op``): one library or session operation.
+
+    The answer is a :class:`TrainReply` (``ok``, ``error``, ``data``)."""
+
+    TAG: ClassVar[str] = "host_req"
+    LIMITS: ClassVar[Limits] = Limits(
+        1 << 20, max_str=1 << 16, max_bin=1 << 16, max_array=4096, max_map=1024, max_depth=16
+    )
+
+    op: str  # one of HOST_OPS
+    args: dict[str, Any] = field(default_factory=dict)  # op arguments (checked by the host)
+
+    @classmethod
+    def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
+        return {
+            "op": as_str(m["op"], f"{p}.op", 16, choices=HOST_OPS),
             "args": _doc(m["args"], f"{p}.args", cls.LIMITS.max_depth),
         }
 
@@ -698,6 +748,7 @@ class TrainEvent(Message):
 MESSAGE_TYPES: tuple[type[Message], ...] = (
     AgentState, Command, Role, HierarchySnapshot, LibraryEntry, ControllerState,
     Sensors, Actuate, Clock, Snapshot, TrainRequest, TrainReply, TrainEvent, HostTick,
+    HostRequest,
 )  # fmt: skip
 
 
