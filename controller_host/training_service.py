@@ -52,6 +52,7 @@ import zenoh
 from swarm_agent.context import BatchContext
 from swarm_agent.domains.mining import MINING
 from swarm_agent.engine import Runner
+from swarm_agent.episodes import EpisodeError, EpisodeRecorder
 from swarm_agent.errors import EngineError
 from swarm_agent.exports import feature_key
 from swarm_agent.hfa import HFA, Sample
@@ -389,6 +390,9 @@ class TrainingService:
         #: robot id -> the controller's newest command held while a session owns the robot
         self.held: dict[str, Command] = {}
         self.cap = host.cfg.max_training_sessions
+        #: sid -> what the session demonstrated (ops, the robot's features), kept on each save
+        #: beside the library (swarm_agent/episodes.py; swarm demos check replays them)
+        self.episodes: dict[str, EpisodeRecorder] = {}
 
     def active(self) -> list[str]:
         """Open session ids."""
@@ -449,12 +453,78 @@ class TrainingService:
 
     def op(self, req: TrainRequest) -> TrainReply:
         """Run one request; a refused op is counted (``train_op``, ``refused``) and explained."""
+        before = self._episode_before(req)
         try:
-            return TrainReply.success(self._op(req))
+            reply = TrainReply.success(self._op(req))
         except (TrainOpError, EngineError, ValueError, KeyError) as exc:
             error = f"{req.op}: {exc}"
             self.host.rejects.count("train_op", "refused", f"train/{req.sid}: {error}")
-            return TrainReply.failure(error)
+            reply = TrainReply.failure(error)
+        self._episode_after(req, before, reply)
+        return reply
+
+    # -- episodes: never in the way of training (a failure to keep one is logged) ------------
+    @staticmethod
+    def _episode_x(s: Session) -> list[float] | None:
+        """The draft's features in label order, or None while the target lacks one."""
+        vals = s.values()
+        labels = [f.label for f in s.hfa.features]
+        return [vals[k] for k in labels] if all(k in vals for k in labels) else None
+
+    def _episode_before(self, req: TrainRequest) -> tuple[str, list[float] | None, int] | None:
+        s = self.sessions.get(req.sid)
+        if s is None or req.sid not in self.episodes:
+            return None
+        try:
+            x = self._episode_x(s) if req.op in ("switch", "keep") else None
+            return s.state_name, x, len(s.samples)
+        except TrainOpError:
+            return None
+
+    def _episode_after(
+        self,
+        req: TrainRequest,
+        before: tuple[str, list[float] | None, int] | None,
+        reply: TrainReply,
+    ) -> None:
+        sid, s = req.sid, self.sessions.get(req.sid)
+        try:
+            if req.op == "start" and reply.ok and s is not None:
+                h = s.hfa
+                self.episodes[sid] = EpisodeRecorder(
+                    behavior=h.name,
+                    session=sid,
+                    target=s.target,
+                    target_type=self.host.roster.live.get(s.target, s.kind),
+                    states=[x.name for x in h.states],
+                    features=[f.label for f in h.features],
+                    fleet=self.host.cfg.fleet,
+                )
+                return
+            rec = self.episodes.get(sid)
+            if rec is None:
+                return
+            if req.op in ("switch", "keep") and before is not None:
+                after = s.state_name if s is not None and reply.ok else None
+                rec.op(
+                    req.op, state=before[0], next=after, x=before[1], ok=reply.ok, error=reply.error
+                )
+            elif req.op == "undo" and before is not None and s is not None:
+                rec.op("undo", ok=reply.ok, removed=before[2] - len(s.samples))
+            elif req.op == "save" and reply.ok:
+                rec.op("save", version=int(reply.data["version"]))
+                if self.host.cfg.library_dir is not None:
+                    rec.save(
+                        self.host.cfg.library_dir,
+                        int(reply.data["version"]),
+                        str(reply.data["sha256"]),
+                    )
+            elif req.op != "status":
+                rec.op(req.op, ok=reply.ok)
+            if req.op == "stop" and reply.ok:
+                del self.episodes[sid]
+        except (EpisodeError, OSError, ValueError, KeyError) as exc:
+            log.warning("training session %s: episode not kept: %s", sid, exc)
 
     def _op(self, req: TrainRequest) -> dict[str, Any]:
         sid, a = req.sid, req.args
@@ -655,12 +725,22 @@ class TrainingService:
         )
 
     def on_states(self, updated: dict[str, AgentState]) -> None:
-        """New agent states arrived: released robot sessions step their draft."""
+        """New agent states arrived: released robot sessions step their draft; held ones add
+        a row to their episode's feature stream."""
         for s in list(self.sessions.values()):
             if isinstance(s, AgentSession) and s.released:
                 st = updated.get(s.aid)
                 if st is not None:
                     s.on_state(st)
+        for sid, rec in self.episodes.items():
+            s = self.sessions.get(sid)
+            if isinstance(s, AgentSession) and not s.released and s.aid in updated:
+                x = self._episode_x(s)
+                if x is not None:
+                    try:
+                        rec.features(s.state_name, x, tick=updated[s.aid].tick)
+                    except EpisodeError as exc:
+                        log.warning("training session %s: episode row dropped: %s", sid, exc)
 
     def on_rescale(self) -> None:
         """Re-attach controller sessions to the rebuilt runtime, keeping their samples."""
