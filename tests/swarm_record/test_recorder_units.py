@@ -94,7 +94,20 @@ EXAMPLES = {
     "sim/w/robot/a1/actuate": Actuate("a1", 9, (0.5, 0.5)),
     "sim/w/clock": Clock(9, 0.9, "realtime", 0.1),
     "sim/w/snapshot": Snapshot(
-        9, 0.9, ("a1",), ("infantry",), (1.0,), (2.0,), (0.0,), (1.0,), (("200", 5.0, 6.0, 400.0),)
+        9,
+        0.9,
+        ("a1",),
+        ("infantry",),
+        (1.0,),
+        (2.0,),
+        (0.0,),
+        (1.0,),
+        (("200", 5.0, 6.0, 400.0),),
+        max_health=(1.0,),
+        team=(0,),
+        disabled=(False,),
+        ore=(12.5,),
+        map_size=580.0,
     ),
 }
 
