@@ -733,12 +733,12 @@ class TrainingService:
                 if st is not None:
                     s.on_state(st)
         for sid, rec in self.episodes.items():
-            s = self.sessions.get(sid)
-            if isinstance(s, AgentSession) and not s.released and s.aid in updated:
-                x = self._episode_x(s)
+            held = self.sessions.get(sid)
+            if isinstance(held, AgentSession) and not held.released and held.aid in updated:
+                x = self._episode_x(held)
                 if x is not None:
                     try:
-                        rec.features(s.state_name, x, tick=updated[s.aid].tick)
+                        rec.features(held.state_name, x, tick=updated[held.aid].tick)
                     except EpisodeError as exc:
                         log.warning("training session %s: episode row dropped: %s", sid, exc)
 
