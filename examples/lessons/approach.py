@@ -18,31 +18,24 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 from typing import Any
 
 from controller_host.controllers import JOINT_SCHEMA
+from controller_host.demo_library import approach_hfa
 from controller_host.trainer_client import Lesson, TrainerClient, TrainerError
-from swarm_agent.hfa import HFA, FeatureSpec, StateSpec
-from swarm_agent.targets import ground, param
+from swarm_agent.hfa import HFA
+from swarm_agent.targets import ground
 from swarm_agent.wire.session import ZenohOptions, open_session
 
 EXCAVATOR = ground("ClosestAgent", type="excavator")
 
 
 def guard_draft(name: str = "Guard") -> HFA:
-    """The untrained behavior: its states, its one feature, its target slot."""
-    return HFA(
-        name=name,
-        agent_type="infantry",
-        params=("target",),
-        states=(
-            StateSpec("start"),
-            StateSpec("go", "GoTo", bind=(("target", param("target")),)),
-            StateSpec("hold", "Stop"),
-        ),
-        features=(FeatureSpec("dist", "DistanceTo", bind=(("target", param("target")),)),),
-        doc="Go to the target, hold near it, go again when it gets away.",
-    )
+    """The untrained behavior: the demo Approach's states, feature and target slot (start, go
+    to the target, hold), for infantry, without its samples."""
+    return replace(approach_hfa(), name=name, agent_type="infantry", samples=(), models=(),
+                   doc="Go to the target, hold near it, go again when it gets away.")  # fmt: skip
 
 
 def _first_switch(lesson: Lesson, state: str, timeout: float) -> dict[str, Any]:

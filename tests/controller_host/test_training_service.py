@@ -4,20 +4,22 @@ zenoh session, the demo Squad, robot states fed by hand."""
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from controller_host.controllers import controller_library
-from controller_host.demo_library import seed_library, squad_spec
+from controller_host.demo_library import approach_hfa, seed_library, squad_spec
 from controller_host.host import HostConfig, HostProcess
 from controller_host.net_subordinates import NetHierarchy
 from controller_host.roster import RosterChange
 from controller_host.training_service import AgentSession
-from swarm_agent.hfa import HFA, FeatureSpec, StateSpec
-from swarm_agent.targets import ground, param
+from swarm_agent.hfa import HFA, StateSpec
+from swarm_agent.targets import ground
 from swarm_agent.wire import AgentState, Command, HostRequest, TrainRequest
+from tests.integration.test_trainer import approach2
 
 EXC = ground("ClosestAgent", type="excavator").to_dict()
 ROBOTS = {"excavator-0": "excavator", "infantry-0": "infantry", "infantry-1": "infantry",
@@ -65,13 +67,7 @@ def _host(tmp_path: Path, **kw: Any) -> tuple[HostProcess, FakeSession]:
 
 
 def _draft() -> HFA:
-    return HFA(
-        name="Approach",
-        agent_type="infantry",
-        params=("target",),
-        states=(StateSpec("start"), StateSpec("go", "GoTo", bind=(("target", param("target")),))),
-        features=(FeatureSpec("dist", "DistanceTo", bind=(("target", param("target")),)),),
-    )
+    return approach2()
 
 
 def _train(host: HostProcess, sid: str, op: str, **args: Any) -> Any:
@@ -146,17 +142,8 @@ def test_a_released_robot_draft_steps_its_learned_transitions_on_new_states(
     tmp_path: Path,
 ) -> None:
     host, fs = _host(tmp_path)
-    draft = HFA(
-        name="Guard",
-        agent_type="infantry",
-        params=("target",),
-        states=(
-            StateSpec("start"),
-            StateSpec("go", "GoTo", bind=(("target", param("target")),)),
-            StateSpec("hold", "Stop"),
-        ),
-        features=(FeatureSpec("dist", "DistanceTo", bind=(("target", param("target")),)),),
-    )
+    # the demo's Approach (start, go, hold on a distance), untrained, for infantry
+    draft = replace(approach_hfa(), name="Guard", agent_type="infantry", samples=(), models=())
     assert _train(host, "s1", "start", agent="infantry-0", behavior=draft.to_dict(),
                   bindings={"target": EXC}).ok  # fmt: skip
     key = host.training.sessions["s1"].keys[0]  # type: ignore[union-attr]
