@@ -341,6 +341,7 @@ class HostProcess:
             "controllers": len(self.hs.controller_ids()),
             "rejects_total": self.rejects.total,
             "rejects": self.rejects.by_kind(),
+            "rejects_by_reason": {f"{k}/{r}": n for (k, r), n in self.rejects.counts().items()},
             "last_reject": self.rejects.last_error[:256],
             "missing_features": self.hs.missing_features(),
             "unsendable_commands": self.hs.unsendable(),

@@ -309,7 +309,9 @@ def test_malformed_host_ops_are_refused_and_counted(fleet: Fleet) -> None:
             tc.rollback("Approach", -1)
         with pytest.raises(TrainerError, match="no behavior"):
             tc.rollback("Nothing", 1)
-        assert _stats(s)["rejects"]["host_op"] == before + 5
+        st = _stats(s)
+        assert st["rejects"]["host_op"] == before + 5
+        assert st["rejects_by_reason"]["host_op/not_msgpack"] == 1
 
 
 def _cli(fleet: Fleet, *args: str) -> subprocess.CompletedProcess[str]:
