@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import zenoh
 
 from controller_host.controllers import controller_library
@@ -246,14 +247,18 @@ class HostProcess:
         self.hs.check_formation()
 
     def _refresh_controllers(self, entry: Any) -> None:
-        """A new HFA version reaches the controllers running it (as it reaches the robots)."""
+        """A new HFA version reaches the controllers running it (as it reaches the robots); a
+        new joint-behavior version restarts, from Start, the behaviors that use it."""
         rt = self.hs.runtime
-        hfa = self.library.get_hfa(entry.name) if entry.kind == "hfa" else None
-        if rt is None or hfa is None:
+        if rt is None:
             return
+        hfa = self.library.get_hfa(entry.name) if entry.kind == "hfa" else None
         for ctype, runner in rt.controller_runners.items():
             try:
-                runner.refresh(hfa)
+                if hfa is not None:
+                    runner.refresh(hfa)
+                elif entry.kind == "joint" and entry.version > 1:
+                    _recommand_users(runner, entry.name)
             except (EngineError, ValueError) as exc:
                 self.rejects.count("library", "unusable", f"{entry.name} v{entry.version}: {exc}")
                 log.warning("%s controllers keep running the old %s: %s", ctype, entry.name, exc)
@@ -384,6 +389,24 @@ class HostProcess:
                     log.debug("reply to %s failed: %s", query.key_expr, exc)
                 finally:
                     query.drop()
+
+
+def _recommand_users(runner: Any, joint: str) -> None:
+    """Recompile the roots whose states run joint behavior ``joint`` (compiled with its old
+    version) and restart their controllers on them; a row under training keeps its draft."""
+    for r, root in list(enumerate(runner.roots)):  # (re-commanding appends the new roots)
+        uses = any(
+            st.behavior is not None and st.behavior.name == joint
+            for node in root.walk()
+            for st in node.states
+        )
+        if not uses:
+            continue
+        name, binds = runner._key_of_root[r]
+        runner._root_keys.pop((name, binds), None)
+        rows = [i for i in np.flatnonzero(runner.root_of == r).tolist() if not runner.manual[i]]
+        if rows:
+            runner.command(rows, name, dict(binds))
 
 
 # -- CLI ---------------------------------------------------------------------------------------

@@ -19,6 +19,7 @@ reject and its reason goes back in ``error``.
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
@@ -257,7 +258,7 @@ class HostOps:
             "kind": e.kind,
             "version": e.version,
             "sha256": e.sha256,
-            "doc": dict(e.doc),
+            "doc": copy.deepcopy(dict(e.doc)),  # never the stored document itself
         }
 
     def _rollback(self, name: Any, version: Any) -> dict[str, Any]:
@@ -271,7 +272,8 @@ class HostOps:
                 f"v{version} of {e.name} is already what the newest v"
                 f"{newest.version} holds: nothing to roll back"
             )
-        new = self.host.library.put(dict(e.doc), kind=e.kind)  # published by the host's loop
+        # saved again as the newest version; the host loop publishes it to every agent
+        new = self.host.library.put(copy.deepcopy(dict(e.doc)), kind=e.kind)
         self.notes[(new.name, new.version)] = f"rollback to v{version}"
         return {"name": new.name, "version": new.version, "from": version}
 

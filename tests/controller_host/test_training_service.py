@@ -222,3 +222,21 @@ def test_an_unformable_hierarchy_waits_out_the_grace_period_quietly(
         nh.check_formation()
         assert [r.levelno for r in caplog.records] == [logging.INFO, logging.WARNING]
         assert "no hierarchy" in caplog.records[-1].getMessage()
+
+
+def test_a_new_joint_version_reaches_the_controller_running_it(tmp_path: Path) -> None:
+    host, fs = _host(tmp_path)
+    assert host.ops.op(HostRequest("set_behavior", {"controller": "Squad@0",
+                                                    "behavior": "SquadSearch"})).ok  # fmt: skip
+    host.flush_commands()
+    assert fs.commands("spotter-0")[-1].behavior == "Wander"
+    doc = host.ops.op(HostRequest("behavior", {"name": "SquadSearch"})).data["doc"]
+    doc["groups"][2]["behavior"] = "Stop"  # spotters now stand still
+    rep = host.ops.op(HostRequest("put_joint", {"doc": doc}))
+    assert rep.ok and rep.data["version"] == 2, rep.error
+    host.poll_once()  # the host publishes it and restarts the controller on it
+    assert fs.commands("spotter-0")[-1].behavior == "Stop"
+    back = host.ops.op(HostRequest("rollback", {"name": "SquadSearch", "version": 1}))
+    assert back.ok and back.data["version"] == 3
+    host.poll_once()
+    assert fs.commands("spotter-0")[-1].behavior == "Wander"
