@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from swarm_agent import rng
 from swarm_agent.engine import Node, Runner
 from swarm_agent.errors import TrainingError
 from swarm_agent.hfa import HFA, Sample
@@ -55,7 +56,10 @@ def drive_by_hand(
 
 
 def fit_hfa(hfa: HFA) -> HFA:
-    """Learn one transition model per state from the HFA's samples (states without stay put)."""
+    """Learn one transition model per state from the HFA's samples (states without stay put).
+
+    Each state's tree breaks exact ties with a seed derived from the behavior and state names.
+    """
     n = len(hfa.states)
     kinds = [FeatureKind(f.kind) for f in hfa.features]
     models: list[dict | None] = []
@@ -73,7 +77,10 @@ def fit_hfa(hfa: HFA) -> HFA:
         if hfa.learner == "knn":
             m = fit_knn(x, y, kinds=kinds, n_classes=n)
         else:
-            m = fit_tree(x, y, is_default=dflt, kinds=kinds, n_classes=n)
+            # Ties are broken by a draw seeded per behavior and state: refitting the same
+            # samples gives the same tree, in any process.
+            seed = rng.stream_id(f"{hfa.name}/{hfa.states[i].name}")
+            m = fit_tree(x, y, is_default=dflt, kinds=kinds, n_classes=n, seed=seed)
         models.append(m.to_arrays())
     return replace(hfa, models=tuple(models))
 

@@ -6,7 +6,11 @@ holds the rows that pass the test. Rows with NaN fail every test, so at predict 
 right at every node (outside every arc); fitting rejects NaN.
 
 Split choice follows C4.5: per feature the partition with the largest information gain, then
-among features whose gain is at least the average positive gain, the largest gain ratio.
+among features whose gain is at least the average positive gain, the largest gain ratio. Exact
+ties (equal gain between cuts of one feature, equal gain ratio between features; a split that
+keeps every class on one side always has gain ratio 1) are broken at random, as GMU's Horde
+does, by a generator seeded from ``fit_tree``'s ``seed``: the same samples and seed give the same
+tree. The lowest index would favour whichever feature the trainer listed first.
 
 Where a chosen split separates a default ("keep doing this") sample from a non-default one, the
 boundary sits on the non-default sample's edge rather than at the midpoint, so the default class
@@ -265,6 +269,15 @@ class _Ctx:
     ml: int
     tab: np.ndarray  # tab[c] = c log2 c for c in 0..n
     classes: np.ndarray  # arange(k), compared against labels to count them per class
+    rng: np.random.Generator  # breaks exact ties; drawn from only when there is one
+
+    def pick(self, scores: np.ndarray) -> int:
+        """Index of the largest score; among exact ties (within 1e-12) one at random."""
+        top = float(scores.max())
+        if top <= _EPS:  # no useful split: the caller rejects it, so spend no draw
+            return int(np.argmax(scores))
+        best = np.flatnonzero(scores >= top - _EPS)
+        return int(best[0]) if best.size == 1 else int(self.rng.choice(best))
 
 
 def _continuous(
@@ -280,9 +293,9 @@ def _continuous(
     cum = np.cumsum(y[order][None, :-1] == cx.classes[:, None, None], axis=1)
     gain = _gains(cum, total, cx.ml, cx.tab)
     gain = np.where(xs[1:] > xs[:-1], gain, -np.inf)
-    pos = np.argmax(gain, axis=0)
     out = []
-    for j, p in enumerate(pos.tolist()):
+    for j in range(len(cols)):
+        p = cx.pick(gain[:, j])
         g = float(gain[p, j])
         if g > _EPS:
             si = _split_info(p + 1, n, cx.tab)
@@ -305,7 +318,7 @@ def _categorical(
     if vals.size < 2:
         return None
     gain = _gains(np.ascontiguousarray(counts.T), total, cx.ml, cx.tab)
-    g = int(np.argmax(gain))
+    g = cx.pick(gain)
     if gain[g] <= _EPS:
         return None
     si = _split_info(int(counts[g].sum()), y.shape[0], cx.tab)
@@ -338,7 +351,7 @@ def _toroidal(
     inside = cum[:, None, :] - cum[:, :, None]
     inside += total[:, None, None] * (tri[None, :] < tri[:, None])
     gain = _gains(inside, total, cx.ml, cx.tab).ravel()
-    best = int(np.argmax(gain))
+    best = cx.pick(gain)
     if gain[best] <= _EPS:
         return None
     bi, bj = divmod(best, gaps.size)
@@ -425,7 +438,8 @@ def _best_split(
     # C4.5: gain ratio alone favours lopsided splits, so only above-average-gain ones compete.
     avg = sum(c.gain for c in cands) / len(cands)
     pool = [c for c in cands if c.gain >= avg - _EPS]
-    best = max(pool, key=lambda c: (c.gain / max(c.split_info, _EPS), -c.feature))
+    ratio = np.array([c.gain / max(c.split_info, _EPS) for c in pool])
+    best = pool[cx.pick(ratio)]
     x = X[:, best.feature]
     kind = int(kinds[best.feature])
     if kind == _CONT:
@@ -449,12 +463,14 @@ def fit_tree(
     n_classes: int,
     min_leaf: int = 1,
     max_depth: int = 32,
+    seed: int = 0,
 ) -> TreeModel:
     """Fit a HiTAB tree to samples (X (n, d), y (n,) in [0, n_classes), is_default (n,) bool).
 
     A node becomes a leaf when it is pure, has fewer than ``2 * min_leaf`` samples, is at
-    ``max_depth``, or no split has positive gain. Raises ModelError on invalid input (NaN in X,
-    labels out of range, no samples, mismatched lengths).
+    ``max_depth``, or no split has positive gain. ``seed`` seeds the generator that breaks exact
+    ties between splits. Raises ModelError on invalid input (NaN in X, labels out of range, no
+    samples, mismatched lengths).
     """
     Xa, ya, ka = _check_fit_inputs(X, y, kinds, n_classes)
     dflt = np.asarray(is_default)
@@ -469,7 +485,10 @@ def fit_tree(
         Xa = Xa.copy()
         Xa[:, tor] = wrap_angle(Xa[:, tor])
     k = n_classes
-    cx = _Ctx(k, min_leaf, _xlogx(np.arange(ya.shape[0] + 1)), np.arange(k))
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ModelError(f"seed: expected an int >= 0, got {seed!r}")
+    rng = np.random.default_rng(seed)
+    cx = _Ctx(k, min_leaf, _xlogx(np.arange(ya.shape[0] + 1)), np.arange(k), rng)
     feature: list[int] = [-1]
     thr: list[float] = [0.0]
     thr2: list[float] = [0.0]

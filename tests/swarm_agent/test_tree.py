@@ -412,3 +412,57 @@ def test_from_arrays_rejects_out_of_range_arc_and_non_mappings() -> None:
         TreeModel.from_arrays(doc)
     with pytest.raises(ModelError, match="model"):
         model_from_arrays([1, 2, 3])  # type: ignore[arg-type]
+
+
+def _keep_on_circle_fix_samples() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """KeepOnCircle's ``fix`` state as it was demonstrated: the Done flag and the orientation
+    error both separate "stay" from "go back to orbit" perfectly (gain ratio 1 each)."""
+    ori = np.array([2.1, -1.7, 2.8, -2.5, 0.02, -0.03])
+    done = np.array([0, 0, 0, 0, 1, 1], dtype=float)
+    rad = np.array([30.0, 12.0, 25.0, 40.0, 1.0, 1.5])
+    y = np.array([0, 0, 0, 0, 1, 1])
+    return np.column_stack([rad, ori, done]), y, np.array([True] * 4 + [False] * 2)
+
+
+def test_exact_gain_ratio_ties_are_broken_at_random_and_seeded() -> None:
+    X, y, dflt = _keep_on_circle_fix_samples()
+    chosen = set()
+    for seed in range(40):
+        m = fit_tree(X, y, is_default=dflt, kinds=[CONT, TOR, CAT], n_classes=2, seed=seed)
+        again = fit_tree(X, y, is_default=dflt, kinds=[CONT, TOR, CAT], n_classes=2, seed=seed)
+        assert again.to_arrays() == m.to_arrays()  # same samples and seed: the same tree
+        chosen.add(int(m.feature[0]))
+        # whichever tied feature wins, every training point is reproduced
+        assert _predict(m, X).tolist() == y.tolist()
+    assert chosen == {0, 1, 2}  # not always the lowest index
+
+
+def test_ties_between_cuts_of_one_feature_are_broken_at_random() -> None:
+    # Two classes separated by a wide gap that two distinct cut points split equally well is
+    # impossible on one axis, but a three-valued middle class gives two equal-gain cuts.
+    x = np.array([0.0, 1.0, 2.0, 3.0])
+    y = np.array([0, 1, 1, 0])
+    cuts = {
+        float(_fit(x[:, None], y, [CONT], seed=s, min_leaf=1).threshold[0]) for s in range(30)
+    }
+    assert cuts == {0.5, 2.5}
+
+
+def test_a_demonstration_that_shows_staying_breaks_the_tie() -> None:
+    # The remedy is in the lessons: "keep fixing" samples with a small orientation error but no
+    # Done leave the flag as the only perfect split, whatever the seed.
+    X, y, dflt = _keep_on_circle_fix_samples()
+    extra = np.array([[0.5, 0.01, 0.0], [1.2, -0.02, 0.0]])  # on the circle, Done not yet up
+    X2, y2 = np.vstack([X, extra]), np.concatenate([y, [0, 0]])
+    d2 = np.concatenate([dflt, [True, True]])
+    for seed in range(20):
+        m = fit_tree(X2, y2, is_default=d2, kinds=[CONT, TOR, CAT], n_classes=2, seed=seed)
+        assert int(m.feature[0]) == 2
+        assert _predict(m, [[5.0, 0.0, 0.0], [5.0, 0.0, 1.0]]).tolist() == [0, 1]
+
+
+def test_seed_must_be_a_non_negative_int() -> None:
+    X, y, dflt = _keep_on_circle_fix_samples()
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ModelError, match="seed"):
+            fit_tree(X, y, is_default=dflt, kinds=[CONT, TOR, CAT], n_classes=2, seed=bad)
