@@ -438,13 +438,10 @@ def test_exact_gain_ratio_ties_are_broken_at_random_and_seeded() -> None:
 
 
 def test_ties_between_cuts_of_one_feature_are_broken_at_random() -> None:
-    # Two classes separated by a wide gap that two distinct cut points split equally well is
-    # impossible on one axis, but a three-valued middle class gives two equal-gain cuts.
+    # Class 1 in the middle: cutting off either class-0 end gains exactly the same.
     x = np.array([0.0, 1.0, 2.0, 3.0])
     y = np.array([0, 1, 1, 0])
-    cuts = {
-        float(_fit(x[:, None], y, [CONT], seed=s, min_leaf=1).threshold[0]) for s in range(30)
-    }
+    cuts = {float(_fit(x[:, None], y, [CONT], seed=s, min_leaf=1).threshold[0]) for s in range(30)}
     assert cuts == {0.5, 2.5}
 
 
