@@ -542,7 +542,7 @@ def collect(protocol: Protocol, out_dir: str | Path) -> list[dict[str, Any]]:
 def write_outputs(
     protocol: Protocol, runs: Sequence[dict[str, Any]], out_dir: str | Path
 ) -> list[Path]:
-    """results.json, results.csv, series.csv, table.md and fig5.png from ``runs``."""
+    """results.json, results.csv, series.csv, table.md, occupancy.json / .md and fig5.png."""
     from swarm_cli import experiment_stats as st
 
     out = Path(out_dir)
@@ -563,6 +563,7 @@ def write_outputs(
     )
     title = f"Figure 5 protocol: {p.profile} profile"
     written[3].write_text(st.report_markdown(title, intro, final), encoding="utf-8")
+    written += write_occupancy(ordered, out)
 
     try:
         from swarm_cli.experiment_plot import plot_fig5
@@ -577,6 +578,59 @@ def write_outputs(
 
 def _key(r: dict[str, Any]) -> tuple[str, int, str]:
     return str(r["map"]), int(r["teams"]), str(r["behavior"])
+
+
+#: (role, behavior) pairs whose share `occupancy.md` puts in its first table: did the
+#: formation form (leaders in DefendPost, Mining in AlignDefensive), did the baseline infantry
+#: leave their wandering.
+_OCCUPANCY_HEADLINE = (
+    ("infantry (formation leader)", "DefendPost"),
+    ("Mining", "AlignDefensive"),
+    ("excavator", "Mine"),
+    ("infantry", "Wander"),
+    ("infantry", "Attack"),
+)
+
+
+def write_occupancy(runs: Sequence[dict[str, Any]], out: Path) -> list[Path]:
+    """occupancy.json (mean share of ticks per role and behavior path, per configuration) and
+    occupancy.md (the headline shares, then every path above 1%); nothing without occupancy."""
+    from swarm_cli import experiment_stats as st
+    from swarm_cli.occupancy import aggregate, share_of
+
+    by_cfg: dict[tuple[str, int, str], list[dict[str, Any]]] = {}
+    for r in runs:
+        if isinstance(r.get("occupancy"), dict):
+            by_cfg.setdefault(_key(r), []).append(r["occupancy"])
+    if not by_cfg:
+        return []
+    keys = sorted(by_cfg, key=st.config_order)
+    agg = {"-".join(map(str, k)): aggregate(by_cfg[k]) for k in keys}
+    paths = [out / "occupancy.json", out / "occupancy.md"]
+    write_json_atomic(paths[0], {"runs": {c: len(by_cfg[k]) for c, k in zip(agg, keys)}, **agg})
+    head = " | ".join(f"{role}: {b}" for role, b in _OCCUPANCY_HEADLINE)
+    lines = [
+        "# Occupancy: share of ticks per role in each behavior path (mean over runs)",
+        "",
+        "A path runs from the agent's top behavior down to the atomic one, state/behavior",
+        "alternating (swarm_cli/occupancy.py). Formation leaders are Defense group 1's infantry.",
+        "",
+        f"| configuration | runs | {head} |",
+        "|---|---:|" + "---:|" * len(_OCCUPANCY_HEADLINE),
+    ]
+    for c, k in zip(agg, keys):
+        cells = []
+        for role, b in _OCCUPANCY_HEADLINE:
+            cells.append(f"{100 * share_of(agg[c], role, b):.1f}%" if role in agg[c] else "")
+        lines.append(f"| {c} | {len(by_cfg[k])} | " + " | ".join(cells) + " |")
+    for c in agg:
+        lines += ["", f"## {c}", "", "| role | path | share |", "|---|---|---:|"]
+        for role, ps in agg[c].items():
+            for path, v in ps.items():
+                if v >= 0.01:
+                    lines.append(f"| {role} | `{path}` | {100 * v:.1f}% |")
+    paths[1].write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return paths
 
 
 # ---- CLI -----------------------------------------------------------------------------------

@@ -232,6 +232,7 @@ def run_configuration(
     library_dir: str | None = None,
 ) -> dict[str, Any]:
     """Run one configuration; returns the score and the ore-over-time series."""
+    occ = None
     if behavior in POLICIES:  # a scripted placeholder: the sim's own batch runner
         from sim_bridge.mining.policies import BatchRunner, resolve_policy
 
@@ -243,9 +244,17 @@ def run_configuration(
         policy = resolve_policy(behavior)(cfg, p_seed)
         step: Any = BatchRunner(world, policy, AttackMined(cfg, a_seed)).step
     else:
+        from swarm_cli.occupancy import Occupancy
+
         lib = load_library(library_dir)
         batch = build(map_name=map_name, teams=teams, behavior=behavior, seed=seed, library=lib)
-        world, step = batch.world, batch.step
+        world = batch.world
+        occ = Occupancy(batch)
+
+        def step() -> None:
+            batch.step()
+            occ.tick()
+
     ticks, ore = [0], [0.0]
     t0 = time.perf_counter()
     for t in range(1, steps + 1):
@@ -254,8 +263,10 @@ def run_configuration(
             ticks.append(t)
             ore.append(float(world.state.ore_team.sum()))
     elapsed = time.perf_counter() - t0
+    extra = {} if occ is None else {"occupancy": occ.shares()}
     return {
         **world.score(),
+        **extra,
         "series": {"tick": ticks, "ore": ore},
         "steps": steps,
         "seed": seed,

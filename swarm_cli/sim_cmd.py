@@ -25,8 +25,11 @@ def library_run(
     record: str | None = None,
     record_every: int = 10,
 ) -> dict[str, Any]:
-    """One batch run of a library behavior; the result has ``simulate``'s keys."""
+    """One batch run of a library behavior; the result has ``simulate``'s keys plus
+    ``occupancy`` (per role, the share of ticks in each behavior path; see
+    :mod:`swarm_cli.occupancy`)."""
     from swarm_cli.mining_batch import build, load_library
+    from swarm_cli.occupancy import Occupancy
 
     lib = load_library()
     known = {"hierarchy", "baseline", *lib.names()}
@@ -37,9 +40,15 @@ def library_run(
         )
     batch = build(map_name=map_name, teams=teams, behavior=behavior, seed=seed, library=lib)
     allocation = "baseline" if behavior == "baseline" else "hierarchy"
-    return sim_cli.run_world(
+    occ = Occupancy(batch)
+
+    def step() -> None:
+        batch.step()
+        occ.tick()
+
+    res = sim_cli.run_world(
         batch.world,
-        batch.step,
+        step,
         steps=steps,
         record=record,
         record_every=record_every,
@@ -51,6 +60,7 @@ def library_run(
             "behavior": behavior,
         },
     )
+    return {**res, "occupancy": occ.shares()}
 
 
 def register(sub: Any) -> None:
