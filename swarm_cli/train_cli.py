@@ -31,14 +31,68 @@ def register(sub: Any) -> None:
         "mining",
         help="the mining scenario: baseline, archers and the controller hierarchy",
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="example:\n  swarm train mining --out deploy/library/mining --seed 0",
+        epilog="examples:\n  swarm train mining --out deploy/library/mining --seed 0\n"
+        "  swarm train mining --check --seeds 9001,9002,9003   # agreement with the trainers",
     )
-    m.add_argument("--out", default="deploy/library/mining", help="library folder (replaced)")
+    m.add_argument(
+        "--out", default="deploy/library/mining", help="library folder (replaced; read by --check)"
+    )
+    m.add_argument(
+        "--check",
+        action="store_true",
+        help="train nothing: replay every trainer beside its learned behavior in fresh scenes, "
+        "print the agreement per behavior, exit 1 if any is below 95%%",
+    )
+    m.add_argument(
+        "--seeds",
+        type=_seed_list,
+        help="scene seeds of --check (comma-separated; default 9001,9002,9003)",
+    )
     m.add_argument("--seed", type=int, default=0, help="seed of every training scene")
     m.add_argument(
         "--only", choices=("baseline", "hierarchy"), help="train one part (default: both)"
     )
     m.set_defaults(func=run)
+
+
+def _seed_list(text: str) -> tuple[int, ...]:
+    try:
+        seeds = tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError as e:
+        msg = f"--seeds: expected integers like 1,2,3, got {text!r}"
+        raise argparse.ArgumentTypeError(msg) from e
+    if not seeds or any(x < 0 for x in seeds):
+        raise argparse.ArgumentTypeError(f"--seeds: expected non-negative integers, got {text!r}")
+    return seeds
+
+
+def check(out: Path, seeds: tuple[int, ...] | None) -> int:
+    """``swarm train mining --check``: 0 when every behavior agrees >= 95% with its trainer."""
+    from controller_host.controllers import controller_library
+    from swarm_cli.trainers.check import (
+        CHECK_SEEDS,
+        THRESHOLD,
+        agreement_table,
+        check_lessons,
+        mining_lessons,
+    )
+
+    if not out.is_dir():
+        print(f"swarm train: no library at {out} (train it first)", file=sys.stderr)
+        return 1
+    lib = controller_library(out)
+    try:
+        rows = check_lessons(mining_lessons(lib), lib, seeds=seeds or CHECK_SEEDS)
+    except LookupError as e:
+        print(f"swarm train: {e}", file=sys.stderr)
+        return 1
+    print(agreement_table(rows), end="")
+    bad = [a.name for a in rows if a.agree < THRESHOLD]
+    if bad:
+        print(f"below {100 * THRESHOLD:.0f}%: {', '.join(bad)}")
+        return 1
+    print(f"every behavior agrees with its trainer on >= {100 * THRESHOLD:.0f}% of ticks")
+    return 0
 
 
 def train_mining(out: Path, *, seed: int, only: str | None = None, log: Any = print) -> Any:
@@ -96,6 +150,8 @@ def run(args: argparse.Namespace) -> int:
     """``swarm train mining``."""
     t0 = time.perf_counter()
     out = Path(args.out)
+    if args.check:
+        return check(out, args.seeds)
     try:
         lib, reports = train_mining(out, seed=args.seed, only=args.only)
     except (OSError, ValueError) as e:

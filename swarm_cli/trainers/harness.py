@@ -20,7 +20,7 @@ from controller_host.spec import HierarchySpec, load_spec
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.world import MiningWorld
 from swarm_agent.domains.mining_types import type_code
-from swarm_agent.engine import Runner
+from swarm_agent.engine import Runner, finite_features
 from swarm_agent.hfa import HFA
 from swarm_agent.library import Library
 from swarm_agent.targets import TargetRef
@@ -29,10 +29,12 @@ from swarm_cli.mining_batch import HIERARCHY_SPEC, MiningBatch
 
 __all__ = [
     "KEEP",
+    "Agreement",
     "Decide",
     "Lesson",
     "LessonReport",
     "Scene",
+    "replay",
     "teach",
 ]
 
@@ -129,6 +131,12 @@ class Lesson:
         stop_on: end an episode when the trainer switches into this state.
         event: called every demonstration tick with the scene and the session, for what a
             trainer does to the world to show a case (e.g. take away the ore being approached).
+        correct_rounds: corrective rounds on fresh scenes after the demonstrations, each
+            ``correct_ticks`` long (or ``ticks`` when that is 0): scenes the demonstration did
+            not show, where the learned HFA runs and the trainer takes over where it errs.
+        keep_every: while the trainer lets a state run, it presses the state's key again every
+            this many ticks (a "keep going" sample; 0: never). It shows what staying looks
+            like while the features change, e.g. an orientation passing through 0 before Done.
     """
 
     draft: HFA
@@ -140,6 +148,8 @@ class Lesson:
     bindings: Mapping[str, TargetRef] = field(default_factory=dict)
     stop_on: str | None = None
     event: Callable[[Scene, TrainingSession], None] | None = None
+    keep_every: int = 0
+    correct_rounds: int = 0
 
 
 @dataclass
@@ -159,35 +169,152 @@ def _drive(
     ticks: int,
     stop_on: str | None,
     event: Callable[[Scene, TrainingSession], None] | None = None,
+    keep_every: int = 0,
 ) -> None:
+    since = 0  # ticks since the last key press
     for _ in range(ticks):
         if event is not None:
             event(scene, s)
         scene.step()
+        since += 1
         choice = decide(s.state, s.features())
-        if choice == KEEP:
+        if choice == KEEP or (keep_every and since >= keep_every and choice in (None, s.state)):
             s.keep_going()
+            since = 0
         elif choice is not None and choice != s.state:
             s.switch(choice)
+            since = 0
             if stop_on is not None and choice == stop_on:
                 return
 
 
-def _correct(s: TrainingSession, scene: Scene, decide: Decide, ticks: int) -> int:
-    """Let the learned HFA run; take over and switch where the trainer disagrees."""
+def _trainer_next(decide: Decide, state: str, f: np.ndarray) -> str:
+    """What the trainer would have the agent do next: a state name (its own to stay)."""
+    choice = decide(state, f)
+    return state if choice is None or choice == KEEP else choice
+
+
+def _learned_proba(s: TrainingSession, f: np.ndarray) -> np.ndarray:
+    """The learned HFA's next-state distribution from its current state at features ``f``."""
+    node = s.node
+    i = int(node.state[s.agent])
+    model = node.models[i]
+    out = np.zeros(len(node.hfa.states))
+    if model is None:  # no samples, or every leaf says stay
+        out[i] = 1.0
+        return out
+    x = np.array(f, dtype=np.float64)[None, :]
+    finite_features(x)
+    return model.predict_proba(x)[0]
+
+
+def _apply(s: TrainingSession, j: int) -> None:
+    node = s.node
+    if j != int(node.state[s.agent]):
+        s.runner.transition(node, np.array([s.agent]), np.array([j]))
+
+
+def _correct(
+    s: TrainingSession, scene: Scene, decide: Decide, ticks: int, rng: np.random.Generator
+) -> int:
+    """Let the learned HFA run; where it would do other than the trainer, the trainer takes over.
+
+    Each tick the learned HFA draws its next state; when that is not what the trainer would do,
+    the trainer does it instead: a switch (the sample pair) where it would switch, a "keep
+    going" sample where the learned HFA would leave a state the trainer keeps; then everything
+    is refit (HiTAB's corrective training). The agent stays under the session's control and
+    the learned choices are applied by hand, so flags are read before any transition clears
+    them, exactly as the trainer reads them.
+    """
     corrections = 0
-    s.release()
     for _ in range(ticks):
         scene.step()
-        choice = decide(s.state, s.features())
-        if choice is not None and choice not in (KEEP, s.state):
-            s.take_over()
-            s.switch(choice)
-            s.fit()
-            s.release()
-            corrections += 1
-    s.take_over()
+        f = s.features()
+        state = s.state
+        want = _trainer_next(decide, state, f)
+        proba = _learned_proba(s, f)
+        got = int(np.searchsorted(np.cumsum(proba), rng.random(), side="right"))
+        got = min(got, len(proba) - 1)
+        if s.hfa.states[got].name == want:
+            _apply(s, got)
+            continue
+        if want == state:
+            s.keep_going()
+        else:
+            s.switch(want)
+        s.fit()
+        corrections += 1
     return corrections
+
+
+@dataclass
+class Agreement:
+    """How often a learned behavior does what its trainer would, replayed in fresh scenes.
+
+    Attributes:
+        name: the behavior.
+        ticks: ticks replayed (all seeds).
+        agree: expected share of ticks where the learned HFA's next state is the trainer's
+            (the leaf probability of the trainer's choice, averaged over ticks).
+        switches: ticks where the trainer would switch.
+        switch_agree: the same share over those ticks only.
+        per_state: state name -> (ticks, agreement) over the ticks spent in it.
+    """
+
+    name: str
+    ticks: int
+    agree: float
+    switches: int
+    switch_agree: float
+    per_state: dict[str, tuple[int, float]]
+
+
+def replay(
+    lesson: Lesson, hfa: HFA, *, seeds: Sequence[int], ticks: int | None = None
+) -> Agreement:
+    """Run the learned ``hfa`` on the lesson's trainee in fresh scenes (one per seed), beside
+    the trainer's judgement, and measure how often they agree.
+
+    The learned HFA drives (its next state drawn from its leaf, seeded by the scene seed); the
+    trainer only watches. An episode ends after ``ticks`` (default: the lesson's demonstration
+    plus correction length) or when the learned HFA reaches the lesson's ``stop_on`` state.
+    """
+    n = ticks if ticks is not None else lesson.ticks + lesson.correct_ticks
+    tot = agree = sw = sw_agree = 0.0
+    per: dict[str, list[float]] = {}
+    for seed in seeds:
+        rng = np.random.default_rng([int(seed), 14])
+        scene, runner, row = lesson.setup(int(seed))
+        s = TrainingSession(runner, row, hfa, bindings=dict(lesson.bindings))
+        for _ in range(n):
+            scene.step()
+            f = s.features()
+            state = s.state
+            want = _trainer_next(lesson.decide, state, f)
+            proba = _learned_proba(s, f)
+            p = float(proba[s.hfa.state_index(want)])
+            tot += 1
+            agree += p
+            cell = per.setdefault(state, [0.0, 0.0])
+            cell[0] += 1
+            cell[1] += p
+            if want != state:
+                sw += 1
+                sw_agree += p
+            got = int(np.searchsorted(np.cumsum(proba), rng.random(), side="right"))
+            got = min(got, len(proba) - 1)
+            if lesson.stop_on is not None and s.hfa.states[got].name == lesson.stop_on:
+                break
+            _apply(s, got)
+        s.close()
+    return Agreement(
+        hfa.name,
+        int(tot),
+        agree / tot if tot else 1.0,
+        int(sw),
+        sw_agree / sw if sw else 1.0,
+        {k: (int(v[0]), v[1] / v[0]) for k, v in per.items()},
+    )
 
 
 def teach(lesson: Lesson, library: Library, *, seed: int) -> tuple[HFA, LessonReport]:
@@ -198,11 +325,22 @@ def teach(lesson: Lesson, library: Library, *, seed: int) -> tuple[HFA, LessonRe
     for ep in range(lesson.episodes):
         scene, runner, row = lesson.setup(seed + 101 * ep)
         s = TrainingSession(runner, row, hfa.with_samples(samples), bindings=dict(lesson.bindings))
-        _drive(s, scene, lesson.decide, lesson.ticks, lesson.stop_on, lesson.event)
+        _drive(
+            s, scene, lesson.decide, lesson.ticks, lesson.stop_on, lesson.event, lesson.keep_every
+        )
         if lesson.correct_ticks and ep == lesson.episodes - 1:
             s.fit()
-            corrections += _correct(s, scene, lesson.decide, lesson.correct_ticks)
+            rng = np.random.default_rng([seed, ep, 14])
+            corrections += _correct(s, scene, lesson.decide, lesson.correct_ticks, rng)
         samples = list(s.samples)
+        hfa = s.fit()
+        s.close()
+    for k in range(lesson.correct_rounds):
+        ep = lesson.episodes + k
+        scene, runner, row = lesson.setup(seed + 101 * ep)
+        s = TrainingSession(runner, row, hfa, bindings=dict(lesson.bindings))
+        rng = np.random.default_rng([seed, ep, 14])
+        corrections += _correct(s, scene, lesson.decide, lesson.correct_ticks or lesson.ticks, rng)
         hfa = s.fit()
         s.close()
     library.put(hfa)

@@ -141,19 +141,18 @@ SPREAD_EVENLY = HFA(
     name="SpreadEvenly",
     agent_type="infantry",
     states=(_s("start"), _s("circle", "KeepOnCircle", {"T": EXCAVATOR}), _s("done", DONE)),
-    features=(
-        _f("gap", "AngularGapImbalance", CONT, {"target": EXCAVATOR}, level=1, subpath="0[*:1[*]]"),
-        _f("vis", "ClosestVisibleIsClosest", CAT, {"target": PEER}),
-    ),
-    doc="Circle the excavator until the gaps to the peers ahead and behind are even.",
+    features=(_f("vis", "ClosestVisibleIsClosest", CAT, {"target": PEER}),),
+    doc="Circle the excavator until the closest visible peer is also the closest peer.",
 )
 
 
 def _spread(state: str, f: np.ndarray) -> str | None:
-    gap, vis = f
+    # The paper's rule (section 6): move round the circle until the closest visible peer is the
+    # closest peer. The leader whose closest peer is ahead stops (Done, and restarts when its
+    # Defense runs it again), the others close up: together they spread out.
     if state == "start":
         return "circle"
-    if state == "circle" and gap < 0.25 and vis:
+    if state == "circle" and f[0]:
         return "done"
     return None
 
@@ -324,8 +323,17 @@ def _defense(name: str, joint: str) -> HFA:
         features=(
             group_feature("LeaderDone", 1, "@done", "all", kind=CAT),
             group_feature("SupAligned", 0, "DefenseAligned", "max"),
+            group_feature(
+                "LeaderGap",
+                1,
+                "AngularGapImbalance",
+                "max",
+                bind={"target": EXCAVATOR},
+                level=1,
+                subpath="0[*:1[*]]",
+            ),
         ),
-        doc=f"Run {joint}; pass the leader's Done and the support's alignment up.",
+        doc=f"Run {joint}; pass the leader's Done and gap balance and the support's alignment up.",
     )
 
 
@@ -362,9 +370,23 @@ ALIGN_ILEADERS = HFA(
     name="AlignILeaders",
     agent_type="Mining",
     states=(_s("start"), _s("spread", "SpreadILeader"), _s("align", "AlignDefensive")),
-    features=(_ALL_DONE,),
-    doc="Spread the leaders evenly, then turn them outward.",
+    features=(group_feature("uneven", 0, "LeaderGap", "max"),),
+    doc="Spread the leaders evenly; when all are roughly equidistant to their two closest "
+    "peers, turn them outward.",
 )
+#: AlignILeaders' trainer calls the leaders "roughly equidistant" below this gap imbalance
+#: (|gap ahead - gap behind| / their sum, worst leader): 0.2 is gaps within 1.5 : 1.
+EVEN = 0.2
+
+
+def _align_ileaders(state: str, f: np.ndarray) -> str | None:
+    if state == "start":
+        return "spread"
+    if state == "spread" and f[0] < EVEN:
+        return "align"
+    return None
+
+
 SURROUND = HFA(
     name="SurroundExcavators",
     agent_type="Mining",
@@ -536,22 +558,33 @@ def hierarchy_lessons(lib: Library) -> list[Lesson]:
 
     L = Lesson
     return [
-        L(REALIGN, _realign, leader_scene, 2, 300, bindings={"T": EXCAVATOR}, stop_on="done"),
+        L(
+            REALIGN,
+            _realign,
+            leader_scene,
+            2,
+            300,
+            bindings={"T": EXCAVATOR},
+            stop_on="done",
+            correct_rounds=2,
+        ),
         L(
             STAY_ON_CIRCLE,
             _stay,
             drifting_scene,
-            1,
+            2,
             600,
-            correct_ticks=300,
+            correct_ticks=1200,
             bindings={"T": EXCAVATOR},
+            keep_every=15,
+            correct_rounds=3,
         ),
-        L(FIND_PEER, _find_peer, ring_scene, 2, 300, stop_on="done"),
-        L(SPREAD_EVENLY, _spread, ring_scene, 2, 400, stop_on="done"),
+        L(FIND_PEER, _find_peer, ring_scene, 2, 300, stop_on="done", correct_rounds=3),
+        L(SPREAD_EVENLY, _spread, ring_scene, 2, 400, stop_on="done", correct_rounds=2),
         L(SEEK_ORE, _seek, scout_scene, 1, 800, correct_ticks=400),
         L(PROSPECT, _prospect, excavator_scene, 1, 2500, correct_ticks=1000, event=_TakeOreAway()),
-        L(DEFEND_POST, _guard, guard_scene("leader"), 1, 800, correct_ticks=400),
-        L(ESCORT, _guard, guard_scene("support"), 1, 800, correct_ticks=400),
+        L(DEFEND_POST, _guard, guard_scene("leader"), 1, 800, correct_ticks=400, correct_rounds=2),
+        L(ESCORT, _guard, guard_scene("support"), 1, 800, correct_ticks=400, correct_rounds=2),
         # controllers, bottom-up
         L(SUPPORT_LEADER, _start_only("protect"), ctl_scene("Support"), 1, 5),
         *(L(h, _start_only("run"), ctl_scene("Defense"), 1, 5) for h in DEFENSE_HFAS),
@@ -562,13 +595,18 @@ def hierarchy_lessons(lib: Library) -> list[Lesson]:
             1,
             900,
             stop_on="done",
+            keep_every=20,
+            correct_rounds=2,
         ),
         L(
             ALIGN_ILEADERS,
-            _first_then("spread", "align", None),
+            _align_ileaders,
             ctl_scene("Mining", ring_prep),
             1,
-            600,
+            900,
+            keep_every=25,
+            stop_on="align",
+            correct_rounds=2,
         ),
         L(SURROUND, _first_then("init", "align", None), ctl_scene("Mining"), 1, 900),
         L(MINE_ORE, _mine_ore, ctl_scene("Mining", travel_prep, archers=40), 1, 3000),
