@@ -133,6 +133,20 @@ def radius_error(
     return np.where(tv.valid, np.abs(d - float(radius)), NO_TARGET_DISTANCE)
 
 
+@MINING.feature("FacingAwayError", params=("target",), args=("scale",))
+def facing_away_error(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], scale: Scalar = 1.0
+):
+    """scale x (pi - |bearing to target|): 0 when facing straight away from it (AlignDefensive's
+    pose), pi x scale facing it; 1e6 when there is no target. With ``scale`` = the formation
+    radius it is the arc, in world units, by which the heading misses, comparable with
+    RadiusError in a Max composite (the paper's AlignedRear)."""
+    tv, v, d = _dist(ctx, idx, targets)
+    rel = _wrap(_angle(v) - ctx.frame.heading[idx])
+    err = float(scale) * (math.pi - np.abs(np.where(d > 0, rel, math.pi)))
+    return np.where(tv.valid, err, NO_TARGET_DISTANCE)
+
+
 @MINING.feature("Perceives", kind=FeatureKind.CATEGORICAL, params=("target",))
 def perceives(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
     """1 if the agent's own sensors see the target object (e.g. a hierarchy target)."""

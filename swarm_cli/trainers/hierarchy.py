@@ -307,7 +307,10 @@ SUPPORT_LEADER = HFA(
     states=(_s("start"), _s("protect", "S_Protect")),
     features=(
         group_feature("inf_err", 0, "RadiusError", "max", bind={"target": LEADER}, radius=15.0),
-        group_feature("sh_err", 1, "RadiusError", "max", bind={"target": LEADER}, radius=5.0),
+        # shields cover the excavator (see docs/mining.md), so their circle is around it
+        group_feature(
+            "sh_err", 1, "RadiusError", "max", bind={"target": EXCAVATOR_FROM_SUPPORT}, radius=5.0
+        ),
         group_feature("sp_err", 2, "RadiusError", "max", bind={"target": LEADER}, radius=30.0),
         composite_feature("DefenseAligned", ["inf_err", "sh_err", "sp_err"], "max"),
     ),
@@ -332,8 +335,17 @@ def _defense(name: str, joint: str) -> HFA:
                 level=1,
                 subpath="0[*:1[*]]",
             ),
+            group_feature(
+                "AlignedRear",
+                1,
+                "FacingAwayError",
+                "max",
+                bind={"target": EXCAVATOR},
+                scale=RADIUS,
+            ),
         ),
-        doc=f"Run {joint}; pass the leader's Done and gap balance and the support's alignment up.",
+        doc=f"Run {joint}; pass up the leader's Done, gap balance and facing (AlignedRear) and "
+        "the support's alignment.",
     )
 
 
@@ -401,8 +413,9 @@ MINE_ORE = HFA(
     features=(
         group_feature("mining", 1, "Attached", "any", kind=CAT),
         group_feature("SupAligned", 0, "SupAligned", "max"),
-        group_feature("LeadersDone", 0, "LeaderDone", "min", kind=CAT),
-        composite_feature("DefenseAligned", ["SupAligned", "LeadersDone"], "max"),
+        group_feature("AlignedRear", 0, "AlignedRear", "max"),
+        # the paper's Mining composite: Max of SupAligned and Max(AlignedRear), world units
+        composite_feature("DefenseAligned", ["SupAligned", "AlignedRear"], "max"),
     ),
     doc="Travel with the spotters to ore; surround the excavator while it mines.",
 )

@@ -256,6 +256,16 @@ def test_bearing_ahead_left_behind_and_missing():
     assert w.tolist() == [1, 1, 1, 0]
     r = feat("RadiusError", ctx, {"target": t}, radius=4.0)
     np.testing.assert_allclose(r, [6, 6, 6, NO_TARGET_DISTANCE])
+    # facing it: pi; target on the left: pi/2; facing away is 0 (checked below); scaled
+    a = feat("FacingAwayError", ctx, {"target": t}, scale=2.0)
+    np.testing.assert_allclose(a, [2 * math.pi, math.pi, 2 * math.pi, NO_TARGET_DISTANCE])
+
+
+def test_facing_away_error_is_zero_facing_away():
+    ctx = ctx_for(make_frame(np.zeros((2, 2)), heading=[math.pi, 0.1]))
+    t = tv([(10, 0), (10, 0)], valid=[True, True])
+    a = feat("FacingAwayError", ctx, {"target": t})
+    np.testing.assert_allclose(a, [0.0, math.pi - 0.1], atol=1e-12)
 
 
 def test_self_state_features():
