@@ -57,6 +57,7 @@ THREAT_NEAR = 80.0  # the infantry trainer attacks archers closer than two attac
 MINED_ORE = ground("ClosestMinedOre")
 UNATTACHED_ORE = ground("ClosestUnattachedOre")
 MARKED_ORE = ground("ClosestOre", attached=True, mined=False)  # a seeker's mark, not yet mined
+HELD_ORE = ground("ClosestAttachedOre")  # a mine stays held while its excavator is disabled
 FRIEND_INFANTRY = ground("ClosestAgent", type="infantry", friend=True)
 THREAT = ground("ClosestThreat")
 
@@ -400,19 +401,21 @@ def seeker_lesson(library: Library) -> Lesson:
 
 # -- BaselineInfantry ---------------------------------------------------------------------------
 def infantry_draft() -> HFA:
-    """Wander; near active mining go there; attack archers that come close."""
+    """Wander; near active mining go there; attack archers that come close; wander again only
+    when the deposit is depleted."""
     return _draft(
         BASELINE_BEHAVIORS["infantry"],
         "infantry",
         [
             _st("wander", "Wander"),
             StateSpec(
-                "to_mine", "Follow", bind=(("target", MINED_ORE),), args=(("distance", 25.0),)
+                "to_mine", "Follow", bind=(("target", HELD_ORE),), args=(("distance", 25.0),)
             ),
             _st("attack", "Attack", target=THREAT),
         ],
         [
             _ft("mined_near", "MinedOreWithin", CAT, distance=NEAR),
+            _ft("held_near", "WithinDistance", CAT, HELD_ORE, distance=NEAR),
             _ft("threat_dist", "ThreatDistance", CONT),
         ],
         "Baseline infantry: wander until within 150 of active mining, go to the mine and attack "
@@ -421,11 +424,27 @@ def infantry_draft() -> HFA:
 
 
 def infantry_decide(state: str, f: np.ndarray) -> str | None:
-    """The infantry trainer."""
-    mined_near, threat = f
-    if not mined_near:
-        return "wander"
-    return "attack" if threat <= THREAT_NEAR else "to_mine"
+    """The infantry trainer (paper section 7: "repeats the behavior when the deposit is
+    depleted").
+
+    Active mining within 150 starts it. The mine stays the infantry's post while its deposit
+    is held, mined or not: when the excavator is disabled mining stops for 1,000 ticks, but the
+    deposit is not depleted, and a depleted deposit moves away and drops its attachments.
+    Features are what the infantry perceives (180-degree view): after a fight facing away from
+    the mine it may not see the mine, and then it wanders until it sees active mining again.
+    """
+    mined_near, held_near, threat = f
+    if state in ("start", "wander"):
+        if not mined_near:
+            return "wander"
+        return "attack" if threat <= THREAT_NEAR else "to_mine"
+    if state == "to_mine":
+        if not held_near:
+            return "wander"
+        return "attack" if threat <= THREAT_NEAR else None
+    if state == "attack" and threat > THREAT_NEAR:
+        return "to_mine" if held_near else "wander"
+    return None
 
 
 def infantry_lesson(library: Library, *, archers: int = 20) -> Lesson:
@@ -446,7 +465,15 @@ def infantry_lesson(library: Library, *, archers: int = 20) -> Lesson:
         stage.settle(lambda: bool(stage.world.state.mining[exc]), 3000)
         return stage, stage.robots, stage.row_of("infantry-0")
 
-    return Lesson(infantry_draft(), infantry_decide, setup, ticks=900, correct_ticks=400)
+    return Lesson(
+        infantry_draft(),
+        infantry_decide,
+        setup,
+        ticks=1500,
+        correct_ticks=600,
+        keep_every=20,
+        correct_rounds=4,
+    )
 
 
 # -- BaselineSpotter / BaselineShield -----------------------------------------------------------
