@@ -1,0 +1,85 @@
+"""The hierarchy's demonstrators: learned behaviors agree with their trainers, the formation
+forms, training is deterministic, and the agreement check catches a behavior that errs.
+
+Uses the repository's trained library (``swarm train mining --seed 0`` regenerates it); the
+retraining test retrains one lesson into a copy of it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+from pathlib import Path
+
+import pytest
+
+from controller_host.controllers import controller_library
+from swarm_agent.library import Library
+from swarm_cli.main import main
+from swarm_cli.mining_batch import DEFAULT_LIBRARY, run_configuration
+from swarm_cli.occupancy import LEADER_ROLE, share_of
+from swarm_cli.trainers.check import THRESHOLD, check_lessons
+from swarm_cli.trainers.harness import replay, teach
+from swarm_cli.trainers.hierarchy import hierarchy_lessons
+
+
+@pytest.fixture(scope="module")
+def lib() -> Library:
+    return controller_library(DEFAULT_LIBRARY)
+
+
+def _lessons(lib: Library, *names: str):
+    by = {lesson.draft.name: lesson for lesson in hierarchy_lessons(lib)}
+    return [by[n] for n in names]
+
+
+def test_formation_behaviors_agree_with_their_trainers_on_a_fresh_seed(lib: Library) -> None:
+    names = ("KeepOnCircle", "FindPeer", "SpreadEvenly", "InitILeaders", "AlignILeaders")
+    rows = check_lessons(_lessons(lib, *names), lib, seeds=(9101,))
+    for a in rows:
+        assert a.agree >= THRESHOLD, a
+    # KeepOnCircle really leaves `fix` (on Done) on the fresh seed, where the trainer would
+    keep = rows[0]
+    assert keep.per_state["fix"][1] >= THRESHOLD and keep.switch_agree > 0.5
+
+
+def test_the_defense_formation_completes(tmp_path: Path) -> None:
+    res = run_configuration(map_name="small", teams=1, behavior="hierarchy", steps=2500, seed=5)
+    occ = res["occupancy"]
+    assert share_of(occ, LEADER_ROLE, "DefendPost") > 0.05  # the leaders reach their posts
+    assert share_of(occ, "Mining", "AlignDefensive") > 0.05
+    assert share_of(occ, "excavator", "Mine") > 0.1
+
+
+def test_replay_catches_a_behavior_that_never_leaves_a_state(lib: Library) -> None:
+    (lesson,) = _lessons(lib, "KeepOnCircle")
+    good = lib.get_hfa("KeepOnCircle")
+    assert good is not None
+    # only the very first demonstration pair: `fix` has one "stay" sample and never leaves
+    stuck = dataclasses.replace(good, samples=good.samples[:2], models=())
+    bad = replay(lesson, stuck, seeds=(9102,), ticks=600)
+    ok = replay(lesson, good, seeds=(9102,), ticks=600)
+    assert bad.agree < THRESHOLD <= ok.agree
+    assert bad.per_state["fix"][1] < 0.5
+
+
+def test_retraining_a_lesson_is_deterministic(lib: Library, tmp_path: Path) -> None:
+    copy = tmp_path / "lib"
+    shutil.copytree(DEFAULT_LIBRARY, copy)
+    scratch = controller_library(copy)
+    (lesson,) = _lessons(scratch, "SpreadEvenly")
+    hfa, rep = teach(lesson, scratch, seed=0)
+    committed = lib.get_hfa("SpreadEvenly")
+    assert committed is not None
+    assert hfa.to_dict() == committed.to_dict()
+    assert rep.samples == len(committed.samples)
+
+
+def test_check_cli_rejects_bad_seeds_and_a_missing_library(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit):
+        main(["train", "mining", "--check", "--seeds", "1,x"])
+    assert "--seeds" in capsys.readouterr().err
+    assert main(["train", "mining", "--check", "--out", str(tmp_path / "nope")]) == 1
+    assert "no library" in capsys.readouterr().err
