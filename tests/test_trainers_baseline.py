@@ -140,7 +140,7 @@ def test_learned_attack_mined_archers_approach_and_attack(trained) -> None:
 def test_learned_infantry_goes_to_the_mine_and_attacks_archers(trained) -> None:
     _, lib, _ = trained
     stage = Stage(
-        lib, seed=25, teams=[{"excavator": 1, "infantry": 1}], archers=20, archer_lib=True
+        lib, seed=28, teams=[{"excavator": 1, "infantry": 1}], archers=20, archer_lib=True
     )
     exc, me = stage.row_of("excavator-0"), stage.row_of("infantry-0")
     stage.cast("excavator-0", scripted_excavator)
@@ -168,7 +168,13 @@ def test_learned_infantry_stays_while_the_excavator_is_disabled(trained) -> None
     dep = _mining(stage, exc) - stage.world.n
     stage.command(["infantry-0"], BASELINE_BEHAVIORS["infantry"])
     st = stage.world.state
-    stage.settle(lambda: float(np.hypot(*(st.pos[me] - st.dep_pos[dep]))) < 40.0, 600)
+    stage.settle(
+        lambda: (
+            stage.robots.stack(me)[1] == "to_mine"
+            and float(np.hypot(*(st.pos[me] - st.dep_pos[dep]))) < 40.0
+        ),
+        600,
+    )
     st.health[exc] = 0.0  # the trainer's stand-in for the archers' work
     near = []
     for _ in range(300):

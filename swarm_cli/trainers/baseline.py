@@ -36,6 +36,7 @@ __all__ = [
     "Stage",
     "attack_mined_lesson",
     "describe",
+    "disable_once",
     "escort_excavator",
     "excavator_lesson",
     "fickle_seeker",
@@ -54,6 +55,7 @@ NEAR = 150.0  # paper §6/§7: "within 150 units"
 SMALL_DEPOSIT = 120.0  # the lessons' deposits run out in 120 ticks of mining (world: 500)
 ARCHER_RANGE = 40.0  # the archers' attack range (constants.py): the trainer's "in range"
 THREAT_NEAR = 80.0  # the infantry trainer attacks archers closer than two attack ranges
+AT_MINE = 60.0  # ... once it is at the mining location (within this of the deposit)
 MINED_ORE = ground("ClosestMinedOre")
 UNATTACHED_ORE = ground("ClosestUnattachedOre")
 MARKED_ORE = ground("ClosestOre", attached=True, mined=False)  # a seeker's mark, not yet mined
@@ -173,6 +175,19 @@ def knock_off(agent_id: str, after: int = 20) -> Callable[[Stage], None]:
         if mem["held"] > after:
             stage.world.state.attached[row] = -1
             mem["done"] = True
+
+    return event
+
+
+def disable_once(agent_id: str, after: int) -> Callable[[Stage], None]:
+    """The trainer disables a robot once, ``after`` ticks into the lesson (what the archers do
+    in a fight), so the lesson shows mining stopping while the deposit is still held."""
+    mem = {"ticks": 0}
+
+    def event(stage: Stage) -> None:
+        mem["ticks"] += 1
+        if mem["ticks"] == after:
+            stage.world.state.health[stage.row_of(agent_id)] = 0.0
 
     return event
 
@@ -416,6 +431,7 @@ def infantry_draft() -> HFA:
         [
             _ft("mined_near", "MinedOreWithin", CAT, distance=NEAR),
             _ft("held_near", "WithinDistance", CAT, HELD_ORE, distance=NEAR),
+            _ft("at_mine", "WithinDistance", CAT, HELD_ORE, distance=AT_MINE),
             _ft("threat_dist", "ThreatDistance", CONT),
         ],
         "Baseline infantry: wander until within 150 of active mining, go to the mine and attack "
@@ -427,28 +443,34 @@ def infantry_decide(state: str, f: np.ndarray) -> str | None:
     """The infantry trainer (paper section 7: "repeats the behavior when the deposit is
     depleted").
 
-    Active mining within 150 starts it. The mine stays the infantry's post while its deposit
-    is held, mined or not: when the excavator is disabled mining stops for 1,000 ticks, but the
-    deposit is not depleted, and a depleted deposit moves away and drops its attachments.
+    Active mining within 150 starts it: it goes to the mine, and attacks archers within 80 once
+    it is within 60 of the deposit (the mining location). The mine stays its post while the
+    deposit is held, mined or not: when the excavator is disabled, mining stops for 1,000 ticks
+    but the deposit is not depleted; a depleted deposit moves away and drops its attachments.
     Features are what the infantry perceives (180-degree view): after a fight facing away from
     the mine it may not see the mine, and then it wanders until it sees active mining again.
     """
-    mined_near, held_near, threat = f
+    mined_near, held, at_mine, threat = f
     if state in ("start", "wander"):
-        if not mined_near:
-            return "wander"
-        return "attack" if threat <= THREAT_NEAR else "to_mine"
+        return "to_mine" if mined_near else "wander"
     if state == "to_mine":
-        if not held_near:
+        if not held:
             return "wander"
-        return "attack" if threat <= THREAT_NEAR else None
+        return "attack" if threat <= THREAT_NEAR and at_mine else None
     if state == "attack" and threat > THREAT_NEAR:
-        return "to_mine" if held_near else "wander"
+        return "to_mine" if held else "wander"
     return None
 
 
 def infantry_lesson(library: Library, *, archers: int = 20) -> Lesson:
-    """Teach BaselineInfantry next to a scripted excavator, against AttackMined archers."""
+    """Teach BaselineInfantry next to a scripted excavator, against AttackMined archers.
+
+    Scenes vary: a third of them (by seed) have no archers, half as many in another third. With
+    archers about, the infantry is fighting when the deposit runs out; in a quiet scene it is
+    standing at the mine, and the trainer shows it to wander off then. In every scene the
+    trainer disables the excavator once (:func:`disable_once`): mining stops, the deposit is
+    still held, and the infantry stays.
+    """
     use_lib = library.get_hfa(ARCHER_BEHAVIOR) is not None
 
     def setup(seed: int) -> tuple[Scene, Runner, int]:
@@ -456,13 +478,14 @@ def infantry_lesson(library: Library, *, archers: int = 20) -> Lesson:
             library,
             seed=seed,
             teams=[{"excavator": 1, "infantry": 1}],
-            archers=archers,
+            archers=(archers, 0, archers // 2)[seed % 3],
             archer_lib=use_lib,
             deposit_ore=SMALL_DEPOSIT,
         )
         exc = stage.row_of("excavator-0")
         stage.cast("excavator-0", scripted_excavator)
         stage.settle(lambda: bool(stage.world.state.mining[exc]), 3000)
+        stage.events.append(disable_once("excavator-0", after=150))
         return stage, stage.robots, stage.row_of("infantry-0")
 
     return Lesson(
