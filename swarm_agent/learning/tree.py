@@ -439,6 +439,12 @@ def _best_split(
     avg = sum(c.gain for c in cands) / len(cands)
     pool = [c for c in cands if c.gain >= avg - _EPS]
     ratio = np.array([c.gain / max(c.split_info, _EPS) for c in pool])
+    # Among exact ties a categorical test (a flag, a state) wins: it needs no boundary guessed
+    # between samples, where a tied continuous or toroidal cut is only one of many that fit.
+    top = ratio >= ratio.max() - _EPS
+    cat = np.array([kinds[c.feature] == _CAT for c in pool])
+    if np.any(top & cat) and not np.all(top <= cat):
+        ratio = np.where(cat, ratio, -np.inf)
     best = pool[cx.pick(ratio)]
     x = X[:, best.feature]
     kind = int(kinds[best.feature])

@@ -426,15 +426,25 @@ def _keep_on_circle_fix_samples() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def test_exact_gain_ratio_ties_are_broken_at_random_and_seeded() -> None:
     X, y, dflt = _keep_on_circle_fix_samples()
+    X = X[:, :2]  # radius and orientation errors: both separate perfectly
     chosen = set()
     for seed in range(40):
-        m = fit_tree(X, y, is_default=dflt, kinds=[CONT, TOR, CAT], n_classes=2, seed=seed)
-        again = fit_tree(X, y, is_default=dflt, kinds=[CONT, TOR, CAT], n_classes=2, seed=seed)
+        m = fit_tree(X, y, is_default=dflt, kinds=[CONT, TOR], n_classes=2, seed=seed)
+        again = fit_tree(X, y, is_default=dflt, kinds=[CONT, TOR], n_classes=2, seed=seed)
         assert again.to_arrays() == m.to_arrays()  # same samples and seed: the same tree
         chosen.add(int(m.feature[0]))
         # whichever tied feature wins, every training point is reproduced
         assert _predict(m, X).tolist() == y.tolist()
-    assert chosen == {0, 1, 2}  # not always the lowest index
+    assert chosen == {0, 1}  # not always the lowest index
+
+
+def test_a_tied_categorical_test_wins_over_a_guessed_boundary() -> None:
+    # With the Done flag among the tied features, the flag is chosen whatever the seed: a
+    # continuous or toroidal cut is one guess among many that fit, the flag needs none.
+    X, y, dflt = _keep_on_circle_fix_samples()
+    for seed in range(20):
+        m = fit_tree(X, y, is_default=dflt, kinds=[CONT, TOR, CAT], n_classes=2, seed=seed)
+        assert int(m.feature[0]) == 2
 
 
 def test_ties_between_cuts_of_one_feature_are_broken_at_random() -> None:
