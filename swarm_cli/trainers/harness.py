@@ -21,6 +21,7 @@ from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.world import MiningWorld
 from swarm_agent.domains.mining_types import type_code
 from swarm_agent.engine import Runner, finite_features
+from swarm_agent.episodes import EpisodeRecorder
 from swarm_agent.hfa import HFA
 from swarm_agent.library import Library
 from swarm_agent.targets import TargetRef
@@ -170,6 +171,7 @@ def _drive(
     stop_on: str | None,
     event: Callable[[Scene, TrainingSession], None] | None = None,
     keep_every: int = 0,
+    episode: EpisodeRecorder | None = None,
 ) -> None:
     since = 0  # ticks since the last key press
     for _ in range(ticks):
@@ -177,8 +179,12 @@ def _drive(
             event(scene, s)
         scene.step()
         since += 1
-        choice = decide(s.state, s.features())
-        if choice == KEEP or (keep_every and since >= keep_every and choice in (None, s.state)):
+        state, f = s.state, s.features()
+        choice = decide(state, f)
+        keep = choice == KEEP or (keep_every and since >= keep_every and choice in (None, state))
+        if episode is not None:
+            episode.trainer_tick(state, f, KEEP if keep else choice)
+        if keep:
             s.keep_going()
             since = 0
         elif choice is not None and choice != s.state:
@@ -215,7 +221,12 @@ def _apply(s: TrainingSession, j: int) -> None:
 
 
 def _correct(
-    s: TrainingSession, scene: Scene, decide: Decide, ticks: int, rng: np.random.Generator
+    s: TrainingSession,
+    scene: Scene,
+    decide: Decide,
+    ticks: int,
+    rng: np.random.Generator,
+    episode: EpisodeRecorder | None = None,
 ) -> int:
     """Let the learned HFA run; where it would do other than the trainer, the trainer takes over.
 
@@ -232,6 +243,8 @@ def _correct(
         f = s.features()
         state = s.state
         want = _trainer_next(decide, state, f)
+        if episode is not None:  # the trainer's judgement, whoever then acts on it
+            episode.trainer_tick(state, f, want)
         proba = _learned_proba(s, f)
         got = int(np.searchsorted(np.cumsum(proba), rng.random(), side="right"))
         got = min(got, len(proba) - 1)
@@ -322,16 +335,26 @@ def teach(lesson: Lesson, library: Library, *, seed: int) -> tuple[HFA, LessonRe
     hfa = lesson.draft
     samples: list = []
     corrections = 0
+    # the whole lesson (every scene, demonstration and correction) is one episode
+    episode = EpisodeRecorder.scripted(hfa, session=f"scripted-seed{seed}")
     for ep in range(lesson.episodes):
         scene, runner, row = lesson.setup(seed + 101 * ep)
         s = TrainingSession(runner, row, hfa.with_samples(samples), bindings=dict(lesson.bindings))
+        episode.restart()
         _drive(
-            s, scene, lesson.decide, lesson.ticks, lesson.stop_on, lesson.event, lesson.keep_every
+            s,
+            scene,
+            lesson.decide,
+            lesson.ticks,
+            lesson.stop_on,
+            lesson.event,
+            lesson.keep_every,
+            episode,
         )
         if lesson.correct_ticks and ep == lesson.episodes - 1:
             s.fit()
             rng = np.random.default_rng([seed, ep, 14])
-            corrections += _correct(s, scene, lesson.decide, lesson.correct_ticks, rng)
+            corrections += _correct(s, scene, lesson.decide, lesson.correct_ticks, rng, episode)
         samples = list(s.samples)
         hfa = s.fit()
         s.close()
@@ -340,10 +363,15 @@ def teach(lesson: Lesson, library: Library, *, seed: int) -> tuple[HFA, LessonRe
         scene, runner, row = lesson.setup(seed + 101 * ep)
         s = TrainingSession(runner, row, hfa, bindings=dict(lesson.bindings))
         rng = np.random.default_rng([seed, ep, 14])
-        corrections += _correct(s, scene, lesson.decide, lesson.correct_ticks or lesson.ticks, rng)
+        episode.restart()
+        corrections += _correct(
+            s, scene, lesson.decide, lesson.correct_ticks or lesson.ticks, rng, episode
+        )
         hfa = s.fit()
         s.close()
-    library.put(hfa)
+    entry = library.put(hfa)
+    if library.root is not None:  # kept beside the library: swarm demos check replays it
+        episode.save(library.root, entry.version, entry.sha256)
     per_state = {
         st.name: sum(1 for x in hfa.samples if x.state == i) for i, st in enumerate(hfa.states)
     }
