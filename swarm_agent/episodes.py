@@ -22,7 +22,7 @@ import itertools
 import json
 import math
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -241,7 +241,7 @@ class EpisodeRecorder:
         """The trainer starts a new scene (the trainee is back at Start)."""
         self.op("restart", state=0)
 
-    def trainer_tick(self, state: str, x: Sequence[float], choice: str | None) -> None:
+    def trainer_tick(self, state: str, x: Iterable[float], choice: str | None) -> None:
         """One tick of a scripted trainer: the feature row, and the op its choice makes
         (``keep``, or a switch when ``choice`` names another state)."""
         vec = [_engine_finite(float(v)) for v in x]
