@@ -175,11 +175,12 @@ def main() -> int:
         st = _post(http, "/api/sessions", body)
         sid = st["sid"]
         _post(http, f"/api/sessions/{sid}/switch", {"state": "go"})
-        times = []
+        times, replies, firsts = [], [], []
         for _ in range(args.saves):
             _post(http, f"/api/sessions/{sid}/keep", {})
             t_save = time.time()
             v = _post(http, f"/api/sessions/{sid}/save", {})["version"]
+            replies.append((time.time() - t_save) * 1000)
             deadline = time.monotonic() + 30
             while time.monotonic() < deadline:
                 inf = w.infantry()
@@ -187,6 +188,7 @@ def main() -> int:
                     got = [w.first_seen.get((r["id"], v)) for r in inf]
                 if len(got) >= N_INFANTRY and all(g is not None for g in got):
                     times.append((max(g for g in got if g is not None) - t_save) * 1000)
+                    firsts.append((min(g for g in got if g is not None) - t_save) * 1000)
                     break
                 time.sleep(0.02)
             else:
@@ -196,6 +198,13 @@ def main() -> int:
             print(f"save -> new version on {N_INFANTRY} robots: p50 {pct(times, 0.5):.0f} ms, "
                   f"p99 {pct(times, 0.99):.0f} ms, max {max(times):.0f} ms "
                   f"(n={len(times)}; goal 500 ms)")  # fmt: skip
+            # where the time goes: the save request itself (fit, library write, publish, the
+            # HTTP -> Zenoh -> host round trip), then the first and the last robot to report it
+            print(f"  of which: save reply p50 {pct(replies, 0.5):.0f} ms, p99 "
+                  f"{pct(replies, 0.99):.0f} ms; first robot p50 {pct(firsts, 0.5):.0f} ms; "
+                  f"first -> last robot p50 "
+                  f"{pct([t - f for t, f in zip(times, firsts)], 0.5):.0f} ms, p99 "
+                  f"{pct([t - f for t, f in zip(times, firsts)], 0.99):.0f} ms")  # fmt: skip
         stats = http.get("/api/stats").json()["console"]
         print(f"console: {stats['frames_sent']} frames sent, {stats['frames_skipped']} push "
               f"ticks skipped, {stats['state_msgs']} states received, "
