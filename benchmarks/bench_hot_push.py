@@ -17,9 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import signal
-import subprocess
 import sys
 import tempfile
 import threading
@@ -30,6 +27,10 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+
+from _procs import spawn as _spawn  # noqa: E402
+from _procs import stop as _stop  # noqa: E402
+from _procs import wait_line as _wait_line  # noqa: E402
 
 from controller_host.controllers import JointBehavior, JointGroup, controller_library  # noqa: E402
 from controller_host.trainer_client import TrainerClient, TrainerError  # noqa: E402
@@ -52,35 +53,7 @@ def pace(states: int) -> HFA:
     )
 
 
-def _spawn(cmd: list[str]) -> subprocess.Popen[str]:
-    env = {**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(REPO)}
-    return subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=REPO
-    )
 
-
-def _wait_line(p: subprocess.Popen[str], word: str, timeout: float = 60.0) -> None:
-    deadline = time.monotonic() + timeout
-    assert p.stdout is not None
-    while time.monotonic() < deadline:
-        line = p.stdout.readline()
-        if word in line:
-            threading.Thread(target=lambda: p.stdout.read(), daemon=True).start()  # drain
-            return
-        if not line and p.poll() is not None:
-            break
-    raise RuntimeError(f"process did not print {word}")
-
-
-def _stop(ps: list[subprocess.Popen[str]]) -> None:
-    for p in ps:
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-    for p in ps:
-        try:
-            p.wait(10)
-        except subprocess.TimeoutExpired:
-            p.kill()
 
 
 def run(tmp: Path, robots: int, rounds: int, per_proc: int) -> dict[str, list[float]]:

@@ -35,6 +35,10 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from _procs import spawn as _spawn  # noqa: E402
+from _procs import stop as _stop  # noqa: E402
+from _procs import wait_line as _wait_line  # noqa: E402
+
 from controller_host.controllers import JointBehavior, JointGroup, controller_library  # noqa: E402
 from controller_host.demo_library import _spot_far, blink_hfa  # noqa: E402
 from swarm_agent.exports import feature_key, sub_feature  # noqa: E402
@@ -106,23 +110,6 @@ def worker(port: int, fleet: str, agents: list[tuple[str, str]], seconds: float)
 
 
 # -- orchestration -------------------------------------------------------------------------------
-def _spawn(cmd: list[str]) -> subprocess.Popen[str]:
-    env = {**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(REPO)}
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=env, cwd=REPO)  # fmt: skip
-
-
-def _wait_line(p: subprocess.Popen[str], word: str, timeout: float = 30.0) -> None:
-    deadline = time.monotonic() + timeout
-    assert p.stdout is not None
-    while time.monotonic() < deadline:
-        line = p.stdout.readline()
-        if word in line:
-            threading.Thread(target=lambda: p.stdout.read(), daemon=True).start()  # drain
-            return
-        if not line and p.poll() is not None:
-            break
-    raise RuntimeError(f"process did not print {word}")
 
 
 def _cpu(pid: int) -> float:
@@ -145,16 +132,6 @@ def _stats(s: object, fleet: str) -> dict:
             return dict(msgpack.unpackb(r.ok.payload.to_bytes(), raw=False))
     raise RuntimeError("host stats did not answer")
 
-
-def _stop(ps: list[subprocess.Popen[str]]) -> None:
-    for p in ps:
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-    for p in ps:
-        try:
-            p.wait(10)
-        except subprocess.TimeoutExpired:
-            p.kill()
 
 
 def _workers(port: int, fleet: str, ids: list[tuple[str, str]], per: int, secs: float
