@@ -15,6 +15,7 @@ start from the same deposits, archer spawn points and archer and team positions.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import importlib.util
 import json
@@ -31,9 +32,12 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from swarm_cli.cluster import ClusterSession
 
 __all__ = [
     "BEHAVIORS",
@@ -337,14 +341,15 @@ class Failure:
     error: str
 
 
-def _execute_task(task: Task, runner: str | Runner, out_dir: str) -> Failure | None:
-    """Worker: run one task and store it; any exception becomes a Failure."""
+def run_task(task: Task, runner: str | Runner) -> dict[str, Any] | Failure:
+    """Run one task (where it is called: a pool or Dask worker); any exception becomes a
+    Failure. Returns the record to store; nothing is written."""
     try:
         fn = _resolve_runner(runner)  # lazy import, inside the worker
         t0 = time.perf_counter()
         res = _check_result(fn(**task.kwargs()), task)
         seconds = time.perf_counter() - t0
-        rec = {
+        return {
             **res,
             "format": RUN_FORMAT,
             "config": task.config.name,
@@ -358,11 +363,29 @@ def _execute_task(task: Task, runner: str | Runner, out_dir: str) -> Failure | N
             "ore": float(res["ore"]),
             "seconds": float(res.get("seconds", seconds)),
         }
-        write_json_atomic(task.path(out_dir), rec)
-        return None
     except Exception as e:
-        tb = traceback.format_exception_only(type(e), e)[-1].strip()
-        return Failure(task.config.name, task.run, task.seed, tb)
+        return _failure(task, e)
+
+
+def _failure(task: Task, e: BaseException) -> Failure:
+    tb = traceback.format_exception_only(type(e), e)[-1].strip()
+    return Failure(task.config.name, task.run, task.seed, tb)
+
+
+def store_run(task: Task, res: dict[str, Any] | Failure, out_dir: str | Path) -> Failure | None:
+    """Write a finished run atomically (a Failure passes through); a write error is a Failure."""
+    if isinstance(res, Failure):
+        return res
+    try:
+        write_json_atomic(task.path(out_dir), res)
+    except (OSError, TypeError, ValueError) as e:
+        return _failure(task, e)
+    return None
+
+
+def _execute_task(task: Task, runner: str | Runner, out_dir: str) -> Failure | None:
+    """Pool worker: run one task and store it."""
+    return store_run(task, run_task(task, runner), out_dir)
 
 
 # ---- execution -----------------------------------------------------------------------------
@@ -431,11 +454,14 @@ def execute(
     jobs: int = 1,
     runner: str | Runner = DEFAULT_RUNNER,
     progress: TextIO | None = sys.stderr,
+    cluster: ClusterSession | None = None,
 ) -> Report:
     """Run every task without a stored run; ``jobs`` > 1 uses spawned worker processes.
 
-    With ``jobs`` = 1 the runs happen in this process (a callable runner need not pickle). A
-    run that raises is reported as a :class:`Failure` and the others go on.
+    With ``jobs`` = 1 the runs happen in this process (a callable runner need not pickle). With
+    ``cluster`` (``swarm_cli.cluster.connect``) they run on its Dask workers and this process
+    stores them; ``jobs`` is ignored. A run that raises is reported as a :class:`Failure` and
+    the others go on.
     """
     todo, skipped = pending(protocol, out_dir)
     report = Report(total=len(todo) + skipped, skipped=skipped)
@@ -450,6 +476,9 @@ def execute(
         bar.advance(failed=fail is not None)
 
     if not todo:
+        return report
+    if cluster is not None:
+        cluster.run(todo, runner, lambda task, res: settle(store_run(task, res, out)))
         return report
     if jobs <= 1 or len(todo) == 1:
         for task in todo:
@@ -496,8 +525,12 @@ def project_wall_time(
     *,
     jobs: int,
     runner: str | Runner = DEFAULT_RUNNER,
+    local: bool = True,
 ) -> tuple[float, str] | None:
     """Projected seconds for ``todo`` and how it was estimated, or None if not worth it.
+
+    ``jobs`` runs at a time: processes on this machine (at most its CPUs) or, with ``local``
+    False, the worker threads of a cluster.
 
     Uses seconds per step of the stored runs per configuration (the slowest known rate for
     configurations without one); with no stored runs and a large protocol it times a short
@@ -529,7 +562,8 @@ def project_wall_time(
         how = f"from a {_PROBE_STEPS}-step probe of {heavy.name} (upper bound)"
     slowest = max(per_step.values())
     work = sum(t.steps * per_step.get(t.config.name, slowest) for t in todo)
-    return work / max(1, min(jobs, len(todo), os.cpu_count() or 1)), how
+    cpus = (os.cpu_count() or 1) if local else jobs
+    return work / max(1, min(jobs, len(todo), cpus)), how
 
 
 # ---- outputs -------------------------------------------------------------------------------
@@ -584,6 +618,8 @@ _EPILOG = """example:
   swarm experiment fig5 --profile quick --jobs 2
   swarm experiment fig5 --profile smoke --maps small --teams 1 --out /tmp/fig5-smoke
   swarm experiment fig5 --profile paper          # days; stop with Ctrl-C, rerun to resume
+  swarm experiment fig5 --profile paper --cluster tcp://10.0.0.5:8786   # docs/cluster.md
+  swarm experiment fig5 --profile quick --cluster local:2
 """
 
 
@@ -626,6 +662,12 @@ def register(subparsers: Any) -> None:
         "--out", metavar="DIR", help="output directory (default docs/results/fig5-PROFILE)"
     )
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes")
+    p.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help="run on Dask instead of --jobs: tcp://HOST:8786 (a dask scheduler) or local:N "
+        "(N worker processes here); pip install 'hitab-swarm[cluster]', see docs/cluster.md",
+    )
     p.add_argument("--maps", type=_csv_list(str), default=list(MAP_NAMES), help="small,large")
     p.add_argument("--teams", type=_csv_list(int), default=list(TEAM_COUNTS), help="1,2,4")
     p.add_argument(
@@ -658,6 +700,26 @@ def _check_runner_exists(runner: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``swarm experiment fig5``."""
+    with contextlib.ExitStack() as stack:  # holds the Dask client with --cluster
+        return _run(args, stack)
+
+
+def _open_cluster(spec: str, library_dir: str | None, stack: contextlib.ExitStack) -> Any:
+    try:
+        from swarm_cli import cluster
+    except ImportError as e:  # dask is the optional 'cluster' extra
+        msg = f"--cluster needs Dask ({e}): pip install 'hitab-swarm[cluster]'"
+        raise ExperimentError(msg) from None
+    print(f"connecting to the Dask cluster {spec} ...", flush=True)
+    session = stack.enter_context(
+        cluster.connect(spec, library_dir=cluster.library_for(library_dir))
+    )
+    if session.dashboard:
+        print(f"Dask dashboard: {session.dashboard}")
+    return session
+
+
+def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     try:
         protocol = build_protocol(
             args.profile,
@@ -673,26 +735,33 @@ def run(args: argparse.Namespace) -> int:
         out = Path(args.out or f"docs/results/fig5-{args.profile}")
         _check_runner_exists(args.runner)
         todo, done = pending(protocol, out)
+        session = _open_cluster(args.cluster, args.library, stack) if args.cluster else None
     except ExperimentError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    jobs = max(1, args.jobs)
+    jobs = max(1, args.jobs) if session is None else session.slots
+    where = "process(es)" if session is None else f"Dask worker thread(s) at {session.address}"
     print(
         f"fig5 {protocol.profile}: {len(protocol.configs)} configurations x {protocol.runs} runs "
         f"x {protocol.steps} steps; {done} finished in {out}, {len(todo)} to run on "
-        f"{min(jobs, max(len(todo), 1))} process(es)"
+        f"{min(jobs, max(len(todo), 1))} {where}"
     )
-    proj = project_wall_time(protocol, todo, out, jobs=jobs, runner=args.runner)
+    proj = project_wall_time(
+        protocol, todo, out, jobs=jobs, runner=args.runner, local=session is None
+    )
     if proj is not None:
         days = f" = {proj[0] / 86400:.1f} days" if proj[0] > 86400 else ""
         print(f"projected wall time: {_hms(proj[0])}{days} ({proj[1]}); resumable: Ctrl-C, rerun")
     sys.stdout.flush()
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)  # `kill` = Ctrl-C
     try:
-        report = execute(protocol, out, jobs=jobs, runner=args.runner)
+        report = execute(protocol, out, jobs=jobs, runner=args.runner, cluster=session)
     except KeyboardInterrupt:
         print(f"\ninterrupted; finished runs are in {out}/runs, rerun to resume", file=sys.stderr)
         return 130
+    except ExperimentError as e:  # the cluster went away mid-protocol
+        print(f"\nerror: {e}; finished runs are in {out}/runs, rerun to resume", file=sys.stderr)
+        return 3
     finally:
         signal.signal(signal.SIGTERM, previous)
     runs = collect(protocol, out)
