@@ -43,6 +43,7 @@ import tempfile
 import threading
 import uuid
 import zlib
+from collections import deque
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import CancelledError
 from dataclasses import dataclass
@@ -84,6 +85,8 @@ ALLOWED_FAILURES = 3
 #: Seconds to wait for the scheduler to answer, and for the first worker to join it.
 CONNECT_TIMEOUT = 30.0
 WORKER_TIMEOUT = 120.0
+# How often the client looks for workers that joined while every run out is still running.
+_REFILL_S = 5.0
 
 PAYLOAD_FORMAT = "hitab-swarm/library-payload/1"
 # A library is ~0.2 MB of JSON; these bounds only stop a hostile or broken payload.
@@ -458,73 +461,57 @@ class ClusterSession:
     ) -> None:
         """Run ``tasks`` on the cluster; ``settle(task, record or Failure)`` as each ends.
 
+        At most one run per worker thread is out at a time: a worker then holds only the run
+        it is running (a dying worker loses that one and no queued one), and runs go out in
+        task order, so partial results cover every configuration early, as on one machine.
+
         Raises:
             ClusterError: the scheduler went away (the settled runs are kept), or no usable
                 worker is left.
             KeyboardInterrupt: interrupted; the outstanding runs are cancelled.
         """
-        from distributed import as_completed
+        from distributed import wait
         from distributed.scheduler import KilledWorker
 
         name = _runner_name(runner)
         lib = self.library.as_tuple() if self.library is not None else None
-        pending = as_completed()
-        futures: dict[str, Any] = {}
+        waiting = deque(tasks)
+        futures: dict[str, Any] = {}  # key -> future, for the runs that are out
 
-        def submit(task: Task) -> None:
-            key = f"fig5-{task.config.name}-run{task.run:03d}-{uuid.uuid4().hex[:8]}"
-            with self._lock:
-                self._live[key] = task
-            fut = self.client.submit(
-                run_on_worker, _task_data(task), name, self.env, lib, key=key, pure=False
-            )
-            futures[key] = fut
-            pending.add(fut)
+        def top_up() -> None:
+            room = max(1, self._usable_threads()) - len(futures)
+            while waiting and room > 0:
+                task = waiting.popleft()
+                key = f"fig5-{task.config.name}-run{task.run:03d}-{uuid.uuid4().hex[:8]}"
+                with self._lock:
+                    self._live[key] = task
+                futures[key] = self.client.submit(
+                    run_on_worker, _task_data(task), name, self.env, lib, key=key, pure=False
+                )
+                room -= 1
 
         self.client.subscribe_topic("all", self._on_event)
         try:
-            for task in tasks:
-                submit(task)
-            for fut in pending:
-                key = str(fut.key)
-                with self._lock:
-                    task = self._live.pop(key)
-                futures.pop(key, None)
-                try:
-                    out = fut.result()
-                except KilledWorker as e:
-                    settle(
-                        task,
-                        _fail(
-                            task,
-                            f"KilledWorker: its worker died {e.allowed_failures + 1} times "
-                            "while running it",
-                        ),
+            while waiting or futures:
+                top_up()
+                try:  # wake up now and then to give work to workers that joined since
+                    done, _ = wait(
+                        list(futures.values()), timeout=_REFILL_S, return_when="FIRST_COMPLETED"
                     )
+                except TimeoutError:
                     continue
-                except CancelledError:
+                except Exception:
                     if self.client.status != "running":
                         raise self._lost() from None
-                    settle(task, _fail(task, "cancelled on the cluster"))
-                    continue
-                except Exception as e:  # e.g. the worker could not import the task's function
-                    settle(task, _fail(task, f"{type(e).__name__}: {e}"))
-                    continue
-                finally:
-                    fut.release()
-                status = out.get("status") if isinstance(out, dict) else None
-                if status == "ok":
-                    settle(task, _record(task, out.get("record")))
-                elif status == "refused":
-                    self._refuse(str(out.get("worker")), str(out.get("reason")))
-                    if not self._usable_workers():
-                        raise ClusterError(
-                            f"no usable Dask worker left at {self.address}: "
-                            + "; ".join(f"{a}: {r}" for a, r in self.refused.items())
-                        )
-                    submit(task)
-                else:
-                    settle(task, _fail(task, str(out.get("error") if status else out)))
+                    raise
+                for fut in done:
+                    key = str(fut.key)
+                    futures.pop(key, None)
+                    with self._lock:
+                        task = self._live.pop(key)
+                    retry = self._settle_one(fut, task, settle, KilledWorker)
+                    if retry:
+                        waiting.appendleft(task)
         except BaseException:
             if self.client.status == "running":
                 with contextlib.suppress(Exception):
@@ -536,8 +523,47 @@ class ClusterSession:
         if self.retried:
             self._note(f"{self.retried} run(s) were rerun after their worker died")
 
-    def _usable_workers(self) -> int:
-        return sum(1 for w in self.client.nthreads() if w not in self.refused)
+    def _settle_one(
+        self,
+        fut: Any,
+        task: Task,
+        settle: Callable[[Task, dict[str, Any] | Failure], None],
+        killed: type[Exception],
+    ) -> bool:
+        """Settle one finished future; True when the run must go out again (refused)."""
+        try:
+            out = fut.result()
+        except killed as e:
+            n = getattr(e, "allowed_failures", ALLOWED_FAILURES) + 1
+            settle(task, _fail(task, f"KilledWorker: its worker died {n} times while running it"))
+            return False
+        except CancelledError:
+            if self.client.status != "running":
+                raise self._lost() from None
+            settle(task, _fail(task, "cancelled on the cluster"))
+            return False
+        except Exception as e:  # e.g. the worker could not import the task's function
+            settle(task, _fail(task, f"{type(e).__name__}: {e}"))
+            return False
+        finally:
+            fut.release()
+        status = out.get("status") if isinstance(out, dict) else None
+        if status == "ok":
+            settle(task, _record(task, out.get("record")))
+        elif status == "refused":
+            self._refuse(str(out.get("worker")), str(out.get("reason")))
+            if not self._usable_threads():
+                raise ClusterError(
+                    f"no usable Dask worker left at {self.address}: "
+                    + "; ".join(f"{a}: {r}" for a, r in self.refused.items())
+                )
+            return True
+        else:
+            settle(task, _fail(task, str(out.get("error") if status else out)))
+        return False
+
+    def _usable_threads(self) -> int:
+        return sum(n for w, n in self.client.nthreads().items() if w not in self.refused)
 
     def _lost(self) -> ClusterError:
         return ClusterError(f"the Dask scheduler at {self.address} went away (connection lost)")
@@ -591,8 +617,6 @@ def connect(
             stack.enter_context(
                 dask.config.set(
                     {
-                        # One run per worker at a time: a dying worker loses only what it runs.
-                        "distributed.scheduler.worker-saturation": 1.0,
                         "distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
                     }
                 )
@@ -625,7 +649,9 @@ def connect(
 def _close_client(session: ClusterSession) -> None:
     client = session.client
     if client.status != "running":
-        # The scheduler is gone: closing retries the connection and logs each failure.
-        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        # The scheduler is gone (the command says so): closing retries the connection and
+        # would log a traceback for each failure.
+        for name in ("distributed", "distributed.client"):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
     with contextlib.suppress(Exception):
         client.close(timeout=5)
