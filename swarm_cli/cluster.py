@@ -432,8 +432,10 @@ class ClusterSession:
 
     def _note(self, text: str) -> None:
         if self.stream is not None:
+            # On a terminal, clear the progress line being redrawn in place first.
+            tty = getattr(self.stream, "isatty", lambda: False)()
             with self._lock:
-                self.stream.write(text + "\n")
+                self.stream.write(("\r\x1b[K" if tty else "") + text + "\n")
                 self.stream.flush()
 
     def _on_event(self, event: tuple[float, Any]) -> None:
@@ -500,10 +502,6 @@ class ClusterSession:
                     )
                 except TimeoutError:
                     continue
-                except Exception:
-                    if self.client.status != "running":
-                        raise self._lost() from None
-                    raise
                 for fut in done:
                     key = str(fut.key)
                     futures.pop(key, None)
@@ -512,6 +510,10 @@ class ClusterSession:
                     retry = self._settle_one(fut, task, settle, KilledWorker)
                     if retry:
                         waiting.appendleft(task)
+        except (OSError, CancelledError) as e:  # a call to the scheduler failed
+            if self.client.status != "running":
+                raise self._lost() from None
+            raise ClusterError(f"the Dask scheduler at {self.address}: {e}") from e
         except BaseException:
             if self.client.status == "running":
                 with contextlib.suppress(Exception):
@@ -642,7 +644,10 @@ def connect(
                 ) from None
         session = ClusterSession(client, library=library, stream=stream)
         stack.callback(_close_client, session)
-        session.check_workers()
+        try:
+            session.check_workers()
+        except OSError as e:
+            raise ClusterError(f"the Dask scheduler at {session.address}: {e}") from None
         yield session
 
 
