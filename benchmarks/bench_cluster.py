@@ -12,9 +12,12 @@ bookkeeping, the atomic store of every run), so they are what the command pays:
 - **Runs per hour**: the real mining runner on a small protocol (small map, 1 and 2 teams,
   hierarchy and baseline) with 1 and 2 workers on each path, start-up included.
 
-The machine is shared, so figures move by tens of percent from run to run.
+The machine is shared, so figures move by tens of percent from run to run: each path runs
+``--repeat`` times, interleaved, and the best is printed. ``--jobs 1`` runs in this process, so
+after its first round its imports and compiled kernels are warm; the other paths start fresh
+worker processes every round, as the command does each time it is run.
 
-    python benchmarks/bench_cluster.py [--noop-runs 200] [--runs 3] [--steps 1000]
+    python benchmarks/bench_cluster.py [--noop-runs 200] [--runs 3] [--steps 1000] [--repeat 2]
 """
 
 from __future__ import annotations
@@ -60,11 +63,35 @@ def _timed(
             return start, time.perf_counter() - t1, report
 
 
+PATHS = (
+    ("pool, --jobs 1", 1, None),
+    ("pool, --jobs 2", 2, None),
+    ("dask, --cluster local:1", 1, 1),
+    ("dask, --cluster local:2", 2, 2),
+)
+
+
+def _rounds(
+    protocol: experiment.Protocol, runner: str, n: int, repeat: int
+) -> dict[str, tuple[float, float]]:
+    """Best (start-up, run seconds) of each path over ``repeat`` rounds, paths interleaved so
+    a burst of load from elsewhere does not land on one path only."""
+    best: dict[str, tuple[float, float]] = {}
+    for _ in range(max(1, repeat)):
+        for label, jobs, dask in PATHS:
+            start, secs, rep = _timed(protocol, runner, jobs=jobs, dask=dask)
+            assert rep.done == n and not rep.failures, rep.failures[:3]
+            if label not in best or start + secs < sum(best[label]):
+                best[label] = (start, secs)
+    return best
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--noop-runs", type=int, default=200, help="runs for the overhead figure")
     ap.add_argument("--runs", type=int, default=3, help="runs per configuration (runs/hour)")
     ap.add_argument("--steps", type=int, default=1000, help="steps per run (runs/hour)")
+    ap.add_argument("--repeat", type=int, default=2, help="rounds over the paths; best is kept")
     args = ap.parse_args()
     print(f"cpus: {os.cpu_count()}; load average: {os.getloadavg()[0]:.1f}")
 
@@ -73,16 +100,9 @@ def main() -> None:
         behaviors=["hierarchy"],
     )  # fmt: skip
     print(f"\nscheduling overhead per run ({args.noop_runs} runs that do nothing)")
-    for label, jobs, dask in (
-        ("pool, --jobs 1 (in this process)", 1, None),
-        ("pool, --jobs 2", 2, None),
-        ("dask, --cluster local:1", 1, 1),
-        ("dask, --cluster local:2", 2, 2),
-    ):
-        start, secs, rep = _timed(noop, NOOP, jobs=jobs, dask=dask)
-        assert rep.done == args.noop_runs and not rep.failures, rep.failures[:3]
+    for label, (start, secs) in _rounds(noop, NOOP, args.noop_runs, args.repeat).items():
         per = secs / args.noop_runs * 1e3
-        extra = f"; start-up {start:.2f} s" if dask else ""
+        extra = f"; start-up {start:.2f} s" if start else ""
         print(f"  {label:34s} {per:7.2f} ms/run ({secs:.2f} s){extra}")
 
     real = experiment.build_protocol(
@@ -94,20 +114,13 @@ def main() -> None:
         f"\nruns per hour, mining runner ({n} runs: small map, 1 and 2 teams, {args.steps} steps)"
     )
     rates = {}
-    for label, jobs, dask in (
-        ("pool, --jobs 1", 1, None),
-        ("pool, --jobs 2", 2, None),
-        ("dask, --cluster local:1", 1, 1),
-        ("dask, --cluster local:2", 2, 2),
-    ):
-        start, secs, rep = _timed(real, experiment.DEFAULT_RUNNER, jobs=jobs, dask=dask)
-        assert rep.done == n and not rep.failures, rep.failures[:3]
+    for label, (start, secs) in _rounds(real, experiment.DEFAULT_RUNNER, n, args.repeat).items():
         rates[label] = n / (start + secs) * 3600
         print(
             f"  {label:34s} {rates[label]:8.0f} runs/h  ({start + secs:.1f} s"
-            + (f", of which start-up {start:.1f} s)" if dask else ")")
+            + (f", of which start-up {start:.1f} s)" if start else ")")
         )
-    ratio = rates["dask, --cluster local:2"] / rates["pool, --jobs 2"]
+    ratio = rates[PATHS[3][0]] / rates[PATHS[1][0]]
     print(f"\ndask local:2 / pool --jobs 2 (runs per hour): {ratio:.2f}")
 
 
