@@ -585,7 +585,7 @@ def _record(task: Task, text: Any) -> dict[str, Any] | Failure:
     got = {k: rec.get(k) for k in want} if isinstance(rec, dict) else {}
     if got != want:
         return _fail(task, f"worker sent the result of {got}, want {want}")
-    return rec  # type: ignore[no-any-return]
+    return rec
 
 
 @contextlib.contextmanager

@@ -704,7 +704,9 @@ def run(args: argparse.Namespace) -> int:
         return _run(args, stack)
 
 
-def _open_cluster(spec: str, library_dir: str | None, stack: contextlib.ExitStack) -> Any:
+def _open_cluster(
+    spec: str, library_dir: str | None, stack: contextlib.ExitStack
+) -> ClusterSession:
     try:
         from swarm_cli import cluster
     except ImportError as e:  # dask is the optional 'cluster' extra
@@ -735,7 +737,10 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         out = Path(args.out or f"docs/results/fig5-{args.profile}")
         _check_runner_exists(args.runner)
         todo, done = pending(protocol, out)
-        session = _open_cluster(args.cluster, args.library, stack) if args.cluster else None
+        # Nothing to run needs no cluster (a finished protocol rebuilds its outputs here).
+        session = (
+            _open_cluster(args.cluster, args.library, stack) if args.cluster and todo else None
+        )
     except ExperimentError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
