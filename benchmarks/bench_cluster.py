@@ -17,7 +17,7 @@ The machine is shared, so figures move by tens of percent from run to run: each 
 after its first round its imports and compiled kernels are warm; the other paths start fresh
 worker processes every round, as the command does each time it is run.
 
-    python benchmarks/bench_cluster.py [--noop-runs 200] [--runs 3] [--steps 1000] [--repeat 2]
+    python benchmarks/bench_cluster.py [--noop-runs 200] [--runs 2] [--steps 3000] [--repeat 2]
 """
 
 from __future__ import annotations
@@ -32,7 +32,8 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from swarm_cli import cluster, experiment
+# Not swarm_cli.cluster here: pool workers re-import this module, and must not pay for Dask.
+from swarm_cli import experiment
 
 NOOP = "bench_cluster:noop_runner"  # imported by name in pool and Dask workers
 
@@ -53,6 +54,8 @@ def _timed(
             start = 0.0  # the pool starts inside execute; its spawn cost is in the runs
             report = experiment.execute(protocol, out, jobs=jobs, runner=runner, progress=None)
             return start, time.perf_counter() - t0, report
+        from swarm_cli import cluster
+
         lib = cluster.library_for(protocol.library_dir)
         with cluster.connect(f"local:{dask}", library_dir=lib, stream=None) as session:
             start = time.perf_counter() - t0
@@ -89,8 +92,8 @@ def _rounds(
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--noop-runs", type=int, default=200, help="runs for the overhead figure")
-    ap.add_argument("--runs", type=int, default=3, help="runs per configuration (runs/hour)")
-    ap.add_argument("--steps", type=int, default=1000, help="steps per run (runs/hour)")
+    ap.add_argument("--runs", type=int, default=2, help="runs per configuration (runs/hour)")
+    ap.add_argument("--steps", type=int, default=3000, help="steps per run (runs/hour)")
     ap.add_argument("--repeat", type=int, default=2, help="rounds over the paths; best is kept")
     args = ap.parse_args()
     print(f"cpus: {os.cpu_count()}; load average: {os.getloadavg()[0]:.1f}")

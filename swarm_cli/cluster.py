@@ -630,7 +630,9 @@ def connect(
                 host="127.0.0.1",
                 scheduler_port=0,
                 dashboard_address="127.0.0.1:0",
-                silence_logs=logging.ERROR,
+                # Runs' errors and worker deaths are reported by the command itself; what is
+                # left is shutdown chatter (a heartbeat racing the scheduler's close).
+                silence_logs=logging.CRITICAL,
             )
             stack.callback(cluster.close)
             client = Client(cluster)
