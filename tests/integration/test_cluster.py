@@ -165,24 +165,32 @@ def test_the_scheduler_going_away_stops_the_command_and_keeps_finished_runs(
     assert _records(out) == reference
 
 
-def test_a_worker_with_other_code_is_refused(procs: Procs, tmp_path: Path) -> None:
-    address, _, _ = _scheduler(procs)
-    other = tmp_path / "other"  # the packages as of another commit: one file differs
-    for pkg in ("swarm_agent", "controller_host", "sim_bridge", "swarm_cli"):
-        shutil.copytree(REPO / pkg, other / pkg, ignore=shutil.ignore_patterns("__pycache__"))
-    with open(other / "swarm_cli" / "experiment.py", "a", encoding="utf-8") as f:
-        f.write("\n# another version\n")
-    log_path = tmp_path / "logs" / "stale.log"
+def _stale_worker(procs: Procs, address: str, tmp_path: Path, name: str) -> Proc:
+    """A worker running the packages as of "another commit": one file differs."""
+    other = tmp_path / "other"
+    if not other.exists():
+        for pkg in ("swarm_agent", "controller_host", "sim_bridge", "swarm_cli"):
+            shutil.copytree(REPO / pkg, other / pkg, ignore=shutil.ignore_patterns("__pycache__"))
+        with open(other / "swarm_cli" / "experiment.py", "a", encoding="utf-8") as f:
+            f.write("\n# another version\n")
+    log_path = tmp_path / "logs" / f"{name}.log"
     with open(log_path, "wb") as fh:  # not procs.spawn: that puts this checkout on the path
         popen = subprocess.Popen(
-            _worker_cmd(address, "stale", tmp_path),
+            _worker_cmd(address, name, tmp_path),
             stdout=fh, stderr=subprocess.STDOUT, cwd=tmp_path, start_new_session=True,
             env={**os.environ, "PYTHONPATH": str(other), "PYTHONUNBUFFERED": "1"},
         )  # fmt: skip
-    stale = Proc("stale", popen, log_path)
+    stale = Proc(name, popen, log_path)
     procs.procs.append(stale)
     stale.wait_for_line("Registered to:", START_TIMEOUT)
+    return stale
 
+
+def test_a_worker_with_other_code_is_refused(
+    procs: Procs, tmp_path: Path, markers: Path, reference: dict[str, dict[str, Any]]
+) -> None:
+    address, _, _ = _scheduler(procs)
+    _stale_worker(procs, address, tmp_path, "stale1")
     out = tmp_path / "out"
     res = subprocess.run(
         [*SWARM, *ARGS, "--out", str(out), "--cluster", address],
@@ -195,6 +203,19 @@ def test_a_worker_with_other_code_is_refused(procs: Procs, tmp_path: Path) -> No
     assert f"on the worker, {mine} on the client" in res.stderr
     assert "no usable Dask worker" in res.stderr
     assert not out.exists()
+
+    # A stale worker joining mid-protocol is refused on its first run, which goes elsewhere.
+    held = ("small-1-hierarchy", 0)
+    _workers(procs, address, ["good"], _held(markers, *held))
+    cmd = [*SWARM, *ARGS, "--out", str(out), "--cluster", address]
+    command = procs.spawn([*cmd, "--runner", f"{RUNNERS}:held_runner"], "fig5")
+    assert wait_until(_pid_file(markers, *held).exists, RUN_TIMEOUT), command.log()
+    _stale_worker(procs, address, tmp_path, "stale2")  # the good one is busy: it gets a run
+    command.wait_for_line("refused worker", RUN_TIMEOUT)
+    (markers / "release").touch()
+    assert command.popen.wait(RUN_TIMEOUT) == 0, command.log()
+    assert "4 run(s) done, 0 skipped, 0 failed" in command.log()
+    assert _records(out) == reference
 
 
 def test_local_cluster_reports_a_crashing_run_and_finishes_the_others(
