@@ -399,8 +399,9 @@ class ClusterSession:
         threads = self.client.nthreads()
         good = 0
         for addr, env in sorted(answers.items()):
-            if isinstance(env, BaseException):
-                self._refuse(addr, f"cannot run hitab-swarm ({type(env).__name__}: {env})")
+            if not isinstance(env, dict):
+                why = f"{type(env).__name__}: {env}" if isinstance(env, BaseException) else env
+                self._refuse(addr, f"cannot run hitab-swarm ({why!s:.200})")
                 continue
             diff = environment_differences(self.env, env)
             if diff:
