@@ -117,6 +117,11 @@ def _decode_ext(cls: type[M], payload: Any, expect_id: str | None) -> tuple[M, d
     return msg, {k: v for k, v in m.items() if k.startswith("x_")}
 
 
+_INT_EXTRAS = {"team": (-1, 1 << 16), "attached": (-1, 1 << 31)}
+"""``Sensors.extra`` readings the frame turns into int64 (team index, world id or -1): range
+checked here so a forged ``team = 1e300`` is a counted reject, not an OverflowError."""
+
+
 def decode_sensors(
     payload: Any, counter: RejectCounter, key: str, expect_id: str | None = None
 ) -> tuple[Sensors, np.ndarray] | None:
@@ -131,6 +136,12 @@ def decode_sensors(
             if len(vals) != len(msg.perception):
                 raise DecodeError("sensors.x_pflags", "one flag per percept expected")
             flags = np.asarray(vals, dtype=np.int64)
+        for name, (lo, hi) in _INT_EXTRAS.items():
+            v = msg.extra.get(name)
+            if v is not None and not (lo <= v <= hi and float(v).is_integer()):
+                raise DecodeError(
+                    f"sensors.extra.{name}", f"{v!r} is not an integer in [{lo}, {hi}]"
+                )
         return msg, flags
     except DecodeError as exc:
         count_reject(counter, key, exc, "sensors")

@@ -52,6 +52,10 @@ log = logging.getLogger(__name__)
 
 SAFE_BEHAVIOR = "Stop"
 _MAX_STACK, _MAX_NAME = 16, 128
+#: what reading a frame, taking in messages or stepping can raise on input that passed the
+#: decoders but still breaks a computation (an int64 overflow, a wrong type deep in a document):
+#: counted as a reject and the loop goes on; a programming error elsewhere still surfaces
+_INPUT_ERRORS = (EngineError, ValueError, ArithmeticError, TypeError, KeyError, IndexError)
 
 EPILOG = """\
 examples:
@@ -154,6 +158,7 @@ class AgentProcess:
             "step_errors": 0,
             "library_ignored": 0,
             "library_refused": 0,
+            "tick_errors": 0,
         }
 
     # -- commands -----------------------------------------------------------------------------
@@ -406,9 +411,15 @@ class AgentProcess:
         if link is None:
             return
         link.wake.clear()
-        self._absorb_library()
+        try:
+            self._absorb_library()
+        except _INPUT_ERRORS as exc:
+            self._input_error("library", exc)
         for row, cmd in link.commands.drain():
-            self.offer(row, cmd)
+            try:
+                self.offer(row, cmd)
+            except _INPUT_ERRORS as exc:
+                self._input_error("cmd", exc)
         heard = link.last_host
         if heard is not None and (self.last_host is None or heard > self.last_host):
             self.host_spoke(heard)
@@ -463,12 +474,13 @@ class AgentProcess:
         self.apply_pending()
         try:
             act = self.runtime.step()
-        except (EngineError, ValueError) as exc:  # a behavior that cannot run must not kill us
+        except _INPUT_ERRORS as exc:  # a behavior that cannot run must not kill us
             self.stats["step_errors"] += 1
+            self.counter.count("tick", "step", f"tick {frame.tick}: {type(exc).__name__}: {exc}")
             log.error("tick %d: behaviors failed (%s): robots stopped", frame.tick, exc)
             try:
                 self.runner.stop(np.arange(self.n))
-            except (EngineError, ValueError):
+            except _INPUT_ERRORS:
                 self.runner.root_of[:] = -1
             act = self.runtime.act
             act.clear()
@@ -482,23 +494,36 @@ class AgentProcess:
         next_tick = self.clock()
         first = True
         while not stop.is_set():
-            self.service()
-            self.check_watchdog()
-            if clocked:
-                frame = self.hw.read(0.1)
-            else:
-                wait = next_tick - self.clock()
-                if wait > 0 and stop.wait(wait):
-                    break
-                next_tick = max(next_tick + period, self.clock() - period)
-                frame = self.hw.read(0.0)
-            if frame is None or stop.is_set():
-                continue
-            if first and self.lockstep and self.link is not None and role_timeout > 0:
-                # the first tick decides whether we wait for the host: learn our role first
-                self._wait(self._roles_known, role_timeout, stop)
-            first = False
-            self.step(frame, stop)
+            try:
+                self.service()
+                self.check_watchdog()
+                if clocked:
+                    frame = self.hw.read(0.1)
+                else:
+                    wait = next_tick - self.clock()
+                    if wait > 0 and stop.wait(wait):
+                        break
+                    next_tick = max(next_tick + period, self.clock() - period)
+                    frame = self.hw.read(0.0)
+                if frame is None or stop.is_set():
+                    continue
+                if first and self.lockstep and self.link is not None and role_timeout > 0:
+                    # the first tick decides whether we wait for the host: learn our role first
+                    self._wait(self._roles_known, role_timeout, stop)
+                first = False
+                self.step(frame, stop)
+            except _INPUT_ERRORS as exc:  # one hostile reading or message costs one tick
+                self._input_error("tick", exc)
+
+    def _input_error(self, kind: str, exc: BaseException) -> None:
+        """Count (as a reject of ``kind``) and log, rate-limited, what broke one tick."""
+        self.stats["tick_errors"] += 1
+        error = f"{type(exc).__name__}: {exc}"
+        self.counter.count(kind, "error", error)
+        emit, suppressed = self.counter.should_log(kind)
+        if emit:
+            more = f" (+{suppressed} suppressed)" if suppressed else ""
+            log.error("tick %d: input broke the tick, skipped%s: %s", self.tick, more, error)
 
     def report(self) -> dict[str, Any]:
         """Reject counts by key kind and statistics (the REJECTS line)."""

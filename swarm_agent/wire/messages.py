@@ -38,6 +38,7 @@ from swarm_agent.wire.keys import CONTROLLER_ID_RE, ID_RE, TYPE_RE, key_kind
 __all__ = [
     "ACTION_KINDS",
     "HOST_OPS",
+    "MAX_TICK",
     "MESSAGE_TYPES",
     "STATUS_BASES",
     "TARGETED_ACTIONS",
@@ -80,6 +81,11 @@ _PATH_RE = re.compile(r"[A-Za-z0-9_@/.-]{0,256}")
 _ISSUER_RE = re.compile(r"[A-Za-z0-9_@/:.-]{1,128}")
 _SHA_RE = re.compile(r"[0-9a-f]{64}")
 
+MAX_TICK = (1 << 48) - 1
+"""Upper bound of every ``tick`` field (about 8,900 years at 1 kHz). Far below 2**63 so tick
+arithmetic (``tick + period``, ``tick + 1``) stays inside int64 and exact in float64: a forged
+``tick = 2**63 - 1`` is a counted reject, not an OverflowError in the receiver."""
+
 _MAX_STACK = 16
 _MAX_FEATURES = 256
 _MAX_FLAGS = 64
@@ -117,7 +123,7 @@ def _doc(v: Any, p: str, depth: int) -> dict[str, Any]:
 
 
 def _tick(v: Any, p: str) -> int:
-    return as_int(v, p, 0)
+    return as_int(v, p, 0, MAX_TICK)
 
 
 def _scalar(v: Any, p: str) -> Any:

@@ -254,3 +254,34 @@ def test_a_hot_push_with_other_states_moves_robots_and_an_unusable_one_is_refuse
     assert p.stats["library_refused"] == 1 and p.counter.by_kind() == {"library": 1}
     _tick(p, hw)
     assert p.runner.stack(0)[:2] == ["Patrol", "only"] and p.version(0) == 2
+
+
+def test_an_overflow_in_a_step_or_a_read_is_counted_and_the_loop_goes_on() -> None:
+    p, hw, _ = _proc(1)
+    p.offer(0, _cmd(1))
+    real_step, real_read = p.runtime.step, hw.read
+    calls = {"step": 0, "read": 0}
+
+    def bad_step() -> object:
+        calls["step"] += 1
+        if calls["step"] == 1:
+            raise OverflowError("Python int too large to convert to C long")
+        return real_step()
+
+    p.runtime.step = bad_step  # type: ignore[method-assign]
+    _tick(p, hw)  # the step fails: counted, robots stopped, no exception
+    assert p.stats["step_errors"] == 1 and p.counter.by_kind() == {"tick": 1}
+    stop = threading.Event()
+
+    def bad_read(timeout: float) -> object:
+        calls["read"] += 1
+        if calls["read"] == 1:
+            raise TypeError("a hostile reading")
+        if calls["read"] > 4:
+            stop.set()
+        return real_read(timeout)
+
+    hw.read = bad_read  # type: ignore[method-assign]
+    p.run(stop, rate=1000.0)
+    assert p.stats["tick_errors"] == 1 and p.stats["ticks"] >= 3
+    assert p.counter.total == 2

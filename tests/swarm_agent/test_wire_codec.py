@@ -17,6 +17,7 @@ from swarm_agent.wire import keys
 from swarm_agent.wire.codec import PROTOCOL_VERSION, DecodeError, EncodeError, RejectCounter
 from swarm_agent.wire.messages import (
     HOST_OPS,
+    MAX_TICK,
     MESSAGE_TYPES,
     TRAIN_OPS,
     Action,
@@ -57,7 +58,7 @@ ctypes = st.from_regex(r"[A-Za-z][A-Za-z0-9_]{0,10}", fullmatch=True)
 names = st.text(min_size=1, max_size=20)
 fin = st.floats(allow_nan=False, allow_infinity=False)
 nonneg = st.floats(min_value=0.0, allow_nan=False, allow_infinity=False)
-ticks = st.integers(0, 2**63 - 1)
+ticks = st.integers(0, MAX_TICK)
 stacks = st.lists(st.text(min_size=1, max_size=12), max_size=16).map(tuple)
 features = st.dictionaries(names, fin, max_size=8)
 flags = st.dictionaries(names, st.booleans(), max_size=8)
@@ -328,6 +329,8 @@ def _state_map(**changes: Any) -> dict[str, Any]:
         ({"pose": [0.0, 0.0]}, "state.pose", "invalid"),
         ({"tick": -1}, "state.tick", "invalid"),
         ({"tick": True}, "state.tick", "invalid"),
+        ({"tick": 2**63 - 1}, "state.tick", "invalid"),  # above MAX_TICK (issue 16)
+        ({"tick": MAX_TICK + 1}, "state.tick", "invalid"),
         ({"id": "a/b"}, "state.id", "invalid"),
         ({"type": "Archer"}, "state.type", "invalid"),
         ({"stack": ["x"] * 17}, "state.stack", "invalid"),

@@ -1,0 +1,90 @@
+"""Well-formed but hostile messages (issue 16) against real processes on loopback.
+
+Each message passes the generic shape checks (right tag, right fields, finite numbers) but
+carries a value out of any sane range. The process must reject it, count it and keep running.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import msgpack
+import pytest
+import zenoh
+
+from swarm_agent.wire import keys
+from swarm_agent.wire.codec import PROTOCOL_VERSION
+from swarm_agent.wire.session import QOS_COMMAND, open_session
+
+from .harness import (  # noqa: F401 - fixtures are used by name
+    SWARM,
+    Procs,
+    RouterHandle,
+    rejects_line,
+    router,
+    wait_until,
+)
+
+pytestmark = pytest.mark.integration
+
+FLEET, WORLD = "fh", "wh"
+
+
+def _sensors(rid: str, rtype: str, tick: int, extra: dict[str, float]) -> bytes:
+    # packed by hand: Sensors.to_wire() would refuse the out-of-range values we send
+    return msgpack.packb(
+        {
+            "v": PROTOCOL_VERSION, "t": "sensors", "id": rid, "type": rtype, "tick": tick,
+            "pose": [1.0, 2.0, 0.0], "vel": [0.0, 0.0], "health": 1.0, "max_health": 1.0,
+            "disabled": False, "perception": [], "extra": extra,
+        }
+    )  # fmt: skip
+
+
+def test_sensors_with_huge_team_attached_or_tick_are_counted_not_fatal(
+    procs: Procs,
+    router: RouterHandle,  # noqa: F811
+) -> None:
+    z = ["--mode", "client", "--connect", router.endpoint]
+    sim = procs.spawn([*SWARM, "sim", "serve", "--world", WORLD, "--rate", "20", *z], "sim")
+    sim.wait_for_line("SIM_READY", 30)
+    agent = procs.spawn(
+        [*SWARM, "agent", "--fleet", FLEET, "--count", "1", "--hardware", f"sim:{WORLD}",
+         "--watchdog", "0", "--behavior", "Wander", *z],
+        "agent",
+    )  # fmt: skip
+    rid = agent.wait_for_line("AGENT_READY", 30).split("ids=", 1)[1].strip()
+    last: dict[str, dict[str, object]] = {}
+    lock = threading.Lock()
+
+    def on_state(sample: zenoh.Sample) -> None:
+        m = msgpack.unpackb(sample.payload.to_bytes())
+        with lock:
+            last["s"] = m
+
+    with open_session(router.options()) as s:
+        sub = s.declare_subscriber(keys.agent_state_key(FLEET, rid), on_state)
+        assert wait_until(lambda: "s" in last, 15)
+        with lock:
+            rtype, tick0 = str(last["s"]["type"]), int(last["s"]["tick"])  # type: ignore[call-overload]
+        hostile = [
+            _sensors(rid, rtype, tick0 + 50, {"team": 1e300}),
+            _sensors(rid, rtype, tick0 + 51, {"attached": 1e300}),
+            _sensors(rid, rtype, tick0 + 52, {"team": 2.0**63}),
+            _sensors(rid, rtype, 2**63 - 1, {}),
+        ]
+        for payload in hostile:
+            s.put(keys.sensors_key(WORLD, rid), payload, **QOS_COMMAND.put_kwargs())
+
+        def progressed() -> bool:
+            with lock:
+                st = last["s"]
+                return int(st["tick"]) > tick0 + 60 and int(st["x_rejects"]) >= len(hostile)  # type: ignore[call-overload]
+
+        assert wait_until(progressed, 15), (last, agent.log()[-2000:])
+        sub.undeclare()
+    assert agent.popen.poll() is None, agent.log()[-3000:]
+    assert procs.stop(agent, timeout=3.0) == 0, agent.log()[-3000:]
+    kinds = rejects_line(agent.log())["rejects"]
+    assert kinds.get("sensors", 0) >= len(hostile), kinds
+    procs.stop(sim, timeout=3.0)
