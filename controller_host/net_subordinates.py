@@ -45,6 +45,7 @@ from swarm_agent.wire import (
     HierarchySnapshot,
     Role,
 )
+from swarm_agent.wire.messages import MAX_SEQ
 
 __all__ = ["FeatureTable", "NetHierarchy", "NetSubordinates", "SeqCounter"]
 
@@ -62,10 +63,21 @@ class SeqCounter:
     def __init__(self, base: int | None = None) -> None:
         self.base = int(time.time() * 1e6) if base is None else int(base)
         self._last: dict[str, int] = {}
+        #: numbers clamped to MAX_SEQ (an agent reported a seq at the top of the range)
+        self.saturated = 0
 
     def next(self, agent: str, applied: int = -1) -> int:
-        """The next sequence number for ``agent`` (above its last sent and its applied one)."""
+        """The next sequence number for ``agent`` (above its last sent and its applied one).
+
+        Never above :data:`MAX_SEQ`: an agent at the top of the range (only a forged command
+        gets it there) gets MAX_SEQ again, counted in ``saturated``, rather than a number no
+        robot decodes and no Command encodes."""
         seq = max(self._last.get(agent, self.base), applied) + 1
+        if seq > MAX_SEQ:
+            seq = MAX_SEQ
+            self.saturated += 1
+            log.warning("command seq for %s saturated at MAX_SEQ (it reported %d applied)",
+                        agent, applied)  # fmt: skip
         self._last[agent] = seq
         return seq
 

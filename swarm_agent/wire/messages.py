@@ -38,6 +38,7 @@ from swarm_agent.wire.keys import CONTROLLER_ID_RE, ID_RE, TYPE_RE, key_kind
 __all__ = [
     "ACTION_KINDS",
     "HOST_OPS",
+    "MAX_SEQ",
     "MAX_TICK",
     "MESSAGE_TYPES",
     "STATUS_BASES",
@@ -85,6 +86,11 @@ MAX_TICK = (1 << 48) - 1
 """Upper bound of every ``tick`` field (about 8,900 years at 1 kHz). Far below 2**63 so tick
 arithmetic (``tick + period``, ``tick + 1``) stays inside int64 and exact in float64: a forged
 ``tick = 2**63 - 1`` is a counted reject, not an OverflowError in the receiver."""
+MAX_SEQ = (1 << 53) - 1
+"""Upper bound of every sequence number (``Command.seq``, ``AgentState.cmd_seq``,
+``HostTick.seqs``, ``TrainEvent.seq``): exact in float64 (and JavaScript), far below 2**63 so
+``seq + 1`` never overflows. The host's counter starts at its clock in microseconds (~2**51 in
+2026), leaving two centuries before it reaches the bound."""
 
 _MAX_STACK = 16
 _MAX_FEATURES = 256
@@ -174,7 +180,7 @@ class AgentState(Message):
             "flags": _flags(m["flags"], f"{p}.flags"),
             "features": _features(m["features"], f"{p}.features"),
             "pose": as_vec(m["pose"], f"{p}.pose", 3),
-            "cmd_seq": as_int(m["cmd_seq"], f"{p}.cmd_seq", -1),
+            "cmd_seq": as_int(m["cmd_seq"], f"{p}.cmd_seq", -1, MAX_SEQ),
             "status": as_str(m["status"], f"{p}.status", 80, pattern=_STATUS_RE),
         }
 
@@ -221,7 +227,7 @@ class Command(Message):
 
         return {
             "report": as_list(m["report"], f"{p}.report", 32, spec),
-            "seq": as_int(m["seq"], f"{p}.seq", 0),
+            "seq": as_int(m["seq"], f"{p}.seq", 0, MAX_SEQ),
             "behavior": as_str(m["behavior"], f"{p}.behavior", 64, pattern=ID_RE),
             "bindings": as_map(
                 m["bindings"], f"{p}.bindings", _MAX_BINDINGS, _target_ref, key_pattern=ID_RE
@@ -570,7 +576,7 @@ class HostTick(Message):
                 m["seqs"],
                 f"{p}.seqs",
                 8192,
-                lambda v, q: as_int(v, q, 0),
+                lambda v, q: as_int(v, q, 0, MAX_SEQ),
                 key_pattern=ID_RE,
             ),
         }
@@ -744,7 +750,7 @@ class TrainEvent(Message):
     def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
         return {
             "sid": as_str(m["sid"], f"{p}.sid", 64, pattern=ID_RE),
-            "seq": as_int(m["seq"], f"{p}.seq", 0),
+            "seq": as_int(m["seq"], f"{p}.seq", 0, MAX_SEQ),
             "kind": as_str(m["kind"], f"{p}.kind", 64, pattern=ID_RE),
             "ts": as_float(m["ts"], f"{p}.ts"),
             "data": _doc(m["data"], f"{p}.data", cls.LIMITS.max_depth),

@@ -192,3 +192,16 @@ def test_host_config_rejects_bad_rate(bad: float) -> None:
 
     with pytest.raises(ValueError, match="rate"):
         HostConfig("f", squad_spec(), None, rate=bad)
+
+
+def test_the_seq_counter_never_leaves_the_wire_range() -> None:
+    from swarm_agent.wire.messages import MAX_SEQ
+
+    seqs = SeqCounter(base=0)
+    # a robot that reports (or was poisoned into) the top of the range, or beyond it
+    for applied in (MAX_SEQ - 1, MAX_SEQ, 2**63 - 1):
+        seq = seqs.next("a", applied)
+        assert 0 <= seq <= MAX_SEQ
+        Command(seq, "Stop").to_wire()  # still sendable
+    assert seqs.saturated == 2
+    assert SeqCounter().base < MAX_SEQ // 4  # a microsecond clock: two centuries of headroom

@@ -17,6 +17,7 @@ from swarm_agent.wire import keys
 from swarm_agent.wire.codec import PROTOCOL_VERSION, DecodeError, EncodeError, RejectCounter
 from swarm_agent.wire.messages import (
     HOST_OPS,
+    MAX_SEQ,
     MAX_TICK,
     MESSAGE_TYPES,
     TRAIN_OPS,
@@ -168,7 +169,7 @@ MESSAGES: dict[type[Message], st.SearchStrategy[Any]] = {
     ),
     Command: st.builds(
         Command,
-        st.integers(0, 2**63 - 1),
+        st.integers(0, MAX_SEQ),
         ids,
         st.dictionaries(ids, st.dictionaries(names, scalars, max_size=4), max_size=4),
         st.one_of(cids, st.just("host")),
@@ -647,3 +648,16 @@ def test_host_request_refuses_unknown_ops() -> None:
     assert HostRequest.from_wire(HostRequest("rollback", {"name": "A"}).to_wire()).op == "rollback"
     with pytest.raises(EncodeError, match="op"):
         HostRequest("drop_tables", {}).to_wire()
+
+
+@pytest.mark.parametrize("seq", [2**63 - 1, 2**53])
+def test_a_command_seq_above_the_documented_range_is_rejected(seq: int) -> None:
+    m = {"v": 1, "t": "cmd", **Command(1, "Stop").to_map(), "seq": seq}
+    with pytest.raises(DecodeError) as info:
+        Command.from_wire(msgpack.packb(m))
+    assert info.value.field == "cmd.seq"
+    with pytest.raises(DecodeError):  # nor may a robot report one
+        AgentState.from_wire(msgpack.packb(_state_map(cmd_seq=seq)))
+    ht = {"v": 1, "t": "host_tick", **HostTick(1, 0.0).to_map(), "seqs": {"a": seq}}
+    with pytest.raises(DecodeError):
+        HostTick.from_wire(msgpack.packb(ht))
