@@ -129,8 +129,10 @@ class AgentLink:
                 return
             msg = decode_or_count(Command, sample.payload, self.counter, str(sample.key_expr))
             if msg is not None:
+                # not _heard_host(): only a command the agent accepts (fresh seq) feeds the
+                # watchdog, and only the agent knows which seq it applied (AgentProcess.offer)
                 self.commands.put((row, msg))
-                self._heard_host()
+                self.wake.set()
 
         return cb
 

@@ -13,8 +13,9 @@ Each tick (docs/protocol.md, DESIGN.md §3):
 Watchdog: once the host has spoken (Command, HostTick or Role), silence longer than
 --watchdog seconds (or the last command's ``ttl``) commands ``Stop`` and reports
 ``safe:watchdog``; the next message from the host clears the status, the next command the
-behavior. Rejected input is counted: the total rides in every state as ``x_rejects`` and a
-``REJECTS {json}`` line (counts by key kind plus statistics) is printed at exit.
+behavior. A command feeds the watchdog only if it is accepted (its seq is fresh). Rejected
+input is counted: the total rides in every state as ``x_rejects`` and a ``REJECTS {json}``
+line (counts by key kind plus statistics) is printed at exit.
 """
 
 from __future__ import annotations
@@ -170,13 +171,16 @@ class AgentProcess:
             log.info("host is back: watchdog cleared")
 
     def offer(self, row: int, cmd: Command, now: float | None = None) -> bool:
-        """Queue ``cmd`` for robot ``row``; False (and counted) if its seq is stale."""
-        self.host_spoke(now)
-        self.cmd_ttl = cmd.ttl
+        """Queue ``cmd`` for robot ``row``; False (and counted) if its seq is stale.
+
+        Only an accepted command feeds the watchdog and sets its ttl: a replayed or forged
+        stale one (anyone can put on the cmd key) must not keep robots out of safe mode."""
         prev = self.pending.get(row)
         if cmd.seq <= self.applied_seq[row] or (prev is not None and cmd.seq <= prev.seq):
             self.stats["stale_commands"] += 1
             return False
+        self.host_spoke(now)
+        self.cmd_ttl = cmd.ttl
         if prev is not None:
             self.stats["superseded_commands"] += 1
         self.received_seq[row] = max(int(self.received_seq[row]), cmd.seq)

@@ -285,3 +285,15 @@ def test_an_overflow_in_a_step_or_a_read_is_counted_and_the_loop_goes_on() -> No
     p.run(stop, rate=1000.0)
     assert p.stats["tick_errors"] == 1 and p.stats["ticks"] >= 3
     assert p.counter.total == 2
+
+
+def test_a_stale_command_neither_feeds_the_watchdog_nor_sets_its_ttl() -> None:
+    p, hw, clock = _proc(1, watchdog=1.0)
+    assert p.offer(0, _cmd(5, ttl=1.0))
+    _tick(p, hw)
+    clock.t += 0.8
+    assert not p.offer(0, _cmd(3, ttl=1e9))  # a replayed old command with a huge ttl
+    assert p.cmd_ttl == 1.0
+    clock.t += 0.4  # 1.2 s after the last accepted command
+    _tick(p, hw)
+    assert p.safe and p.stats["watchdog_trips"] == 1
