@@ -353,6 +353,7 @@ class HostProcess:
             "controller_errors": self.hs.controller_errors,
             "lockstep_timeouts": self.hs.lockstep_timeouts,
             "library": {e.name: e.version for e in self.library.entries()},
+            "library_problems": len(self.library.problems),  # files skipped at load
             "training_sessions": self.training.active(),
             **self.counters,
         }

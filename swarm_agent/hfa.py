@@ -28,6 +28,7 @@ from swarm_agent.learning.model import FeatureKind, model_from_arrays
 from swarm_agent.targets import Scalar, TargetRef
 
 __all__ = [
+    "BEHAVIOR_NAME_RE",
     "BUILTIN_FEATURES",
     "DONE",
     "FAILED",
@@ -39,6 +40,7 @@ __all__ = [
     "FeatureSpec",
     "Sample",
     "StateSpec",
+    "validate_behavior_name",
 ]
 
 SCHEMA = "hitab-swarm/hfa"
@@ -62,9 +64,29 @@ MAX_FEATURES = 128
 MAX_SAMPLES = 100_000
 
 
+BEHAVIOR_NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]{0,63}")
+"""Names of library behaviors (HFAs, joint behaviors): each is a key chunk
+(``swarm/<fleet>/library/<name>``) and a ``Command.behavior``, so it follows the wire's id rule
+(no ``:``, ``@``, ``/``) and starts like an identifier."""
+
+
 def _name(where: str, v: Any) -> str:
     if not isinstance(v, str) or not _NAME.match(v):
         raise HFAError(f"{where}: {v!r} is not a valid name")
+    return v
+
+
+def validate_behavior_name(v: Any, where: str = "behavior name") -> str:
+    """Return ``v`` if it can name a library behavior (:data:`BEHAVIOR_NAME_RE`).
+
+    Raises:
+        HFAError: naming the value and the rule.
+    """
+    if not isinstance(v, str) or not BEHAVIOR_NAME_RE.fullmatch(v):
+        raise HFAError(
+            f"{where}: {v!r} is not a valid behavior name (library keys allow "
+            f"{BEHAVIOR_NAME_RE.pattern}: letters, digits, '_', '.', '-')"
+        )
     return v
 
 
@@ -287,7 +309,7 @@ class HFA:
     doc: str = ""
 
     def __post_init__(self) -> None:
-        _name("hfa.name", self.name)
+        validate_behavior_name(self.name, "hfa.name")
         if not self.states:
             raise HFAError(f"hfa {self.name}: has no states")
         if len(self.states) > MAX_STATES:
@@ -428,7 +450,7 @@ class HFA:
         if not isinstance(learner, str):
             raise HFAError("hfa.learner: expected a string")
         return cls(
-            name=_name("hfa.name", m.get("name")),
+            name=validate_behavior_name(m.get("name"), "hfa.name"),
             agent_type=_name("hfa.agent_type", m.get("agent_type", "*"))
             if m.get("agent_type", "*") != "*"
             else "*",

@@ -9,6 +9,7 @@ crash never leaves a half-written behavior and a restarted host rebuilds from th
 from __future__ import annotations
 
 import json
+import logging
 import os
 import re
 from collections.abc import Callable, Iterable, Mapping
@@ -16,8 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from swarm_agent.errors import EngineError
-from swarm_agent.hfa import HFA
+from swarm_agent.errors import EngineError, HFAError
+from swarm_agent.hfa import HFA, validate_behavior_name
 from swarm_agent.wire.codec import canonical_hash as content_hash
 
 __all__ = [
@@ -28,6 +29,10 @@ __all__ = [
     "content_hash",
 ]
 
+log = logging.getLogger(__name__)
+
+# broader than a behavior name on purpose: a file an older version saved under a name the rule
+# now refuses is seen, skipped and reported, not silently ignored
 _FILE = re.compile(r"^(?P<name>[A-Za-z_@][A-Za-z0-9_.:-]{0,63})\.v(?P<version>\d{1,9})\.json$")
 MAX_DOC_BYTES = 16 * 1024 * 1024
 
@@ -100,6 +105,8 @@ class Library:
         self._entries: dict[str, list[LibraryEntry]] = {}
         self._hfa_cache: dict[tuple[str, int], HFA] = {}
         self.listeners: list[Callable[[LibraryEntry], None]] = []
+        #: files the last :meth:`load` skipped, each ``"<file>: <why>"`` (also logged)
+        self.problems: list[str] = []
         if self.root is not None and self.root.exists():
             self.load()
 
@@ -195,6 +202,10 @@ class Library:
         name = doc.get("name")
         if not isinstance(name, str):
             raise LibraryError(f"{kind} document has no name")
+        try:  # every kind: the name becomes a key chunk and a Command.behavior
+            validate_behavior_name(name, f"{kind} name")
+        except HFAError as e:
+            raise LibraryError(str(e)) from None
         return name
 
     def _write(self, e: LibraryEntry) -> None:
@@ -233,9 +244,11 @@ class Library:
                     raise LibraryError(f"doc name {name!r} differs from the file name")
             except (OSError, ValueError, KeyError, TypeError) as e:
                 problems.append(f"{path.name}: {e}")
+                log.warning("library %s: skipped %s: %s", self.root, path.name, e)
                 continue
             vs = self._entries.setdefault(entry.name, [])
             if not any(x.version == entry.version for x in vs):
                 vs.append(entry)
                 vs.sort(key=lambda x: x.version)
+        self.problems = problems
         return problems

@@ -3,6 +3,7 @@ zenoh session, the demo Squad, robot states fed by hand."""
 
 from __future__ import annotations
 
+import json
 import logging
 from dataclasses import replace
 from pathlib import Path
@@ -240,3 +241,21 @@ def test_a_new_joint_version_reaches_the_controller_running_it(tmp_path: Path) -
     assert back.ok and back.data["version"] == 3
     host.poll_once()
     assert fs.commands("spotter-0")[-1].behavior == "Wander"
+
+
+def test_a_draft_named_outside_the_key_rule_is_refused_and_the_host_restarts(
+    tmp_path: Path,
+) -> None:
+    host, _ = _host(tmp_path)
+    doc = {**_draft().to_dict(), "name": "Evil:1"}  # ':' cannot be a key chunk
+    rep = _train(host, "e", "start", agent="infantry-0", behavior=doc, bindings={"target": EXC})
+    assert not rep.ok and "Evil:1" in rep.error and "behavior name" in rep.error, rep.error
+    assert host.rejects.by_kind()["train_op"] == 1
+    # a library an older version left with such a file still starts (the file is skipped)
+    lib = tmp_path / "lib"
+    from swarm_agent.library import content_hash
+
+    body = {"kind": "hfa", "version": 1, "sha256": content_hash(doc), "doc": doc}
+    (lib / "Evil:1.v1.json").write_text(json.dumps(body))
+    again, _ = _host(tmp_path)
+    assert "Evil:1" not in again.library.names() and again.stats()["library_problems"] == 1

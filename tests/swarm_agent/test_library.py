@@ -159,3 +159,27 @@ def test_atomic_write_replaces_whole_files_and_leaves_no_temporaries(tmp_path: P
     atomic_write(p, b"second")
     assert p.read_bytes() == b"second"
     assert [x.name for x in p.parent.iterdir()] == ["f.json"]
+
+
+@pytest.mark.parametrize("name", ["Evil:1", "@Evil", "Evil@0/1", "a b", "x" * 65])
+def test_a_behavior_name_no_key_chunk_can_carry_is_refused(name: str) -> None:
+    doc = {**_hfa().to_dict(), "name": name}
+    with pytest.raises(ValueError, match="behavior name"):
+        HFA.from_dict(doc)
+    with pytest.raises(LibraryError, match="behavior name"):
+        Library().put(doc, kind="hfa")
+
+
+def test_a_library_file_with_such_a_name_is_skipped_counted_and_logged(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    Library(tmp_path).put(_hfa("Good"))
+    doc = {**_hfa().to_dict(), "name": "Evil:1"}  # saved by a version before the rule
+    body = {"kind": "hfa", "version": 1, "sha256": content_hash(doc), "doc": doc}
+    (tmp_path / "Evil:1.v1.json").write_text(json.dumps(body))
+    with caplog.at_level("WARNING", logger="swarm_agent.library"):
+        lib = Library(tmp_path)
+    assert lib.names() == ["Good"]
+    assert len(lib.problems) == 1 and lib.problems[0].startswith("Evil:1.v1.json:")
+    assert "behavior name" in lib.problems[0]
+    assert any("Evil:1.v1.json" in r.getMessage() for r in caplog.records)
