@@ -20,6 +20,7 @@ reject and its reason goes back in ``error``.
 from __future__ import annotations
 
 import copy
+import logging
 import time
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
@@ -37,6 +38,8 @@ from swarm_agent.wire.keys import ID_RE, host_key
 
 if TYPE_CHECKING:
     from controller_host.host import HostProcess
+
+log = logging.getLogger(__name__)
 
 __all__ = ["HostOps", "library_index", "vocabulary"]
 
@@ -235,6 +238,11 @@ class HostOps:
         except (TrainOpError, EngineError, ValueError, KeyError, TypeError) as exc:
             error = f"{req.op}: {exc}"
             self.host.rejects.count("host_op", "refused", error)
+            return TrainReply.failure(error)
+        except OSError as exc:  # a full disk or an unwritable library folder: nothing saved
+            error = f"{req.op}: cannot write the library at {exc.filename}: {exc.strerror or exc}"
+            self.host.rejects.count("host_op", "storage", error)
+            log.error("host op %s", error)
             return TrainReply.failure(error)
 
     # -- ops -----------------------------------------------------------------------------------

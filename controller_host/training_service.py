@@ -455,6 +455,31 @@ class TrainingService:
             error = f"{req.op}: {exc}"
             self.host.rejects.count("train_op", "refused", f"train/{req.sid}: {error}")
             return TrainReply.failure(error)
+        except OSError as exc:  # a full disk or an unwritable journal / library folder
+            error = f"{req.op}: {self._storage_problem(exc)}"
+            self.host.rejects.count("train_op", "storage", f"train/{req.sid}: {error}")
+            log.error("training session %s: %s", req.sid, error)
+            s = self.sessions.get(req.sid)
+            if s is not None:
+                try:
+                    error += f"; session {req.sid} ({s.hfa.name}, {len(s.samples)} samples) is kept"
+                    error += " in memory: retry when there is room"
+                except TrainOpError:
+                    pass
+            return TrainReply.failure(error)
+
+    def _storage_problem(self, exc: OSError) -> str:
+        """What could not be written, where, and why (the OSError's file and reason)."""
+        where = str(exc.filename) if exc.filename is not None else "?"
+        why = exc.strerror or str(exc)
+        jd, lib = self.journal_dir, self.host.library.root
+        if jd is not None and where.startswith(str(jd)):
+            what = "the training journal"
+        elif lib is not None and where.startswith(str(lib)):
+            what = "the library (nothing was saved)"
+        else:
+            what = "a file"
+        return f"cannot write {what} at {where}: {why}"
 
     def _op(self, req: TrainRequest) -> dict[str, Any]:
         sid, a = req.sid, req.args

@@ -259,3 +259,45 @@ def test_a_draft_named_outside_the_key_rule_is_refused_and_the_host_restarts(
     (lib / "Evil:1.v1.json").write_text(json.dumps(body))
     again, _ = _host(tmp_path)
     assert "Evil:1" not in again.library.names() and again.stats()["library_problems"] == 1
+
+
+def test_an_unwritable_journal_or_library_is_a_clear_refusal_and_nothing_is_lost(
+    tmp_path: Path,
+) -> None:
+    # root ignores permissions: folders under a regular file cannot be written by anyone
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a regular file")
+    host, fs = _host(tmp_path, journal_dir=blocker / "journal")
+    rep = _train(host, "s1", "start", agent="infantry-0", behavior=_draft().to_dict(),
+                 bindings={"target": EXC})  # fmt: skip
+    assert rep.ok, rep.error
+    s = host.training.sessions["s1"]
+    _feed(host, "infantry-0", 1, **{s.keys[0]: 80.0})  # type: ignore[union-attr]
+    rep = _train(host, "s1", "switch", state="go")
+    assert not rep.ok and "journal" in rep.error and str(blocker) in rep.error, rep.error
+    assert len(s.samples) == 2 and fs.commands("infantry-0")[-1].behavior == "GoTo"  # kept
+    before = host.library.entry("Approach")
+    host.library.root = blocker / "lib"  # the library folder fails the same way (a full disk)
+    rep = _train(host, "s1", "save")
+    assert not rep.ok and "Approach" in rep.error and str(blocker) in rep.error, rep.error
+    assert host.library.entry("Approach") == before  # nothing half-saved in memory
+    assert host.rejects.counts()[("train_op", "storage")] == 2
+    blocker.unlink()  # room again: the same session saves, nothing was lost
+    rep = _train(host, "s1", "save")
+    assert rep.ok and rep.data["version"] == before.version + 1, rep.error  # type: ignore[union-attr]
+    assert len(host.library.entry("Approach").doc["samples"]) == 2  # type: ignore[union-attr]
+    assert (blocker / "lib" / f"Approach.v{rep.data['version']}.json").exists()
+    assert (blocker / "journal" / "s1.json").exists()
+
+
+def test_a_host_op_on_an_unwritable_library_is_refused_and_counted(tmp_path: Path) -> None:
+    host, _ = _host(tmp_path)
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a regular file")
+    doc = host.ops.op(HostRequest("behavior", {"name": "SquadSearch"})).data["doc"]
+    doc["groups"][2]["behavior"] = "Stop"
+    host.library.root = blocker / "lib"
+    rep = host.ops.op(HostRequest("put_joint", {"doc": doc}))
+    assert not rep.ok and "cannot write the library" in rep.error and str(blocker) in rep.error
+    assert host.library.entry("SquadSearch").version == 1  # type: ignore[union-attr]
+    assert host.rejects.counts()[("host_op", "storage")] == 1
