@@ -284,16 +284,27 @@ class SimServer:
         key = str(sample.key_expr)
         try:
             _, rid, _ = keys.parse_robot_key(key)
-        except keys.KeyFormatError:
+        except keys.KeyFormatError as exc:  # the selector's '*' matches chunks no id may be
+            self._reject(key, "bad_key", str(exc))
             return
         row = self.row_of.get(rid)
+        if row is None:
+            self._reject(key, "unknown_robot", f"{key}: no robot {rid!r} in world {self.name}")
+            return
         got = decode_actuate(sample.payload, self.counter, key, rid)
-        if got is None or row is None:
+        if got is None:
             return
         msg, face = got
         code = ACTION_CODES.get(msg.action.kind, 0)
         target = self._target(msg.action.target)
         self.inbox.put((row, msg.tick, np.array([msg.vel[0], msg.vel[1], face, code, target])))
+
+    def _reject(self, key: str, reason: str, error: str) -> None:
+        self.counter.count("actuate", reason, error)
+        emit, suppressed = self.counter.should_log("actuate")
+        if emit:
+            more = f" (+{suppressed} suppressed)" if suppressed else ""
+            log.warning("rejected actuate%s: %s", more, error)
 
     def _target(self, text: str | None) -> int:
         if text is None:

@@ -166,3 +166,36 @@ def test_robot_selection() -> None:
         select_robots(robots, ids=["excavator-0"])
     with pytest.raises(SimInfoError, match="4 requested"):
         select_robots(robots, count=4)
+
+
+class _Null:
+    def __getattr__(self, name: str) -> object:
+        return lambda *a, **k: _Null()
+
+
+class _Sample:
+    def __init__(self, key: str, payload: bytes) -> None:
+        import zenoh
+
+        self.kind, self.key_expr, self.payload = zenoh.SampleKind.PUT, key, payload
+
+
+def test_actuations_on_malformed_keys_or_for_unknown_robots_are_counted() -> None:
+    from sim_bridge.serve import SimServer
+
+    world = build_world("small", 1, "hierarchy", 3)
+    srv = SimServer(_Null(), "w1", world, lockstep=False, rate=10.0, seed=0)  # type: ignore[arg-type]
+    rid = srv.ids[0]
+    good = encode_actuate(rid, 0, 0.5, 0.0, 0, -1, math.nan)
+    srv._on_actuate(_Sample(f"sim/w1/robot/{rid}/actuate", good))  # type: ignore[arg-type]
+    assert srv.counter.total == 0 and len(srv.inbox.drain()) == 1
+    bad = [
+        ("sim/w1/robot/a:b/actuate", good),  # the selector's '*' matches chunks ids may not be
+        ("sim/w1/robot/%2F/actuate", good),
+        ("sim/w1/robot/ghost-9/actuate", encode_actuate("ghost-9", 0, 0.0, 0.0, 0, -1, 0.0)),
+    ]
+    for key, payload in bad:
+        srv._on_actuate(_Sample(key, payload))  # type: ignore[arg-type]
+    assert srv.inbox.drain() == []
+    assert srv.counter.by_kind() == {"actuate": 3}, srv.counter.counts()
+    assert {r for _, r in srv.counter.counts()} == {"bad_key", "unknown_robot"}
