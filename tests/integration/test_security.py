@@ -8,16 +8,20 @@ pass means the ACL dropped it, not that the network was slow.
 
 from __future__ import annotations
 
+import json
 import subprocess
 import threading
 import time
+import tomllib
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 import zenoh
 
+from controller_host.demo_library import SQUAD_SPEC
 from swarm_agent.wire import keys
+from swarm_agent.wire.codec import DecodeError
 from swarm_agent.wire.messages import (
     AgentState,
     Command,
@@ -28,7 +32,7 @@ from swarm_agent.wire.messages import (
 )
 from swarm_agent.wire.session import ZenohOptions, free_tcp_port, open_session
 
-from .harness import REPO, Procs, start_router, wait_until
+from .harness import REPO, SWARM, Procs, start_router, wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -72,7 +76,7 @@ def secure(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Zenoh
     client_cfg = client_cfg.replace("tls/localhost:7448", f"tls/localhost:{port}")
     client_cfg = client_cfg.replace('"certs/ca.pem"', f'"{certs}/ca.pem"')
     opts: dict[str, ZenohOptions] = {}
-    for cn in ("host", "trainer", "robot"):
+    for cn in ("host", "trainer", "robot", "sim"):
         path = tmp / f"client-{cn}.json5"
         path.write_text(client_cfg.replace('"certs/robot.', f'"{certs}/{cn}.'))
         opts[cn] = ZenohOptions(config_file=str(path))
@@ -233,3 +237,55 @@ def test_only_trainer_reaches_the_hosts_catalogue_and_library_ops(
         assert got[0].data == {"sessions": []}
         assert ask(trainer, keys.host_key(FLEET, "vocabulary"))
         assert ask(robot, op_key) == []  # a robot cannot roll the library back
+
+
+def test_a_fleet_runs_under_the_profile(secure: dict[str, ZenohOptions], tmp_path: Path) -> None:
+    """Host, sim and one agent process (a squad of 4 robots), each with its own certificate:
+    the agent gets the sim's catalogue, the host forms the hierarchy and commands every robot."""
+    hier = tmp_path / "squad.json"
+    hier.write_text(json.dumps(tomllib.loads(SQUAD_SPEC)))
+    world = "wsec"
+    robots = ["excavator-0", "infantry-0", "infantry-1", "spotter-0"]
+
+    def cfg(cn: str) -> list[str]:
+        return ["--zenoh-config", str(secure[cn].config_file)]
+
+    procs = Procs(log_dir=tmp_path / "logs")
+    try:
+        host = procs.spawn([*SWARM, "host", "--fleet", FLEET, "--hierarchy", str(hier),
+                            "--library", str(tmp_path / "lib"), "--seed-library", "demo",
+                            "--debounce", "0.3", *cfg("host")], "host")  # fmt: skip
+        sim = procs.spawn([*SWARM, "sim", "serve", "--world", world, "--map", "small",
+                           "--seed", "1", *cfg("sim")], "sim")  # fmt: skip
+        host.wait_for_line("HOST_READY", 30)
+        sim.wait_for_line("SIM_READY", 30)
+        ids = [a for r in robots for a in ("--id", r)]
+        agent = procs.spawn([*SWARM, "agent", "--fleet", FLEET, *ids,
+                             "--hardware", f"sim:{world}", *cfg("robot")], "agent")  # fmt: skip
+        agent.wait_for_line("AGENT_READY", 40)
+        newest: dict[str, AgentState] = {}
+        lock = threading.Lock()
+
+        def on_state(sample: zenoh.Sample) -> None:
+            try:
+                st = AgentState.from_wire(sample.payload)
+            except DecodeError:
+                return
+            with lock:
+                newest[st.id] = st
+
+        def commanded() -> bool:
+            with lock:
+                return all(
+                    a in newest and newest[a].commander.startswith("Squad@")
+                    and newest[a].status == "ok"
+                    for a in robots
+                )  # fmt: skip
+
+        with open_session(secure["trainer"]) as watcher:
+            watcher.declare_subscriber(keys.agent_key_selector(FLEET, "state"), on_state)
+            assert wait_until(commanded, 40), (newest, agent.log()[-2000:])
+        assert agent.popen.poll() is None and host.popen.poll() is None
+    finally:
+        codes = procs.stop_all()
+    assert codes == {"host": 0, "sim": 0, "agent": 0}, codes
