@@ -12,6 +12,9 @@ the sim's snapshots turned on (``--snapshot-every``); its URL is printed. While 
 a one-line status is printed every ``--status-every`` seconds (agents live, allocated, ore,
 rejects).
 
+``--record DIR`` also runs ``swarm record`` (after the host and sim, before the agents, so the
+file sees every robot join; stopped after the host and sim), writing ``DIR/<fleet>.mcap``.
+
 Ctrl-C / SIGTERM stops everything cleanly (agents first, router last) and exits 0; if a core
 process (router, host, sim) dies, the rest is stopped and the exit status is 1. With
 ``--duration S`` the fleet runs headless for S seconds, then a summary is printed (roster,
@@ -58,6 +61,7 @@ examples:
   swarm up deploy/fleets/small.toml --free-port --console            # open the printed URL
   swarm up deploy/fleets/small.toml --console --http 127.0.0.1:8090
   swarm up deploy/fleets/mining-1team.toml --duration 30
+  swarm up deploy/fleets/mining-1team.toml --duration 60 --record runs/rec   # + MCAP
   swarm up deploy/fleets/mining-1team.toml --endpoint tcp/127.0.0.1:7500   # until Ctrl-C
 """
 
@@ -88,9 +92,17 @@ def _client(spec: FleetSpec, endpoint: str, config_flag: str) -> list[str]:
 
 
 def plan(
-    spec: FleetSpec, endpoint: str, run_dir: Path, console: ConsoleOptions | None = None
+    spec: FleetSpec,
+    endpoint: str,
+    run_dir: Path,
+    console: ConsoleOptions | None = None,
+    record: Path | None = None,
 ) -> list[ProcPlan]:
-    """Every process of ``spec`` in start order (the inline hierarchy is written to run_dir)."""
+    """Every process of ``spec`` in start order (the inline hierarchy is written to run_dir).
+
+    With ``record`` (a folder), ``swarm record`` writes the fleet and its world to
+    ``record/<fleet>.mcap`` (and the sim publishes snapshots, so the world can be drawn).
+    """
     router = [*SWARM, "router", "--listen", endpoint]
     if spec.router.config:
         router += ["--config", spec.router.config]
@@ -118,9 +130,17 @@ def plan(
                "--clock", s.clock, "--rate", str(s.rate)]  # fmt: skip
         if console is not None and "--snapshot-every" not in s.args:
             sim += ["--snapshot-every", str(console.snapshot_every)]
+        elif record is not None and "--snapshot-every" not in s.args:
+            sim += ["--snapshot-every", "5"]
         out.append(
             ProcPlan("sim", "sim", (*sim, *s.args, *_client(spec, endpoint, "--zenoh-config")))
         )
+    if record is not None:
+        rec = [*SWARM, "record", "--fleet", spec.fleet, "-o", str(record / f"{spec.fleet}.mcap"),
+               "--progress", "30"]  # fmt: skip
+        if spec.sim is not None:
+            rec += ["--world", spec.world]
+        out.append(ProcPlan("record", "record", (*rec, *_client(spec, endpoint, "--zenoh-config"))))
     if console is not None:
         con = [*SWARM, "console", "--fleet", spec.fleet, "--http", console.http]
         if spec.sim is not None:
@@ -292,8 +312,8 @@ def _status_line(session: zenoh.Session, spec: FleetSpec) -> str:
 
 
 def _stop(children: list[_Child], timeout: float = 8.0) -> None:
-    """SIGTERM in reverse start order by role (agents, then host/sim/console, then router)."""
-    for roles in (("agent",), ("console",), ("host", "sim"), ("router",)):
+    """SIGTERM in reverse start order by role (agents, console, host/sim, recorder, router)."""
+    for roles in (("agent",), ("console",), ("host", "sim"), ("record",), ("router",)):
         batch = [c for c in children if c.plan.role in roles and c.alive()]
         for c in batch:
             c.popen.send_signal(signal.SIGTERM)
@@ -310,13 +330,14 @@ def _stop(children: list[_Child], timeout: float = 8.0) -> None:
 
 def run_fleet(spec: FleetSpec, endpoint: str, *, duration: float | None, run_dir: Path,
               ready_timeout: float = 60.0, out: TextIO = sys.stdout,
-              console: ConsoleOptions | None = None, status_every: float = 5.0) -> int:  # fmt: skip
+              console: ConsoleOptions | None = None, status_every: float = 5.0,
+              record: Path | None = None) -> int:  # fmt: skip
     """Start ``spec``'s processes, run, stop; returns the exit status."""
     stop = threading.Event()
     restore = install_signal_handlers(stop)
     lock = threading.Lock()
     children: list[_Child] = []
-    procs = plan(spec, endpoint, run_dir, console)
+    procs = plan(spec, endpoint, run_dir, console, record)
     status = 0
 
     def start(role_names: tuple[str, ...]) -> list[_Child]:
@@ -340,6 +361,10 @@ def run_fleet(spec: FleetSpec, endpoint: str, *, duration: float | None, run_dir
                 raise RuntimeError(f"{c.plan.name} did not print {word}")
             if not c.alive():
                 raise RuntimeError(f"{c.plan.name} exited at start")
+        for c in start(("record",)):  # before the agents: the file sees every robot join
+            if not _wait(lambda c=c: c.seen("RECORD_READY") or not c.alive(), ready_timeout,
+                         stop) or not c.alive():  # fmt: skip
+                raise RuntimeError("swarm record did not start (see its output above)")
         for c in start(("console",)):
             if not _wait(lambda c=c: c.seen("CONSOLE_READY") or not c.alive(), ready_timeout,
                          stop) or not c.alive():  # fmt: skip
@@ -434,6 +459,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="with --console: sim ticks between world snapshots (default 2)",
     )
     p.add_argument(
+        "--record",
+        default=None,
+        metavar="DIR",
+        help="also record the fleet and its world to DIR/<fleet>.mcap (swarm record)",
+    )
+    p.add_argument(
         "--status-every",
         type=float,
         default=5.0,
@@ -464,6 +495,7 @@ def run(args: argparse.Namespace) -> int:
         console = ConsoleOptions(http=args.http, snapshot_every=args.snapshot_every,
                                  token=args.console_token)  # fmt: skip
     run_dir = Path(args.run_dir or f"runs/up-{spec.fleet}")
+    record = None if args.record is None else Path(args.record)
     return run_fleet(spec, endpoint, duration=args.duration, run_dir=run_dir,
                      ready_timeout=args.ready_timeout, console=console,
-                     status_every=args.status_every)  # fmt: skip
+                     status_every=args.status_every, record=record)  # fmt: skip
