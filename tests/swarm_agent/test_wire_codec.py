@@ -17,6 +17,8 @@ from swarm_agent.wire import keys
 from swarm_agent.wire.codec import PROTOCOL_VERSION, DecodeError, EncodeError, RejectCounter
 from swarm_agent.wire.messages import (
     HOST_OPS,
+    MAX_SEQ,
+    MAX_TICK,
     MESSAGE_TYPES,
     TRAIN_OPS,
     Action,
@@ -57,7 +59,7 @@ ctypes = st.from_regex(r"[A-Za-z][A-Za-z0-9_]{0,10}", fullmatch=True)
 names = st.text(min_size=1, max_size=20)
 fin = st.floats(allow_nan=False, allow_infinity=False)
 nonneg = st.floats(min_value=0.0, allow_nan=False, allow_infinity=False)
-ticks = st.integers(0, 2**63 - 1)
+ticks = st.integers(0, MAX_TICK)
 stacks = st.lists(st.text(min_size=1, max_size=12), max_size=16).map(tuple)
 features = st.dictionaries(names, fin, max_size=8)
 flags = st.dictionaries(names, st.booleans(), max_size=8)
@@ -167,7 +169,7 @@ MESSAGES: dict[type[Message], st.SearchStrategy[Any]] = {
     ),
     Command: st.builds(
         Command,
-        st.integers(0, 2**63 - 1),
+        st.integers(0, MAX_SEQ),
         ids,
         st.dictionaries(ids, st.dictionaries(names, scalars, max_size=4), max_size=4),
         st.one_of(cids, st.just("host")),
@@ -328,6 +330,8 @@ def _state_map(**changes: Any) -> dict[str, Any]:
         ({"pose": [0.0, 0.0]}, "state.pose", "invalid"),
         ({"tick": -1}, "state.tick", "invalid"),
         ({"tick": True}, "state.tick", "invalid"),
+        ({"tick": 2**63 - 1}, "state.tick", "invalid"),  # above MAX_TICK (issue 16)
+        ({"tick": MAX_TICK + 1}, "state.tick", "invalid"),
         ({"id": "a/b"}, "state.id", "invalid"),
         ({"type": "Archer"}, "state.type", "invalid"),
         ({"stack": ["x"] * 17}, "state.stack", "invalid"),
@@ -644,3 +648,16 @@ def test_host_request_refuses_unknown_ops() -> None:
     assert HostRequest.from_wire(HostRequest("rollback", {"name": "A"}).to_wire()).op == "rollback"
     with pytest.raises(EncodeError, match="op"):
         HostRequest("drop_tables", {}).to_wire()
+
+
+@pytest.mark.parametrize("seq", [2**63 - 1, 2**53])
+def test_a_command_seq_above_the_documented_range_is_rejected(seq: int) -> None:
+    m = {"v": 1, "t": "cmd", **Command(1, "Stop").to_map(), "seq": seq}
+    with pytest.raises(DecodeError) as info:
+        Command.from_wire(msgpack.packb(m))
+    assert info.value.field == "cmd.seq"
+    with pytest.raises(DecodeError):  # nor may a robot report one
+        AgentState.from_wire(msgpack.packb(_state_map(cmd_seq=seq)))
+    ht = {"v": 1, "t": "host_tick", **HostTick(1, 0.0).to_map(), "seqs": {"a": seq}}
+    with pytest.raises(DecodeError):
+        HostTick.from_wire(msgpack.packb(ht))
