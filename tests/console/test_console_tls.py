@@ -11,18 +11,16 @@ from __future__ import annotations
 
 import json
 import re
-import subprocess
 from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
 import pytest
 
-from tests.integration.harness import REPO, SWARM, Procs, free_tcp_port, start_router
+from tests.integration.harness import SWARM, Procs, secure_profile, start_router
 
 pytestmark = pytest.mark.integration
 
-ZDIR = REPO / "deploy" / "zenoh"
 FLEET = "sec"
 SQUAD = {
     "root": "Squad",
@@ -42,25 +40,13 @@ SQUAD = {
 def secure(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Procs, dict[str, Path]]]:
     """A secured router and a host on it; yields the processes and a client config per CN."""
     tmp = tmp_path_factory.mktemp("console-tls")
-    certs = tmp / "certs"
-    subprocess.run(["bash", str(ZDIR / "mkcerts.sh"), str(certs)], check=True, capture_output=True)
-    port = free_tcp_port()
-    router_cfg = (ZDIR / "router-tls-acl.json5").read_text()
-    router_cfg = router_cfg.replace('"certs/', f'"{certs}/')
-    router_cfg = router_cfg.replace("tls/0.0.0.0:7448", f"tls/127.0.0.1:{port}")
-    (tmp / "router.json5").write_text(router_cfg)
-    client_cfg = (ZDIR / "client-tls.json5").read_text()
-    client_cfg = client_cfg.replace("tls/localhost:7448", f"tls/localhost:{port}")
-    client_cfg = client_cfg.replace('"certs/ca.pem"', f'"{certs}/ca.pem"')
-    cfg: dict[str, Path] = {}
-    for cn in ("host", "trainer", "robot"):
-        cfg[cn] = tmp / f"client-{cn}.json5"
-        cfg[cn].write_text(client_cfg.replace('"certs/robot.', f'"{certs}/{cn}.'))
+    prof = secure_profile(tmp, ("host", "trainer", "robot"))
+    cfg = prof.client_configs
     hier = tmp / "squad.json"
     hier.write_text(json.dumps(SQUAD))
     procs = Procs(log_dir=tmp / "logs")
     try:
-        start_router(procs, config=tmp / "router.json5")
+        start_router(procs, config=prof.router_config)
         host = procs.spawn([*SWARM, "host", "--fleet", FLEET, "--hierarchy", str(hier),
                             "--library", str(tmp / "lib"), "--seed-library", "demo",
                             "--zenoh-config", str(cfg["host"])], "host")  # fmt: skip

@@ -251,3 +251,37 @@ def procs(tmp_path: Path) -> Iterator[Procs]:
         yield p
     finally:
         p.stop_all()
+
+
+@dataclass(frozen=True)
+class SecureProfile:
+    """The shipped TLS + ACL profile rendered for one test: throw-away certificates, the router's
+    config on a free loopback port, and one client config per certificate common name."""
+
+    port: int
+    certs: Path
+    router_config: Path
+    client_configs: dict[str, Path]
+
+
+def secure_profile(tmp: Path, cns: Sequence[str] = ("host", "trainer", "robot", "sim")
+                   ) -> SecureProfile:  # fmt: skip
+    """Make certificates (deploy/zenoh/mkcerts.sh) and render deploy/zenoh's router-tls-acl and
+    client-tls configs into ``tmp`` for a router on a free 127.0.0.1 port."""
+    zdir = REPO / "deploy" / "zenoh"
+    certs = tmp / "certs"
+    subprocess.run(["bash", str(zdir / "mkcerts.sh"), str(certs)], check=True, capture_output=True)
+    port = free_tcp_port()
+    router_cfg = (zdir / "router-tls-acl.json5").read_text()
+    router_cfg = router_cfg.replace('"certs/', f'"{certs}/')
+    router_cfg = router_cfg.replace("tls/0.0.0.0:7448", f"tls/127.0.0.1:{port}")
+    router = tmp / "router.json5"
+    router.write_text(router_cfg)
+    client_cfg = (zdir / "client-tls.json5").read_text()
+    client_cfg = client_cfg.replace("tls/localhost:7448", f"tls/localhost:{port}")
+    client_cfg = client_cfg.replace('"certs/ca.pem"', f'"{certs}/ca.pem"')
+    clients: dict[str, Path] = {}
+    for cn in cns:
+        clients[cn] = tmp / f"client-{cn}.json5"
+        clients[cn].write_text(client_cfg.replace('"certs/robot.', f'"{certs}/{cn}.'))
+    return SecureProfile(port, certs, router, clients)

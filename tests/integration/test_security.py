@@ -9,7 +9,6 @@ pass means the ACL dropped it, not that the network was slow.
 from __future__ import annotations
 
 import json
-import subprocess
 import threading
 import time
 import tomllib
@@ -30,9 +29,9 @@ from swarm_agent.wire.messages import (
     TrainReply,
     TrainRequest,
 )
-from swarm_agent.wire.session import ZenohOptions, free_tcp_port, open_session
+from swarm_agent.wire.session import ZenohOptions, open_session
 
-from .harness import REPO, SWARM, Procs, start_router, wait_until
+from .harness import REPO, SWARM, Procs, secure_profile, start_router, wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -65,21 +64,9 @@ class Inbox:
 def secure(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, ZenohOptions]]:
     """A secured router; yields client options per certificate CN (and 'nocert')."""
     tmp = tmp_path_factory.mktemp("sec")
-    certs = tmp / "certs"
-    subprocess.run(["bash", str(ZDIR / "mkcerts.sh"), str(certs)], check=True, capture_output=True)
-    port = free_tcp_port()
-    router_cfg = (ZDIR / "router-tls-acl.json5").read_text()
-    router_cfg = router_cfg.replace('"certs/', f'"{certs}/')
-    router_cfg = router_cfg.replace("tls/0.0.0.0:7448", f"tls/127.0.0.1:{port}")
-    (tmp / "router.json5").write_text(router_cfg)
-    client_cfg = (ZDIR / "client-tls.json5").read_text()
-    client_cfg = client_cfg.replace("tls/localhost:7448", f"tls/localhost:{port}")
-    client_cfg = client_cfg.replace('"certs/ca.pem"', f'"{certs}/ca.pem"')
-    opts: dict[str, ZenohOptions] = {}
-    for cn in ("host", "trainer", "robot", "sim"):
-        path = tmp / f"client-{cn}.json5"
-        path.write_text(client_cfg.replace('"certs/robot.', f'"{certs}/{cn}.'))
-        opts[cn] = ZenohOptions(config_file=str(path))
+    prof = secure_profile(tmp)
+    certs, port = prof.certs, prof.port
+    opts = {cn: ZenohOptions(config_file=str(p)) for cn, p in prof.client_configs.items()}
     opts["nocert"] = ZenohOptions(
         mode="client",
         connect=(f"tls/localhost:{port}",),
@@ -88,7 +75,7 @@ def secure(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Zenoh
     )
     procs = Procs(log_dir=tmp / "logs")
     try:
-        start_router(procs, config=tmp / "router.json5")
+        start_router(procs, config=prof.router_config)
         yield opts
     finally:
         codes = procs.stop_all()
