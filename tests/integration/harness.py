@@ -285,3 +285,51 @@ def secure_profile(tmp: Path, cns: Sequence[str] = ("host", "trainer", "robot", 
         clients[cn] = tmp / f"client-{cn}.json5"
         clients[cn].write_text(client_cfg.replace('"certs/robot.', f'"{certs}/{cn}.'))
     return SecureProfile(port, certs, router, clients)
+
+
+@dataclass
+class SquadFleet:
+    """A running small fleet: router, host (the demo Squad), sim and one agent per robot."""
+
+    router: RouterHandle
+    host: Proc
+    agents: dict[str, Proc]
+    lib: Path
+
+
+def start_squad_fleet(
+    procs: Procs,
+    tmp: Path,
+    fleet: str,
+    world: str,
+    robots: Sequence[tuple[str, str]],
+    *,
+    host_args: Sequence[str] = (),
+) -> SquadFleet:
+    """Router, host with the demo library and its Squad hierarchy, a small-map sim and one
+    ``swarm agent`` per ``(type, id)`` in ``robots``, each waited for by its ready line."""
+    import tomllib
+
+    from controller_host.demo_library import SQUAD_SPEC
+    from swarm_agent.wire.session import open_session
+
+    hier = tmp / "squad.json"
+    hier.write_text(json.dumps(tomllib.loads(SQUAD_SPEC)))
+    router = start_router(procs)
+    client = ["--mode", "client", "--connect", router.endpoint]
+    host = procs.spawn([*SWARM, "host", "--fleet", fleet, "--hierarchy", str(hier),
+                        "--library", str(tmp / "lib"), "--seed-library", "demo",
+                        "--debounce", "0.3", *host_args, *client], "host")  # fmt: skip
+    sim = procs.spawn([*SWARM, "sim", "serve", "--world", world, "--map", "small",
+                       "--seed", "1", *client], "sim")  # fmt: skip
+    host.wait_for_line("HOST_READY", 30)
+    sim.wait_for_line("SIM_READY", 30)
+    with open_session(router.options()) as s:  # agents ask the sim first: make sure it answers
+        assert wait_until(lambda: any(r.ok for r in s.get(f"sim/{world}/info", timeout=2)), 30)
+    agents: dict[str, Proc] = {}
+    for atype, aid in robots:
+        agents[aid] = procs.spawn([*SWARM, "agent", "--fleet", fleet, "--type", atype, "--id", aid,
+                                   "--hardware", f"sim:{world}", *client], aid)  # fmt: skip
+    for p in agents.values():
+        p.wait_for_line("AGENT_READY", 30)
+    return SquadFleet(router, host, agents, tmp / "lib")

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import signal
 import time
-import tomllib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +19,7 @@ from typing import Any
 import pytest
 import zenoh
 
-from controller_host.demo_library import SQUAD_SPEC, _spot_far
+from controller_host.demo_library import _spot_far
 from swarm_agent.exports import feature_key, sub_feature
 from swarm_agent.hfa import HFA, FeatureSpec, StateSpec
 from swarm_agent.learning.model import FeatureKind
@@ -36,7 +35,14 @@ from swarm_agent.wire import (
 )
 from swarm_agent.wire.keys import train_op_key
 from swarm_agent.wire.session import open_session
-from tests.integration.harness import SWARM, Proc, Procs, RouterHandle, start_router, wait_until
+from tests.integration.harness import (
+    SWARM,
+    Proc,
+    Procs,
+    RouterHandle,
+    start_squad_fleet,
+    wait_until,
+)
 
 FLEET, WORLD = "tfleet", "tworld"
 ROBOTS = [("excavator", "excavator-0"), ("infantry", "infantry-0"), ("infantry", "infantry-1"),
@@ -64,24 +70,9 @@ def _client(r: RouterHandle) -> list[str]:
 def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
     tmp = tmp_path_factory.mktemp("fleet")
     procs = Procs(log_dir=tmp / "logs")
-    hier = tmp / "squad.json"
-    hier.write_text(json.dumps(tomllib.loads(SQUAD_SPEC)))
     try:
-        router = start_router(procs)
-        host = procs.spawn([*SWARM, "host", "--fleet", FLEET, "--hierarchy", str(hier),
-                            "--library", str(tmp / "lib"), "--seed-library", "demo",
-                            "--debounce", "0.3", *_client(router)], "host")  # fmt: skip
-        sim = procs.spawn([*SWARM, "sim", "serve", "--world", WORLD, "--map", "small",
-                           "--seed", "1", *_client(router)], "sim")  # fmt: skip
-        host.wait_for_line("HOST_READY", 30)
-        sim.wait_for_line("SIM_READY", 30)
-        f = Fleet(procs, router, host, {}, tmp / "lib")
-        with open_session(router.options()) as s:  # agents ask the sim first: make sure it answers
-            assert wait_until(lambda: any(r.ok for r in s.get(f"sim/{WORLD}/info", timeout=2)), 30)
-        for atype, aid in ROBOTS:
-            f.agents[aid] = procs.spawn(f.agent_cmd(atype, aid), aid)
-        for p in f.agents.values():
-            p.wait_for_line("AGENT_READY", 30)
+        sq = start_squad_fleet(procs, tmp, FLEET, WORLD, ROBOTS)
+        f = Fleet(procs, sq.router, sq.host, sq.agents, sq.lib)
         yield f
     finally:
         codes = procs.stop_all()

@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import tomllib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,13 +18,12 @@ import pytest
 import zenoh
 
 from controller_host.controllers import JOINT_SCHEMA
-from controller_host.demo_library import SQUAD_SPEC
 from controller_host.trainer_client import TrainerClient, TrainerError
 from swarm_agent.hfa import HFA, FeatureSpec, StateSpec
 from swarm_agent.targets import ground, param
 from swarm_agent.wire import AgentState, TrainEvent
 from swarm_agent.wire.session import open_session
-from tests.integration.harness import SWARM, Procs, RouterHandle, start_router, wait_until
+from tests.integration.harness import SWARM, Procs, RouterHandle, start_squad_fleet, wait_until
 
 FLEET, WORLD = "trfleet", "trworld"
 ROBOTS = [("excavator", "excavator-0"), ("infantry", "infantry-0"), ("infantry", "infantry-1"),
@@ -48,26 +46,10 @@ def _client(r: RouterHandle) -> list[str]:
 def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
     tmp = tmp_path_factory.mktemp("trainer")
     procs = Procs(log_dir=tmp / "logs")
-    hier = tmp / "squad.json"
-    hier.write_text(json.dumps(tomllib.loads(SQUAD_SPEC)))
     try:
-        router = start_router(procs)
-        host = procs.spawn([*SWARM, "host", "--fleet", FLEET, "--hierarchy", str(hier),
-                            "--library", str(tmp / "lib"), "--seed-library", "demo",
-                            "--debounce", "0.3", "--max-training-sessions", "3",
-                            *_client(router)], "host")  # fmt: skip
-        sim = procs.spawn([*SWARM, "sim", "serve", "--world", WORLD, "--map", "small",
-                           "--seed", "1", *_client(router)], "sim")  # fmt: skip
-        host.wait_for_line("HOST_READY", 30)
-        sim.wait_for_line("SIM_READY", 30)
-        with open_session(router.options()) as s:
-            assert wait_until(lambda: any(r.ok for r in s.get(f"sim/{WORLD}/info", timeout=2)), 30)
-        agents = [procs.spawn([*SWARM, "agent", "--fleet", FLEET, "--type", t, "--id", a,
-                               "--hardware", f"sim:{WORLD}", *_client(router)], a)
-                  for t, a in ROBOTS]  # fmt: skip
-        for p in agents:
-            p.wait_for_line("AGENT_READY", 30)
-        yield Fleet(procs, router, tmp / "lib")
+        sq = start_squad_fleet(procs, tmp, FLEET, WORLD, ROBOTS,
+                               host_args=("--max-training-sessions", "3"))  # fmt: skip
+        yield Fleet(procs, sq.router, sq.lib)
     finally:
         codes = procs.stop_all()
         assert codes.get("host") == 0, "host did not exit cleanly"
