@@ -4,8 +4,12 @@ The world is a few numpy arrays, so the figures are the engine's own cost: group
 state, stepping behaviors, computing features, evaluating the fitted trees, sampling and moving.
 Target: at most 1 µs per agent and tick at N = 10,000.
 
-    python benchmarks/bench_engine.py            # table
-    python benchmarks/bench_engine.py --profile  # plus a cProfile of the N = 10,000 tick
+The tick table is printed for each kernel path (swarm_agent.accel): ``python`` (what a robot
+process runs: the kernels as plain Python, numba never loaded) and ``compiled`` (a batch runner).
+
+    python benchmarks/bench_engine.py                 # tables, both paths
+    python benchmarks/bench_engine.py --path python   # one path only
+    python benchmarks/bench_engine.py --profile       # plus a cProfile of the N = 10,000 tick
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from swarm_agent import accel
 from swarm_agent.context import BatchContext
 from swarm_agent.engine import Runner
 from swarm_agent.hfa import DONE, HFA, FeatureSpec, Sample, StateSpec
@@ -209,8 +214,24 @@ def fit_times(n_samples: int, reps: int) -> list[float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--profile", action="store_true", help="cProfile the N = 10,000 tick")
+    ap.add_argument("--path", choices=("python", "compiled", "both"), default="both")
     args = ap.parse_args()
-    print("Engine tick: two-level HFA (4 + 3 states), 5 features, fitted trees")
+    paths = ("python", "compiled") if args.path == "both" else (args.path,)
+    for path in paths:  # python first: it must not have numba loaded
+        accel.force(path == "compiled")
+        tick_table(path)
+    if args.path == "python":
+        import sys
+
+        print(f"numba loaded: {'numba' in sys.modules}")
+    fit_table()
+    if args.profile:
+        profile()
+
+
+def tick_table(path: str) -> None:
+    """The tick table on one kernel path."""
+    print(f"Engine tick ({path} kernels): two-level HFA (4 + 3 states), 5 features, fitted trees")
     print(f"{'N':>7} {'tick median':>12} {'per agent':>11} {'world':>9}  states top / child")
     for n, ticks in ((1, 400), (100, 300), (1_000, 200), (10_000, 100)):
         eng, wt, runner = tick_times(n, ticks)
@@ -225,31 +246,39 @@ def main() -> None:
             f"{n:>7} {med * 1e3:>9.3f} ms {med / n * 1e6:>8.2f} µs "
             f"{statistics.median(wt) * 1e3:>6.3f} ms  {top_counts} / {child_counts}"
         )
-    print("\nfit_hfa: 5 states (one Done), 10 features (6 continuous, 2 categorical, 2 toroidal)")
+    print()
+
+
+def fit_table() -> None:
+    """fit_hfa's time at two sample counts."""
+    print("fit_hfa: 5 states (one Done), 10 features (6 continuous, 2 categorical, 2 toroidal)")
     for n, reps in ((100, 15), (1_000, 5)):
         ft = fit_times(n, reps)
         print(f"  {n:>5} samples: median {statistics.median(ft) * 1e3:8.1f} ms over {reps} fits")
-    if args.profile:
-        child, top = build()
-        lib = Library()
-        lib.put(child)
-        lib.put(top)
-        world = Plane(10_000)
-        runner = Runner(world, REG, lib)
-        runner.command(np.arange(10_000), "Patrol", {"A": ground("Origin")})
-        for _ in range(20):
-            runner.step()
-            world.advance()
-        prof = cProfile.Profile()
-        prof.enable()
-        for _ in range(50):
-            runner.step()
-            world.advance()
-        prof.disable()
-        buf = io.StringIO()
-        pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(18)
-        print("\ncProfile, 50 ticks at N = 10,000, by own time:")
-        print(buf.getvalue())
+
+
+def profile() -> None:
+    """cProfile of 50 ticks at N = 10,000."""
+    child, top = build()
+    lib = Library()
+    lib.put(child)
+    lib.put(top)
+    world = Plane(10_000)
+    runner = Runner(world, REG, lib)
+    runner.command(np.arange(10_000), "Patrol", {"A": ground("Origin")})
+    for _ in range(20):
+        runner.step()
+        world.advance()
+    prof = cProfile.Profile()
+    prof.enable()
+    for _ in range(50):
+        runner.step()
+        world.advance()
+    prof.disable()
+    buf = io.StringIO()
+    pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(18)
+    print("\ncProfile, 50 ticks at N = 10,000, by own time:")
+    print(buf.getvalue())
 
 
 if __name__ == "__main__":

@@ -54,6 +54,7 @@ __all__ = [
 JOINT_SCHEMA = "hitab-swarm/joint"
 AGGREGATORS = ("any", "all", "count", "fraction", "min", "max", "mean", "sum")
 _AGG_CODE = {a: i for i, a in enumerate(AGGREGATORS)}  # the kernel's aggregator codes
+_K = accel.KernelSet("controller_host.controller_kernels")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.:-]{0,63}$")
 
 
@@ -62,29 +63,10 @@ def aggregate(values: np.ndarray, seg: np.ndarray, n: int, agg: str) -> np.ndarr
     """Reduce ``values`` by segment ``seg`` (in [0, n)) with aggregator ``agg``; empty -> 0."""
     if agg not in AGGREGATORS:
         raise HFAError(f"unknown aggregator {agg!r} (known: {', '.join(AGGREGATORS)})")
-    kern = accel.loaded or accel.kernels()
-    # (numpy's bincount of no entries is int64 zeros: the kernel covers non-empty batches)
-    if kern is not None and len(seg) and values.dtype == np.float64 and seg.dtype == np.int64:
-        out = np.empty(n)
-        kern.aggregate(values, seg, _AGG_CODE[agg], out)
-        return out
-    cnt = np.bincount(seg, minlength=n).astype(np.float64)
-    truth = (values != 0).astype(np.float64)
-    if agg == "any":
-        return (np.bincount(seg, truth, minlength=n) > 0).astype(np.float64)
-    if agg == "all":
-        return ((np.bincount(seg, truth, minlength=n) == cnt) & (cnt > 0)).astype(np.float64)
-    if agg == "count":
-        return np.bincount(seg, truth, minlength=n)
-    if agg == "fraction":
-        return np.bincount(seg, truth, minlength=n) / np.maximum(cnt, 1.0)
-    if agg == "sum":
-        return np.bincount(seg, values, minlength=n)
-    if agg == "mean":
-        return np.bincount(seg, values, minlength=n) / np.maximum(cnt, 1.0)
-    out = np.full(n, np.inf if agg == "min" else -np.inf)
-    (np.minimum if agg == "min" else np.maximum).at(out, seg, values)
-    return np.where(cnt > 0, out, 0.0)
+    out = np.empty(n)
+    seg = np.asarray(seg, dtype=np.int64)
+    _K.aggregate(np.asarray(values, dtype=np.float64), seg, _AGG_CODE[agg], out)
+    return out
 
 
 # -- subordinates -----------------------------------------------------------------------------
@@ -170,17 +152,7 @@ class ControllerContext(BatchContext):
 
     def _member_rows(self, idx: np.ndarray, group: int) -> tuple[np.ndarray, np.ndarray]:
         off = self._off[group]
-        kern = accel.loaded or accel.kernels()
-        if kern is not None:
-            return kern.csr_take(off, self._rows[group], np.asarray(idx, dtype=np.int64))
-        start, stop = off[idx], off[np.asarray(idx) + 1]
-        lens = stop - start
-        total = int(lens.sum())
-        if total == 0:
-            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        seg = np.repeat(np.arange(len(idx)), lens)
-        first = np.repeat(start - np.concatenate(([0], np.cumsum(lens)[:-1])), lens)
-        return self._rows[group][np.arange(total) + first], seg
+        return _K.csr_take(off, self._rows[group], np.asarray(idx, dtype=np.int64))
 
     def group_size(self, idx: np.ndarray, group: int) -> np.ndarray:
         """Number of members of ``group`` for controllers ``idx``."""
@@ -364,19 +336,17 @@ def _composite_feature(
         raise HFAError(
             f"composite {spec.label}: features {missing} must be defined before it in the HFA"
         )
-    kern = accel.loaded or accel.kernels()
+    if agg not in _AGG_CODE:
+        raise HFAError(f"unknown aggregator {agg!r} (known: {', '.join(AGGREGATORS)})")
+    if not labels:
+        raise HFAError(f"composite {spec.label}: 'of' names no feature")
     k, m = (len(cols[labels[0]]) if labels else 0), len(labels)
-    if kern is not None and k and m and agg in _AGG_CODE:
-        # (the kernel's aggregate over the same entries, in the same order, as below)
-        x = np.empty((k, m))
-        for j, lb in enumerate(labels):
-            x[:, j] = cols[lb]
-        out = np.empty(k)
-        kern.aggregate_rows(x, _AGG_CODE[agg], out)
-        return out
-    stack = np.stack([cols[lb] for lb in labels], axis=1)  # (k, m)
-    k, m = stack.shape
-    return aggregate(stack.reshape(-1), np.repeat(np.arange(k), m), k, agg)
+    x = np.empty((k, m))  # (k, m): one row per agent, the aggregate runs along it
+    for j, lb in enumerate(labels):
+        x[:, j] = cols[lb]
+    out = np.empty(k)
+    _K.aggregate_rows(x, _AGG_CODE[agg], out)
+    return out
 
 
 @CONTROLLER_BASE.feature("GroupSize", args=("group",))

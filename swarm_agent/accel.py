@@ -1,51 +1,159 @@
-"""Whether the engine's compiled kernels (:mod:`swarm_agent._kernels`) are in use.
+"""Kernels written once, run either as plain Python or compiled with numba.
 
-The engine's tick is thousands of small numpy calls (a few µs each whatever the size); numba
-loops do the same work in one call each. But numba costs a process ~65 MiB, and a robot
-process must not pay that (docs/decisions.md), so the kernels are used only where numba is
-loaded anyway: in the batch runner, whose world already compiled its own kernels. Elsewhere
-the numpy code runs. Both paths give bit-identical results (tests/swarm_agent/test_kernels.py),
-so which one runs never changes a trajectory, and a batch run and a distributed one still agree.
+A *kernel module* (``swarm_agent/engine_kernels.py``, ``swarm_agent/domains/robot_kernels.py``,
+``swarm_agent/domains/mining/kernels.py``...) holds scalar loops over arrays, each marked
+:func:`kernel`, and never imports numba. Its users never call it directly; they read the
+functions off a :class:`KernelSet`::
 
-:func:`kernels` returns the kernel module or None; :func:`force` overrides the choice (tests).
-:data:`loaded` is the module once :func:`kernels` has chosen it (None before, and whenever the
-numpy path is to run): hot callers write ``accel.loaded or accel.kernels()``, an attribute read
-instead of a Python-level call (about a hundred a tick in a batch run).
+    K = accel.KernelSet("swarm_agent.domains.mining.kernels")
+    ...
+    K.approach(tpos, valid, ...)
+
+A set's attributes are the module's own functions on the *python* path, and numba-compiled
+copies of the same code on the *compiled* path, so there is one implementation of every kernel
+and no numpy twin kept in step by hand. Which path runs:
+
+* compiled in a process that has loaded numba anyway (a batch runner, whose world compiled its
+  own kernels), python elsewhere: a robot process does not pay numba's ~65 MiB
+  (docs/decisions.md). That is the default, decided on first use;
+* :func:`force` picks one explicitly (tests run both; a runner may pin one).
+
+Both paths give bit-identical results: the kernels use comparisons, integer arithmetic, + - * /,
+``np.hypot`` and ``np.fmod`` (libm's, in numpy and in numba alike; CPython's ``math.hypot`` is
+its own algorithm and differs in the last bit, so kernels never call it). tests run every kernel
+on both paths and compare bytes (tests/swarm_agent/test_engine_kernels.py).
 """
 
 from __future__ import annotations
 
+import importlib
 import sys
-from types import ModuleType
+import types
+from collections.abc import Callable
+from typing import Any, TypeVar
 
-__all__ = ["force", "kernels", "loaded"]
+import numpy as np
 
-#: the kernel module when it is in use and loaded, else None (see the module docstring)
-loaded: ModuleType | None = None
+__all__ = ["KernelSet", "compiled", "force", "kernel"]
+
+F = TypeVar("F", bound=Callable[..., Any])
+
 _forced: bool | None = None
+_chosen: bool | None = None
+_SETS: list[KernelSet] = []
+_COMPILED: dict[str, dict[str, Any]] = {}
 
 
-def kernels() -> ModuleType | None:
-    """The compiled kernel module when it is to be used, else None (take the numpy path)."""
-    if loaded is not None:
-        return loaded
-    if _forced is False or (_forced is None and "numba" not in sys.modules):
-        return None
-    return _load()
+def kernel(fn: F) -> F:
+    """Mark ``fn`` as a kernel of its module (compiled with the module on the compiled path)."""
+    fn.__kernel__ = True  # type: ignore[attr-defined]
+    return fn
 
 
-def _load() -> ModuleType:
-    global loaded
-    from swarm_agent import _kernels
-
-    loaded = _kernels
-    return loaded
+def compiled() -> bool:
+    """Whether kernel sets serve compiled code (choosing now, if nothing chose yet)."""
+    global _chosen
+    if _forced is not None:
+        return _forced
+    if _chosen is None:
+        _chosen = "numba" in sys.modules
+    return _chosen
 
 
 def force(on: bool | None) -> None:
-    """Use the kernels (True), never (False) or when numba is already loaded (None, default)."""
-    global loaded, _forced
+    """Serve compiled kernels (True), plain Python ones (False), or choose by whether numba is
+    loaded at the next use (None, the default)."""
+    global _forced, _chosen
     _forced = on
-    loaded = None
-    if on:
-        _load()
+    _chosen = None
+    for s in _SETS:
+        s._reset()
+
+
+def _python_version(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``fn`` as the python path runs it: without floating-point warnings, as compiled code
+    runs (numpy scalars warn where numba wraps uint64 hashes or computes inf - inf)."""
+
+    def quiet(*args: Any) -> Any:
+        with np.errstate(all="ignore"):
+            return fn(*args)
+
+    quiet.__doc__ = fn.__doc__
+    quiet.__name__ = fn.__name__
+    quiet.__qualname__ = fn.__qualname__
+    quiet.__wrapped__ = fn  # type: ignore[attr-defined]
+    return quiet
+
+
+def _is_kernel(x: Any) -> bool:
+    return isinstance(x, types.FunctionType) and getattr(x, "__kernel__", False)
+
+
+def _compile_module(name: str) -> dict[str, Any]:
+    """The kernels of module ``name`` compiled: copies of each function whose globals see the
+    compiled versions of every kernel they call (their own module's and imported ones)."""
+    done = _COMPILED.get(name)
+    if done is not None:
+        return done
+    import numba
+
+    jit = numba.njit(cache=True, nogil=True)
+    src = importlib.import_module(name)
+    ns: dict[str, Any] = dict(vars(src))
+    ns["__name__"] = f"{name}[compiled]"
+    own = [k for k, v in ns.items() if _is_kernel(v) and v.__module__ == name]
+    for k, v in list(ns.items()):
+        if _is_kernel(v) and v.__module__ != name:  # a kernel imported from another module
+            ns[k] = _compile_module(v.__module__)[v.__name__]
+    for k in own:
+        f = ns[k]
+        copy = types.FunctionType(f.__code__, ns, f.__name__, f.__defaults__, f.__closure__)
+        copy.__qualname__ = f.__qualname__
+        copy.__doc__ = f.__doc__
+        copy.__module__ = name
+        ns[k] = jit(copy)
+    out = {k: ns[k] for k in own}
+    _COMPILED[name] = out
+    return out
+
+
+class KernelSet:
+    """The kernels of one module, on the path :func:`compiled` chooses.
+
+    Attributes are installed on first use (and again after :func:`force`), so reading one is a
+    plain attribute read.
+    """
+
+    def __init__(self, module: str) -> None:
+        self._module = module
+        _SETS.append(self)
+
+    def _reset(self) -> None:
+        for k in [k for k in vars(self) if k != "_module"]:
+            delattr(self, k)
+
+    def _install(self) -> None:
+        on = compiled()
+        if on:
+            fns = _compile_module(self._module)
+        else:
+            src = importlib.import_module(self._module)
+            fns = {k: _python_version(v) for k, v in vars(src).items() if _is_kernel(v)}
+        for k, v in fns.items():
+            if not k.startswith("_"):
+                setattr(self, k, v)
+        self._installed = on
+
+    @property
+    def is_compiled(self) -> bool:
+        """Whether the kernels served are the compiled ones."""
+        if "_installed" not in vars(self):
+            self._install()
+        return bool(self._installed)
+
+    def __getattr__(self, name: str) -> Any:
+        # only reached for what is not installed yet: install, then look again
+        if name.startswith("_") or "_installed" in vars(self):
+            raise AttributeError(f"kernel module {self._module} has no kernel {name!r}")
+        self._install()
+        return getattr(self, name)

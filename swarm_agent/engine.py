@@ -42,6 +42,9 @@ MAX_DEPTH = 16
 #: state group. Results are the same (resolvers and features are per-agent functions).
 WHOLE_BATCH = 2048
 
+_K = accel.KernelSet("swarm_agent.engine_kernels")
+_T = accel.KernelSet("swarm_agent.learning.tree_kernels")
+
 
 _EVERYONE: dict[int, np.ndarray] = {}
 
@@ -76,47 +79,19 @@ def group_by(values: np.ndarray, idx: np.ndarray) -> Iterator[tuple[int, np.ndar
 
 
 def groups(values: np.ndarray, idx: np.ndarray) -> list[tuple[int, np.ndarray]]:
-    """:func:`group_by` as a list (what the engine's loops use: a generator costs a
-    Python-level resume per group, tens a tick)."""
+    """:func:`group_by` as a list (what the engine's loops use)."""
     if len(idx) == 0:
         return []
     if len(idx) == 1:
         return [(int(values[0]), idx)]
-    k = accel.loaded or accel.kernels()
-    if k is not None and values.dtype == np.int64 and idx.dtype == np.int64:
-        packed = np.empty(2 + 3 * len(idx), dtype=np.int64)  # [g, keys, bounds, members]
-        g = k.group_by(values, idx, packed)
-        if g == 1:
-            return [(int(packed[1]), idx)]
-        head = packed[1 : 2 * g + 2].tolist()
-        members = packed[2 * g + 2 : 2 * g + 2 + len(idx)]
-        out = []  # (a loop: a comprehension is one more call on Python 3.11)
-        for j in range(g):
-            out.append((head[j], members[head[g + j] : head[g + j + 1]]))
-        return out
-    if (values == values[0]).all():
-        return [(int(values[0]), idx)]
-    order = np.argsort(values, kind="stable")
-    sv = values[order]
-    cuts = np.flatnonzero(np.diff(sv)) + 1
-    starts = np.concatenate(([0], cuts))
-    ends = np.concatenate((cuts, [len(sv)]))
-    return [(int(sv[a]), idx[order[a:b]]) for a, b in zip(starts, ends)]
+    values = np.asarray(values, dtype=np.int64)
+    idx = np.asarray(idx, dtype=np.int64)
+    packed = np.empty(2 + 3 * len(idx), dtype=np.int64)  # [g, keys, bounds, members]
+    return _unpack(_K.group_by(values, idx, packed), packed, idx)
 
 
-def groups_at(full: np.ndarray, idx: np.ndarray) -> list[tuple[int, np.ndarray]]:
-    """:func:`groups` of ``(full[idx], idx)``: the engine groups agents by per-agent arrays
-    (states, roots), and with the kernels the gather happens inside the compiled call (one
-    numpy fancy index less per group-by, tens a tick)."""
-    if len(idx) == 0:
-        return []
-    k = accel.loaded or accel.kernels()
-    if k is None or full.dtype != np.int64 or idx.dtype != np.int64:
-        return groups(full[idx], idx)
-    if len(idx) == 1:
-        return [(int(full[idx[0]]), idx)]
-    packed = np.empty(2 + 3 * len(idx), dtype=np.int64)  # as in groups
-    g = k.group_rows(full, idx, packed)
+def _unpack(g: int, packed: np.ndarray, idx: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """The groups of a ``group_by`` / ``group_rows`` result packed into ``packed``."""
     if g == 1:
         return [(int(packed[1]), idx)]
     head = packed[1 : 2 * g + 2].tolist()
@@ -127,16 +102,27 @@ def groups_at(full: np.ndarray, idx: np.ndarray) -> list[tuple[int, np.ndarray]]
     return out
 
 
+def groups_at(full: np.ndarray, idx: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """:func:`groups` of ``(full[idx], idx)``: the engine groups agents by per-agent arrays
+    (states, roots); the kernel reads ``full`` at the rows itself."""
+    if len(idx) == 0:
+        return []
+    if len(idx) == 1:
+        return [(int(full[idx[0]]), idx)]
+    full = np.asarray(full, dtype=np.int64)
+    idx = np.asarray(idx, dtype=np.int64)
+    packed = np.empty(2 + 3 * len(idx), dtype=np.int64)  # as in groups
+    return _unpack(_K.group_rows(full, idx, packed), packed, idx)
+
+
 def _take_target(
     pos: np.ndarray, ident: np.ndarray, valid: np.ndarray, idx: np.ndarray
 ) -> TargetValues:
     """Rows ``idx`` of a cached target (fresh arrays: callers may keep or change them)."""
-    k = accel.loaded or accel.kernels()
-    if k is None or not isinstance(idx, np.ndarray) or idx.dtype != np.int64 or idx.ndim != 1:
-        return TargetValues(pos[idx], ident[idx], valid[idx])
+    idx = np.asarray(idx, dtype=np.int64).reshape(-1)
     m = len(idx)
     tv = TargetValues(np.empty((m, 2)), np.empty(m, dtype=np.int64), np.empty(m, dtype=bool))
-    k.take_target(pos, ident, valid, idx, tv.pos, tv.ident, tv.valid)
+    _K.take_target(pos, ident, valid, idx, tv.pos, tv.ident, tv.valid)
     return tv
 
 
@@ -144,11 +130,8 @@ def finite_features(x: np.ndarray) -> None:
     """Make a float64 feature matrix finite in place, as ``np.nan_to_num(x, nan=0.0,
     posinf=1e6, neginf=-1e6)``: models need finite inputs, and training sees exactly what
     running sees."""
-    k = accel.loaded or accel.kernels()
-    if k is not None:
-        k.finite_matrix(x)
-    elif not np.isfinite(x).all():
-        np.nan_to_num(x, copy=False, nan=0.0, posinf=1e6, neginf=-1e6)
+    if x.size:
+        _K.finite_matrix(x)
 
 
 @dataclass(frozen=True, slots=True)
@@ -585,7 +568,7 @@ class Runner:
             elif st.kind == _CHILD:
                 assert st.child is not None
                 self._step_node(st.child, sub)
-        k = (accel.loaded or accel.kernels()) if self._fused_draws else None
+        fused = self._fused_draws
         for s, sub in by_state:
             model = node.models[s]
             if model is None:
@@ -595,13 +578,13 @@ class Runner:
                 if len(sub) == 0:
                     continue
             x = self._feature_matrix(node, sub)
-            if k is not None and type(model) is TreeModel and x.shape[1] == model.n_features:
+            if fused and type(model) is TreeModel and x.shape[1] == model.n_features:
                 # finite features, tree, draws, sampling and "who moves" in one compiled call
                 m = len(sub)
                 out = self._moves
                 if len(out) < 2 * m:
                     out = self._moves = np.empty(2 * m, dtype=np.int64)
-                j = k.tree_moves(
+                j = _T.tree_moves(
                     x,
                     model.kinds,
                     model.feature,
@@ -621,7 +604,7 @@ class Runner:
                     if j:  # (copied: the buffer is the next call's)
                         self.transition(node, out[:j].copy(), out[m : m + j].copy())
                     continue
-            finite_features(x)  # (the numpy path, and toroidal values to wrap)
+            finite_features(x)  # (other models and contexts, and toroidal values to wrap)
             nxt = next_states(model, x, self.ctx.uniform(sub, node.stream + s))
             moving = nxt != s
             if moving.any():
@@ -734,18 +717,6 @@ class Runner:
         if have is None:  # resolved for every agent
             if idx is every:
                 return TargetValues(pos.copy(), ident.copy(), valid.copy())
-            k = accel.loaded
-            if (
-                k is not None
-                and type(idx) is np.ndarray
-                and idx.dtype == np.int64
-                and idx.ndim == 1
-            ):
-                # _take_target's kernel path inline: the commonest hit, no call more per target
-                m = len(idx)
-                tv = TargetValues(np.empty((m, 2)), np.empty(m, dtype=np.int64), np.empty(m, bool))
-                k.take_target(pos, ident, valid, idx, tv.pos, tv.ident, tv.valid)
-                return tv
             return _take_target(pos, ident, valid, idx)
         missing = idx[~have[idx]]
         if len(missing):

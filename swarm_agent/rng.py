@@ -17,6 +17,8 @@ from swarm_agent import accel
 
 __all__ = ["draw_base", "splitmix64", "stream_id", "tick_key", "uniform"]
 
+_K = accel.KernelSet("swarm_agent.rng_kernels")
+
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 _GOLD = np.uint64(0x9E3779B97F4A7C15)
@@ -62,9 +64,4 @@ def draw_base(seed: int, tick: int, stream: int) -> int:
 def uniform(seed: int, uid: np.ndarray, tick: int, stream: int) -> np.ndarray:
     """Uniform floats in [0, 1), one per entry of ``uid``, reproducible from the coordinates."""
     base = draw_base(seed, tick, stream)
-    k = accel.loaded or accel.kernels()
-    if k is not None:
-        return k.uniform(np.asarray(uid, dtype=np.uint64), np.uint64(base))
-    with np.errstate(over="ignore"):
-        z = splitmix64(np.asarray(uid, dtype=np.uint64) ^ np.uint64(base))
-    return (z >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
+    return _K.uniform(np.asarray(uid, dtype=np.uint64).reshape(-1), np.uint64(base))

@@ -21,17 +21,14 @@ import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from types import ModuleType
 
 import numpy as np
 
 from swarm_agent import accel
 from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.domains.robot import (
-    Percepts,
     RobotContext,
     closest_percept,
-    count_percepts,
 )
 from swarm_agent.errors import TargetError
 from swarm_agent.hardware import Action, PerceptFlag
@@ -42,6 +39,7 @@ from swarm_agent.targets import Scalar, TargetValues
 __all__ = ["MINING", "NO_TARGET_BEARING", "NO_TARGET_DISTANCE", "WANDER_STREAM", "Seen"]
 
 MINING = Registry("mining")
+_K = accel.KernelSet("swarm_agent.domains.mining_kernels")
 
 #: DistanceTo / RadiusError / ThreatDistance of a missing target: far beyond any world size.
 NO_TARGET_DISTANCE = 1e6
@@ -73,74 +71,40 @@ def _tv(targets: Mapping[str, TargetValues], name: str, k: int) -> TargetValues:
 
 
 def _rel(ctx: RobotContext, idx: np.ndarray, tv: TargetValues) -> tuple[np.ndarray, np.ndarray]:
-    """(k, 2) vector from each agent to its target (zeros where invalid) and (k,) distance."""
-    kern = accel.loaded or accel.kernels()
-    if kern is not None:
-        k = len(idx)
-        v, d = np.empty((k, 2)), np.empty(k)
-        kern.rel(tv.pos, tv.valid, ctx.frame.pos, np.asarray(idx, dtype=np.int64), v, d)
-        return v, d
-    v = np.where(tv.valid[:, None], tv.pos - ctx.frame.pos[idx], 0.0)
-    v = np.nan_to_num(v, nan=0.0, posinf=0.0, neginf=0.0)
-    return v, np.hypot(v[:, 0], v[:, 1])
+    """(k, 2) vector from each agent to its target (zeros where invalid or non-finite) and (k,)
+    distance."""
+    k = len(idx)
+    v, d = np.empty((k, 2)), np.empty(k)
+    _K.rel(tv.pos, tv.valid, ctx.frame.pos, np.asarray(idx, dtype=np.int64), v, d)
+    return v, d
 
 
 def _unit(v: np.ndarray, d: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
     """Unit vectors of v (rows with d == 0 get ``fallback``, default +x)."""
-    kern = accel.loaded or accel.kernels()
-    if kern is not None and v.dtype == np.float64:
-        has = fallback is not None
-        u = np.empty((len(d), 2))
-        kern.unit(v, d, fallback if has else v, has, u)
-        return u
-    u = np.zeros_like(v)
-    ok = d > 1e-12
-    u[ok] = v[ok] / d[ok, None]
-    if fallback is None:
-        u[~ok] = (1.0, 0.0)
-    else:
-        u[~ok] = fallback[~ok]
+    v = np.ascontiguousarray(v, dtype=np.float64)
+    has = fallback is not None
+    u = np.empty((len(d), 2))
+    _K.unit(v, np.asarray(d, dtype=np.float64), fallback if has else v, has, u)
     return u
 
 
 def _move(ctx: RobotContext, idx: np.ndarray, disp: np.ndarray) -> None:
     """Ask for displacement ``disp`` this tick, shortened to the agent's speed."""
-    kern = accel.loaded or accel.kernels()
-    if kern is not None and disp.dtype == np.float64:
-        kern.move(ctx.act.vel, np.asarray(idx, dtype=np.int64), disp, ctx.speed)
-        return
-    d = np.hypot(disp[:, 0], disp[:, 1])
-    sp = ctx.speed[idx]
-    scale = np.where(d > sp, sp / np.maximum(d, 1e-12), 1.0)
-    ctx.act.vel[idx] = disp * scale[:, None]
+    disp = np.asarray(disp, dtype=np.float64)
+    _K.move(ctx.act.vel, np.asarray(idx, dtype=np.int64), disp, ctx.speed)
 
 
 def _finite_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``np.nan_to_num(a - b)`` of (k, 2) arrays (nan_to_num is a dozen Python-level calls)."""
-    kern = accel.loaded or accel.kernels()
-    f8 = a.dtype == np.float64 and b.dtype == np.float64
-    if kern is not None and f8 and a.shape == b.shape and a.shape[1:] == (2,):
-        return kern.finite_diff(a, b)
-    return np.nan_to_num(a - b)
+    """``np.nan_to_num(a - b)`` of (k, 2) arrays."""
+    return _K.finite_diff(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
 
 
 def _angle(v: np.ndarray) -> np.ndarray:
-    # (``_wrap`` of the angle, inline: one Python-level call less)
-    a = np.asarray(np.arctan2(v[:, 1], v[:, 0]), dtype=np.float64)
-    return np.mod(a + math.pi, _TWO_PI) - math.pi
+    return _wrap(np.arctan2(v[:, 1], v[:, 0]))
 
 
 def _face(ctx: RobotContext, idx: np.ndarray, ok: np.ndarray, v: np.ndarray) -> None:
-    """``ctx.act.face[idx] = np.where(ok, _angle(v), nan)``: face along ``v`` where ``ok``.
-
-    With the kernels, numpy's ``arctan2`` then one call for the wrap, the choice and the
-    store (five numpy calls less).
-    """
-    kern = accel.loaded or accel.kernels()
-    if kern is not None and v.dtype == np.float64 and ctx.act.face.dtype == np.float64:
-        ang = np.arctan2(v[:, 1], v[:, 0])
-        kern.face_angles(ang, ok, np.asarray(idx, dtype=np.int64), ctx.act.face)
-        return
+    """``ctx.act.face[idx] = np.where(ok, _angle(v), nan)``: face along ``v`` where ``ok``."""
     ctx.act.face[idx] = np.where(ok, _angle(v), np.nan)
 
 
@@ -153,18 +117,13 @@ def _claim(
     code: Action,
 ) -> np.ndarray:
     """Action ``code`` on the target where it is valid and within ``radius`` (distance ``d``),
-    else none; returns where. With the kernels one call for the seven numpy ones below."""
-    kern = accel.loaded or accel.kernels()
-    if kern is not None and d.dtype == np.float64:
-        near = np.empty(len(idx), dtype=bool)
-        a = ctx.act
-        rows = np.asarray(idx, dtype=np.int64)
-        kern.claim(tv.valid, d, radius, rows, tv.ident, int(code), a.action, a.target, near)
-        return near
-    on = tv.valid & (d <= radius[idx])
-    ctx.act.action[idx] = np.where(on, int(code), int(Action.NONE))
-    ctx.act.target[idx] = np.where(on, tv.ident, -1)
-    return on
+    else none; returns where."""
+    near = np.empty(len(idx), dtype=bool)
+    a = ctx.act
+    rows = np.asarray(idx, dtype=np.int64)
+    d = np.asarray(d, dtype=np.float64)
+    _K.claim(tv.valid, d, radius, rows, tv.ident, int(code), a.action, a.target, near)
+    return near
 
 
 def _opt_bool(v: Scalar | None, name: str) -> bool | None:
@@ -222,27 +181,6 @@ class Seen:
             tab[row, [c for c in codes if 0 <= c < last]] = inside
         object.__setattr__(self, "table", tab)
 
-    def keep(self, t: np.ndarray, fl: np.ndarray, obs: np.ndarray) -> np.ndarray:
-        """Mask over percepts of types ``t`` and flags ``fl`` seen by observers of type ``obs``."""
-        m = _rule_mask(t, self.types)
-        if self.archer_types is not None:
-            m = np.where(obs == _ARCHER, _rule_mask(t, self.archer_types), m)
-        if self.must_set:
-            m &= (fl & self.must_set) == self.must_set
-        if self.must_clear:
-            m &= (fl & self.must_clear) == 0
-        return m
-
-
-def _rule_mask(t: np.ndarray, rule: TypeRule) -> np.ndarray:
-    inside, codes = rule
-    if not codes:
-        return np.full(len(t), not inside)
-    m = t == codes[0]
-    for c in codes[1:]:
-        m |= t == c
-    return m if inside else ~m
-
 
 @functools.lru_cache(maxsize=256)
 def _seen(
@@ -251,41 +189,30 @@ def _seen(
     return Seen(types, archer_types, must_set, must_clear)
 
 
-def seen_where(ctx: RobotContext, idx: np.ndarray, seen: Seen) -> tuple[Percepts, np.ndarray]:
-    """The observations of agents ``idx`` and the mask of those ``seen`` keeps."""
-    pc = ctx.percepts(idx)
-    f = ctx.frame
-    return pc, seen.keep(f.p_type[pc.flat], f.p_flags[pc.flat], f.type[idx][pc.seg])
-
-
 def _closest(ctx: RobotContext, idx: np.ndarray, seen: Seen) -> TargetValues:
     """Closest perceived object per agent among those ``seen`` keeps (ties: smaller id)."""
     idx = np.asarray(idx, dtype=np.int64)
     f = ctx.frame
-    kern = accel.loaded or accel.kernels()
-    if kern is not None:
-        k = len(idx)
-        tv = TargetValues(np.empty((k, 2)), np.empty(k, dtype=np.int64), np.empty(k, dtype=bool))
-        kern.closest_seen(
-            ctx.percept_offsets,
-            idx,
-            f.type,
-            f.p_type,
-            f.p_flags,
-            f.p_dist,
-            f.p_id,
-            seen.table,
-            seen.must_set,
-            seen.must_clear,
-            f.pos,
-            f.p_rel,
-            tv.pos,
-            tv.ident,
-            tv.valid,
-        )
-        return tv
-    pc, keep = seen_where(ctx, idx, seen)
-    return ctx.percept_targets(idx, closest_percept(f, pc, keep))
+    k = len(idx)
+    tv = TargetValues(np.empty((k, 2)), np.empty(k, dtype=np.int64), np.empty(k, dtype=bool))
+    _K.closest_seen(
+        ctx.percept_offsets,
+        idx,
+        f.type,
+        f.p_type,
+        f.p_flags,
+        f.p_dist,
+        f.p_id,
+        seen.table,
+        seen.must_set,
+        seen.must_clear,
+        f.pos,
+        f.p_rel,
+        tv.pos,
+        tv.ident,
+        tv.valid,
+    )
+    return tv
 
 
 def count_seen(
@@ -294,16 +221,9 @@ def count_seen(
     """(k,) how many percepts ``seen`` keeps per agent (within ``within`` if given)."""
     idx = np.asarray(idx, dtype=np.int64)
     f = ctx.frame
-    kern = accel.loaded or accel.kernels()
-    if kern is not None:
-        w = math.nan if within is None else float(within)
-        ms, mc = seen.must_set, seen.must_clear
-        args = (f.type, f.p_type, f.p_flags, f.p_dist, seen.table, ms, mc, w)
-        return kern.count_seen(ctx.percept_offsets, idx, *args)
-    pc, keep = seen_where(ctx, idx, seen)
-    if within is not None:
-        keep &= f.p_dist[pc.flat] <= float(within)
-    return count_percepts(pc, keep)
+    w = math.nan if within is None else float(within)
+    args = (f.type, f.p_type, f.p_flags, f.p_dist, seen.table, seen.must_set, seen.must_clear, w)
+    return _K.count_seen(ctx.percept_offsets, idx, *args)
 
 
 def _type_rule(ctx: RobotContext, type_: Scalar | None) -> TypeRule:
@@ -486,37 +406,27 @@ def wander(
     """Random walk: a new seeded heading every `period` ticks, turning back at the walls."""
     idx = np.asarray(idx, dtype=np.int64)
     per = max(1, int(period))
-    kern = accel.loaded or accel.kernels()
-    if kern is not None and ctx.world_size is not None:
-        d_idx = kern.wander_due(idx, ctx.tick, ctx.wander_next, ctx.wander_heading)
-        if len(d_idx):
-            ctx.wander_heading[d_idx] = ctx.uniform(d_idx, WANDER_STREAM) * _TWO_PI - math.pi
-            ctx.wander_next[d_idx] = ctx.tick + per
-        h = ctx.wander_heading[idx]
-        w, ht = ctx.world_size
-        u, flipped = kern.wander_walls(
-            np.cos(h), np.sin(h), ctx.frame.pos, idx, float(margin), w, ht, ctx.speed, ctx.act.vel
-        )
-        if flipped:
-            ctx.wander_heading[idx] = _angle(u)
-        return
-    due = (ctx.tick >= ctx.wander_next[idx]) | np.isnan(ctx.wander_heading[idx])
-    if due.any():
-        d_idx = idx[due]
+    d_idx = _K.wander_due(idx, ctx.tick, ctx.wander_next, ctx.wander_heading)
+    if len(d_idx):
         ctx.wander_heading[d_idx] = ctx.uniform(d_idx, WANDER_STREAM) * _TWO_PI - math.pi
         ctx.wander_next[d_idx] = ctx.tick + per
     h = ctx.wander_heading[idx]
-    u = np.stack([np.cos(h), np.sin(h)], axis=1)
-    if ctx.world_size is not None:
-        p = ctx.frame.pos[idx]
-        mg = float(margin)
-        lo = (p < mg) & (u < 0)
-        hi = (p > np.asarray(ctx.world_size) - mg) & (u > 0)
-        flip = lo | hi
-        if flip.any():
-            u = np.where(flip, -u, u)
-            ctx.wander_heading[idx] = _angle(u)
-    ctx.act.vel[idx] = u * ctx.speed[idx, None]
+    walls = ctx.world_size is not None
+    w, ht = ctx.world_size if walls else (0.0, 0.0)
+    u, flipped = _K.wander_walls(
+        np.cos(h),
+        np.sin(h),
+        ctx.frame.pos,
+        idx,
+        walls,
+        float(margin),
+        w,
+        ht,
+        ctx.speed,
+        ctx.act.vel,
+    )
+    if flipped:
+        ctx.wander_heading[idx] = _angle(u)
 
 
 @MINING.behavior("GoTo", params=("target",))
@@ -537,19 +447,18 @@ def move_away(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetVa
 
 def _approach(
     ctx: RobotContext,
-    kern: ModuleType,
     idx: np.ndarray,
     tv: TargetValues,
     distance: float,
     inside: float,
     code: int,
 ) -> None:
-    """Follow (``inside`` < 0) or Attack on the kernel path: one fused ``approach`` call for
-    the move, range test and action, then the facing angles from numpy's ``arctan2``."""
+    """Follow (``inside`` < 0) or Attack: the kernel moves, tests the range and sets the action,
+    then the agents face their targets where the kernel says so."""
     v, ok = np.empty((len(idx), 2)), np.empty(len(idx), dtype=bool)
     a = ctx.act
     rows = np.asarray(idx, dtype=np.int64)
-    kern.approach(
+    _K.approach(
         tv.pos,
         tv.valid,
         tv.ident,
@@ -574,15 +483,7 @@ def follow(
     ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], distance: Scalar = 20.0
 ) -> None:
     """Close in until within `distance` of the target, then hold and face it."""
-    tv = _tv(targets, "target", len(idx))
-    kern = accel.loaded or accel.kernels()
-    if kern is not None:  # one fused call for the dozen numpy calls below but the angles
-        _approach(ctx, kern, idx, tv, float(distance), -1.0, 0)
-        return
-    v, d = _rel(ctx, idx, tv)
-    gap = np.maximum(d - float(distance), 0.0)
-    _move(ctx, idx, _unit(v, d) * gap[:, None])
-    ctx.act.face[idx] = np.where(tv.valid & (gap == 0.0) & (d > 0), _angle(v), np.nan)
+    _approach(ctx, idx, _tv(targets, "target", len(idx)), float(distance), -1.0, 0)
 
 
 def _circle_point(v: np.ndarray, d: np.ndarray, radius: float) -> np.ndarray:
@@ -654,51 +555,30 @@ def face_away(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetVa
     ctx.act.face[idx] = np.where(tv.valid & (d > 0), _wrap(_angle(v) + math.pi), np.nan)
 
 
-def _guard_point(
-    ctx: RobotContext, idx: np.ndarray, tv: TargetValues, th: TargetValues, dist: float, sign: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Displacement to the point `dist` from the target towards (+1) / away from (-1) the threat.
-
-    Without a threat the point is `dist` from the target on the agent's side (plain following).
-    """
-    v, d = _rel(ctx, idx, tv)  # self -> target
-    tt = _finite_diff(th.pos, tv.pos) * sign  # target -> threat (or away)
-    tt_d = np.hypot(tt[:, 0], tt[:, 1])
-    both = tv.valid & th.valid & (tt_d > 1e-12)
-    side = np.where(both[:, None], _unit(tt, tt_d), -_unit(v, d))
-    return (v + side * dist) * tv.valid[:, None], v
-
-
 def _guard(
     ctx: RobotContext, idx: np.ndarray, tv: TargetValues, th: TargetValues, dist: float, sign: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Move to :func:`_guard_point`'s point; returns (self -> target vectors, their lengths).
-
-    With the kernels, one fused call (rel, the point, the move: a dozen numpy calls less).
-    """
-    kern = accel.loaded or accel.kernels()
-    if kern is not None:
-        k = len(idx)
-        v, d = np.empty((k, 2)), np.empty(k)
-        rows = np.asarray(idx, dtype=np.int64)
-        kern.guard(
-            tv.pos,
-            tv.valid,
-            th.pos,
-            th.valid,
-            ctx.frame.pos,
-            rows,
-            dist,
-            sign,
-            ctx.act.vel,
-            ctx.speed,
-            v,
-            d,
-        )
-        return v, d
-    disp, v = _guard_point(ctx, idx, tv, th, dist, sign)
-    _move(ctx, idx, disp)
-    return v, np.hypot(v[:, 0], v[:, 1])
+    """Move to the point ``dist`` from the target towards (+1) / away from (-1) the threat (on
+    the agent's own side of the target without a threat); returns (self -> target vectors,
+    their lengths)."""
+    k = len(idx)
+    v, d = np.empty((k, 2)), np.empty(k)
+    rows = np.asarray(idx, dtype=np.int64)
+    _K.guard(
+        tv.pos,
+        tv.valid,
+        th.pos,
+        th.valid,
+        ctx.frame.pos,
+        rows,
+        dist,
+        sign,
+        ctx.act.vel,
+        ctx.speed,
+        v,
+        d,
+    )
+    return v, d
 
 
 @MINING.behavior("KeepBetween", params=("target", "threat"), args=("distance",))
@@ -738,20 +618,8 @@ def shield(
 @MINING.behavior("Attack", params=("target",))
 def attack(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> None:
     """Attack the target when in range (standing, facing it); otherwise close in."""
-    tv = _tv(targets, "target", len(idx))
-    kern = accel.loaded or accel.kernels()
-    if kern is not None:  # one fused call for the numpy calls below but the angles
-        _approach(ctx, kern, idx, tv, 0.0, 0.8, int(Action.ATTACK))
-        return
-    v, d = _rel(ctx, idx, tv)
-    rng_ = ctx.attack_range[idx]
-    inr = tv.valid & (d <= rng_)
-    # approach to a little inside the range so small target motion keeps it in range
-    gap = np.where(inr, 0.0, np.maximum(d - 0.8 * rng_, 0.0))
-    _move(ctx, idx, _unit(v, d) * gap[:, None])
-    ctx.act.face[idx] = np.where(inr & (d > 0), _angle(v), np.nan)
-    ctx.act.action[idx] = np.where(inr, int(Action.ATTACK), int(Action.NONE))
-    ctx.act.target[idx] = np.where(inr, tv.ident, -1)
+    # out of range it closes in to a little inside the range, so small target motion keeps it in
+    _approach(ctx, idx, _tv(targets, "target", len(idx)), 0.0, 0.8, int(Action.ATTACK))
 
 
 @MINING.behavior("Attach", params=("target",))

@@ -41,6 +41,8 @@ from swarm_agent.targets import Scalar, TargetValues
 
 __all__: list[str] = []
 
+_K = accel.KernelSet("swarm_agent.domains.mining_kernels")
+
 _MINED_ORE = _seen((True, (_ORE,)), None, int(PerceptFlag.MINED))
 
 
@@ -67,25 +69,21 @@ def _b(x: np.ndarray) -> np.ndarray:
 
 def _target_distance(
     ctx: RobotContext, idx: np.ndarray, tv: TargetValues, radius: float | None
-) -> np.ndarray | None:
-    """The kernel for ``where(valid, d, none)`` / ``where(valid, |d - radius|, none)`` of
-    :func:`_dist`'s distances (None: take the numpy path)."""
-    kern = accel.loaded or accel.kernels()
-    if kern is None:
-        return None
+) -> np.ndarray:
+    """``where(valid, d, none)`` / ``where(valid, |d - radius|, none)`` of :func:`_dist`'s
+    distances."""
     r = 0.0 if radius is None else radius
     idx = np.asarray(idx, dtype=np.int64)
     pos = ctx.frame.pos
     out = np.empty(len(idx))
-    kern.target_distance(tv.pos, tv.valid, pos, idx, r, radius is not None, NO_TARGET_DISTANCE, out)
+    _K.target_distance(tv.pos, tv.valid, pos, idx, r, radius is not None, NO_TARGET_DISTANCE, out)
     return out
 
 
 @MINING.feature("DistanceTo", params=("target",))
 def distance_to(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
     """Distance to the target (1e6 when there is none)."""
-    d = _target_distance(ctx, idx, _tv(targets, "target", len(idx)), None)
-    return d if d is not None else _dist(ctx, idx, targets)[2]
+    return _target_distance(ctx, idx, _tv(targets, "target", len(idx)), None)
 
 
 @MINING.feature("BearingTo", kind=FeatureKind.TOROIDAL, params=("target",))
@@ -126,11 +124,7 @@ def radius_error(
     ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], radius: Scalar = 50.0
 ):
     """|distance to target - radius| (1e6 when there is no target)."""
-    e = _target_distance(ctx, idx, _tv(targets, "target", len(idx)), float(radius))
-    if e is not None:
-        return e
-    tv, _, d = _dist(ctx, idx, targets)
-    return np.where(tv.valid, np.abs(d - float(radius)), NO_TARGET_DISTANCE)
+    return _target_distance(ctx, idx, _tv(targets, "target", len(idx)), float(radius))
 
 
 @MINING.feature("FacingAwayError", params=("target",), args=("scale",))

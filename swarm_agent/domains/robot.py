@@ -34,6 +34,8 @@ from swarm_agent.errors import TargetError
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
 from swarm_agent.targets import SELECT_MODES, TargetValues
 
+_K = accel.KernelSet("swarm_agent.domains.robot_kernels")
+
 __all__ = [
     "HierResolver",
     "Lookup",
@@ -110,33 +112,15 @@ class Percepts:
 def seg_argmin(seg: np.ndarray, key: np.ndarray, tie: np.ndarray, k: int) -> np.ndarray:
     """Per segment 0..k-1, the entry index with the smallest ``key`` (ties: smallest ``tie``).
 
-    ``seg`` must be ascending (entries of one agent contiguous); -1 for segments with no entry.
-    Linear time (``np.minimum.reduceat``), no sort.
+    ``seg`` must be ascending (entries of one agent contiguous); -1 for segments with no entry
+    and for segments holding a NaN key. Linear time, no sort.
     """
-    kern = accel.loaded or accel.kernels()
-    if kern is not None and key.dtype == np.float64 and tie.dtype == np.int64:
-        return kern.seg_argmin(seg, key, tie, k)
-    out = np.full(k, -1, dtype=np.int64)
-    if seg.size == 0:
-        return out
-    starts = np.flatnonzero(_run_starts(seg))
-    counts = np.diff(starts, append=len(seg))
-    at_min = key == np.repeat(np.minimum.reduceat(key, starts), counts)
-    t = np.where(at_min, tie, np.iinfo(np.int64).max)
-    hit = np.flatnonzero(at_min & (t == np.repeat(np.minimum.reduceat(t, starts), counts)))
-    hs = seg[hit]
-    first = _run_starts(hs)
-    out[hs[first]] = hit[first]
-    return out
-
-
-def _run_starts(a: np.ndarray) -> np.ndarray:
-    """Boolean mask of the entries that start a run of equal values (``np.r_`` is slow)."""
-    m = np.empty(len(a), dtype=bool)
-    if len(a):
-        m[0] = True
-        np.not_equal(a[1:], a[:-1], out=m[1:])
-    return m
+    return _K.seg_argmin(
+        np.asarray(seg, dtype=np.int64),
+        np.asarray(key, dtype=np.float64),
+        np.asarray(tie, dtype=np.int64),
+        int(k),
+    )
 
 
 def select_among(
@@ -148,15 +132,14 @@ def select_among(
     ``first`` (first candidate) or ``centroid`` (mean position, ident -1).
     """
     k = len(my_pos)
-    kern = accel.loaded or accel.kernels()
-    if (
-        kern is not None
-        and ids.size
-        and select in ("closest", "farthest")
-        and pos.dtype == np.float64
-        and ids.dtype == np.int64
-    ):
-        near = kern.select_nearest(ids, seg, pos, my_pos, select == "farthest")
+    if select in ("closest", "farthest"):
+        near = _K.select_nearest(
+            np.asarray(ids, dtype=np.int64),
+            np.asarray(seg, dtype=np.int64),
+            np.asarray(pos, dtype=np.float64).reshape(-1, 2),
+            np.asarray(my_pos, dtype=np.float64).reshape(-1, 2),
+            select == "farthest",
+        )
         return TargetValues(*near)
     tv = TargetValues.empty(k)
     if ids.size == 0:
@@ -169,12 +152,7 @@ def select_among(
         tv.pos[ok] = sums[ok] / cnt[ok, None]
         tv.valid[ok] = True
         return tv
-    if select == "first":
-        key = np.arange(len(ids), dtype=np.float64)
-    else:
-        rel = pos - my_pos[seg]
-        d = np.hypot(rel[:, 0], rel[:, 1])
-        key = d if select == "closest" else -d
+    key = np.arange(len(ids), dtype=np.float64)  # "first"
     pick = seg_argmin(seg, key, ids, k)
     ok = pick >= 0
     pick = pick[ok]
@@ -192,15 +170,10 @@ def closest_percept(
     ``keep`` and ``key`` are (m,) over ``pc.flat``; ``key`` defaults to the percept distance.
     Ties go to the smaller world id, so the choice never depends on the order of observations.
     """
-    kern = accel.loaded or accel.kernels()
-    if kern is not None and keep.dtype == np.bool_:
-        by_percept = key is None
-        kv = frame.p_dist if by_percept else np.asarray(key, dtype=np.float64)
-        return kern.closest_kept(pc.flat, pc.seg, keep, kv, by_percept, frame.p_id, pc.k)
-    sel = pc.flat[keep]
-    d = frame.p_dist[sel] if key is None else np.asarray(key, dtype=np.float64)[keep]
-    pick = seg_argmin(pc.seg[keep], d, frame.p_id[sel], pc.k)
-    return np.where(pick >= 0, sel[np.maximum(pick, 0)] if sel.size else -1, -1)
+    by_percept = key is None
+    kv = frame.p_dist if by_percept else np.asarray(key, dtype=np.float64)
+    keep = np.asarray(keep, dtype=np.bool_)
+    return _K.closest_kept(pc.flat, pc.seg, keep, kv, by_percept, frame.p_id, pc.k)
 
 
 def count_percepts(pc: Percepts, keep: np.ndarray) -> np.ndarray:
@@ -333,33 +306,14 @@ class RobotContext(BatchContext):
     def percepts(self, idx: np.ndarray) -> Percepts:
         """The observations of agents ``idx`` as flat percept indices with batch segments."""
         idx = np.asarray(idx, dtype=np.int64)
-        kern = accel.loaded or accel.kernels()
-        if kern is not None:
-            return Percepts(len(idx), *kern.csr_gather(self._off, idx))
-        starts = self._off[idx]
-        lens = self._off[idx + 1] - starts
-        total = int(lens.sum())
-        seg = np.repeat(np.arange(len(idx), dtype=np.int64), lens)
-        # flat = start of the agent's run + position within the run
-        run_start = np.cumsum(lens) - lens
-        flat = np.arange(total, dtype=np.int64) - np.repeat(run_start - starts, lens)
-        return Percepts(len(idx), flat, seg)
+        return Percepts(len(idx), *_K.csr_gather(self._off, idx))
 
     def percept_targets(self, idx: np.ndarray, best: np.ndarray) -> TargetValues:
         """TargetValues of chosen percepts (``best`` from :func:`closest_percept`, -1 = none)."""
-        kern = accel.loaded or accel.kernels()
-        if kern is not None:
-            f = self.frame
-            idx = np.asarray(idx, dtype=np.int64)
-            return TargetValues(*kern.percept_targets(best, idx, f.pos, f.p_rel, f.p_id))
-        tv = TargetValues.empty(len(idx))
-        ok = best >= 0
-        if ok.any():
-            b = best[ok]
-            tv.pos[ok] = self.frame.pos[np.asarray(idx)[ok]] + self.frame.p_rel[b]
-            tv.ident[ok] = self.frame.p_id[b]
-            tv.valid[ok] = True
-        return tv
+        f = self.frame
+        idx = np.asarray(idx, dtype=np.int64)
+        best = np.asarray(best, dtype=np.int64)
+        return TargetValues(*_K.percept_targets(best, idx, f.pos, f.p_rel, f.p_id))
 
     # -- hierarchy context ------------------------------------------------------------------
     def hier_members(
@@ -374,14 +328,15 @@ class RobotContext(BatchContext):
         empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)))
         if self.hier_resolver is None or len(idx) == 0:
             return empty
-        kern = accel.loaded or accel.kernels()
         csr = getattr(self.hier_resolver, "csr", None)
         if csr is not None:  # every row's ids as (offsets, ids): gather instead of listing
             off, flat = csr(level, subpath)
-            if kern is not None and self.lookup is None:
+            if self.lookup is None:  # batch mode: the frame's own rows
+                off = np.asarray(off, dtype=np.int64)
+                flat = np.asarray(flat, dtype=np.int64)
                 order, sorted_ids = self._ids_sorted()
                 f = self.frame
-                return kern.hier_keep_csr(off, flat, idx, f.ids, sorted_ids, order, f.pos)
+                return _K.hier_keep_csr(off, flat, idx, f.ids, sorted_ids, order, f.pos)
             starts = off[idx]
             lens = off[idx + 1] - starts
             total = int(lens.sum())
@@ -399,10 +354,11 @@ class RobotContext(BatchContext):
             if lens.sum() == 0:
                 return empty
             ids = np.concatenate(lists).astype(np.int64, copy=False).ravel()
-        if kern is not None and self.lookup is None and len(ids) == lens.sum():
+        if self.lookup is None and len(ids) == lens.sum():  # batch mode: the frame's own rows
             order, sorted_ids = self._ids_sorted()
             f = self.frame
-            return kern.hier_keep(ids, lens, idx, f.ids, sorted_ids, order, f.pos)
+            return _K.hier_keep(ids, lens, idx, f.ids, sorted_ids, order, f.pos)
+        # a lookup (distributed: the states other agents publish)
         seg = np.repeat(np.arange(len(idx), dtype=np.int64), lens)
         pos, valid = (self.lookup or self.frame_lookup)(ids)
         pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)

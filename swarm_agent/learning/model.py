@@ -37,6 +37,7 @@ __all__ = [
 MAX_CLASSES = 1024
 MAX_FEATURES = 1024
 
+_T = accel.KernelSet("swarm_agent.learning.tree_kernels")
 _TWO_PI = 2.0 * math.pi
 
 
@@ -114,14 +115,8 @@ def sample_classes(proba: np.ndarray, u: np.ndarray) -> np.ndarray:
         raise ModelError(f"proba: expected shape (m, k>=1), got {p.shape}")
     if uu.shape != (p.shape[0],):
         raise ModelError(f"u: expected shape ({p.shape[0]},), got {uu.shape}")
-    k = accel.loaded or accel.kernels()
-    if k is not None:
-        return k.sample_classes(p, uu)
-    cdf = np.cumsum(p, axis=1)
-    target = uu * cdf[:, -1]
-    idx = np.count_nonzero(cdf <= target[:, None], axis=1)
-    # Only reachable for u >= 1 or an all-zero row: stay on a valid index rather than overflow.
-    return np.minimum(idx, p.shape[1] - 1).astype(np.int64)
+    # (the count is capped at k - 1: u >= 1 or an all-zero row stays on a valid index)
+    return _T.sample_classes(np.ascontiguousarray(p), np.ascontiguousarray(uu))
 
 
 def next_states(model: Model, X: np.ndarray, u: np.ndarray) -> np.ndarray:

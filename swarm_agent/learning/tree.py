@@ -39,11 +39,12 @@ from swarm_agent.learning.model import (
     _int_array,
     _int_scalar,
     _kinds_array,
-    sample_classes,
     wrap_angle,
 )
 
 __all__ = ["MAX_ARC_GAPS", "MAX_NODES", "TreeModel", "fit_tree"]
+
+_T = accel.KernelSet("swarm_agent.learning.tree_kernels")
 
 #: Cap on nodes, both when fitting and when decoding a document.
 MAX_NODES = 100_000
@@ -102,51 +103,25 @@ class TreeModel:
 
     def sample_next(self, X: np.ndarray, u: np.ndarray) -> np.ndarray:
         """``sample_classes(self.predict_proba(X), u)``, bit for bit, without the gather."""
-        k = accel.loaded or accel.kernels()
-        if k is None:
-            return sample_classes(self.predict_proba(X), u)
         leaves = self.leaves(X)
         uu = np.asarray(u, dtype=np.float64)
         if uu.shape != leaves.shape:
             raise ModelError(f"u: expected shape ({leaves.shape[0]},), got {uu.shape}")
-        return k.sample_leaves(leaves, self.cdf, uu)
+        return _T.sample_leaves(leaves, self.cdf, uu)
 
     def leaves(self, X: np.ndarray) -> np.ndarray:
         """(m,) index of the leaf each row of X (m, n_features) reaches; NaN goes right."""
-        Xa = np.asarray(X, dtype=np.float64)
+        Xa = np.ascontiguousarray(X, dtype=np.float64)
         if Xa.ndim != 2 or Xa.shape[1] != self.n_features:
             raise ModelError(f"X: expected shape (m, {self.n_features}), got {Xa.shape}")
-        k = accel.loaded or accel.kernels()
-        if k is not None:
-            args = (self.kinds, self.feature, self.threshold, self.threshold2, self.left)
-            leaves, ok = k.tree_leaves(Xa, *args, self.right)
-            if ok:
-                return leaves
-            Xa = Xa.copy()
-            tor = np.flatnonzero(self.kinds == _TOR)
-            Xa[:, tor] = wrap_angle(Xa[:, tor])
-            return k.tree_leaves(Xa, *args, self.right)[0]
+        args = (self.kinds, self.feature, self.threshold, self.threshold2, self.left)
+        leaves, ok = _T.tree_leaves(Xa, *args, self.right)
+        if ok:
+            return leaves
+        Xa = Xa.copy()
         tor = np.flatnonzero(self.kinds == _TOR)
-        if tor.size:
-            Xa = Xa.copy()
-            Xa[:, tor] = wrap_angle(Xa[:, tor])
-        node = np.zeros(Xa.shape[0], dtype=np.int64)
-        rows = np.arange(Xa.shape[0])
-        # One pass per tree level over the rows still at internal nodes, never one per row.
-        for _ in range(self.depth):
-            internal = self.feature[node] >= 0
-            rows = rows[internal[rows]] if rows.size else rows
-            if rows.size == 0:
-                break
-            nd = node[rows]
-            f = self.feature[nd]
-            x = Xa[rows, f]
-            t, t2 = self.threshold[nd], self.threshold2[nd]
-            kind = self.kinds[f]
-            arc = np.where(t <= t2, (x >= t) & (x < t2), (x >= t) | (x < t2))
-            passed = np.where(kind == _CONT, x <= t, np.where(kind == _CAT, x == t, arc))
-            node[rows] = np.where(passed, self.left[nd], self.right[nd])
-        return node
+        Xa[:, tor] = wrap_angle(Xa[:, tor])
+        return _T.tree_leaves(Xa, *args, self.right)[0]
 
     def to_arrays(self) -> dict[str, Any]:
         """Plain msgpack/JSON-able dict; `from_arrays` rebuilds an identical model."""

@@ -29,6 +29,9 @@ from swarm_agent.learning.model import FeatureKind
 from swarm_agent.targets import TargetRef, ground
 from swarm_agent.training import TrainingSession
 
+# every test here on both kernel paths (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("kernel_path")
+
 
 def _reference(values: np.ndarray, seg: np.ndarray, n: int, agg: str) -> np.ndarray:
     out = np.zeros(n)

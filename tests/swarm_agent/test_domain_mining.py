@@ -17,6 +17,9 @@ from swarm_agent.learning.model import FeatureKind
 from swarm_agent.registry import Registry
 from swarm_agent.targets import TargetValues
 
+# every test here on both kernel paths (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("kernel_path")
+
 ORE, ARCHER, INF, EXC = int(ObjType.ORE), int(ObjType.ARCHER), int(ObjType.INFANTRY), 2
 MINED, ATT, DIS, FRIEND = (
     int(PerceptFlag.MINED),

@@ -17,6 +17,9 @@ from swarm_agent.registry import AtomicBehavior, Registry
 from swarm_agent.targets import Scalar, TargetValues, ground, param
 from swarm_agent.training import fit_hfa
 
+# every test here on both kernel paths (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("kernel_path")
+
 CAT, CONT = FeatureKind.CATEGORICAL, FeatureKind.CONTINUOUS
 
 # -- a 1-D test world ------------------------------------------------------------------------

@@ -1,14 +1,16 @@
-"""The engine's compiled kernels (swarm_agent._kernels) against the numpy code they replace.
+"""The kernels (``*_kernels.py``, see swarm_agent.accel) on their two paths.
 
-Every check runs the same public call twice, once on the numpy path and once on the compiled
-one (``accel.force``), and requires bit-identical results: a batch run (kernels) and a robot
-process (numpy) must produce the same trajectory.
+Every check runs the same public call twice, once on the python path and once on the compiled
+one (``accel.force``), and requires bit-identical results: a batch run (compiled) and a robot
+process (python) must produce the same trajectory. Where an independent reference exists
+(numpy's ``nan_to_num``, the model's ``sample_classes``, a plain loop) the result is checked
+against it too.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -34,19 +36,16 @@ from swarm_agent.targets import TargetValues
 SEEDS = st.integers(0, 2**32 - 1)
 
 
-@pytest.fixture(autouse=True)
-def _auto_mode() -> Iterator[None]:
-    yield
-    accel.force(None)
+_ENGINE = accel.KernelSet("swarm_agent.engine_kernels")
 
 
 def both(fn: Callable[[], Any]) -> tuple[Any, Any]:
-    """``fn()`` on the numpy path, then on the compiled path."""
+    """``fn()`` on the python path, then on the compiled path."""
     accel.force(False)
-    assert accel.kernels() is None
+    assert not _ENGINE.is_compiled
     a = fn()
     accel.force(True)
-    assert accel.kernels() is not None
+    assert _ENGINE.is_compiled
     b = fn()
     return a, b
 
@@ -353,7 +352,7 @@ def test_finite_diff(seed, k):
 @settings(max_examples=40, deadline=None)
 @given(SEEDS, st.integers(0, 12))
 def test_face_angles(seed, k):
-    """The facing kernel's wrap is numpy's float remainder, bit for bit (edge values too)."""
+    """Facing is numpy's arctan2 wrapped by numpy's float remainder (edge values too)."""
     from swarm_agent.domains.mining import _face
 
     g = np.random.default_rng(seed)
@@ -370,25 +369,21 @@ def test_face_angles(seed, k):
 
     with np.errstate(all="ignore"):
         x, y = both(run)
+        want = np.where(
+            ok, np.mod(np.arctan2(v[:, 1], v[:, 0]) + math.pi, 2 * math.pi) - math.pi, 0
+        )
     assert_same(x, y)
-    a = g.uniform(-1e3, 1e3, 2000)
-    face = np.empty(len(a))
-    accel.force(True)
-    try:
-        accel.kernels().face_angles(a, np.ones(len(a), dtype=bool), np.arange(len(a)), face)
-    finally:
-        accel.force(None)
-    assert np.array_equal(
-        face.view(np.int64), (np.mod(a + math.pi, 2 * math.pi) - math.pi).view(np.int64)
-    )
+    assert_same(x[idx][ok], want[ok])
+    assert np.isnan(x[idx][~ok]).all()
 
 
 # -- mining percept filters ------------------------------------------------------------------
 def test_kernel_codes_mirror_the_enums():
-    from swarm_agent import _kernels
+    from swarm_agent.domains import mining_kernels
+    from swarm_agent.learning import tree_kernels
 
-    assert _kernels._ARCHER == ObjType.ARCHER
-    assert (_kernels._CAT, _kernels._CONT, _kernels._TOR) == tuple(FeatureKind)
+    assert mining_kernels._ARCHER == ObjType.ARCHER
+    assert (tree_kernels._CAT, tree_kernels._CONT, tree_kernels._TOR) == tuple(FeatureKind)
 
 
 RULES = st.tuples(st.booleans(), st.lists(st.integers(0, 6), max_size=3).map(tuple))

@@ -11,6 +11,9 @@ from swarm_agent.domains.robot import RobotContext, closest_percept, count_perce
 from swarm_agent.errors import TargetError
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
 
+# every test here on both kernel paths (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("kernel_path")
+
 
 def four_agents() -> RobotContext:
     # ids out of row order on purpose, so id -> row mapping is exercised

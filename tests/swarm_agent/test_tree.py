@@ -23,6 +23,9 @@ from swarm_agent.learning import (
     wrap_angle,
 )
 
+# every test here on both kernel paths (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("kernel_path")
+
 CAT, CONT, TOR = FeatureKind.CATEGORICAL, FeatureKind.CONTINUOUS, FeatureKind.TOROIDAL
 
 
