@@ -325,7 +325,11 @@ def _group_feature(
     return aggregate(np.asarray(vals, dtype=np.float64), seg, len(idx), agg)
 
 
-@CONTROLLER_BASE.feature("Composite", passthrough=True)
+def _composite_columns(spec: FeatureSpec) -> tuple[str, ...]:
+    return _composite_args(spec)[0]
+
+
+@CONTROLLER_BASE.feature("Composite", columns=_composite_columns)
 def _composite_feature(
     ctx: ControllerContext, idx: np.ndarray, *, spec: FeatureSpec, cols: Mapping[str, np.ndarray]
 ) -> np.ndarray:

@@ -237,10 +237,9 @@ def _fixed(node: Node, col: int, labels: list[str]) -> bool:
     f = node.features[col]
     if f.builtin or f.fdef is None:
         return False
-    if f.fdef.name != "Composite":
+    if f.fdef.columns is None:
         return True
-    of = dict(f.spec.args).get("of", ())
-    deps = (of,) if isinstance(of, str) else tuple(of)
+    deps = f.fdef.columns(f.spec)
     return all(
         d in labels and labels.index(d) < col and _fixed(node, labels.index(d), labels)
         for d in deps

@@ -779,7 +779,7 @@ class Runner:
                 tvs = self._targets(f.targets, idx) if f.targets else {}
                 v = fdef.fn(self.ctx, idx, tvs, **f.args)
             return np.asarray(v, dtype=np.float64)
-        if fdef.passthrough and fdef.name == "Composite":  # reads this node's columns: not cached
+        if fdef.columns is not None:  # depends on this node's other columns: never shared
             return np.asarray(fdef.fn(self.ctx, idx, spec=f.spec, cols=cols), np.float64)
         cache = self._cache
         if cache.tick == self.ctx.tick:

@@ -145,6 +145,11 @@ class FeatureDef:
     #: ``fn(ctx, idx, spec=FeatureSpec, cols={label: values so far})`` (group and composite
     #: features of controllers, whose bindings are meant for subordinates).
     passthrough: bool = False
+    #: For a feature computed from other columns of the node asking (``cols``; a controller's
+    #: composite of its own features): ``columns(spec)`` names them. Such a value depends on
+    #: the node, not only on the tick's inputs, so the engine never shares it between nodes
+    #: through its per-tick memo. None: the feature reads no column.
+    columns: Callable[[Any], tuple[str, ...]] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -204,15 +209,24 @@ class Registry:
         params: tuple[str, ...] = (),
         args: tuple[str, ...] = (),
         passthrough: bool = False,
+        columns: Callable[[Any], tuple[str, ...]] | None = None,
     ) -> Callable[[FeatureFn], FeatureFn]:
-        """Decorator registering a feature function."""
+        """Decorator registering a feature function (``columns`` implies ``passthrough``; see
+        :class:`FeatureDef`)."""
 
         def deco(fn: FeatureFn) -> FeatureFn:
             if name in self.features:
                 raise RegistryError(f"{self.name}: feature {name!r} registered twice")
             doc = (fn.__doc__ or "").strip().split("\n")[0]
             self.features[name] = FeatureDef(
-                name, fn, FeatureKind(kind), params, args, doc, passthrough
+                name,
+                fn,
+                FeatureKind(kind),
+                params,
+                args,
+                doc,
+                passthrough or columns is not None,
+                columns,
             )
             return fn
 

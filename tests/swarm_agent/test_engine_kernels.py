@@ -22,7 +22,8 @@ from test_domain_mining import EXAMPLES, random_mining_context
 from controller_host.controllers import AGGREGATORS, ControllerContext, aggregate
 from swarm_agent import accel, rng
 from swarm_agent.context import BatchContext
-from swarm_agent.domains.mining import MINING, Seen, _closest, count_seen
+from swarm_agent.domains.mining import MINING, Seen, count_seen
+from swarm_agent.domains.mining.common import _closest
 from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.domains.robot import Percepts, closest_percept, seg_argmin, select_among
 from swarm_agent.engine import Runner, finite_features, group_by, groups, groups_at
@@ -336,7 +337,7 @@ def test_member_rows_for_everyone_are_kept_read_only_until_set_members():
 @settings(max_examples=40, deadline=None)
 @given(SEEDS, st.integers(0, 12))
 def test_finite_diff(seed, k):
-    from swarm_agent.domains.mining import _finite_diff
+    from swarm_agent.domains.mining.common import _finite_diff
 
     g = np.random.default_rng(seed)
     special = [0.0, -0.0, 1.0, 1e308, -1e308, np.nan, np.inf, -np.inf]
@@ -353,7 +354,7 @@ def test_finite_diff(seed, k):
 @given(SEEDS, st.integers(0, 12))
 def test_face_angles(seed, k):
     """Facing is numpy's arctan2 wrapped by numpy's float remainder (edge values too)."""
-    from swarm_agent.domains.mining import _face
+    from swarm_agent.domains.mining.common import _face
 
     g = np.random.default_rng(seed)
     special = [0.0, -0.0, 1e-300, -1e-300, 1e308, -1e308, np.nan, np.inf, -np.inf]
@@ -379,7 +380,7 @@ def test_face_angles(seed, k):
 
 # -- mining percept filters ------------------------------------------------------------------
 def test_kernel_codes_mirror_the_enums():
-    from swarm_agent.domains import mining_kernels
+    from swarm_agent.domains.mining import kernels as mining_kernels
     from swarm_agent.learning import tree_kernels
 
     assert mining_kernels._ARCHER == ObjType.ARCHER

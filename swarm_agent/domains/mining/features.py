@@ -1,6 +1,6 @@
 """Features of the mining agents (the vocabulary's third part; see :mod:`.mining`).
 
-Registered into :data:`swarm_agent.domains.mining.MINING` when that module is imported.
+Registered into :data:`swarm_agent.domains.mining.MINING` when the package is imported.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from swarm_agent import accel
-from swarm_agent.domains.mining import (
+from swarm_agent.domains.mining.common import (
     _ORE,
     _TWO_PI,
     MINING,
@@ -26,10 +26,9 @@ from swarm_agent.domains.mining import (
     _tv,
     _type_rule,
     _wrap,
-    attached_ore,
-    closest_threat,
     count_seen,
 )
+from swarm_agent.domains.mining.targets import attached_ore, closest_threat
 from swarm_agent.domains.robot import (
     RobotContext,
     closest_percept,
@@ -41,7 +40,7 @@ from swarm_agent.targets import Scalar, TargetValues
 
 __all__: list[str] = []
 
-_K = accel.KernelSet("swarm_agent.domains.mining_kernels")
+_K = accel.KernelSet("swarm_agent.domains.mining.kernels")
 
 _MINED_ORE = _seen((True, (_ORE,)), None, int(PerceptFlag.MINED))
 
