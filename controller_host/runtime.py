@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from controller_host.controllers import ControllerContext, ControllerRegistry, Subordinates
-from swarm_agent.engine import Node, Runner, _TickCache, groups
+from swarm_agent.engine import Node, Runner, groups
 from swarm_agent.errors import HFAError
 from swarm_agent.hfa import FeatureSpec
 from swarm_agent.hierarchy_path import HierarchyView, controller_id, iter_nodes
@@ -31,7 +31,6 @@ class AgentRunnerSource:
 
     def __init__(self, runner: Runner) -> None:
         self.runner = runner
-        self.cache = _TickCache()
 
     def feature(self, rows: np.ndarray, spec: FeatureSpec) -> np.ndarray:
         if spec.name == "@behavior":
@@ -41,13 +40,7 @@ class AgentRunnerSource:
         if spec.name in ("@done", "@failed"):
             return self.runner.feature_values(spec, rows)
         # Controllers read agents' features before the agents step: the tick's inputs only.
-        return self.cache.get(
-            spec,
-            self.runner.ctx.tick,
-            self.runner.ctx.n,
-            rows,
-            lambda r: self.runner.feature_values(spec, r),
-        )
+        return self.runner.feature_values(spec, rows, memo=True)
 
     def command(self, rows: np.ndarray, behavior: str, bindings: Mapping[str, TargetRef]) -> None:
         self.runner.command(rows, behavior, bindings)

@@ -30,16 +30,16 @@ from swarm_agent.errors import HFAError, RegistryError, TargetError
 from swarm_agent.hfa import BUILTIN_FEATURES, DONE, FAILED, HFA, FeatureSpec, StateSpec
 from swarm_agent.learning.model import Model, model_from_arrays, next_states
 from swarm_agent.learning.tree import TreeModel
-from swarm_agent.registry import AtomicBehavior, FeatureDef, FunctionBehavior, Registry
+from swarm_agent.registry import AtomicBehavior, FeatureDef, Registry
 from swarm_agent.targets import TargetRef, TargetValues
 
 __all__ = ["BehaviorSource", "Node", "Runner", "everyone", "group_by", "groups"]
 
 _ATOMIC, _CHILD, _IDLE, _DONE, _FAILED = range(5)
 MAX_DEPTH = 16
-#: Up to this many agents, a per-tick cache miss computes a target or feature for every agent
-#: at once: numpy's per-call cost dominates small batches, so one call per tick beats one per
-#: state group. Results are the same (resolvers and features are per-agent functions).
+#: Up to this many agents, a per-tick memo miss computes a target or feature for every agent at
+#: once, so one resolver call serves every state group of the tick. Results are the same
+#: (resolvers and features are per-agent functions).
 WHOLE_BATCH = 2048
 
 _K = accel.KernelSet("swarm_agent.engine_kernels")
@@ -134,28 +134,30 @@ def finite_features(x: np.ndarray) -> None:
         _K.finite_matrix(x)
 
 
+#: A bound target parameter: (parameter name, target, the target's memo slot in its runner).
+_Bound = tuple[str, TargetRef, int]
+
+
 @dataclass(frozen=True, slots=True)
 class _Feature:
     label: str
     builtin: str  # "" for registry features
     fdef: FeatureDef | None
-    targets: tuple[tuple[str, TargetRef], ...]
+    targets: tuple[_Bound, ...]
     args: dict[str, Any]
     spec: FeatureSpec
+    slot: int = -1  # the feature's memo slot in its runner (registry features)
 
 
 class _State:
-    __slots__ = ("args", "behavior", "child", "kind", "name", "step_fn", "targets")
+    __slots__ = ("args", "behavior", "child", "kind", "name", "targets")
 
     def __init__(self, name: str, kind: int) -> None:
         self.name = name
         self.kind = kind
         self.behavior: AtomicBehavior | None = None
-        #: a FunctionBehavior's step function, called as ``fn(ctx, idx, targets, **args)``
-        #: (what FunctionBehavior.step does, without its call), else None
-        self.step_fn: Any = None
         self.child: Node | None = None
-        self.targets: tuple[tuple[str, TargetRef], ...] = ()
+        self.targets: tuple[_Bound, ...] = ()
         self.args: dict[str, Any] = {}
 
 
@@ -169,76 +171,30 @@ def _only_stays(model: Model, state: int) -> bool:
     return bool(np.all(leaves[:, state] == 1.0))
 
 
-class _Canon:
-    """One object per distinct (hashable) value: the canonical one is looked up by ``id``.
+class _TargetMemo:
+    """One target's values this tick, per agent of the runner (see :meth:`Runner.resolve`)."""
 
-    The per-tick caches are keyed by frozen dataclasses (target refs, feature specs) whose
-    ``__hash__`` is a Python-level call, tens of lookups a tick. Keyed by ``id(canonical)``
-    instead, a hit costs no call; the entry holds the canonical object, so its id cannot be
-    reused while the entry lives. Equal values meet in one entry through :meth:`of`, taken
-    only when an id is not found (the first use of an object in a tick).
-    """
+    __slots__ = ("every", "have", "ident", "pos", "tick", "valid")
 
-    __slots__ = ("ids", "objs")
-
-    def __init__(self) -> None:
-        self.objs: dict[Any, Any] = {}
-        #: ids of the canonical objects (kept alive by ``objs``): ``id(x) in ids`` tells that
-        #: ``x`` is canonical without a call
-        self.ids: set[int] = set()
-
-    def of(self, x: Any) -> Any:
-        """The canonical object equal to ``x``."""
-        c = self.objs.get(x)
-        if c is None:
-            if len(self.objs) >= 4096:  # (only transient values get here that often)
-                self.objs.clear()
-                self.ids.clear()
-            c = self.objs[x] = x
-            self.ids.add(id(x))
-        return c
+    def __init__(self, n: int) -> None:
+        self.tick = -1  # the tick the values are for
+        self.every = False  # resolved for every agent at once
+        self.pos = np.full((n, 2), np.nan)
+        self.ident = np.full(n, -1, dtype=np.int64)
+        self.valid = np.zeros(n, dtype=bool)
+        self.have = np.zeros(n, dtype=bool)  # which agents have a value (when not ``every``)
 
 
-class _TickCache:
-    """Feature values computed once per tick for whichever agents asked (full-n arrays)."""
+class _FeatureMemo:
+    """One registry feature's values this tick, per agent (runners with ``cache_features``)."""
 
-    __slots__ = ("canon", "entries", "tick")
+    __slots__ = ("every", "have", "tick", "vals")
 
-    def __init__(self) -> None:
+    def __init__(self, n: int) -> None:
         self.tick = -1
-        #: id(canonical key) -> (key, values, which agents have one); None: every agent has one
-        self.entries: dict[int, tuple[Any, np.ndarray, np.ndarray | None]] = {}
-        self.canon = _Canon()
-
-    def get(self, key: Any, tick: int, n: int, idx: np.ndarray, compute: Any) -> np.ndarray:
-        if tick != self.tick:
-            self.entries.clear()
-            self.tick = tick
-        e = self.entries.get(id(key))
-        if e is None and id(key) not in self.canon.ids:
-            key = self.canon.of(key)
-            e = self.entries.get(id(key))
-        if e is None:
-            if n <= WHOLE_BATCH:  # small batches: one call for every agent beats one per group
-                if len(idx) == 0:
-                    return np.zeros(0)
-                every = _EVERYONE.get(n)
-                if every is None:
-                    every = everyone(n)
-                vals = np.zeros(n)
-                vals[:] = compute(every)
-                self.entries[id(key)] = (key, vals, None)
-                return vals.copy() if idx is every else vals[idx]
-            e = self.entries[id(key)] = (key, np.zeros(n), np.zeros(n, dtype=bool))
-        _, vals, have = e
-        if have is None:  # computed for every agent
-            # (``_EVERYONE.get``: everyone(n)'s identity without a Python-level call)
-            return vals.copy() if idx is _EVERYONE.get(n) else vals[idx]
-        missing = idx[~have[idx]]
-        if len(missing):
-            vals[missing] = compute(missing)
-            have[missing] = True
-        return vals[idx]
+        self.every = False
+        self.vals = np.zeros(n)
+        self.have = np.zeros(n, dtype=bool)
 
 
 class Node:
@@ -303,12 +259,12 @@ class Runner:
         #: cache registry features per tick (safe when features depend only on the tick's
         #: inputs: controllers' group features, and robots' features read by controllers)
         self.cache_features = cache_features
-        self._cache = _TickCache()
-        #: id(canonical target) -> (target, pos, ident, valid, which agents have one or None:
-        #: every agent); see _Canon
-        self._targets_cache: dict[int, tuple[Any, ...]] = {}
-        self._target_canon = _Canon()
-        self._ttick = -1
+        #: Per-tick memos, one per distinct target and registry feature spec compiled: the
+        #: compiled nodes carry their slot numbers, so a lookup is a list index.
+        self._target_slots: dict[TargetRef, int] = {}
+        self._target_memos: list[_TargetMemo] = []
+        self._feature_slots: dict[FeatureSpec, int] = {}
+        self._feature_memos: list[_FeatureMemo] = []
         self.registry = registry
         self.library = library
         n = ctx.n
@@ -321,13 +277,8 @@ class Runner:
         self.failed = np.zeros(n, dtype=bool)
         #: agents under manual control (training): their top-level HFA does not transition.
         self.manual = np.zeros(n, dtype=bool)
+        #: feature_values' specs, compiled on first use
         self._loose: dict[FeatureSpec, _Feature] = {}
-        #: id(spec) -> (spec, compiled): feature_values' lookups of the specs it was given
-        self._loose_ids: dict[int, tuple[FeatureSpec, _Feature]] = {}
-        #: one object per distinct target ref and feature spec compiled: they key the per-tick
-        #: caches, and a dict finds an identical key without calling the dataclass __eq__
-        #: (equal refs bound in different states are otherwise distinct objects)
-        self._interned: dict[Any, Any] = {}
         #: the context draws as BatchContext does (uid as uint64), so the compiled transition
         #: may make the draws itself
         self._fused_draws = type(ctx).uniform is BatchContext.uniform and ctx.uid.dtype == np.uint64
@@ -387,9 +338,25 @@ class Runner:
             node.features.append(self._compile_feature(hfa, f, env))
         return node
 
+    def _target_slot(self, t: TargetRef) -> int:
+        """The memo slot of target ``t`` (a new one on its first use)."""
+        slot = self._target_slots.get(t)
+        if slot is None:
+            slot = self._target_slots[t] = len(self._target_memos)
+            self._target_memos.append(_TargetMemo(self.ctx.n))
+        return slot
+
+    def _feature_slot(self, f: FeatureSpec) -> int:
+        """The memo slot of feature spec ``f`` (a new one on its first use)."""
+        slot = self._feature_slots.get(f)
+        if slot is None:
+            slot = self._feature_slots[f] = len(self._feature_memos)
+            self._feature_memos.append(_FeatureMemo(self.ctx.n))
+        return slot
+
     def _subst(
         self, owner: str, binds: tuple[tuple[str, TargetRef], ...], env: Mapping[str, TargetRef]
-    ) -> tuple[tuple[str, TargetRef], ...]:
+    ) -> tuple[_Bound, ...]:
         out = []
         for k, t in binds:
             if t.kind == "param":
@@ -398,7 +365,7 @@ class Runner:
                 t = env[t.name]
             elif t.kind == "ground":
                 self.registry.get_target(t.name)  # fail early on unknown names
-            out.append((k, self._interned.setdefault(t, t)))
+            out.append((k, t, self._target_slot(t)))
         return tuple(out)
 
     def _compile_state(
@@ -416,7 +383,7 @@ class Runner:
             st = _State(s.name, _ATOMIC)
             st.behavior = self.registry.get_behavior(s.behavior)
             need = set(st.behavior.params)
-            have = {k for k, _ in targets}
+            have = {k for k, _, _ in targets}
             if need - have:
                 raise TargetError(f"{where}: {s.behavior} needs target(s) {sorted(need - have)}")
             if have - need:
@@ -426,8 +393,6 @@ class Runner:
                 raise HFAError(f"{where}: {s.behavior} takes no argument(s) {sorted(bad)}")
             st.targets = targets
             st.args = dict(s.args)
-            if type(st.behavior) is FunctionBehavior:
-                st.step_fn = st.behavior._step
             return st
         child = self._resolve_hfa(s.behavior)
         if child is None:
@@ -438,26 +403,26 @@ class Runner:
             )
         st = _State(s.name, _CHILD)
         st.child = self.compile(
-            child, dict(targets), path=f"{node.path}/{i}", parent=node, ancestry=anc
+            child, {k: t for k, t, _ in targets}, path=f"{node.path}/{i}", parent=node, ancestry=anc
         )
         return st
 
     def _compile_feature(self, hfa: HFA, f: FeatureSpec, env: Mapping[str, TargetRef]) -> _Feature:
-        f = self._interned.setdefault(f, f)
         if f.name in BUILTIN_FEATURES:
             return _Feature(f.label, f.name, None, (), dict(f.args), f)
         fdef = self.registry.get_feature(f.name)
+        slot = self._feature_slot(f)
         if fdef.passthrough:
-            return _Feature(f.label, "", fdef, (), dict(f.args), f)
+            return _Feature(f.label, "", fdef, (), dict(f.args), f, slot)
         targets = self._subst(f"{hfa.name}.feature {f.label}", f.bind, env)
         need = set(fdef.params)
-        have = {k for k, _ in targets}
+        have = {k for k, _, _ in targets}
         if need != have:
             raise TargetError(
                 f"{hfa.name}.feature {f.label}: {f.name} takes targets {sorted(need)}, "
                 f"bound {sorted(have)}"
             )
-        return _Feature(f.label, "", fdef, targets, dict(f.args), f)
+        return _Feature(f.label, "", fdef, targets, dict(f.args), f, slot)
 
     # -- commanding ---------------------------------------------------------------------------
     def root_for(self, behavior: str, bindings: Mapping[str, TargetRef] | None = None) -> int:
@@ -535,15 +500,8 @@ class Runner:
     # -- stepping -----------------------------------------------------------------------------
     def step(self, idx: np.ndarray | None = None) -> None:
         """One tick for agents ``idx`` (default: all): behaviors, then transitions."""
-        if idx is None:
-            idx = _EVERYONE.get(self.ctx.n)
-            if idx is None:
-                idx = everyone(self.ctx.n)
-        else:
-            idx = np.asarray(idx, dtype=np.int64)
-        m = self.manual  # any agent under manual control? (argmax: the first True, if any;
-        # .any() is a Python-level call, ~2.5 us on a small array, this ~0.8 us)
-        manual = bool(m[m.argmax()]) if len(m) else False
+        idx = everyone(self.ctx.n) if idx is None else np.asarray(idx, dtype=np.int64)
+        manual = bool(self.manual.any())  # any agent under manual control?
         if self._fused_draws:  # the compiled transitions' draws add each node's stream to it
             self._tkey = np.uint64(rng.tick_key(self.ctx.seed, self.ctx.tick))
         for r, sub in groups_at(self.root_of, idx):
@@ -560,10 +518,7 @@ class Runner:
             st = node.states[s]
             if st.kind == _ATOMIC:
                 assert st.behavior is not None
-                if st.step_fn is not None:
-                    tvs = self._targets(st.targets, sub) if st.targets else {}
-                    st.step_fn(self.ctx, sub, tvs, **st.args)
-                elif st.behavior.steps:
+                if st.behavior.steps:
                     st.behavior.step(self.ctx, sub, self._targets(st.targets, sub), st.args)
             elif st.kind == _CHILD:
                 assert st.child is not None
@@ -664,13 +619,10 @@ class Runner:
             self._exit_state(node, s, sub)
 
     # -- features and targets -----------------------------------------------------------------
-    def _targets(
-        self, targets: tuple[tuple[str, TargetRef], ...], idx: np.ndarray
-    ) -> dict[str, TargetValues]:
-        # (a loop, not a comprehension: on Python 3.11 that is one more call per use)
+    def _targets(self, targets: tuple[_Bound, ...], idx: np.ndarray) -> dict[str, TargetValues]:
         out: dict[str, TargetValues] = {}
-        for k, t in targets:
-            out[k] = self.resolve(t, idx)
+        for k, t, slot in targets:
+            out[k] = self._resolve_at(slot, t, idx)
         return out
 
     def resolve(self, t: TargetRef, idx: np.ndarray) -> TargetValues:
@@ -679,53 +631,37 @@ class Runner:
         Resolvers are per-agent functions of the tick's inputs (the conformance suite checks
         batch invariance), so the first resolution in a tick serves every later use.
         """
-        if self.ctx.tick != self._ttick:
-            self._targets_cache.clear()
-            self._ttick = self.ctx.tick
+        return self._resolve_at(self._target_slot(t), t, np.asarray(idx, dtype=np.int64))
+
+    def _resolve_at(self, slot: int, t: TargetRef, idx: np.ndarray) -> TargetValues:
+        """:meth:`resolve` through the memo in ``slot``. Up to :data:`WHOLE_BATCH` agents, the
+        first use in a tick resolves for every agent at once (one resolver call serves every
+        state group); beyond, only the agents asked for are resolved."""
+        m = self._target_memos[slot]
         n = self.ctx.n
-        e = self._targets_cache.get(id(t))
-        if e is None and id(t) not in self._target_canon.ids:
-            t = self._target_canon.of(t)
-            e = self._targets_cache.get(id(t))
-        every = _EVERYONE.get(n)  # everyone(n) if it exists (no Python-level call)
-        if e is None and n <= WHOLE_BATCH:  # small batches: resolve for every agent at once
+        if m.tick != self.ctx.tick:
             if len(idx) == 0:
                 return TargetValues.empty(0)
-            if every is None:
-                every = everyone(n)
-            tv = self._resolve(t, every)
-            # (every element is assigned below: no need to fill first)
-            pos = np.empty((n, 2))
-            ident = np.empty(n, dtype=np.int64)
-            valid = np.empty(n, dtype=bool)
-            pos[:] = tv.pos
-            ident[:] = tv.ident
-            valid[:] = tv.valid
-            self._targets_cache[id(t)] = (t, pos, ident, valid, None)
-            if idx is every:
-                return TargetValues(pos.copy(), ident.copy(), valid.copy())
-            return _take_target(pos, ident, valid, idx)
-        if e is None:
-            e = self._targets_cache[id(t)] = (
-                t,
-                np.full((n, 2), np.nan),
-                np.full(n, -1, dtype=np.int64),
-                np.zeros(n, dtype=bool),
-                np.zeros(n, dtype=bool),
-            )
-        _, pos, ident, valid, have = e
-        if have is None:  # resolved for every agent
-            if idx is every:
-                return TargetValues(pos.copy(), ident.copy(), valid.copy())
-            return _take_target(pos, ident, valid, idx)
-        missing = idx[~have[idx]]
-        if len(missing):
-            tv = self._resolve(t, missing)
-            pos[missing] = tv.pos
-            ident[missing] = tv.ident
-            valid[missing] = tv.valid
-            have[missing] = True
-        return _take_target(pos, ident, valid, idx)
+            m.tick = self.ctx.tick
+            m.every = n <= WHOLE_BATCH
+            if m.every:
+                tv = self._resolve(t, everyone(n))
+                m.pos[:] = tv.pos
+                m.ident[:] = tv.ident
+                m.valid[:] = tv.valid
+            else:
+                m.have[:] = False
+        if not m.every:
+            missing = idx[~m.have[idx]]
+            if len(missing):
+                tv = self._resolve(t, missing)
+                m.pos[missing] = tv.pos
+                m.ident[missing] = tv.ident
+                m.valid[missing] = tv.valid
+                m.have[missing] = True
+        if idx is _EVERYONE.get(n):
+            return TargetValues(m.pos.copy(), m.ident.copy(), m.valid.copy())
+        return _take_target(m.pos, m.ident, m.valid, idx)
 
     def _resolve(self, t: TargetRef, idx: np.ndarray) -> TargetValues:
         if t.kind == "ground":
@@ -757,7 +693,7 @@ class Runner:
     def _feature(
         self, f: _Feature, node: Node | None, idx: np.ndarray, cols: Mapping[str, np.ndarray]
     ) -> np.ndarray:
-        if f.builtin:  # (one test for the registry features, four string compares less)
+        if f.builtin:
             if f.builtin == "@done":
                 src = self.done if node is None else node.done
                 return src[idx].astype(np.float64)
@@ -771,53 +707,60 @@ class Runner:
                     return np.zeros(len(idx))
                 return (self.ctx.tick - node.entered[idx]).astype(np.float64)
         assert f.fdef is not None
-        fdef = f.fdef
-        if not self.cache_features:  # computed here: no closure, no call more per feature
-            if fdef.passthrough:
-                v = fdef.fn(self.ctx, idx, spec=f.spec, cols=cols)
+        # a feature computed from this node's other columns depends on the node: never shared
+        if not self.cache_features or f.fdef.columns is not None:
+            return self._compute_feature(f, idx, cols)
+        return self._memo_feature(f, idx, cols)
+
+    def _memo_feature(
+        self, f: _Feature, idx: np.ndarray, cols: Mapping[str, np.ndarray]
+    ) -> np.ndarray:
+        """A registry feature through its per-tick memo (as targets: every agent at once up to
+        :data:`WHOLE_BATCH` agents, else the agents asked for)."""
+        m = self._feature_memos[f.slot]
+        n = self.ctx.n
+        if m.tick != self.ctx.tick:
+            if len(idx) == 0:
+                return np.zeros(0)
+            m.tick = self.ctx.tick
+            m.every = n <= WHOLE_BATCH
+            if m.every:
+                m.vals[:] = self._compute_feature(f, everyone(n), cols)
             else:
-                tvs = self._targets(f.targets, idx) if f.targets else {}
-                v = fdef.fn(self.ctx, idx, tvs, **f.args)
-            return np.asarray(v, dtype=np.float64)
-        if fdef.columns is not None:  # depends on this node's other columns: never shared
-            return np.asarray(fdef.fn(self.ctx, idx, spec=f.spec, cols=cols), np.float64)
-        cache = self._cache
-        if cache.tick == self.ctx.tick:
-            # A hit on a value computed this tick for every agent, served here as
-            # _TickCache.get would (no closure to build, no call); anything else goes there.
-            e = cache.entries.get(id(f.spec))
-            if e is not None and e[2] is None:
-                vals = e[1]
-                return vals.copy() if idx is _EVERYONE.get(self.ctx.n) else vals[idx]
+                m.have[:] = False
+        if not m.every:
+            missing = idx[~m.have[idx]]
+            if len(missing):
+                m.vals[missing] = self._compute_feature(f, missing, cols)
+                m.have[missing] = True
+        return m.vals.copy() if idx is _EVERYONE.get(n) else m.vals[idx]
+
+    def _compute_feature(
+        self, f: _Feature, idx: np.ndarray, cols: Mapping[str, np.ndarray]
+    ) -> np.ndarray:
+        fdef = f.fdef
+        assert fdef is not None
         if fdef.passthrough:
+            return np.asarray(fdef.fn(self.ctx, idx, spec=f.spec, cols=cols), np.float64)
+        v = fdef.fn(self.ctx, idx, self._targets(f.targets, idx), **f.args)
+        return np.asarray(v, dtype=np.float64)
 
-            def compute(rows: np.ndarray) -> np.ndarray:
-                return np.asarray(fdef.fn(self.ctx, rows, spec=f.spec, cols=cols), np.float64)
-        else:
-
-            def compute(rows: np.ndarray) -> np.ndarray:
-                v = fdef.fn(self.ctx, rows, self._targets(f.targets, rows), **f.args)
-                return np.asarray(v, dtype=np.float64)
-
-        return cache.get(f.spec, self.ctx.tick, self.ctx.n, idx, compute)
-
-    def feature_values(self, spec: FeatureSpec, idx: np.ndarray) -> np.ndarray:
+    def feature_values(
+        self, spec: FeatureSpec, idx: np.ndarray, *, memo: bool = False
+    ) -> np.ndarray:
         """One feature, outside any HFA, for agents ``idx`` (what controllers ask of agents).
 
         Built-in flags read the agents' top-level flags (``@done``: the commanded behavior
-        finished).
+        finished). ``memo``: a registry feature is computed once per agent and tick, through
+        the runner's per-tick memo (for values of the tick's inputs only, such as what
+        controllers read before the agents step).
         """
-        e = self._loose_ids.get(id(spec))  # (by id: FeatureSpec.__hash__ is a Python call)
-        if e is not None and e[0] is spec:
-            f = e[1]
-        else:
-            f = self._loose.get(spec)
-            if f is None:
-                holder = HFA(name="_loose", states=(StateSpec("start"),), features=(spec,))
-                f = self._loose[spec] = self._compile_feature(holder, spec, {})
-            if len(self._loose_ids) >= 4096:
-                self._loose_ids.clear()
-            self._loose_ids[id(spec)] = (spec, f)  # (holding spec: its id is not reused)
+        f = self._loose.get(spec)
+        if f is None:
+            holder = HFA(name="_loose", states=(StateSpec("start"),), features=(spec,))
+            f = self._loose[spec] = self._compile_feature(holder, spec, {})
+        if memo and f.fdef is not None and f.fdef.columns is None:
+            return self._memo_feature(f, np.asarray(idx, dtype=np.int64), {})
         return self._feature(f, None, np.asarray(idx, dtype=np.int64), {})
 
     # -- introspection ------------------------------------------------------------------------
