@@ -20,6 +20,17 @@ Everything is vectorized: one call handles every agent of ``idx`` (an int array 
 context). Behaviors with per-agent state keep it in arrays on the context. A behavior that needs
 entry or exit hooks subclasses :class:`AtomicBehavior` (start / step / stop, py_trees style).
 Registries can be layered: ``Registry("mining", parent=BASE)`` sees ``BASE``'s entries.
+
+Extensions. A registered part is ordinary Python: the engine calls it once per state group with
+numpy arrays, in a robot process and in a batch runner alike, so a user's behavior or feature
+needs nothing beyond this API (the slower, open path). A part whose per-agent work is a loop may
+put that loop in its own kernel module (functions marked :func:`swarm_agent.accel.kernel`, read
+through :class:`swarm_agent.accel.KernelSet`): it then runs as plain Python where numba is not
+loaded and compiled where it is, from the same source, as the shipped vocabulary does. Either
+way, run :func:`swarm_agent.domains.conformance.check_domain` on the registry: it checks the
+shapes, values, batch invariance and locality the engine relies on (its per-tick memos serve
+one resolution of a target or feature to every state group of the tick).
+tests/swarm_agent/test_extensions.py is a worked example.
 """
 
 from __future__ import annotations
