@@ -129,8 +129,7 @@ class ControllerContext(BatchContext):
         For every controller (``idx`` an arange over the rows, as the engine's per-tick caches
         ask: the shared read-only ``engine.everyone``) the answer is fixed until
         :meth:`set_members`: it is kept, read-only, and served again for the same ``idx``
-        object (a group feature asks once a tick; the kernel's two returned arrays cost a
-        Python-level call each to hand back).
+        object (a group feature asks once a tick).
         """
         e = self._every.get(group)
         if e is not None and e[0] is idx:

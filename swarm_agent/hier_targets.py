@@ -58,7 +58,7 @@ class IdHierResolver:
     def csr(self, level: int, subpath: str) -> tuple[np.ndarray, np.ndarray]:
         """The same lists for every row as CSR ``(offsets (rows + 1,), ids)``: row i's ids are
         ``ids[offsets[i]:offsets[i + 1]]`` (what :meth:`RobotContext.hier_members` gathers
-        from without building a list per call)."""
+        from)."""
         key = (level, subpath)
         e = self._csr.get(key)
         if e is None:

@@ -52,7 +52,7 @@ def _mix(x: int) -> int:
 @functools.lru_cache(maxsize=64)
 def tick_key(seed: int, tick: int) -> int:
     """The part of :func:`draw_base` shared by every stream of a tick (memoised: the runners
-    of a batch ask for the same tick, and a hit is no Python-level call)."""
+    of a batch ask for the same tick)."""
     return _mix(_mix(seed & _MASK) ^ (tick & _MASK))
 
 

@@ -56,8 +56,8 @@ def _finite(v):
 
 @kernel
 def rel(tpos, valid, pos, idx, v, d):
-    """``mining._rel`` into ``v`` (k, 2) and ``d`` (k,): vectors to the targets (zero where
-    invalid or non-finite), lengths."""
+    """Vectors from agents ``idx`` to their targets into ``v`` (k, 2) (zero where invalid or
+    non-finite) and their lengths into ``d`` (k,)."""
     for i in range(len(idx)):
         v[i, 0], v[i, 1], d[i] = _rel_row(tpos, valid, pos, idx, i)
 
@@ -87,7 +87,7 @@ def finite_diff(a, b):
 
 @kernel
 def unit(v, d, fallback, has_fallback, u):
-    """``mining._unit`` into ``u`` (k, 2): v / d where d > 1e-12, else the fallback row
+    """Unit vectors into ``u`` (k, 2): v / d where d > 1e-12, else the fallback row
     (default +x)."""
     k = len(d)
     for i in range(k):
@@ -104,7 +104,7 @@ def unit(v, d, fallback, has_fallback, u):
 
 @kernel
 def move(vel, idx, disp, speed):
-    """``mining._move``: ``vel[idx] = disp`` shortened to each agent's speed."""
+    """``vel[idx] = disp``, each row shortened to the agent's speed."""
     for i in range(len(idx)):
         _move_row(vel, idx[i], disp[i, 0], disp[i, 1], speed)
 
@@ -139,16 +139,18 @@ def approach(
     target,
     code,
 ):
-    """``mining.follow`` (``inside`` < 0) and ``mining.attack`` but their facing angle, fused.
+    """Follow (``inside`` < 0) and Attack but their facing angle.
 
     Writes :func:`rel`'s vectors into ``v``, moves each agent by ``unit(v) * gap`` (as
     :func:`unit` then :func:`move`) and sets ``face_ok`` where the agent is to face its target;
-    the caller turns ``v`` into angles with numpy's ``arctan2`` (kept: numba's may round
-    differently). Follow: ``gap = max(d - distance, 0)``, face where ``gap == 0 and d > 0``
-    (``ranges``, ``action`` and ``target`` unused). Attack (``inside`` >= 0): in range
-    ``d <= ranges[r]``, ``gap`` 0 there and ``max(d - inside * ranges[r], 0)`` elsewhere,
-    face where in range and ``d > 0``, and ``action[r] = code`` / ``target[r] = ident`` in
-    range, NONE (0) / -1 elsewhere.
+    the caller turns ``v`` into angles with numpy's ``arctan2`` (numpy's may be SIMD code that
+    numba's libm call would not match bit for bit).
+
+    Follow: ``gap = max(d - distance, 0)``, face where ``gap == 0 and d > 0`` (``ranges``,
+    ``action`` and ``target`` unused). Attack (``inside`` >= 0): in range ``d <= ranges[r]``,
+    ``gap`` 0 there and ``max(d - inside * ranges[r], 0)`` elsewhere, face where in range and
+    ``d > 0``, and ``action[r] = code`` / ``target[r] = ident`` in range, NONE (0) / -1
+    elsewhere.
     """
     for i in range(len(idx)):
         r = idx[i]
@@ -183,8 +185,8 @@ def approach(
 
 @kernel
 def guard(tpos, tvalid, hpos, hvalid, pos, idx, dist, sign, vel, speed, v, d):
-    """``mining._guard_point`` then ``mining._move``, fused: :func:`rel`'s vectors and lengths
-    into ``v`` / ``d``, and each agent moved to the point ``dist`` from its target towards
+    """KeepBetween / KeepBehind / Shield's motion: :func:`rel`'s vectors and lengths into
+    ``v`` / ``d``, and each agent moved to the point ``dist`` from its target towards
     (``sign`` +1) or away from (-1) its threat, or on its own side without a threat."""
     for i in range(len(idx)):
         r = idx[i]

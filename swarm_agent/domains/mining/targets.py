@@ -42,8 +42,7 @@ def closest_ore(
     return _closest(ctx, idx, seen)
 
 
-#: closest_ore's filters by argument values: parsing them costs four Python-level calls, and
-#: every tick asks again with the same few values
+#: closest_ore's filters by argument values (every tick asks again with the same few values)
 _ORE_SEEN: dict[tuple[type, Scalar | None, type, Scalar | None], Seen] = {}
 
 
