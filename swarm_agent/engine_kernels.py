@@ -76,13 +76,12 @@ def group_by(values, idx, out):
 
 @kernel
 def group_rows(full, idx, out):
-    """:func:`group_by` of ``full[idx]`` (an agent array read at the rows grouped), without
-    the caller's gather: the usual single group is found reading ``full`` in place."""
-    n = len(idx)
-    lo = full[idx[0]]
-    for i in range(1, n):
-        if full[idx[i]] != lo:
-            return group_by(full[idx], idx, out)
+    """:func:`group_by` of ``full[idx]`` (an agent array read at the rows grouped); the usual
+    single group is told by one array comparison."""
+    v = full[idx]
+    lo = v[0]
+    if not np.all(v == lo):
+        return group_by(v, idx, out)
     out[0] = 1
     out[1] = lo
     return 1
@@ -106,9 +105,6 @@ def finite_matrix(x):
 def take_target(pos, ident, valid, idx, out_pos, out_ident, out_valid):
     """``pos[idx], ident[idx], valid[idx]`` into the ``out_`` arrays: a cached target's rows
     for a group."""
-    for j in range(len(idx)):
-        r = idx[j]
-        out_pos[j, 0] = pos[r, 0]
-        out_pos[j, 1] = pos[r, 1]
-        out_ident[j] = ident[r]
-        out_valid[j] = valid[r]
+    out_pos[:] = pos[idx]
+    out_ident[:] = ident[idx]
+    out_valid[:] = valid[idx]

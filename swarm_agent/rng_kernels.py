@@ -21,7 +21,7 @@ _MASK32 = np.uint64(0xFFFFFFFF)
 
 @kernel
 def _mix(x):
-    """``rng._mix`` (splitmix64) on one uint64."""
+    """``rng._mix`` (splitmix64) on a uint64 or a uint64 array (wrapping arithmetic)."""
     z = x + _GOLD
     z = (z ^ (z >> _S30)) * _M1
     z = (z ^ (z >> _S27)) * _M2
@@ -29,19 +29,7 @@ def _mix(x):
 
 
 @kernel
-def _draw(key, base):
-    """One of ``rng.uniform``'s draws: splitmix64 of ``key ^ base``, top 53 bits as a float."""
-    z = (key ^ base) + _GOLD
-    z = (z ^ (z >> _S30)) * _M1
-    z = (z ^ (z >> _S27)) * _M2
-    z = z ^ (z >> _S31)
-    return np.float64(z >> _S11) * _INV53
-
-
-@kernel
 def uniform(uid, base):
-    """``rng.uniform``'s draws: splitmix64 of ``uid ^ base``, top 53 bits as a float."""
-    out = np.empty(len(uid))
-    for i in range(len(uid)):
-        out[i] = _draw(uid[i], base)
-    return out
+    """``rng.uniform``'s draws: splitmix64 of ``uid ^ base``, top 53 bits as a float. Written
+    as array arithmetic, which numpy runs vectorized and numba compiles to a loop."""
+    return (_mix(uid ^ base) >> _S11).astype(np.float64) * _INV53

@@ -10,7 +10,7 @@ import numpy as np
 
 from swarm_agent.accel import kernel
 from swarm_agent.engine_kernels import finite_matrix
-from swarm_agent.rng_kernels import _MASK32, _draw, _mix
+from swarm_agent.rng_kernels import _MASK32, _mix, uniform
 
 # FeatureKind codes (plain ints: numba freezes module globals at compile time).
 _CAT, _CONT, _TOR = 0, 1, 2
@@ -85,12 +85,13 @@ def tree_moves(
     if not ok:
         return -1
     base = _mix(tick_key ^ (np.uint64(stream) & _MASK32))
+    u = uniform(uid[idx], base)
     k = cdf.shape[1]
     j = 0
     for r in range(m):
         a = idx[r]
         row = cdf[leaves[r]]
-        target = _draw(uid[a], base) * row[k - 1]
+        target = u[r] * row[k - 1]
         c = 0
         for q in range(k):
             if row[q] <= target:
