@@ -22,6 +22,7 @@ SUBCOMMANDS: dict[str, str] = {
     "agent": "swarm_agent.agent_process",
     "host": "controller_host.host",
     "up": "swarm_cli.up",
+    "certs": "swarm_cli.certs",
     "experiment": "swarm_cli.experiment",
     "train": "swarm_cli.train_cli",
     "record": "swarm_cli.record",

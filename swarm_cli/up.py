@@ -48,16 +48,26 @@ from swarm_agent.wire.session import (
     install_signal_handlers,
     open_session,
 )
+from swarm_cli.certs import (
+    CertError,
+    FleetPki,
+    RouterSite,
+    agent_chunks,
+    render_fleet,
+    robot_identity_name,
+)
 from swarm_cli.fleet import FleetSpec, FleetSpecError, load_fleet
 
 __all__ = ["ConsoleOptions", "ProcPlan", "plan", "register", "run"]
 
 SWARM = (sys.executable, "-m", "swarm_cli.main")
 CORE = ("router", "host", "sim", "console")
+ZC = "--zenoh-config"
 
 EPILOG = """\
 examples:
   swarm up deploy/fleets/small.toml --duration 20 --free-port
+  swarm up deploy/fleets/small.toml --duration 20 --free-port --insecure   # plain TCP
   swarm up deploy/fleets/small.toml --free-port --console            # open the printed URL
   swarm up deploy/fleets/small.toml --console --http 127.0.0.1:8090
   swarm up deploy/fleets/mining-1team.toml --duration 30
@@ -84,11 +94,32 @@ class ConsoleOptions:
     token: str | None = None
 
 
-def _client(spec: FleetSpec, endpoint: str, config_flag: str) -> list[str]:
+def _client(spec: FleetSpec, endpoint: str, config_flag: str, pki: FleetPki | None = None,
+            identity: str = "") -> list[str]:  # fmt: skip
+    if pki is not None:  # the identity's own config: its certificate, TLS to the router
+        return [config_flag, str(pki.config(identity))]
     out = ["--mode", "client", "--connect", endpoint]
     if spec.router.client_config:
         out += [config_flag, spec.router.client_config]
     return out
+
+
+def secure_endpoint(endpoint: str) -> RouterSite:
+    """The TLS router of a secured fleet at ``endpoint``'s address and port (tcp/ becomes tls/).
+
+    Raises ValueError for an endpoint that is not ``tcp/HOST:PORT`` or ``tls/HOST:PORT``.
+    """
+    scheme, sep, rest = endpoint.partition("/")
+    host, colon, port = rest.rpartition(":")
+    if not sep or scheme not in ("tcp", "tls") or not colon or not port.isdigit() or not host:
+        raise ValueError(f"router endpoint {endpoint!r} is not tcp/HOST:PORT")
+    return RouterSite("router", host.strip("[]"), int(port))
+
+
+def prepare_pki(spec: FleetSpec, endpoint: str, run_dir: Path) -> FleetPki:
+    """The fleet CA, one certificate per process (made on first start under ``run_dir/pki``,
+    reused after) and one config per identity for a router at ``endpoint``."""
+    return render_fleet(spec, run_dir / "pki", [secure_endpoint(endpoint)])
 
 
 def plan(
@@ -97,15 +128,21 @@ def plan(
     run_dir: Path,
     console: ConsoleOptions | None = None,
     record: Path | None = None,
+    pki: FleetPki | None = None,
 ) -> list[ProcPlan]:
     """Every process of ``spec`` in start order (the inline hierarchy is written to run_dir).
 
     With ``record`` (a folder), ``swarm record`` writes the fleet and its world to
     ``record/<fleet>.mcap`` (and the sim publishes snapshots, so the world can be drawn).
+    With ``pki`` (a secured fleet), the router runs its rendered TLS + ACL config as it is (no
+    ``--listen``, which would replace the TLS listener) and every process its own identity's.
     """
-    router = [*SWARM, "router", "--listen", endpoint]
-    if spec.router.config:
-        router += ["--config", spec.router.config]
+    if pki is not None:
+        router = [*SWARM, "router", "--config", str(pki.routers["router"])]
+    else:
+        router = [*SWARM, "router", "--listen", endpoint]
+        if spec.router.config:
+            router += ["--config", spec.router.config]
     out = [ProcPlan("router", "router", tuple(router))]
     h = spec.host
     if spec.hierarchy_inline is not None:
@@ -121,7 +158,7 @@ def plan(
     if h.root_behavior is not None:
         host += ["--root-behavior", h.root_behavior]
     out.append(
-        ProcPlan("host", "host", (*host, *h.args, *_client(spec, endpoint, "--zenoh-config")))
+        ProcPlan("host", "host", (*host, *h.args, *_client(spec, endpoint, ZC, pki, "host")))
     )
     if spec.sim is not None:
         s = spec.sim
@@ -133,40 +170,37 @@ def plan(
         elif record is not None and "--snapshot-every" not in s.args:
             sim += ["--snapshot-every", "5"]
         out.append(
-            ProcPlan("sim", "sim", (*sim, *s.args, *_client(spec, endpoint, "--zenoh-config")))
+            ProcPlan("sim", "sim", (*sim, *s.args, *_client(spec, endpoint, ZC, pki, "sim")))
         )
     if record is not None:
         rec = [*SWARM, "record", "--fleet", spec.fleet, "-o", str(record / f"{spec.fleet}.mcap"),
                "--progress", "30"]  # fmt: skip
         if spec.sim is not None:
             rec += ["--world", spec.world]
-        out.append(ProcPlan("record", "record", (*rec, *_client(spec, endpoint, "--zenoh-config"))))
+        out.append(
+            ProcPlan("record", "record", (*rec, *_client(spec, endpoint, ZC, pki, "record")))
+        )
     if console is not None:
         con = [*SWARM, "console", "--fleet", spec.fleet, "--http", console.http]
         if spec.sim is not None:
             con += ["--world", spec.world]
         if console.token:
             con += ["--token", console.token]
-        out.append(
-            ProcPlan("console", "console", (*con, *_client(spec, endpoint, "--zenoh-config")))
-        )
-    for g in spec.agents:
+        client = _client(spec, endpoint, ZC, pki, "console")
+        out.append(ProcPlan("console", "console", (*con, *client)))
+    for g, chunk in agent_chunks(spec):
         hw = f"sim:{spec.world}" if g.hardware == "sim" else g.hardware
-        ids = g.ids()
-        chunks = [ids[i : i + g.per_process] for i in range(0, len(ids), g.per_process)]
-        for chunk in chunks:
-            if len(chunk) == 1:
-                who = ["--type", g.type, "--id", chunk[0]]
-                name = f"agent {chunk[0]}"
-            else:
-                who = ["--type", g.type, "--count", str(len(chunk)), "--id-prefix", f"{g.type}-",
-                       "--skip", chunk[0].rsplit("-", 1)[1]]  # fmt: skip
-                name = f"agent {chunk[0]}..{chunk[-1]}"
-            cmd = [*SWARM, "agent", "--fleet", spec.fleet, *who, "--hardware", hw,
-                   "--clock", g.clock, "--rate", str(g.rate)]  # fmt: skip
-            out.append(
-                ProcPlan(name, "agent", (*cmd, *g.args, *_client(spec, endpoint, "--zenoh-config")))
-            )
+        if len(chunk) == 1:
+            who = ["--type", g.type, "--id", chunk[0]]
+            name = f"agent {chunk[0]}"
+        else:
+            who = ["--type", g.type, "--count", str(len(chunk)), "--id-prefix", f"{g.type}-",
+                   "--skip", chunk[0].rsplit("-", 1)[1]]  # fmt: skip
+            name = f"agent {chunk[0]}..{chunk[-1]}"
+        cmd = [*SWARM, "agent", "--fleet", spec.fleet, *who, "--hardware", hw,
+               "--clock", g.clock, "--rate", str(g.rate)]  # fmt: skip
+        client = _client(spec, endpoint, ZC, pki, robot_identity_name(chunk[0]))
+        out.append(ProcPlan(name, "agent", (*cmd, *g.args, *client)))
     return out
 
 
@@ -331,13 +365,31 @@ def _stop(children: list[_Child], timeout: float = 8.0) -> None:
 def run_fleet(spec: FleetSpec, endpoint: str, *, duration: float | None, run_dir: Path,
               ready_timeout: float = 60.0, out: TextIO = sys.stdout,
               console: ConsoleOptions | None = None, status_every: float = 5.0,
-              record: Path | None = None) -> int:  # fmt: skip
-    """Start ``spec``'s processes, run, stop; returns the exit status."""
+              record: Path | None = None, insecure: bool = False) -> int:  # fmt: skip
+    """Start ``spec``'s processes, run, stop; returns the exit status.
+
+    Unless ``insecure``, the fleet runs with TLS and per-identity access control (certificates
+    under ``run_dir/pki``), or with the spec's own ``[router] config`` / ``client_config``.
+    """
+    pki = None
+    if insecure:
+        note = "insecure: plain TCP, no authentication, no access control (--insecure)"
+    elif spec.router.config or spec.router.client_config:
+        note = "the spec's own router / client configs ([router] config, client_config)"
+    else:
+        try:
+            pki = prepare_pki(spec, endpoint, run_dir)
+        except (CertError, ValueError, OSError) as exc:
+            print(f"[up] error: cannot secure the fleet: {exc}", file=out, flush=True)
+            return 1
+        note = (f"secure: TLS + per-identity access control, certificates in {pki.root} "
+                f"(client configs in {pki.root / 'configs'})")  # fmt: skip
+    print(f"[up] {note}", file=out, flush=True)
     stop = threading.Event()
     restore = install_signal_handlers(stop)
     lock = threading.Lock()
     children: list[_Child] = []
-    procs = plan(spec, endpoint, run_dir, console, record)
+    procs = plan(spec, endpoint, run_dir, console, record, pki)
     status = 0
 
     def start(role_names: tuple[str, ...]) -> list[_Child]:
@@ -372,8 +424,11 @@ def run_fleet(spec: FleetSpec, endpoint: str, *, duration: float | None, run_dir
             url = next(x for x in c.lines if "CONSOLE_READY" in x).split("url=")[1].split()[0]
             with lock:
                 print(f"[up] console: {url}", file=out, flush=True)
-        opts = ZenohOptions(mode="client", connect=(endpoint,), scouting_multicast=False,
-                            config_file=spec.router.client_config)  # fmt: skip
+        if pki is not None:
+            opts = ZenohOptions(config_file=str(pki.config("up")))
+        else:
+            opts = ZenohOptions(mode="client", connect=(endpoint,), scouting_multicast=False,
+                                config_file=spec.router.client_config)  # fmt: skip
         with open_session(opts) as session:
             if spec.sim is not None:  # agents ask the sim's info first; make sure it answers
                 info = f"sim/{spec.world}/info"
@@ -432,7 +487,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--endpoint", default=None, help="router endpoint (overrides the spec)")
     g.add_argument("--free-port", action="store_true", help="router on a free 127.0.0.1 port")
-    p.add_argument("--run-dir", default=None, metavar="DIR", help="scratch files (default runs/up)")
+    p.add_argument("--run-dir", default=None, metavar="DIR",
+                   help="scratch files and the fleet's certificates, DIR/pki "
+                        "(default runs/up-<fleet>)")  # fmt: skip
+    p.add_argument("--insecure", action="store_true",
+                   help="plain TCP without certificates or access control (default: TLS and "
+                        "one certificate and ACL identity per process)")  # fmt: skip
     p.add_argument("--ready-timeout", type=float, default=60.0, metavar="SEC")
     p.add_argument(
         "--console",
@@ -498,4 +558,5 @@ def run(args: argparse.Namespace) -> int:
     record = None if args.record is None else Path(args.record)
     return run_fleet(spec, endpoint, duration=args.duration, run_dir=run_dir,
                      ready_timeout=args.ready_timeout, console=console,
-                     status_every=args.status_every, record=record)  # fmt: skip
+                     status_every=args.status_every, record=record,
+                     insecure=args.insecure)  # fmt: skip

@@ -1,7 +1,7 @@
 """The console under the TLS + ACL profile: it reaches the host with the trainer's certificate.
 
-A secured ``swarm router`` (deploy/zenoh/router-tls-acl.json5, throw-away certificates from
-mkcerts.sh), a ``swarm host`` with the host's certificate, and ``swarm console`` processes given
+A secured ``swarm router`` (the fleet's per-identity TLS + ACL profile as ``swarm certs`` renders
+it), a ``swarm host`` with the host's certificate, and ``swarm console`` processes given
 a client config (``--zenoh-config``) holding the trainer's or a robot's certificate. The trainer's
 console reads the host's catalogue and changes the library; a robot's certificate may not query
 the host, so the same request fails with the reason and the library is unchanged.
@@ -40,7 +40,7 @@ SQUAD = {
 def secure(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Procs, dict[str, Path]]]:
     """A secured router and a host on it; yields the processes and a client config per CN."""
     tmp = tmp_path_factory.mktemp("console-tls")
-    prof = secure_profile(tmp, ("host", "trainer", "robot"))
+    prof = secure_profile(tmp, fleet=FLEET)
     cfg = prof.client_configs
     hier = tmp / "squad.json"
     hier.write_text(json.dumps(SQUAD))
@@ -93,7 +93,7 @@ def test_trainer_certificate_reads_the_catalogue_and_changes_the_library(
 def test_robot_certificate_cannot_reach_the_host(secure: tuple[Procs, dict[str, Path]]) -> None:
     procs, cfg = secure
     with (
-        _console(procs, cfg["robot"], "console-robot") as rogue,
+        _console(procs, cfg["robot-archer-0"], "console-robot") as rogue,
         _console(procs, cfg["trainer"], "console-trainer-2") as http,
     ):
         before = _latest(http, "Approach")

@@ -255,36 +255,58 @@ def procs(tmp_path: Path) -> Iterator[Procs]:
 
 @dataclass(frozen=True)
 class SecureProfile:
-    """The shipped TLS + ACL profile rendered for one test: throw-away certificates, the router's
-    config on a free loopback port, and one client config per certificate common name."""
+    """A fleet's TLS + per-identity ACL profile rendered for one test (``swarm certs``'s
+    renderer): certificates, the router's config on a free loopback port, and one client config
+    per identity (``host``, ``sim``, ``trainer``, ``console``, ``record``, ``up``,
+    ``robot-<id>`` per agent process)."""
 
     port: int
     certs: Path
     router_config: Path
     client_configs: dict[str, Path]
 
+    def options(self, identity: str) -> ZenohOptions:
+        """Session options presenting ``identity``'s certificate."""
+        return ZenohOptions(config_file=str(self.client_configs[identity]))
 
-def secure_profile(tmp: Path, cns: Sequence[str] = ("host", "trainer", "robot", "sim")
-                   ) -> SecureProfile:  # fmt: skip
-    """Make certificates (deploy/zenoh/mkcerts.sh) and render deploy/zenoh's router-tls-acl and
-    client-tls configs into ``tmp`` for a router on a free 127.0.0.1 port."""
-    zdir = REPO / "deploy" / "zenoh"
-    certs = tmp / "certs"
-    subprocess.run(["bash", str(zdir / "mkcerts.sh"), str(certs)], check=True, capture_output=True)
+
+SECURE_FLEET = """\
+fleet = "{fleet}"
+world = "{world}"
+[hierarchy]
+root = "Squad"
+[hierarchy.controllers.Squad]
+groups = [{{ of = "infantry", min = 1, pref = 1, max = 4 }}]
+[sim]
+map = "small"
+{agents}
+"""
+
+
+def secure_profile(
+    tmp: Path,
+    *,
+    fleet: str = "f1",
+    world: str = "w1",
+    agents: Sequence[tuple[str, int, int]] = (("archer", 2, 1),),
+) -> SecureProfile:
+    """Certificates and configs of a fleet ``fleet`` in world ``world`` whose agent groups are
+    ``(type, count, robots per process)`` (robot ids ``<type>-<n>``), for a router on a free
+    127.0.0.1 port."""
+    from swarm_cli.certs import RouterSite, render_fleet
+    from swarm_cli.fleet import load_fleet
+
+    groups = "".join(
+        f'[[agents]]\ntype = "{t}"\ncount = {n}\nper_process = {k}\n' for t, n, k in agents
+    )
+    tmp.mkdir(parents=True, exist_ok=True)
+    spec_path = tmp / "secure-fleet.toml"
+    spec_path.write_text(SECURE_FLEET.format(fleet=fleet, world=world, agents=groups))
     port = free_tcp_port()
-    router_cfg = (zdir / "router-tls-acl.json5").read_text()
-    router_cfg = router_cfg.replace('"certs/', f'"{certs}/')
-    router_cfg = router_cfg.replace("tls/0.0.0.0:7448", f"tls/127.0.0.1:{port}")
-    router = tmp / "router.json5"
-    router.write_text(router_cfg)
-    client_cfg = (zdir / "client-tls.json5").read_text()
-    client_cfg = client_cfg.replace("tls/localhost:7448", f"tls/localhost:{port}")
-    client_cfg = client_cfg.replace('"certs/ca.pem"', f'"{certs}/ca.pem"')
-    clients: dict[str, Path] = {}
-    for cn in cns:
-        clients[cn] = tmp / f"client-{cn}.json5"
-        clients[cn].write_text(client_cfg.replace('"certs/robot.', f'"{certs}/{cn}.'))
-    return SecureProfile(port, certs, router, clients)
+    pki = render_fleet(
+        load_fleet(spec_path), tmp / "pki", [RouterSite("router", "127.0.0.1", port)]
+    )
+    return SecureProfile(port, pki.root, pki.routers["router"], dict(pki.configs))
 
 
 @dataclass

@@ -54,8 +54,10 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
     procs = Procs(log_dir=tmp / "logs")
     try:
         up = procs.spawn(
-            [*SWARM, "up", str(spec), "--endpoint", endpoint, "--run-dir", str(tmp / "run")], "up"
-        )
+            # plain TCP: the test's own recorder and replayer join as unauthenticated clients
+            [*SWARM, "up", str(spec), "--endpoint", endpoint, "--run-dir", str(tmp / "run"),
+             "--insecure"], "up",
+        )  # fmt: skip
         up.wait_for_line("robots live", timeout=120)
         assert "all robots live" in up.log(), up.log()[-3000:]
         yield Fleet(endpoint, procs, tmp)

@@ -32,4 +32,11 @@ def test_up_small_fleet_runs_headless_and_prints_the_roster(tmp_path: Path) -> N
     for name in ("router", "host", "sim", "agent spotter-0", "agent infantry-1"):
         assert f"[{name}] " in log  # every process's output is prefixed
     assert f"127.0.0.1:{port}" in log and ":7447" not in log
+    # secure by default: a TLS router, a certificate per process under the run directory
+    assert "[up] secure: TLS + per-identity access control" in log, log[:2000]
+    assert f"tls/127.0.0.1:{port}" in log
+    pki = tmp_path / "run" / "pki"
+    made = {p.stem for p in pki.glob("*.pem")}
+    assert {"ca", "router", "host", "sim", "up", "robot-excavator-0", "robot-spotter-0"} <= made
+    assert all(oct(p.stat().st_mode & 0o777) == "0o600" for p in pki.glob("*.key"))
     assert any(p.name.startswith("SquadControl.v1") for p in (tmp_path / "lib").iterdir())
