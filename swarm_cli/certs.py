@@ -667,6 +667,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--port", type=int, default=7448, help="the routers' TLS port (default 7448)")
     p.add_argument(
+        "--lease-ms",
+        type=int,
+        default=None,
+        metavar="MS",
+        help="link lease: a silent link loss is noticed after this long (Zenoh's default "
+        "10000; lower it for links between machines)",
+    )
+    p.add_argument(
         "--backend",
         choices=("cryptography", "openssl"),
         default=None,
@@ -684,13 +692,17 @@ def run(args: argparse.Namespace) -> int:
     except FleetSpecError as exc:
         print(f"swarm certs: {exc}", file=sys.stderr)
         return 2
+    if args.lease_ms is not None and args.lease_ms < 100:
+        print(f"swarm certs: --lease-ms {args.lease_ms} is below 100 ms", file=sys.stderr)
+        return 2
     if not 0 < args.port < 65536:
         print(f"swarm certs: --port {args.port} is not a TCP port", file=sys.stderr)
         return 2
     routers = [RouterSite(r.name, r.host, args.port) for r in args.router] or [
         RouterSite("router", "127.0.0.1", args.port)]  # fmt: skip
     try:
-        pki = render_fleet(spec, Path(args.out), routers, backend=args.backend)
+        pki = render_fleet(spec, Path(args.out), routers, backend=args.backend,
+                           lease_ms=args.lease_ms)  # fmt: skip
     except CertError as exc:
         print(f"swarm certs: {exc}", file=sys.stderr)
         return 1
