@@ -39,6 +39,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,7 +55,9 @@ __all__ = [
     "acl_config",
     "agent_chunks",
     "client_config",
+    "dumps_config",
     "ensure_pki",
+    "fleet_configs",
     "fleet_identities",
     "register",
     "render_fleet",
@@ -334,53 +337,77 @@ def client_config(root: Path, ident: Identity, connect: Sequence[str],
     return conf
 
 
+def dumps_config(value: Any, indent: str = "") -> str:
+    """JSON (valid JSON5) with one line per ACL rule, subject or policy: reviewable by eye."""
+    if isinstance(value, dict) and value:
+        inner = indent + "  "
+        items = [f"{inner}{json.dumps(k)}: {dumps_config(v, inner)}" for k, v in value.items()]
+        return "{\n" + ",\n".join(items) + "\n" + indent + "}"
+    if isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+        inner = indent + "  "
+        return "[\n" + ",\n".join(inner + json.dumps(v) for v in value) + "\n" + indent + "]"
+    return json.dumps(value)
+
+
 def _write_json(path: Path, value: dict[str, Any], header: str) -> None:
-    text = "// " + header + "\n" + json.dumps(value, indent=1) + "\n"
+    text = "// " + header + "\n" + dumps_config(value) + "\n"
     _atomic_write(path, text.encode(), 0o644)
 
 
-def render_fleet(spec: Any, out: Path, routers: Sequence[RouterSite] = (),
-                 *, listen_host: str | None = None, backend: str | None = None,
-                 lease_ms: int | None = None) -> FleetPki:  # fmt: skip
-    """Certificates (made if missing) and one config per identity of ``spec`` under ``out``.
+def fleet_configs(spec: Any, root: Path, routers: Sequence[RouterSite] = (),
+                  *, listen_host: str | None = None, lease_ms: int | None = None
+                  ) -> tuple[list[Identity], dict[str, dict[str, Any]]]:  # fmt: skip
+    """Every identity of ``spec`` and its Zenoh config (certificates looked for in ``root``).
 
-    ``routers``: the fleet's routers; the first is the hub the others connect to; clients
-    connect to the router on their own machine (``tls/127.0.0.1:<port>``). ``listen_host``:
-    where routers listen (default ``0.0.0.0`` with several routers, else the router's host).
+    ``routers``: the fleet's routers; the first is the hub the others connect to. With one
+    router every process connects to it; with several, each to its own machine's router
+    (``tls/127.0.0.1:<port>``). ``listen_host``: where routers listen (default ``0.0.0.0`` with
+    several routers, else the router's host).
     """
     routers = tuple(routers) or (RouterSite("router"),)
     if len({r.name for r in routers}) != len(routers):
         raise CertError("router names must differ")
     idents = fleet_identities(spec, routers)
-    world = spec.world if spec.sim is not None else None
+    acl = acl_config(idents, spec.fleet, spec.world if spec.sim is not None else None)
+    hub = routers[0]
+    docs: dict[str, dict[str, Any]] = {}
+    for ri, r in zip((i for i in idents if i.role == "router"), routers):
+        lh = listen_host or (r.host if len(routers) == 1 else "0.0.0.0")
+        connect = [] if r is hub else [f"tls/{_url_host(hub.host)}:{hub.port}"]
+        docs[ri.name] = router_config(root, ri, listen=[f"tls/{_url_host(lh)}:{r.port}"],
+                                      connect=connect, acl=acl, lease_ms=lease_ms)  # fmt: skip
+    connect = [f"tls/{_url_host(hub.host) if len(routers) == 1 else '127.0.0.1'}:{hub.port}"]
+    for ident in idents:
+        if ident.role != "router":
+            docs[ident.name] = client_config(root, ident, connect, lease_ms)
+    return idents, docs
+
+
+def render_fleet(spec: Any, out: Path, routers: Sequence[RouterSite] = (),
+                 *, listen_host: str | None = None, backend: str | None = None,
+                 lease_ms: int | None = None) -> FleetPki:  # fmt: skip
+    """Certificates (made if missing) and one config per identity of ``spec`` under ``out``
+    (``out/configs/<identity>.json5``); see :func:`fleet_configs` for ``routers``."""
+    routers = tuple(routers) or (RouterSite("router"),)
+    idents, docs = fleet_configs(spec, out, routers, listen_host=listen_host, lease_ms=lease_ms)
     router_idents = [i for i in idents if i.role == "router"]
     hosts = {ri.name: (r.host,) for ri, r in zip(router_idents, routers)}
     ensure_pki(out, idents, router_hosts=hosts, backend=backend)
-    acl = acl_config(idents, spec.fleet, world)
     cfg_dir = out / "configs"
     cfg_dir.mkdir(parents=True, exist_ok=True)
     pki = FleetPki(out)
-    hub = routers[0]
-    for ri, r in zip(router_idents, routers):
-        lh = listen_host or (r.host if len(routers) == 1 else "0.0.0.0")
-        connect = [] if r is hub else [f"tls/{_url_host(hub.host)}:{hub.port}"]
-        path = cfg_dir / f"{ri.name}.json5"
-        _write_json(path, router_config(out, ri, listen=[f"tls/{_url_host(lh)}:{r.port}"],
-                                        connect=connect, acl=acl, lease_ms=lease_ms),
-                    f"router {r.name} of fleet {spec.fleet} (rendered by swarm certs)")  # fmt: skip
-        pki.routers[r.name] = path
+    site = {ri.name: r.name for ri, r in zip(router_idents, routers)}
     for ident in idents:
-        if ident.role == "router":
-            continue
         path = cfg_dir / f"{ident.name}.json5"
-        # one router: everything connects to it; several: each process to its own machine's
-        connect = [f"tls/{_url_host(hub.host) if len(routers) == 1 else '127.0.0.1'}:{hub.port}"]
         _write_json(
             path,
-            client_config(out, ident, connect, lease_ms),
-            f"{ident.role} identity {ident.name} of fleet {spec.fleet}",
+            docs[ident.name],
+            f"{ident.role} identity {ident.name} of fleet {spec.fleet} (swarm certs)",
         )
-        pki.configs[ident.name] = path
+        if ident.role == "router":
+            pki.routers[site[ident.name]] = path
+        else:
+            pki.configs[ident.name] = path
     return pki
 
 
@@ -569,9 +596,11 @@ class _OpenSSL:
             )
 
     def expires_soon(self, cert_path: Path) -> bool:
-        r = subprocess.run([self.exe, "x509", "-checkend", str(RENEW_BEFORE_S), "-noout", "-in",
-                            str(cert_path)], capture_output=True)  # fmt: skip
-        return r.returncode != 0
+        # These files are ours (made with CA_DAYS / LEAF_DAYS), so their age tells their expiry
+        # without one openssl process per file at every `swarm up` (~0.15 s each).
+        days = CA_DAYS if cert_path.name == "ca.pem" else LEAF_DAYS
+        age = time.time() - cert_path.stat().st_mtime
+        return age > days * 86400 - RENEW_BEFORE_S
 
 
 def _backend(name: str | None) -> _Crypto | _OpenSSL:
