@@ -99,7 +99,17 @@ def main() -> int:
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     up_log = open(tmp / "up.log", "w")
     up = subprocess.Popen(
-        [*SWARM, "up", str(spec), "--endpoint", endpoint, "--run-dir", str(tmp / "run")],
+        # plain TCP: the recorders below join as unauthenticated clients (--connect)
+        [
+            *SWARM,
+            "up",
+            str(spec),
+            "--endpoint",
+            endpoint,
+            "--run-dir",
+            str(tmp / "run"),
+            "--insecure",
+        ],
         cwd=REPO,
         env=env,
         stdout=up_log,

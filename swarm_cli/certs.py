@@ -376,7 +376,8 @@ def fleet_configs(spec: Any, root: Path, routers: Sequence[RouterSite] = (),
         connect = [] if r is hub else [f"tls/{_url_host(hub.host)}:{hub.port}"]
         docs[ri.name] = router_config(root, ri, listen=[f"tls/{_url_host(lh)}:{r.port}"],
                                       connect=connect, acl=acl, lease_ms=lease_ms)  # fmt: skip
-    connect = [f"tls/{_url_host(hub.host) if len(routers) == 1 else '127.0.0.1'}:{hub.port}"]
+    local = len(routers) > 1 or hub.host in ("0.0.0.0", "::")  # a wildcard is no address
+    connect = [f"tls/{'127.0.0.1' if local else _url_host(hub.host)}:{hub.port}"]
     for ident in idents:
         if ident.role != "router":
             docs[ident.name] = client_config(root, ident, connect, lease_ms)
