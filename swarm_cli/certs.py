@@ -80,7 +80,7 @@ examples:
 
 Then on each machine: swarm router --config DIR/configs/router-<name>.json5, and every process
 with its own client config, e.g. swarm host ... --zenoh-config DIR/configs/host.json5
-(docs/deploy.md, "Many machines, secured").
+(docs/deploy.md section 4).
 """
 
 
