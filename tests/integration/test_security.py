@@ -385,7 +385,7 @@ def test_a_fleet_runs_under_the_profile_and_a_hostile_client_gets_nothing_accept
 
 
 FORGED = {
-    "cmd": Command(seq=2**40, behavior="Stop", issued_by="Evil@0", ts=0.0, ttl=1e6).to_wire(),
+    "cmd": Command(seq=2**40, behavior="Stop", issued_by="Evil@0", ts=0.0, ttl=3600.0).to_wire(),
     "state": AgentState(id="infantry-0", type="infantry", tick=0, ts=0.5).to_wire(),
     "junk": b"\x93\x00forged",
     "event": TrainEvent(sid="evil", seq=0, kind="started").to_wire(),
