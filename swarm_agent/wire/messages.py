@@ -29,7 +29,6 @@ from swarm_agent.wire.codec import (
     as_opt_float,
     as_str,
     as_value,
-    as_vec,
     canonical_hash,
     check_fields,
 )
@@ -38,8 +37,15 @@ from swarm_agent.wire.keys import CONTROLLER_ID_RE, ID_RE, TYPE_RE, key_kind
 __all__ = [
     "ACTION_KINDS",
     "HOST_OPS",
+    "MAX_COORD",
+    "MAX_COUNT",
+    "MAX_MEMBERS",
+    "MAX_REAL",
     "MAX_SEQ",
     "MAX_TICK",
+    "MAX_TS",
+    "MAX_TTL",
+    "MAX_VERSION",
     "MESSAGE_TYPES",
     "STATUS_BASES",
     "TARGETED_ACTIONS",
@@ -92,6 +98,25 @@ MAX_SEQ = (1 << 53) - 1
 ``seq + 1`` never overflows. The host's counter starts at its clock in microseconds (~2**51 in
 2026), leaving two centuries before it reaches the bound."""
 
+MAX_VERSION = (1 << 31) - 1
+"""Upper bound of a library version (``LibraryEntry.version``, ``AgentState.version``)."""
+MAX_COORD = 1e9
+"""Largest magnitude of a world coordinate, offset, distance, velocity or angle (world units,
+world units per tick, radians): far beyond any world, and small enough that squares and sums
+stay finite and grid arithmetic stays inside int64."""
+MAX_REAL = 1e15
+"""Largest magnitude of a scenario reading (``Sensors.extra``), health or ore amount."""
+MAX_TS = 1e11
+"""Largest ``ts`` (seconds; unix time is ~1.8e9 in 2026, simulated time starts at 0)."""
+MAX_TTL = 3600.0
+"""Longest ``Command.ttl`` and ``Clock.dt`` (seconds): a forged command cannot keep a robot out
+of safe mode for longer than this after the host goes silent."""
+MAX_COUNT = 1 << 24
+"""Largest count or group size in a hierarchy (agents per type, group min / pref / max)."""
+MAX_MEMBERS = 1 << 14
+"""Most agent ids in one hierarchy snapshot (all groups together): 16,384 robots."""
+MAX_TEAM = 1 << 16
+
 _MAX_STACK = 16
 _MAX_FEATURES = 256
 _MAX_FLAGS = 64
@@ -132,11 +157,25 @@ def _tick(v: Any, p: str) -> int:
     return as_int(v, p, 0, MAX_TICK)
 
 
+def _ts(v: Any, p: str) -> float:
+    return as_float(v, p, 0.0, MAX_TS)
+
+
+def _coord(v: Any, p: str) -> float:
+    return as_float(v, p, -MAX_COORD, MAX_COORD)
+
+
+def _pose(v: Any, p: str, n: int = 3) -> tuple[float, ...]:
+    return as_list(v, p, n, _coord, min_len=n)
+
+
 def _scalar(v: Any, p: str) -> Any:
     if type(v) is str:
         return as_str(v, p, 256)
-    if type(v) in (bool, int):
+    if type(v) is bool:
         return v
+    if type(v) is int:
+        return as_int(v, p, -(1 << 31), (1 << 31) - 1)
     return as_float(v, p)
 
 
@@ -168,18 +207,18 @@ class AgentState(Message):
     def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
         cmdr = m["commander"]
         return {
-            "version": as_int(m["version"], f"{p}.version", 0),
+            "version": as_int(m["version"], f"{p}.version", 0, MAX_VERSION),
             "commander": ""
             if cmdr == ""
             else as_str(cmdr, f"{p}.commander", 128, pattern=_ISSUER_RE),
             "id": _id(m["id"], f"{p}.id"),
             "type": _type(m["type"], f"{p}.type"),
             "tick": _tick(m["tick"], f"{p}.tick"),
-            "ts": as_float(m["ts"], f"{p}.ts"),
+            "ts": _ts(m["ts"], f"{p}.ts"),
             "stack": _stack(m["stack"], f"{p}.stack"),
             "flags": _flags(m["flags"], f"{p}.flags"),
             "features": _features(m["features"], f"{p}.features"),
-            "pose": as_vec(m["pose"], f"{p}.pose", 3),
+            "pose": _pose(m["pose"], f"{p}.pose"),
             "cmd_seq": as_int(m["cmd_seq"], f"{p}.cmd_seq", -1, MAX_SEQ),
             "status": as_str(m["status"], f"{p}.status", 80, pattern=_STATUS_RE),
         }
@@ -216,9 +255,9 @@ class Command(Message):
 
     @classmethod
     def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
-        ttl = as_opt_float(m["ttl"], f"{p}.ttl", 0.0)
+        ttl = as_opt_float(m["ttl"], f"{p}.ttl", 0.0, MAX_TTL)
         if ttl == 0.0:
-            raise DecodeError(f"{p}.ttl", "must be > 0 or null")
+            raise DecodeError(f"{p}.ttl", f"must be in (0, {MAX_TTL:g}] s or null")
 
         def spec(d: Any, q: str) -> dict[str, Any]:
             if not isinstance(d, Mapping):
@@ -233,7 +272,7 @@ class Command(Message):
                 m["bindings"], f"{p}.bindings", _MAX_BINDINGS, _target_ref, key_pattern=ID_RE
             ),
             "issued_by": as_str(m["issued_by"], f"{p}.issued_by", 128, pattern=_ISSUER_RE),
-            "ts": as_float(m["ts"], f"{p}.ts"),
+            "ts": _ts(m["ts"], f"{p}.ts"),
             "ttl": ttl,
         }
 
@@ -264,7 +303,9 @@ class Role(Message):
         return {
             "id": _id(m["id"], f"{p}.id"),
             "type": _type(m["type"], f"{p}.type"),
-            "hierarchy_version": as_int(m["hierarchy_version"], f"{p}.hierarchy_version", 0),
+            "hierarchy_version": as_int(
+                m["hierarchy_version"], f"{p}.hierarchy_version", 0, MAX_SEQ
+            ),
             "path": as_str(m["path"], f"{p}.path", 256, pattern=_PATH_RE),
             "group": as_int(m["group"], f"{p}.group", -1, 1 << 20),
             "index": as_int(m["index"], f"{p}.index", -1, 1 << 20),
@@ -275,7 +316,9 @@ class Role(Message):
 
 
 def _type_counts(v: Any, p: str) -> dict[str, int]:
-    return as_map(v, p, 256, lambda x, q: as_int(x, q, 0), key_len=32, key_pattern=TYPE_RE)
+    return as_map(
+        v, p, 256, lambda x, q: as_int(x, q, 0, MAX_COUNT), key_len=32, key_pattern=TYPE_RE
+    )
 
 
 _NODE_FIELDS = ("type", "path", "groups")
@@ -283,8 +326,9 @@ _GROUP_FIELDS = ("index", "of", "kind", "min", "pref", "max", "members")
 _MAX_NODE_DEPTH = 16
 
 
-def _check_node(v: Any, p: str, depth: int, budget: list[int]) -> dict[str, Any]:
-    """One hierarchy NODE dict, recursively; ``budget`` caps the total number of nodes."""
+def _check_node(v: Any, p: str, depth: int, budget: list[int], seen: set[str]) -> dict[str, Any]:
+    """One hierarchy NODE dict, recursively; ``budget`` caps the total number of nodes and
+    ``seen`` collects the agent ids (at most MAX_MEMBERS, each placed once)."""
     if depth > _MAX_NODE_DEPTH:
         raise DecodeError(p, f"hierarchy deeper than {_MAX_NODE_DEPTH}")
     budget[0] -= 1
@@ -303,16 +347,29 @@ def _check_node(v: Any, p: str, depth: int, budget: list[int]) -> dict[str, Any]
             raise DecodeError(q, f"group is not a map ({type(g).__name__})")
         check_fields(g, q, _GROUP_FIELDS)
         kind = as_str(g["kind"], f"{q}.kind", 16, choices=("agent", "controller"))
-        lo = as_int(g["min"], f"{q}.min", 0, 1 << 24)
-        hi = None if g["max"] is None else as_int(g["max"], f"{q}.max", lo, 1 << 24)
+        lo = as_int(g["min"], f"{q}.min", 0, MAX_COUNT)
+        hi = None if g["max"] is None else as_int(g["max"], f"{q}.max", lo, MAX_COUNT)
         members: Any = g["members"]
         if not isinstance(members, list | tuple):
             raise DecodeError(f"{q}.members", "not a list")
         if kind == "agent":
-            members = [_id(x, f"{q}.members[{j}]") for j, x in enumerate(members)]
+            # the cap holds for the whole tree: a few huge member lists would cost every robot
+            # memory and a slow view rebuild per snapshot (issue 16 item 16)
+            if len(seen) + len(members) > MAX_MEMBERS:
+                raise DecodeError(f"{q}.members", f"more than {MAX_MEMBERS} agents in the tree")
+            out_ids = []
+            for j, x in enumerate(members):
+                aid = _id(x, f"{q}.members[{j}]")
+                if aid in seen:
+                    raise DecodeError(f"{q}.members[{j}]", f"agent {aid!r} is placed twice")
+                seen.add(aid)
+                out_ids.append(aid)
+            members = out_ids
         else:
+            if len(members) > 1 << 16:
+                raise DecodeError(f"{q}.members", "more than 65536 controllers in one group")
             members = [
-                _check_node(x, f"{q}.members[{j}]", depth + 1, budget)
+                _check_node(x, f"{q}.members[{j}]", depth + 1, budget, seen)
                 for j, x in enumerate(members)
             ]
         groups.append(
@@ -321,7 +378,7 @@ def _check_node(v: Any, p: str, depth: int, budget: list[int]) -> dict[str, Any]
                 "of": as_str(g["of"], f"{q}.of", 64, pattern=_NODE_TYPE_RE),
                 "kind": kind,
                 "min": lo,
-                "pref": as_int(g["pref"], f"{q}.pref", 0, 1 << 24),
+                "pref": as_int(g["pref"], f"{q}.pref", 0, MAX_COUNT),
                 "max": hi,
                 "members": members,
             }
@@ -352,8 +409,8 @@ class HierarchySnapshot(Message):
         root = m["root"]
         budget = [1 << 16]
         return {
-            "version": as_int(m["version"], f"{p}.version", 0),
-            "root": None if root is None else _check_node(root, f"{p}.root", 0, budget),
+            "version": as_int(m["version"], f"{p}.version", 0, MAX_SEQ),
+            "root": None if root is None else _check_node(root, f"{p}.root", 0, budget, set()),
             "allocated": _type_counts(m["allocated"], f"{p}.allocated"),
             "unallocated": _type_counts(m["unallocated"], f"{p}.unallocated"),
         }
@@ -393,7 +450,7 @@ class LibraryEntry(Message):
             raise DecodeError(f"{p}.sha256", "does not match the hash of doc", "mismatch")
         return {
             "name": as_str(m["name"], f"{p}.name", 64, pattern=ID_RE),
-            "version": as_int(m["version"], f"{p}.version", 1),
+            "version": as_int(m["version"], f"{p}.version", 1, MAX_VERSION),
             "kind": as_str(m["kind"], f"{p}.kind", 8, choices=("hfa", "joint")),
             "doc": doc,
             "sha256": sha,
@@ -421,7 +478,7 @@ class ControllerState(Message):
             "id": as_str(m["id"], f"{p}.id", 128, pattern=CONTROLLER_ID_RE),
             "type": as_str(m["type"], f"{p}.type", 64, pattern=_NODE_TYPE_RE),
             "tick": _tick(m["tick"], f"{p}.tick"),
-            "ts": as_float(m["ts"], f"{p}.ts"),
+            "ts": _ts(m["ts"], f"{p}.ts"),
             "stack": _stack(m["stack"], f"{p}.stack"),
             "features": _features(m["features"], f"{p}.features"),
             "flags": _flags(m["flags"], f"{p}.flags"),
@@ -438,9 +495,9 @@ def _percept(v: Any, p: str) -> tuple[str, str, float, float, float]:
     return (
         as_str(v[0], f"{p}[0]", 32, pattern=TYPE_RE),
         as_str(v[1], f"{p}[1]", 64, pattern=ID_RE),
-        as_float(v[2], f"{p}[2]"),
-        as_float(v[3], f"{p}[3]"),
-        as_float(v[4], f"{p}[4]", 0.0),
+        _coord(v[2], f"{p}[2]"),
+        _coord(v[3], f"{p}[3]"),
+        as_float(v[4], f"{p}[4]", 0.0, MAX_COORD),
     )
 
 
@@ -468,13 +525,15 @@ class Sensors(Message):
             "id": _id(m["id"], f"{p}.id"),
             "type": _type(m["type"], f"{p}.type"),
             "tick": _tick(m["tick"], f"{p}.tick"),
-            "pose": as_vec(m["pose"], f"{p}.pose", 3),
-            "vel": as_vec(m["vel"], f"{p}.vel", 2),
-            "health": as_float(m["health"], f"{p}.health"),
-            "max_health": as_float(m["max_health"], f"{p}.max_health", 0.0),
+            "pose": _pose(m["pose"], f"{p}.pose"),
+            "vel": _pose(m["vel"], f"{p}.vel", 2),
+            "health": as_float(m["health"], f"{p}.health", -MAX_REAL, MAX_REAL),
+            "max_health": as_float(m["max_health"], f"{p}.max_health", 0.0, MAX_REAL),
             "disabled": as_bool(m["disabled"], f"{p}.disabled"),
             "perception": as_list(m["perception"], f"{p}.perception", 512, _percept),
-            "extra": as_map(m["extra"], f"{p}.extra", 64, as_float),
+            "extra": as_map(
+                m["extra"], f"{p}.extra", 64, lambda x, q: as_float(x, q, -MAX_REAL, MAX_REAL)
+            ),
         }
 
 
@@ -522,7 +581,7 @@ class Actuate(Message):
         return {
             "id": _id(m["id"], f"{p}.id"),
             "tick": _tick(m["tick"], f"{p}.tick"),
-            "vel": as_vec(m["vel"], f"{p}.vel", 2),
+            "vel": _pose(m["vel"], f"{p}.vel", 2),
             "action": Action.from_map(m["action"], f"{p}.action"),
         }
 
@@ -541,12 +600,12 @@ class Clock(Message):
 
     @classmethod
     def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
-        dt = as_float(m["dt"], f"{p}.dt", 0.0)
+        dt = as_float(m["dt"], f"{p}.dt", 0.0, MAX_TTL)
         if dt == 0.0:
-            raise DecodeError(f"{p}.dt", "must be > 0")
+            raise DecodeError(f"{p}.dt", f"must be in (0, {MAX_TTL:g}] s")
         return {
             "tick": _tick(m["tick"], f"{p}.tick"),
-            "ts": as_float(m["ts"], f"{p}.ts", 0.0),
+            "ts": _ts(m["ts"], f"{p}.ts"),
             "mode": as_str(m["mode"], f"{p}.mode", 16, choices=("realtime", "lockstep")),
             "dt": dt,
         }
@@ -571,7 +630,7 @@ class HostTick(Message):
     def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
         return {
             "tick": _tick(m["tick"], f"{p}.tick"),
-            "ts": as_float(m["ts"], f"{p}.ts"),
+            "ts": _ts(m["ts"], f"{p}.ts"),
             "seqs": as_map(
                 m["seqs"],
                 f"{p}.seqs",
@@ -587,13 +646,20 @@ def _deposit(v: Any, p: str) -> tuple[str, float, float, float]:
         raise DecodeError(p, "must be [id, x, y, amount]")
     return (
         _id(v[0], f"{p}[0]"),
-        as_float(v[1], f"{p}[1]"),
-        as_float(v[2], f"{p}[2]"),
-        as_float(v[3], f"{p}[3]", 0.0),
+        _coord(v[1], f"{p}[1]"),
+        _coord(v[2], f"{p}[2]"),
+        as_float(v[3], f"{p}[3]", 0.0, MAX_REAL),
     )
 
 
 _MAX_BODIES = 1 << 16
+_SNAPSHOT_COLUMNS = (
+    ("x", -MAX_COORD, MAX_COORD),
+    ("y", -MAX_COORD, MAX_COORD),
+    ("theta", -MAX_COORD, MAX_COORD),
+    ("health", -MAX_REAL, MAX_REAL),
+    ("max_health", 0.0, MAX_REAL),
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -628,18 +694,24 @@ class Snapshot(Message):
     def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
         out: dict[str, Any] = {
             "tick": _tick(m["tick"], f"{p}.tick"),
-            "ts": as_float(m["ts"], f"{p}.ts", 0.0),
+            "ts": _ts(m["ts"], f"{p}.ts"),
             "ids": as_list(m["ids"], f"{p}.ids", _MAX_BODIES, _id),
             "types": as_list(m["types"], f"{p}.types", _MAX_BODIES, _type),
             "deposits": as_list(m["deposits"], f"{p}.deposits", _MAX_BODIES, _deposit),
-            "team": as_list(m["team"], f"{p}.team", _MAX_BODIES, lambda v, q: as_int(v, q, -1)),
+            "team": as_list(
+                m["team"], f"{p}.team", _MAX_BODIES, lambda v, q: as_int(v, q, -1, MAX_TEAM)
+            ),
             "disabled": as_list(m["disabled"], f"{p}.disabled", _MAX_BODIES, as_bool),
-            "ore": as_list(m["ore"], f"{p}.ore", 1024, lambda v, q: as_float(v, q, 0.0)),
-            "map_size": as_float(m["map_size"], f"{p}.map_size", 0.0),
+            "ore": as_list(m["ore"], f"{p}.ore", 1024, lambda v, q: as_float(v, q, 0.0, MAX_REAL)),
+            "map_size": as_float(m["map_size"], f"{p}.map_size", 0.0, MAX_COORD),
         }
         n = len(out["ids"])
-        for name in ("x", "y", "theta", "health", "max_health"):
-            out[name] = as_float_seq(m[name], f"{p}.{name}", _MAX_BODIES)
+        for name, lo, hi in _SNAPSHOT_COLUMNS:
+            col = as_float_seq(m[name], f"{p}.{name}", _MAX_BODIES)
+            if col and not (lo <= min(col) and max(col) <= hi):
+                bad = next(i for i, x in enumerate(col) if not lo <= x <= hi)
+                raise DecodeError(f"{p}.{name}[{bad}]", f"{col[bad]} out of range [{lo}, {hi}]")
+            out[name] = col
         for name in ("types", "x", "y", "theta", "health", "max_health", "team", "disabled"):
             if len(out[name]) != n:
                 raise DecodeError(f"{p}.{name}", f"{len(out[name])} items, expected {n} (ids)")
@@ -752,7 +824,7 @@ class TrainEvent(Message):
             "sid": as_str(m["sid"], f"{p}.sid", 64, pattern=ID_RE),
             "seq": as_int(m["seq"], f"{p}.seq", 0, MAX_SEQ),
             "kind": as_str(m["kind"], f"{p}.kind", 64, pattern=ID_RE),
-            "ts": as_float(m["ts"], f"{p}.ts"),
+            "ts": _ts(m["ts"], f"{p}.ts"),
             "data": _doc(m["data"], f"{p}.data", cls.LIMITS.max_depth),
         }
 

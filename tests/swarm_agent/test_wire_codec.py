@@ -58,14 +58,18 @@ cids = st.from_regex(keys.CONTROLLER_ID_RE, fullmatch=True)
 ctypes = st.from_regex(r"[A-Za-z][A-Za-z0-9_]{0,10}", fullmatch=True)
 names = st.text(min_size=1, max_size=20)
 fin = st.floats(allow_nan=False, allow_infinity=False)
-nonneg = st.floats(min_value=0.0, allow_nan=False, allow_infinity=False)
+# world coordinates, velocities, angles: |v| <= MAX_COORD (docs/protocol.md, "Ranges")
+coord = st.floats(-1e9, 1e9, allow_nan=False)
+nonneg = st.floats(min_value=0.0, max_value=1e9, allow_nan=False)
+tss = st.floats(min_value=0.0, max_value=1e11, allow_nan=False)
+reals = st.floats(-1e15, 1e15, allow_nan=False)
 ticks = st.integers(0, MAX_TICK)
 stacks = st.lists(st.text(min_size=1, max_size=12), max_size=16).map(tuple)
 features = st.dictionaries(names, fin, max_size=8)
 flags = st.dictionaries(names, st.booleans(), max_size=8)
-vec3 = st.tuples(fin, fin, fin)
-vec2 = st.tuples(fin, fin)
-scalars = st.one_of(st.text(max_size=20), st.integers(-(2**63), 2**63 - 1), st.booleans(), fin)
+vec3 = st.tuples(coord, coord, coord)
+vec2 = st.tuples(coord, coord)
+scalars = st.one_of(st.text(max_size=20), st.integers(-(2**31), 2**31 - 1), st.booleans(), fin)
 free = st.recursive(
     st.one_of(
         st.none(),
@@ -121,12 +125,32 @@ def _node(depth: int) -> st.SearchStrategy[dict[str, Any]]:
     )
 
 
+def _unique_members(node: dict[str, Any]) -> dict[str, Any]:
+    """Rename agent members a0, a1, ... (a snapshot places each agent once)."""
+    n = [0]
+
+    def walk(x: dict[str, Any]) -> dict[str, Any]:
+        groups = []
+        for g in x["groups"]:
+            if g["kind"] == "agent":
+                mem = []
+                for _ in g["members"]:
+                    mem.append(f"a{n[0]}")
+                    n[0] += 1
+            else:
+                mem = [walk(m) for m in g["members"]]
+            groups.append({**g, "members": mem})
+        return {**x, "groups": groups}
+
+    return walk(node)
+
+
 actions = st.one_of(
     st.builds(Action, st.sampled_from(["none", "mine"])),
     st.builds(Action, st.sampled_from(["attack", "shield", "attach", "follow"]), ids),
 )
-percepts = st.tuples(types, ids, fin, fin, nonneg)
-deposits = st.tuples(ids, fin, fin, nonneg)
+percepts = st.tuples(types, ids, coord, coord, nonneg)
+deposits = st.tuples(ids, coord, coord, nonneg)
 
 
 @st.composite
@@ -138,10 +162,10 @@ def snapshots(draw: st.DrawFn) -> Snapshot:
         draw(nonneg),
         draw(col(ids)),
         draw(col(types)),
-        draw(col(fin)),
-        draw(col(fin)),
-        draw(col(fin)),
-        draw(col(fin)),
+        draw(col(coord)),
+        draw(col(coord)),
+        draw(col(coord)),
+        draw(col(reals)),
         draw(st.lists(deposits, max_size=3).map(tuple)),
         draw(col(nonneg)),
         draw(col(st.integers(-1, 8))),
@@ -157,14 +181,14 @@ MESSAGES: dict[type[Message], st.SearchStrategy[Any]] = {
         ids,
         types,
         ticks,
-        fin,
+        tss,
         stacks,
         flags,
         features,
         vec3,
         st.integers(-1, 2**40),
         status,
-        st.integers(0, 2**31),
+        st.integers(0, 2**31 - 1),
         st.one_of(st.just(""), cids, st.just("trainer:s1")),
     ),
     Command: st.builds(
@@ -173,8 +197,8 @@ MESSAGES: dict[type[Message], st.SearchStrategy[Any]] = {
         ids,
         st.dictionaries(ids, st.dictionaries(names, scalars, max_size=4), max_size=4),
         st.one_of(cids, st.just("host")),
-        fin,
-        st.one_of(st.none(), st.floats(min_value=1e-3, max_value=1e6)),
+        tss,
+        st.one_of(st.none(), st.floats(min_value=1e-3, max_value=3600.0)),
     ),
     Role: st.builds(
         Role,
@@ -189,18 +213,18 @@ MESSAGES: dict[type[Message], st.SearchStrategy[Any]] = {
     HierarchySnapshot: st.builds(
         HierarchySnapshot,
         st.integers(0, 2**40),
-        st.one_of(st.none(), _node(2)),
+        st.one_of(st.none(), _node(2).map(_unique_members)),
         st.dictionaries(types, st.integers(0, 10**6), max_size=4),
         st.dictionaries(types, st.integers(0, 10**6), max_size=4),
     ),
     LibraryEntry: st.builds(
         LibraryEntry.create,
         ids,
-        st.integers(1, 2**31),
+        st.integers(1, 2**31 - 1),
         st.sampled_from(["hfa", "joint"]),
         free_maps,
     ),
-    ControllerState: st.builds(ControllerState, cids, ctypes, ticks, fin, stacks, features, flags),
+    ControllerState: st.builds(ControllerState, cids, ctypes, ticks, tss, stacks, features, flags),
     Sensors: st.builds(
         Sensors,
         ids,
@@ -208,17 +232,17 @@ MESSAGES: dict[type[Message], st.SearchStrategy[Any]] = {
         ticks,
         vec3,
         vec2,
-        fin,
+        reals,
         nonneg,
         st.booleans(),
         st.lists(percepts, max_size=5).map(tuple),
-        features,
+        st.dictionaries(names, reals, max_size=8),
     ),
     Actuate: st.builds(Actuate, ids, ticks, vec2, actions),
     Clock: st.builds(
         Clock,
         ticks,
-        nonneg,
+        tss,
         st.sampled_from(["realtime", "lockstep"]),
         st.floats(min_value=1e-6, max_value=10.0),
     ),
@@ -226,9 +250,9 @@ MESSAGES: dict[type[Message], st.SearchStrategy[Any]] = {
     TrainRequest: st.builds(TrainRequest, ids, st.sampled_from(TRAIN_OPS), free_maps),
     HostRequest: st.builds(HostRequest, st.sampled_from(HOST_OPS), free_maps),
     TrainReply: st.builds(TrainReply, st.booleans(), st.text(max_size=30), free_maps),
-    TrainEvent: st.builds(TrainEvent, ids, st.integers(0, 2**40), ids, fin, free_maps),
+    TrainEvent: st.builds(TrainEvent, ids, st.integers(0, 2**40), ids, tss, free_maps),
     HostTick: st.builds(
-        HostTick, ticks, fin, st.dictionaries(ids, st.integers(0, 2**40), max_size=5)
+        HostTick, ticks, tss, st.dictionaries(ids, st.integers(0, 2**40), max_size=5)
     ),
 }
 any_message = st.one_of(*MESSAGES.values())
