@@ -56,28 +56,42 @@ class SeqCounter:
     """Per-agent command sequence numbers that keep rising across host restarts.
 
     Agents drop a command whose ``seq`` is not above the last one they applied, so a restarted
-    host must not start from 0 again: numbers start at the host's start time in microseconds
-    and never go below what an agent reports having applied (``AgentState.cmd_seq``).
+    host must not start from 0 again. Numbers follow the host's clock in microseconds
+    (``max(last, now_us) + 1``), which rises across restarts by itself; they are never derived
+    from what a robot reports (``AgentState.cmd_seq``): one forged state would otherwise push
+    every later number to the top of the range (issue 16 item 18). Robots refuse a ``seq``
+    ahead of their own clock by more than the allowed skew (``AgentProcess.seq_skew``), so a
+    forged command can hold a robot for at most that long before the host's numbers pass it.
+
+    Args:
+        base: a fixed clock (tests): numbers are then ``base + 1, base + 2, ...`` per agent.
+        clock: wall-clock source in seconds (default ``time.time``).
     """
 
-    def __init__(self, base: int | None = None) -> None:
-        self.base = int(time.time() * 1e6) if base is None else int(base)
+    def __init__(
+        self, base: int | None = None, *, clock: Callable[[], float] | None = None
+    ) -> None:
+        if base is not None:
+            fixed = int(base)
+            self._now: Callable[[], int] = lambda: fixed
+        else:
+            wall = clock or time.time
+            self._now = lambda: int(wall() * 1e6)
+        self.base = self._now()
         self._last: dict[str, int] = {}
-        #: numbers clamped to MAX_SEQ (an agent reported a seq at the top of the range)
+        #: numbers clamped to MAX_SEQ (the clock passed year 2255, or a test's fixed base)
         self.saturated = 0
 
-    def next(self, agent: str, applied: int = -1) -> int:
-        """The next sequence number for ``agent`` (above its last sent and its applied one).
+    def next(self, agent: str) -> int:
+        """The next sequence number for ``agent``: above its last one, at least the clock.
 
-        Never above :data:`MAX_SEQ`: an agent at the top of the range (only a forged command
-        gets it there) gets MAX_SEQ again, counted in ``saturated``, rather than a number no
-        robot decodes and no Command encodes."""
-        seq = max(self._last.get(agent, self.base), applied) + 1
+        Never above :data:`MAX_SEQ`: past it the counter stays at MAX_SEQ, counted in
+        ``saturated``, rather than produce a number no robot decodes and no Command encodes."""
+        seq = max(self._last.get(agent, 0), self._now()) + 1
         if seq > MAX_SEQ:
             seq = MAX_SEQ
             self.saturated += 1
-            log.warning("command seq for %s saturated at MAX_SEQ (it reported %d applied)",
-                        agent, applied)  # fmt: skip
+            log.warning("command seq for %s saturated at MAX_SEQ", agent)
         self._last[agent] = seq
         return seq
 
@@ -197,7 +211,7 @@ class NetSubordinates:
             return
         for r in rows:
             aid = self.table.ids[int(r)]
-            seq = self.seqs.next(aid, int(self.table.cmd_seq[r]))
+            seq = self.seqs.next(aid)
             self.send(
                 aid, Command(seq, behavior, wire, self.issuer.get(aid, "host"), now, self.ttl)
             )
@@ -432,9 +446,7 @@ class NetHierarchy:
     ) -> Command:
         """Queue a command from outside the controllers (a trainer), same sequence numbers;
         ``report`` are feature specs the agent publishes while it holds (the draft's)."""
-        r = self.table.row.get(aid)
-        applied = -1 if r is None else int(self.table.cmd_seq[r])
-        cmd = Command(self.seqs.next(aid, applied), behavior, dict(bindings), issued_by,
+        cmd = Command(self.seqs.next(aid), behavior, dict(bindings), issued_by,
                       time.time(), self.ttl, report)  # fmt: skip
         cmd.to_wire()
         self._cmds.append((aid, cmd))

@@ -13,8 +13,7 @@ Also here: the wire form of target bindings (:func:`bindings_to_wire` /
 from __future__ import annotations
 
 import threading
-import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import zenoh
@@ -39,10 +38,12 @@ from swarm_agent.wire.session import (
     LatestSlot,
 )
 
-__all__ = ["PER_KEY_MAX", "AgentLink", "bindings_from_wire", "bindings_to_wire"]
+__all__ = ["MAX_PEER_STATES", "PER_KEY_MAX", "AgentLink", "bindings_from_wire", "bindings_to_wire"]
 
 PER_KEY_MAX = 4
 """Up to this many robots, one subscriber per robot key; beyond, shared wildcard subscribers."""
+MAX_PEER_STATES = 4096
+"""Most other agents' states one agent process keeps (least recently updated evicted)."""
 
 
 def bindings_to_wire(bindings: Mapping[str, TargetRef]) -> dict[str, dict[str, Any]]:
@@ -82,13 +83,15 @@ class AgentLink:
         self.row_of = {a: i for i, a in enumerate(self.ids)}
         self.counter = counter
         self.wake = threading.Event()
-        self.last_host: float | None = None  # monotonic time the host last spoke
         self.commands: FifoInbox[tuple[int, Command]] = FifoInbox(maxlen=16 * len(self.ids) + 64)
         self.roles: LatestMap[Role] = LatestMap()
         self.host_tick: LatestSlot[HostTick] = LatestSlot()
         self.hierarchy: LatestSlot[HierarchySnapshot] = LatestSlot()
         self.library: FifoInbox[LibraryEntry] = FifoInbox(maxlen=4096)
-        self.states: LatestMap[AgentState] = LatestMap()  # other agents' states, by id
+        #: other agents' states, by id: only those ``want_state`` names (the agent process
+        #: keeps the ids it can look up), at most MAX_PEER_STATES: forged ids cost nothing
+        self.states: LatestMap[AgentState] = LatestMap(maxlen=MAX_PEER_STATES)
+        self.want_state: Callable[[str], bool] | None = None
         self._subs: list[Any] = []
         if len(self.ids) <= PER_KEY_MAX:
             for row, aid in enumerate(self.ids):
@@ -119,10 +122,6 @@ class AgentLink:
         self._tokens: list[Any] = []
 
     # -- callbacks: decode, enqueue, wake ----------------------------------------------------
-    def _heard_host(self) -> None:
-        self.last_host = time.monotonic()
-        self.wake.set()
-
     def _on_cmd(self, row: int) -> Any:
         def cb(sample: zenoh.Sample) -> None:
             if sample.kind != zenoh.SampleKind.PUT:
@@ -159,9 +158,9 @@ class AgentLink:
                 return
             key = str(sample.key_expr)
             msg = decode_or_count(Role, sample.payload, self.counter, key, expect={"id": aid})
-            if msg is not None:
+            if msg is not None:  # checked against the hierarchy by the agent's main loop
                 self.roles.put(aid, msg)
-                self._heard_host()
+                self.wake.set()
 
         return cb
 
@@ -169,9 +168,9 @@ class AgentLink:
         if sample.kind != zenoh.SampleKind.PUT:
             return
         msg = decode_or_count(HostTick, sample.payload, self.counter, str(sample.key_expr))
-        if msg is not None:
+        if msg is not None:  # checked (seqs against the clock) by the agent's main loop
             self.host_tick.put(msg)
-            self._heard_host()
+            self.wake.set()
 
     def _on_hier(self, sample: zenoh.Sample) -> None:
         if sample.kind != zenoh.SampleKind.PUT:
@@ -208,6 +207,9 @@ class AgentLink:
             aid = None
         if aid in self.row_of:
             return  # our own state echoed back: nothing to learn
+        want = self.want_state
+        if aid is not None and want is not None and not want(aid):
+            return  # an id this agent never looks up (another world's, or forged)
         msg = decode_or_count(
             AgentState,
             sample.payload,

@@ -13,9 +13,12 @@ Each tick (docs/protocol.md, DESIGN.md §3):
 Watchdog: once the host has spoken (Command, HostTick or Role), silence longer than
 --watchdog seconds (or the last command's ``ttl``) commands ``Stop`` and reports
 ``safe:watchdog``; the next message from the host clears the status, the next command the
-behavior. A command feeds the watchdog only if it is accepted (its seq is fresh). Rejected
-input is counted: the total rides in every state as ``x_rejects`` and a ``REJECTS {json}``
-line (counts by key kind plus statistics) is printed at exit.
+behavior. Only what the agent accepts feeds the watchdog: a command whose seq is fresh and not
+ahead of the robot's clock by more than --seq-skew, a Role that agrees with the hierarchy
+snapshot it names, a HostTick whose seqs are not ahead of the clock (host-only messages, in
+the plain profile: docs/protocol.md, "Host-only messages"). Rejected input is counted: the
+total rides in every state as ``x_rejects`` and a ``REJECTS {json}`` line (counts by key kind
+plus statistics) is printed at exit.
 """
 
 from __future__ import annotations
@@ -45,7 +48,14 @@ from swarm_agent.library import LibraryEntry as StoredEntry
 from swarm_agent.robot_runtime import RobotRuntime
 from swarm_agent.wire import keys
 from swarm_agent.wire.codec import PROTOCOL_VERSION, RejectCounter, packb
-from swarm_agent.wire.messages import AgentState, Command, LibraryEntry
+from swarm_agent.wire.messages import (
+    AgentState,
+    Command,
+    HierarchySnapshot,
+    HostTick,
+    LibraryEntry,
+    Role,
+)
 
 __all__ = ["SAFE_BEHAVIOR", "AgentProcess", "main", "register", "run"]
 
@@ -84,6 +94,10 @@ class AgentProcess:
         lockstep_timeout: longest wait for HostTick and commands per tick.
         counter: reject counter shared with the link and the driver.
         clock: monotonic time source (tests pass a fake).
+        seq_skew: seconds a command's ``seq`` (the host's clock in microseconds) may be ahead
+            of this robot's wall clock; one further ahead is refused and counted, so a forged
+            ``seq`` near the top of the range cannot lock the host out (0: no check).
+        wall: wall-clock source in seconds (tests pass a fake).
     """
 
     def __init__(
@@ -97,8 +111,12 @@ class AgentProcess:
         lockstep_timeout: float = 5.0,
         counter: RejectCounter | None = None,
         clock: Callable[[], float] = time.monotonic,
+        seq_skew: float = 10.0,
+        wall: Callable[[], float] = time.time,
     ) -> None:
         self.hw = hardware
+        self.seq_skew = float(seq_skew)
+        self.wall = wall
         self.link = link
         self.counter = counter or RejectCounter()
         self.clock = clock
@@ -130,6 +148,8 @@ class AgentProcess:
         known.update(zip(self.ids, self.wids.tolist()))
         self.wid_of: dict[str, int] = known
         self.id_of_wid = {w: a for a, w in known.items()}
+        if link is not None:  # other agents' states are kept only for ids it can look up
+            link.want_state = self.wid_of.__contains__
         self.applied_seq = np.full(self.n, -1, dtype=np.int64)
         self.received_seq = np.full(self.n, -1, dtype=np.int64)
         self.pending: dict[int, Command] = {}
@@ -139,10 +159,20 @@ class AgentProcess:
         self._safe_since = 0.0
         self.tick = -1
         self._lib_version = 0
-        self._exports: dict[tuple[str, int, int], list[FeatureSpec]] = {}
+        #: (controller type, group) -> exported feature specs, for the library as it is now
+        #: (cleared on every library change: keys come from roles, i.e. from the network)
+        self._exports: dict[tuple[str, int], list[FeatureSpec]] = {}
+        self._exports_version = 0
+        #: per robot, the Role accepted (it agrees with the hierarchy snapshot it names)
+        self.roles: dict[str, Role] = {}
+        self._pending_roles: dict[str, Role] = {}  # naming a snapshot not received yet
+        self._snap: HierarchySnapshot | None = None  # the snapshot accepted
+        self._snap_seen: HierarchySnapshot | None = None  # the newest one looked at
+        self._host_tick: HostTick | None = None  # the HostTick accepted
+        self._ht_seen: HostTick | None = None
         #: per robot, features its current command asks it to report (a trainer's draft)
         self._reported: list[list[FeatureSpec]] = [[] for _ in range(self.n)]
-        self._view: tuple[int, HierarchyView | None] = (-1, None)
+        self._view: HierarchyView | None = None
         #: per robot, Command.issued_by of its last applied command ("" before the first)
         self.commander: list[str] = [""] * self.n
         #: behavior name -> library version the runner runs (a refused hot push keeps the old)
@@ -160,6 +190,11 @@ class AgentProcess:
             "library_ignored": 0,
             "library_refused": 0,
             "tick_errors": 0,
+            "seq_ahead": 0,
+            "roles_refused": 0,
+            "roles_stale": 0,
+            "hierarchy_refused": 0,
+            "host_ticks_refused": 0,
         }
 
     # -- commands -----------------------------------------------------------------------------
@@ -179,6 +214,13 @@ class AgentProcess:
         if cmd.seq <= self.applied_seq[row] or (prev is not None and cmd.seq <= prev.seq):
             self.stats["stale_commands"] += 1
             return False
+        if cmd.seq > self.seq_horizon():
+            # the host numbers commands by its clock: a seq far ahead of ours is forged (or the
+            # host's clock is off), and applying it would make every later host command stale
+            self.stats["seq_ahead"] += 1
+            self._refuse("cmd", "ahead", f"command seq {cmd.seq} for {self.ids[row]} is more "
+                         f"than {self.seq_skew:g} s ahead of this robot's clock")  # fmt: skip
+            return False
         self.host_spoke(now)
         self.cmd_ttl = cmd.ttl
         if prev is not None:
@@ -186,6 +228,19 @@ class AgentProcess:
         self.received_seq[row] = max(int(self.received_seq[row]), cmd.seq)
         self.pending[row] = cmd
         return True
+
+    def seq_horizon(self) -> int:
+        """The largest command seq this robot accepts now (its clock plus the skew, in us)."""
+        if self.seq_skew <= 0:
+            return 1 << 62
+        return int((self.wall() + self.seq_skew) * 1e6)
+
+    def _refuse(self, kind: str, reason: str, error: str) -> None:
+        self.counter.count(kind, reason, error)
+        emit, suppressed = self.counter.should_log(kind)
+        if emit:
+            more = f" (+{suppressed} suppressed)" if suppressed else ""
+            log.warning("refused %s%s: %s", kind, more, error)
 
     def apply_pending(self) -> None:
         """Run the newest pending command of each robot (robots sharing one, in one call)."""
@@ -283,18 +338,102 @@ class AgentProcess:
                 self.add_library_entry(msg)
 
     def _hierarchy(self) -> HierarchyView | None:
+        """The view of the accepted hierarchy snapshot (the newest one that passes the checks
+        of :meth:`_snapshot_problem`; a refused one is counted and the previous one kept)."""
         if self.link is None:
             return None
         snap = self.link.hierarchy.latest()
-        if snap is None or snap.root is None:
-            return None
-        if self._view[0] != snap.version:
-            try:
-                self._view = (snap.version, HierarchyView(snap.root))
-            except (HierarchyError, ValueError, KeyError, TypeError) as exc:
-                self.counter.count("hierarchy", "invalid", str(exc))
-                self._view = (snap.version, None)
-        return self._view[1]
+        if snap is not None and snap is not self._snap_seen:
+            self._snap_seen = snap
+            if snap != self._snap:  # the host re-publishes it every heartbeat: same content
+                view = None
+                try:
+                    problem = self._snapshot_problem(snap)
+                    if problem is None and snap.root is not None:
+                        view = HierarchyView(snap.root)
+                except (HierarchyError, ValueError, KeyError, TypeError) as exc:
+                    problem = str(exc)
+                if problem is not None:
+                    self.stats["hierarchy_refused"] += 1
+                    self._refuse("hierarchy", "mismatch", f"snapshot v{snap.version}: {problem}")
+                else:
+                    self._snap, self._view = snap, view
+        return self._view
+
+    def _snapshot_problem(self, snap: HierarchySnapshot) -> str | None:
+        """Why ``snap`` cannot be the host's (checked against what this agent knows: its own
+        robots' types, and the snapshot's own counts), or None."""
+        placed: dict[str, str] = {}  # agent id -> the type of the group it is in
+
+        def walk(node: dict[str, Any]) -> None:
+            for g in node["groups"]:
+                if g["kind"] == "agent":
+                    placed.update(dict.fromkeys(g["members"], g["of"]))
+                else:
+                    for sub in g["members"]:
+                        walk(sub)
+
+        if snap.root is not None:
+            walk(snap.root)
+        if sum(snap.allocated.values()) != len(placed):
+            return f"allocated counts {snap.allocated} disagree with its {len(placed)} members"
+        for aid, t in zip(self.ids, self.types):
+            if aid in placed and placed[aid] != t:
+                return f"it places {aid} (a {t}) in a group of {placed[aid]}"
+        return None
+
+    def _take_host_messages(self) -> None:
+        """Accept the roles and host ticks that pass the plain profile's checks."""
+        link = self.link
+        assert link is not None
+        self._hierarchy()
+        fresh = link.roles.drain_updated()
+        for aid, role in (*self._pending_roles.items(), *fresh.items()):
+            verdict = self._role_verdict(aid, role)
+            self._pending_roles.pop(aid, None)
+            if verdict == "ok":
+                self.roles[aid] = role
+                self.host_spoke()
+            elif verdict == "pending":
+                self._pending_roles[aid] = role
+            elif verdict == "stale":
+                self.stats["roles_stale"] += 1
+            else:
+                self.stats["roles_refused"] += 1
+                self._refuse("role", "mismatch", f"role of {aid}: {verdict}")
+        ht = link.host_tick.latest()
+        if ht is not None and ht is not self._ht_seen:
+            self._ht_seen = ht
+            horizon = self.seq_horizon()
+            ahead = [a for a, q in ht.seqs.items() if q > horizon]
+            if ahead:
+                self.stats["host_ticks_refused"] += 1
+                self._refuse("host_tick", "ahead", f"host tick {ht.tick}: seqs of {ahead[:4]} "
+                             f"are ahead of this robot's clock")  # fmt: skip
+            else:
+                self._host_tick = ht
+                self.host_spoke()
+
+    def _role_verdict(self, aid: str, role: Role) -> str:
+        """``ok``, ``pending`` (its snapshot has not arrived), ``stale`` (an older snapshot's),
+        or what contradicts the accepted snapshot."""
+        row = self.row_of.get(aid)
+        if row is None or role.type != self.types[row]:
+            return f"type {role.type!r} is not this robot's"
+        snap = self._snap
+        if snap is None or role.hierarchy_version > snap.version:
+            return "pending"
+        if role.hierarchy_version < snap.version:
+            return "stale"
+        view = self._view
+        pos = view.position(aid) if view is not None and aid in view else None
+        if not role.allocated:
+            return "ok" if pos is None else f"unallocated, but snapshot v{snap.version} places it"
+        want = None if pos is None else (pos[0], pos[0].split("@", 1)[-1], pos[1], pos[2])
+        got = (role.controller, role.path, role.group, role.index)
+        if got != want:
+            return f"{got} is not its place {want} in snapshot v{snap.version}"
+        return "ok"
 
     def _hier_resolver(self, ctx: Any, idx: np.ndarray, level: int, subpath: str) -> list[Any]:
         view = self._hierarchy()
@@ -322,11 +461,14 @@ class AgentProcess:
 
     # -- states -------------------------------------------------------------------------------
     def _export_specs(self, row: int) -> list[FeatureSpec]:
-        role = None if self.link is None else self.link.roles.get(self.ids[row])
+        role = self.roles.get(self.ids[row])
         if role is None or not role.allocated:
             return []
+        if self._exports_version != self._lib_version:
+            self._exports.clear()
+            self._exports_version = self._lib_version
         ctype = role.controller.split("@", 1)[0]
-        key = (ctype, role.group, self._lib_version)
+        key = (ctype, role.group)
         specs = self._exports.get(key)
         if specs is None:
             hfas = [h for n in self.library.names() if (h := self.library.get_hfa(n)) is not None]
@@ -424,9 +566,10 @@ class AgentProcess:
                 self.offer(row, cmd)
             except _INPUT_ERRORS as exc:
                 self._input_error("cmd", exc)
-        heard = link.last_host
-        if heard is not None and (self.last_host is None or heard > self.last_host):
-            self.host_spoke(heard)
+        try:
+            self._take_host_messages()
+        except _INPUT_ERRORS as exc:
+            self._input_error("role", exc)
 
     def _wait(self, done: Callable[[], bool], timeout: float, stop: threading.Event) -> bool:
         deadline = self.clock() + timeout
@@ -443,16 +586,16 @@ class AgentProcess:
                 stop.wait(min(remaining, 0.05))
 
     def _roles_known(self) -> bool:
-        return self.link is not None and all(self.link.roles.get(a) for a in self.ids)
+        return self.link is not None and all(a in self.roles for a in self.ids)
 
     def _allocated_rows(self) -> list[int]:
         if self.link is None:
             return []
-        return [i for i, a in enumerate(self.ids) if (r := self.link.roles.get(a)) and r.allocated]
+        return [i for i, a in enumerate(self.ids) if (r := self.roles.get(a)) and r.allocated]
 
     def _host_ready(self, tick: int, rows: Sequence[int]) -> bool:
         assert self.link is not None
-        ht = self.link.host_tick.latest()
+        ht = self._host_tick
         if ht is None or ht.tick < tick:
             return False
         return all(self.received_seq[r] >= ht.seqs.get(self.ids[r], -1) for r in rows)
@@ -577,6 +720,11 @@ def register(subparsers: Any) -> None:
         metavar="SEC",
         help="lockstep: how long the first tick waits for the robots' roles",
     )
+    p.add_argument(
+        "--seq-skew", type=float, default=10.0, metavar="SEC",
+        help="how far (s) a command's seq, the host's clock in us, may be ahead of this "
+        "robot's clock; further is refused as forged (0: no check)",
+    )  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="run seed")
     p.add_argument("--behavior", default=None, help="run this behavior from the start (no host)")
     add_zenoh_args(p, config_flag="--zenoh-config")
@@ -642,6 +790,7 @@ def run(args: argparse.Namespace) -> int:
                     watchdog=args.watchdog,
                     lockstep_timeout=args.lockstep_timeout,
                     counter=counter,
+                    seq_skew=args.seq_skew,
                 )
                 link.catch_up()
                 proc.service()

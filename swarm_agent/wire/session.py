@@ -302,16 +302,31 @@ class LatestSlot(Generic[T]):
 
 
 class LatestMap(Generic[T]):
-    """Newest value per key (e.g. per agent id) plus the set of keys updated since a drain."""
+    """Newest value per key (e.g. per agent id) plus the set of keys updated since a drain.
 
-    def __init__(self) -> None:
+    Args:
+        maxlen: most keys held (None: unbounded, for keys the owner checks before ``put``);
+            past it the least recently updated key is evicted and counted in ``evicted``, so
+            keys taken from the network (forged ids) cannot grow it without bound.
+    """
+
+    def __init__(self, maxlen: int | None = None) -> None:
         self._lock = threading.Lock()
         self._values: dict[str, T] = {}
         self._dirty: set[str] = set()
+        self._maxlen = maxlen
+        self.evicted = 0
 
     def put(self, key: str, value: T) -> None:
         """Store ``value`` as the newest for ``key``."""
         with self._lock:
+            if self._maxlen is not None:
+                self._values.pop(key, None)  # re-inserted last: dict order is update order
+                if len(self._values) >= self._maxlen:
+                    old = next(iter(self._values))
+                    del self._values[old]
+                    self._dirty.discard(old)
+                    self.evicted += 1
             self._values[key] = value
             self._dirty.add(key)
 
@@ -325,6 +340,10 @@ class LatestMap(Generic[T]):
         with self._lock:
             self._dirty.discard(key)
             return self._values.pop(key, None)
+
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._values)
 
     def snapshot(self) -> dict[str, T]:
         """A copy of every key's newest value."""

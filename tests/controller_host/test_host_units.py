@@ -12,6 +12,7 @@ from swarm_agent.exports import feature_key, sub_feature
 from swarm_agent.hfa import FeatureSpec
 from swarm_agent.targets import hier
 from swarm_agent.wire import AgentState, Command, HierarchySnapshot, Role
+from swarm_agent.wire.messages import MAX_SEQ
 
 
 class Clock:
@@ -142,7 +143,7 @@ def test_network_subordinates_feature_lookup_flags_behavior_and_missing() -> Non
     np.testing.assert_allclose(subs.feature(np.array([0, 2]), beh), [1.0, 1.0])
 
 
-def test_command_seq_rises_per_agent_and_above_what_agents_applied() -> None:
+def test_command_seq_rises_per_agent_and_never_follows_what_agents_report() -> None:
     sent: list[tuple[str, Command]] = []
     table = FeatureTable(["a", "b"])
     seqs = SeqCounter(base=1000)
@@ -152,11 +153,21 @@ def test_command_seq_rises_per_agent_and_above_what_agents_applied() -> None:
     assert [(a, c.seq) for a, c in sent] == [("a", 1001), ("b", 1001), ("a", 1002)]
     assert sent[0][1].issued_by == "Squad@0" and sent[1][1].issued_by == "host"
     assert sent[2][1].bindings["target"]["subpath"] == "0[*]"
-    # an agent that applied a higher seq (a previous host) pulls the counter up
-    table.update(AgentState("b", "spotter", 1, 0.0, cmd_seq=5000))
+    # a state reporting a higher seq (forged: anyone may put on a state key) changes nothing:
+    # the host's numbers come from its clock only (issue 16 item 18)
+    table.update(AgentState("b", "spotter", 1, 0.0, cmd_seq=MAX_SEQ - 1))
     subs.command(np.array([1]), "Stop", {})
-    assert sent[-1][1].seq == 5001
+    assert sent[-1][1].seq == 1002
     assert SeqCounter().base > SeqCounter(base=0).base  # restarts start above earlier numbers
+
+
+def test_command_seqs_follow_the_clock_across_a_restart() -> None:
+    now = [1000.0]
+    first = SeqCounter(clock=lambda: now[0])
+    a = [first.next("a") for _ in range(5)]
+    assert a == sorted(a) and len(set(a)) == 5
+    now[0] += 0.5  # the host restarts half a second later: its numbers start above the old ones
+    assert SeqCounter(clock=lambda: now[0]).next("a") > a[-1]
 
 
 def test_bindings_with_arguments_are_sent_and_unsendable_ones_counted() -> None:
@@ -197,10 +208,9 @@ def test_host_config_rejects_bad_rate(bad: float) -> None:
 def test_the_seq_counter_never_leaves_the_wire_range() -> None:
     from swarm_agent.wire.messages import MAX_SEQ
 
-    seqs = SeqCounter(base=0)
-    # a robot that reports (or was poisoned into) the top of the range, or beyond it
-    for applied in (MAX_SEQ - 1, MAX_SEQ, 2**63 - 1):
-        seq = seqs.next("a", applied)
+    seqs = SeqCounter(base=MAX_SEQ - 2)
+    for _ in range(4):
+        seq = seqs.next("a")
         assert 0 <= seq <= MAX_SEQ
         Command(seq, "Stop").to_wire()  # still sendable
     assert seqs.saturated == 2

@@ -31,7 +31,14 @@ from swarm_agent.robot_runtime import RobotRuntime
 from swarm_agent.targets import TargetRef, ground
 from swarm_agent.wire import keys
 from swarm_agent.wire.codec import RejectCounter
-from swarm_agent.wire.messages import AgentState, Command, HostTick, Role, decode_or_count
+from swarm_agent.wire.messages import (
+    AgentState,
+    Command,
+    HierarchySnapshot,
+    HostTick,
+    Role,
+    decode_or_count,
+)
 from swarm_agent.wire.session import QOS_COMMAND, QOS_LOCKSTEP, open_session
 
 from .harness import SWARM, Procs, RouterHandle, rejects_line, router, wait_until  # noqa: F401
@@ -151,12 +158,28 @@ def test_stage1_commands_only(tmp_path: Path, router: RouterHandle) -> None:  # 
                 r: QOS_COMMAND.declare_publisher(s, keys.agent_cmd_key(FLEET, r)) for r in ids
             }
             tick_pub = QOS_LOCKSTEP.declare_publisher(s, keys.host_tick_key(FLEET))
+            # the host's part: a snapshot and roles that agree with it (robots refuse a role
+            # the snapshot they name contradicts), one group per robot type
+            by_type: dict[str, list[str]] = {}
+            for r in ids:
+                by_type.setdefault(r.rsplit("-", 1)[0], []).append(r)
+            groups = [
+                {"index": g, "of": t, "kind": "agent", "min": 0, "pref": len(m), "max": len(m),
+                 "members": m}
+                for g, (t, m) in enumerate(sorted(by_type.items()))
+            ]  # fmt: skip
+            snap = HierarchySnapshot(
+                0, {"type": "Test", "path": "0", "groups": groups},
+                {t: len(m) for t, m in by_type.items()}, {},
+            ).to_wire()  # fmt: skip
             roles = {
-                r: Role(r, r.rsplit("-", 1)[0], 0, "0", 0, k, "Test@0").to_wire()
-                for k, r in enumerate(ids)
+                r: Role(r, g["of"], 0, "0", g["index"], k, "Test@0").to_wire()
+                for g in groups
+                for k, r in enumerate(g["members"])
             }
             # roles until every agent has observed tick 0 (they wait for their role first)
             for _ in range(30):
+                s.put(keys.hierarchy_key(FLEET), snap, **QOS_COMMAND.put_kwargs())
                 for r, data in roles.items():
                     s.put(keys.agent_role_key(FLEET, r), data, **QOS_COMMAND.put_kwargs())
                 if watch.wait_all(0, 1.0):
