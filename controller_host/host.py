@@ -57,7 +57,7 @@ from swarm_agent.wire.keys import (
     parse_agent_key,
     train_op_selector,
 )
-from swarm_agent.wire.messages import Command, HostTick, LibraryEntry
+from swarm_agent.wire.messages import MAX_MEMBERS, Command, HostTick, LibraryEntry
 from swarm_agent.wire.session import (
     QOS_BULK,
     QOS_COMMAND,
@@ -74,6 +74,10 @@ from swarm_agent.wire.session import (
 __all__ = ["HostConfig", "HostProcess", "host_stats_key", "register", "run"]
 
 log = logging.getLogger(__name__)
+
+#: what a loop step can raise on input that passed the decoders (see HostProcess._guarded)
+_LOOP_ERRORS = (EngineError, ValueError, ArithmeticError, TypeError, KeyError, IndexError,
+                RecursionError)  # fmt: skip
 
 
 def host_stats_key(fleet: str) -> str:
@@ -98,6 +102,7 @@ class HostConfig:
     command_ttl: float | None = None  # Command.ttl (None: agents' own watchdog)
     journal_dir: Path | None = None  # training journals (default: <library>/.training)
     max_training_sessions: int = 8  # open training sessions at once (a start past it: refused)
+    training_idle_timeout: float = 600.0  # a session with no op for this long is stopped
     formation_grace: float = 5.0  # seconds after start before an unformable hierarchy warns
 
     def __post_init__(self) -> None:
@@ -105,6 +110,10 @@ class HostConfig:
             raise ValueError(f"rate must be > 0 Hz, got {self.rate}")
         if self.clock not in ("realtime", "lockstep"):
             raise ValueError(f"clock must be realtime or lockstep, got {self.clock!r}")
+        if self.training_idle_timeout <= 0:
+            raise ValueError(
+                f"training_idle_timeout must be > 0 s, got {self.training_idle_timeout}"
+            )
         if self.max_training_sessions < 1:
             n = self.max_training_sessions
             raise ValueError(f"max_training_sessions must be >= 1, got {n}")
@@ -128,7 +137,9 @@ class HostProcess:
             lockstep_timeout=config.lockstep_timeout,
             formation_grace=config.formation_grace,
         )
-        self.states: LatestMap[AgentState] = LatestMap()
+        #: newest state per roster agent: a state whose id holds no live token is dropped (and
+        #: counted) in the callback, and the map is bounded anyway, so forged ids cost nothing
+        self.states: LatestMap[AgentState] = LatestMap(maxlen=MAX_MEMBERS)
         self._alive: FifoInbox[tuple[str, bool]] = FifoInbox(65536)
         self._wake = threading.Event()
         self._lib_out: list[Any] = []
@@ -136,7 +147,7 @@ class HostProcess:
         self._lib_wire: dict[tuple[str, int], bytes] = {}
         self._pubs: dict[str, zenoh.Publisher] = {}
         self.counters = {"state_msgs": 0, "commands_sent": 0, "commands_held": 0, "queries": 0,
-                         "rescales": 0}  # fmt: skip
+                         "rescales": 0, "loop_errors": 0}  # fmt: skip
         self.training = TrainingService(self)
         self.ops = HostOps(self)
         #: per robot, the newest command a controller sent it (handed back after training)
@@ -192,6 +203,9 @@ class HostProcess:
         except KeyFormatError as exc:
             self.rejects.count("state", "invalid", f"{key}: {exc}")
             return
+        if not self.roster.is_live(aid):
+            self.rejects.count("state", "unknown_agent", f"{key}: no live token for {aid!r}")
+            return
         msg = decode_or_count(AgentState, sample.payload, self.rejects, key, expect={"id": aid})
         if msg is not None:
             self.states.put(aid, msg)
@@ -209,24 +223,47 @@ class HostProcess:
         next_beat = time.monotonic() + self.cfg.heartbeat
         while not stop.is_set():
             now = time.monotonic()
-            self.poll_once()
+            self._guarded("poll", self.poll_once)
             if self.cfg.clock == "realtime" and now >= next_tick:
-                self.tick(self.hs.tick + 1)
+                self._guarded("tick", self.tick, self.hs.tick + 1)
                 next_tick += period
                 if next_tick < now:  # fell behind (a slow tick): skip, never burst to catch up
                     next_tick = now + period
             elif self.cfg.clock == "lockstep":
                 t = self.hs.lockstep_ready(now)
                 if t is not None:
-                    self.tick(t)
+                    self._guarded("tick", self.tick, t)
             if now >= next_beat:
-                self._publish_roles()
+                self._guarded("heartbeat", self.heartbeat)
                 next_beat = now + self.cfg.heartbeat
             wait = max(0.0, min(next_tick, next_beat) - time.monotonic())
             if self.cfg.clock == "lockstep":
                 wait = min(wait, 0.02)
             self._wake.wait(min(wait, 0.05))
             self._wake.clear()
+
+    def _guarded(self, what: str, fn: Any, *args: Any) -> None:
+        """Run one step of the loop; what input that passed the decoders can still raise in it
+        (an overflow, a document the engine chokes on) is counted as a ``host`` reject and the
+        loop goes on: one message must not stop the fleet's host."""
+        try:
+            fn(*args)
+        except _LOOP_ERRORS as exc:
+            self.counters["loop_errors"] += 1
+            error = f"{what}: {type(exc).__name__}: {exc}"
+            self.rejects.count("host", "error", error)
+            emit, suppressed = self.rejects.should_log("host")
+            if emit:
+                more = f" (+{suppressed} suppressed)" if suppressed else ""
+                log.error("host loop step failed, skipped%s: %s", more, error)
+
+    def heartbeat(self) -> None:
+        """Re-publish the roles and the hierarchy snapshot (agents' watchdogs and, in the plain
+        profile, the repair of a forged snapshot or role within one heartbeat); expire idle
+        training sessions."""
+        self._put(hierarchy_key(self.cfg.fleet), self.hs.snapshot_wire, QOS_BULK)
+        self._publish_roles()
+        self.training.expire_idle()
 
     def poll_once(self) -> None:
         """Roster changes, new states, queries and library publications (no controller tick)."""
@@ -355,6 +392,7 @@ class HostProcess:
             "library": {e.name: e.version for e in self.library.entries()},
             "library_problems": len(self.library.problems),  # files skipped at load
             "training_sessions": self.training.active(),
+            "training_expired": self.training.expired,
             **self.counters,
         }
 
@@ -454,6 +492,11 @@ def add_host_args(p: argparse.ArgumentParser) -> None:
         help="training sessions open at once (a start past it is refused)",
     )  # fmt: skip
     p.add_argument(
+        "--training-idle-timeout", type=float, default=600.0, metavar="SEC",
+        help="stop a training session after this long without an op (its robot goes back to "
+        "its controller: a trainer that went away does not leave it in the draft)",
+    )  # fmt: skip
+    p.add_argument(
         "--formation-grace", type=float, default=5.0, metavar="SEC",
         help="seconds after start before an unformable hierarchy is a warning (agents connect)",
     )  # fmt: skip
@@ -492,6 +535,7 @@ def config_from_args(args: argparse.Namespace) -> HostConfig:
         command_ttl=args.command_ttl,
         journal_dir=None,
         max_training_sessions=getattr(args, "max_training_sessions", 8),
+        training_idle_timeout=getattr(args, "training_idle_timeout", 600.0),
         formation_grace=getattr(args, "formation_grace", 5.0),
     )
 

@@ -80,6 +80,10 @@ class Roster:
         """Agent id -> type of every live token right now (undebounced)."""
         return dict(self._live)
 
+    def is_live(self, aid: str) -> bool:
+        """Whether ``aid`` holds a live token now (no copy: callable from a zenoh callback)."""
+        return aid in self._live
+
     def apply(self, key: str, alive: bool) -> bool:
         """Apply one liveliness sample; returns False (and counts it) for a malformed key."""
         try:

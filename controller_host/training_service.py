@@ -390,6 +390,11 @@ class TrainingService:
         #: robot id -> the controller's newest command held while a session owns the robot
         self.held: dict[str, Command] = {}
         self.cap = host.cfg.max_training_sessions
+        self.idle_timeout = host.cfg.training_idle_timeout
+        self.clock = time.monotonic
+        #: sid -> monotonic time of its last op (idle sessions are stopped: expire_idle)
+        self._last_op: dict[str, float] = {}
+        self.expired = 0  # sessions stopped for being idle
         #: sid -> what the session demonstrated (ops, the robot's features), kept on each save
         #: beside the library (swarm_agent/episodes.py; swarm demos check replays them)
         self.episodes: dict[str, EpisodeRecorder] = {}
@@ -454,6 +459,8 @@ class TrainingService:
     def op(self, req: TrainRequest) -> TrainReply:
         """Run one request; a refused op is counted (``train_op``, ``refused``) and explained."""
         before = self._episode_before(req)
+        if req.sid in self.sessions or req.op == "start":
+            self._last_op[req.sid] = self.clock()
         try:
             reply = TrainReply.success(self._op(req))
         except (TrainOpError, EngineError, ValueError, KeyError) as exc:
@@ -722,14 +729,35 @@ class TrainingService:
             "state": s.state_name,
         }
 
+    def expire_idle(self) -> list[str]:
+        """Stop every session without an op for ``idle_timeout`` seconds: its robot goes back to
+        its controller (or stands still), so a trainer that went away leaves nothing frozen in
+        the draft's last command. Returns the expired session ids."""
+        now = self.clock()
+        gone = [
+            sid for sid in self.sessions if now - self._last_op.get(sid, now) > self.idle_timeout
+        ]
+        for sid in gone:
+            log.warning("training session %s: no op for %.0f s, stopped", sid, self.idle_timeout)
+            try:
+                self._stop(sid, self.sessions[sid])
+            except (TrainOpError, EngineError, ValueError) as exc:
+                self.sessions.pop(sid, None)
+                log.warning("training session %s: stop failed: %s", sid, exc)
+            self.episodes.pop(sid, None)
+            self.expired += 1
+        return gone
+
     def _stop(self, sid: str, s: Session) -> dict[str, Any]:
         del self.sessions[sid]
+        self._last_op.pop(sid, None)
         if isinstance(s, AgentSession):
             handed = self._hand_back(s.aid)
         else:
             handed = s.close()
         self.host.flush_commands()
         self._event(sid, "stopped", {"target": s.target, "handed_to": handed})
+        self._event_seq.pop(sid, None)  # per-session state goes with the session
         return {"target": s.target, "handed_to": handed}
 
     def _hand_back(self, aid: str) -> str:
