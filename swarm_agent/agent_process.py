@@ -62,6 +62,10 @@ __all__ = ["SAFE_BEHAVIOR", "AgentProcess", "main", "register", "run"]
 log = logging.getLogger(__name__)
 
 SAFE_BEHAVIOR = "Stop"
+LIBRARY_KEEP = 4
+"""Versions of each behavior a robot keeps (it runs the newest; the host keeps them all)."""
+MAX_LIBRARY_NAMES = 1024
+"""Most behavior names a robot's library holds: a new name past it is refused and counted."""
 _MAX_STACK, _MAX_NAME = 16, 128
 #: what reading a frame, taking in messages or stepping can raise on input that passed the
 #: decoders but still breaks a computation (an int64 overflow, a wrong type deep in a document):
@@ -129,7 +133,7 @@ class AgentProcess:
         self.lockstep = lockstep
         self.watchdog = float(watchdog)
         self.lockstep_timeout = float(lockstep_timeout)
-        self.library = Library(None)
+        self.library = Library(None, keep=LIBRARY_KEEP)
         attrs = hardware.attributes() if hasattr(hardware, "attributes") else None
         size = hardware.world_size() if hasattr(hardware, "world_size") else None
         self.runtime = RobotRuntime(
@@ -306,6 +310,11 @@ class AgentProcess:
         """Install a behavior received from the host (HFAs only; joint behaviors are ignored)."""
         if msg.kind != "hfa":
             self.stats["library_ignored"] += 1
+            return False
+        if msg.name not in self.library and len(self.library.names()) >= MAX_LIBRARY_NAMES:
+            self.stats["library_refused"] += 1
+            self._refuse("library", "full", f"{msg.name} v{msg.version}: the robot's library "
+                         f"already holds {MAX_LIBRARY_NAMES} behaviors")  # fmt: skip
             return False
         try:
             added = self.library.add_entry(

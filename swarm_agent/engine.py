@@ -299,6 +299,12 @@ def _same_shape(a: HFA, b: HFA) -> bool:
     return a.states == b.states and a.features == b.features and a.params == b.params
 
 
+MAX_IDLE_ROOTS = 64
+"""Compiled roots kept beyond one per agent: past ``n + MAX_IDLE_ROOTS`` a new (behavior,
+bindings) pair reuses the slot of a root no agent runs, so commands with ever new bindings
+(they come from the network) cannot grow a runner without bound."""
+
+
 class Runner:
     """Runs commanded behaviors for the N agents of one context.
 
@@ -485,10 +491,28 @@ class Runner:
             # The path keys the random streams: it names what runs, never the compile order.
             path = f"{behavior}({', '.join(f'{k}={t}' for k, t in key[1])})"
             node = self.compile(hfa, dict(bindings or {}), path=path)
-            self.roots.append(node)
-            self._root_keys[key] = len(self.roots) - 1
-            self._key_of_root.append(key)
+            free = self._free_root() if len(self.roots) >= MAX_IDLE_ROOTS + self.ctx.n else -1
+            if free < 0:
+                self.roots.append(node)
+                self._key_of_root.append(key)
+                free = len(self.roots) - 1
+            else:  # bindings come from the network: reuse a root nobody runs (issue 16 item 15)
+                old = self._key_of_root[free]
+                if self._root_keys.get(old) == free:
+                    del self._root_keys[old]
+                self.roots[free] = node
+                self._key_of_root[free] = key
+            self._root_keys[key] = free
+            if len(self._interned) > 8 * MAX_IDLE_ROOTS:
+                self._interned.clear()  # only dedupes later compiles; compiled nodes keep theirs
         return self._root_keys[key]
+
+    def _free_root(self) -> int:
+        """A compiled root no agent runs (-1 if every one is in use)."""
+        used = np.zeros(len(self.roots), dtype=bool)
+        used[self.root_of[self.root_of >= 0]] = True
+        free = np.flatnonzero(~used)
+        return int(free[0]) if len(free) else -1
 
     def command(
         self,
@@ -842,6 +866,9 @@ class Runner:
         else:
             f = self._loose.get(spec)
             if f is None:
+                if len(self._loose) >= 1024:  # specs come from commands' report lists
+                    self._loose.clear()
+                    self._loose_ids.clear()
                 holder = HFA(name="_loose", states=(StateSpec("start"),), features=(spec,))
                 f = self._loose[spec] = self._compile_feature(holder, spec, {})
             if len(self._loose_ids) >= 4096:

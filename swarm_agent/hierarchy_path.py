@@ -83,6 +83,9 @@ class Subpath:
     items: tuple[Item, ...]  # never empty
 
 
+_MAX_CACHED = 256  # target resolutions kept per view (the fleet's behaviors use a handful)
+
+
 @functools.lru_cache(maxsize=1024)
 def parse_subpath(text: str) -> Subpath:
     """Parse ``text`` (no whitespace) into a :class:`Subpath`; raises :class:`SubpathError`."""
@@ -355,6 +358,8 @@ class HierarchyView:
         key = (cid, subpath)
         hit = self._sel_cache.get(key)
         if hit is None:
+            if len(self._sel_cache) >= _MAX_CACHED:  # subpaths come from commands (network)
+                self._sel_cache.clear()
             out: dict[str, None] = {}
             self._select_into(cid, subpath, out)
             hit = self._sel_cache[key] = tuple(out)
@@ -434,5 +439,7 @@ def resolve_all(
         if members is None:
             members = sets[a] = frozenset(sel)
         out[m] = tuple(x for x in sel if x != m) if m in members else sel
+    if len(view._all_cache) >= _MAX_CACHED:  # subpaths come from commands (network)
+        view._all_cache.clear()
     view._all_cache[key] = out
     return out

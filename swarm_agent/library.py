@@ -94,12 +94,19 @@ class Library:
     Args:
         root: folder to load from and save to (None: in memory only).
         validators: extra document kinds and how to validate them (``kind -> fn(doc)``).
+        keep: most versions kept per name by :meth:`add_entry` (None: all). A robot's copy of
+            the library is fed from the network, so it keeps only the newest few.
     """
 
     def __init__(
-        self, root: str | Path | None = None, *, validators: Mapping[str, Validator] | None = None
+        self,
+        root: str | Path | None = None,
+        *,
+        validators: Mapping[str, Validator] | None = None,
+        keep: int | None = None,
     ) -> None:
         self.root = None if root is None else Path(root)
+        self.keep = keep
         self._validators: dict[str, Validator] = {"hfa": HFA.from_dict}
         self._validators.update(validators or {})
         self._entries: dict[str, list[LibraryEntry]] = {}
@@ -183,6 +190,10 @@ class Library:
             return False
         vs.append(entry)
         vs.sort(key=lambda e: e.version)
+        if self.keep is not None and len(vs) > self.keep:
+            for old in vs[: len(vs) - self.keep]:
+                self._hfa_cache.pop((old.name, old.version), None)
+            del vs[: len(vs) - self.keep]
         if self.root is not None:
             self._write(entry)
         for cb in self.listeners:
