@@ -24,7 +24,7 @@ import logging
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -57,7 +57,14 @@ from swarm_agent.wire.keys import (
     parse_agent_key,
     train_op_selector,
 )
-from swarm_agent.wire.messages import MAX_MEMBERS, Command, HostTick, LibraryEntry
+from swarm_agent.wire.messages import (
+    MAX_LIBRARY,
+    MAX_MEMBERS,
+    Command,
+    HierarchySnapshot,
+    HostTick,
+    LibraryEntry,
+)
 from swarm_agent.wire.session import (
     QOS_BULK,
     QOS_COMMAND,
@@ -145,6 +152,7 @@ class HostProcess:
         self._lib_out: list[Any] = []
         self.library.listeners.append(self._lib_out.append)
         self._lib_wire: dict[tuple[str, int], bytes] = {}
+        self._hier_wire: tuple[Any, bytes] = (None, b"")
         self._pubs: dict[str, zenoh.Publisher] = {}
         self.counters = {"state_msgs": 0, "commands_sent": 0, "commands_held": 0, "queries": 0,
                          "rescales": 0, "loop_errors": 0}  # fmt: skip
@@ -261,9 +269,21 @@ class HostProcess:
         """Re-publish the roles and the hierarchy snapshot (agents' watchdogs and, in the plain
         profile, the repair of a forged snapshot or role within one heartbeat); expire idle
         training sessions."""
-        self._put(hierarchy_key(self.cfg.fleet), self.hs.snapshot_wire, QOS_BULK)
+        self._put(hierarchy_key(self.cfg.fleet), self.hierarchy_wire(), QOS_BULK)
         self._publish_roles()
         self.training.expire_idle()
+
+    def hierarchy_wire(self) -> bytes:
+        """The hierarchy snapshot as published: the scaler's, plus the library as it is now
+        (newest version and hash per behavior), so robots drop versions the host never issued.
+        Cached until the hierarchy or the library changes."""
+        lib = tuple((e.name, e.version, e.sha256) for e in self.library.entries())
+        key = (self.hs.snapshot_wire, lib)
+        if self._hier_wire[0] != key:
+            snap = HierarchySnapshot.from_wire(self.hs.snapshot_wire)
+            issued = {n: (v, h) for n, v, h in lib[:MAX_LIBRARY]}
+            self._hier_wire = (key, replace(snap, library=issued).to_wire())
+        return self._hier_wire[1]
 
     def poll_once(self) -> None:
         """Roster changes, new states, queries and library publications (no controller tick)."""
@@ -325,7 +345,7 @@ class HostProcess:
 
     # -- rescaling -------------------------------------------------------------------------
     def _rescale(self, change: Any) -> None:
-        snap = self.hs.rescale(change, self.states.snapshot())
+        self.hs.rescale(change, self.states.snapshot())
         self.counters["rescales"] += 1
         for aid in change.left:
             self.states.pop(aid)
@@ -333,7 +353,7 @@ class HostProcess:
             pub = self._pubs.pop(agent_cmd_key(self.cfg.fleet, aid), None)
             if pub is not None:
                 pub.undeclare()
-        self._put(hierarchy_key(self.cfg.fleet), snap, QOS_BULK)
+        self._put(hierarchy_key(self.cfg.fleet), self.hierarchy_wire(), QOS_BULK)
         self._publish_roles()
         self.flush_commands()
         self.training.on_rescale()
@@ -407,7 +427,7 @@ class HostProcess:
                 self.counters["queries"] += 1
                 try:
                     if name == "hierarchy":
-                        query.reply(hierarchy_key(f), self.hs.snapshot_wire)
+                        query.reply(hierarchy_key(f), self.hierarchy_wire())
                     elif name == "library":
                         for e in self.library.entries():
                             k = library_key(f, e.name)

@@ -199,6 +199,7 @@ class AgentProcess:
             "roles_stale": 0,
             "hierarchy_refused": 0,
             "host_ticks_refused": 0,
+            "library_rolled_back": 0,
         }
 
     # -- commands -----------------------------------------------------------------------------
@@ -354,7 +355,9 @@ class AgentProcess:
         snap = self.link.hierarchy.latest()
         if snap is not None and snap is not self._snap_seen:
             self._snap_seen = snap
-            if snap != self._snap:  # the host re-publishes it every heartbeat: same content
+            if snap == self._snap:  # the host re-publishes it every heartbeat: same content
+                self._check_library(snap)
+            else:
                 view = None
                 try:
                     problem = self._snapshot_problem(snap)
@@ -367,7 +370,43 @@ class AgentProcess:
                     self._refuse("hierarchy", "mismatch", f"snapshot v{snap.version}: {problem}")
                 else:
                     self._snap, self._view = snap, view
+                    self._check_library(snap)
         return self._view
+
+    def _check_library(self, snap: HierarchySnapshot) -> None:
+        """Drop every behavior version the host did not issue (its snapshot lists the newest
+        version and hash of each behavior it has): a forged entry, however high its version,
+        lasts until the host's next heartbeat. Robots then run the host's version again."""
+        issued = snap.library
+        for name in self.library.names():
+            newest = self.library.entry(name)
+            if newest is None or newest.kind != "hfa":
+                continue
+            want = issued.get(name)
+            if want is not None and (newest.version < want[0] or
+                                     (newest.version, newest.sha256) == want):  # fmt: skip
+                continue  # the host's, or older than the host's newest (which is on its way)
+            wv, ws = want if want is not None else (0, "")
+            gone = self.library.discard(
+                name, lambda e, wv=wv, ws=ws: e.version > wv or (e.version == wv and e.sha256 != ws)
+            )
+            self.stats["library_rolled_back"] += 1
+            self._refuse("library", "not_issued", f"{name}: dropped v{[e.version for e in gone]}"
+                         f", the host's newest is v{wv}")  # fmt: skip
+            self._lib_version += 1
+            if want is not None and self.library.entry(name, wv) is None and self.link is not None:
+                try:  # the host's version, which the forged one displaced
+                    self.link.fetch_library(name, timeout=0.5)
+                except Exception as exc:  # zenoh.ZError: no route now; the next heartbeat retries
+                    log.debug("fetching %s: %s", name, exc)
+                self._absorb_library()
+            hfa = self.library.get_hfa(name)
+            if hfa is not None:
+                try:
+                    self.runner.refresh(hfa)
+                    self.running_version[name] = wv
+                except EngineError as exc:
+                    log.warning("library %s v%d: robots keep what they run: %s", name, wv, exc)
 
     def _snapshot_problem(self, snap: HierarchySnapshot) -> str | None:
         """Why ``snap`` cannot be the host's (checked against what this agent knows: its own

@@ -200,6 +200,22 @@ class Library:
             cb(entry)
         return True
 
+    def discard(self, name: str, drop: Callable[[LibraryEntry], bool]) -> list[LibraryEntry]:
+        """Forget the versions of ``name`` for which ``drop`` is true (in memory only: files on
+        disk are untouched). A robot uses it to drop a version its host never issued; returns
+        the dropped entries."""
+        vs = self._entries.get(name, [])
+        gone = [e for e in vs if drop(e)]
+        if gone:
+            for e in gone:
+                self._hfa_cache.pop((e.name, e.version), None)
+            rest = [e for e in vs if not drop(e)]
+            if rest:
+                self._entries[name] = rest
+            else:
+                del self._entries[name]
+        return gone
+
     def _validate(self, kind: str, doc: Mapping[str, Any]) -> str:
         fn = self._validators.get(kind)
         if fn is None:

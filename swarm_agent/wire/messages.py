@@ -39,6 +39,7 @@ __all__ = [
     "HOST_OPS",
     "MAX_COORD",
     "MAX_COUNT",
+    "MAX_LIBRARY",
     "MAX_MEMBERS",
     "MAX_REAL",
     "MAX_SEQ",
@@ -116,6 +117,8 @@ MAX_COUNT = 1 << 24
 MAX_MEMBERS = 1 << 14
 """Most agent ids in one hierarchy snapshot (all groups together): 16,384 robots."""
 MAX_TEAM = 1 << 16
+MAX_LIBRARY = 4096
+"""Most behavior names in one library (``HierarchySnapshot.library``)."""
 
 _MAX_STACK = 16
 _MAX_FEATURES = 256
@@ -395,7 +398,7 @@ class HierarchySnapshot(Message):
     """Host: the scaled hierarchy (NODE tree) and which agents it uses."""
 
     TAG: ClassVar[str] = "hierarchy"
-    LIMITS: ClassVar[Limits] = Limits(8 << 20, max_str=256, max_array=1 << 17, max_map=16)
+    LIMITS: ClassVar[Limits] = Limits(8 << 20, max_str=256, max_array=1 << 17, max_map=4096)
 
     version: int  # increases on every rescale
     root: dict[str, Any] | None  # NODE: {"type","path","groups":[{...,"members":[...]}]}
@@ -403,12 +406,25 @@ class HierarchySnapshot(Message):
     # so ``HierarchySnapshot(version, **scaled.to_dict())`` builds one
     allocated: dict[str, int] = field(default_factory=dict)
     unallocated: dict[str, int] = field(default_factory=dict)
+    # the host's library as it is now: behavior name -> (newest version, its sha256). Robots
+    # drop a version the host did not issue (docs/protocol.md, "Host-only messages")
+    library: dict[str, tuple[int, str]] = field(default_factory=dict)
 
     @classmethod
     def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
         root = m["root"]
         budget = [1 << 16]
+
+        def issued(v: Any, q: str) -> tuple[int, str]:
+            if not isinstance(v, list | tuple) or len(v) != 2:
+                raise DecodeError(q, "must be [version, sha256]")
+            return (
+                as_int(v[0], f"{q}[0]", 1, MAX_VERSION),
+                as_str(v[1], f"{q}[1]", 64, pattern=_SHA_RE),
+            )
+
         return {
+            "library": as_map(m["library"], f"{p}.library", MAX_LIBRARY, issued, key_pattern=ID_RE),
             "version": as_int(m["version"], f"{p}.version", 0, MAX_SEQ),
             "root": None if root is None else _check_node(root, f"{p}.root", 0, budget, set()),
             "allocated": _type_counts(m["allocated"], f"{p}.allocated"),

@@ -119,3 +119,12 @@ def test_an_idle_session_is_stopped_and_its_robot_handed_back(tmp_path: Path) ->
     back = fs.commands("infantry-0")[-1]
     assert back.issued_by == "Squad@0"  # its controller commands it again, not the trainer
     assert host.stats()["training_expired"] == 1
+
+
+def test_the_published_snapshot_lists_the_library_the_host_issued(tmp_path: Path) -> None:
+    host, fs = _host(tmp_path)
+    fs.out.clear()
+    host.heartbeat()
+    (snap,) = [HierarchySnapshot.from_wire(p) for k, p in fs.out if k == "swarm/f/hierarchy"]
+    assert snap.library == {e.name: (e.version, e.sha256) for e in host.library.entries()}
+    assert "SquadControl" in snap.library

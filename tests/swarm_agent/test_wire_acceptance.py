@@ -185,3 +185,50 @@ def test_other_agents_states_are_kept_only_for_known_ids_and_bounded() -> None:
         aid = f"g{i}"
         link.states.put(aid, AgentState(aid, "infantry", 1, 0.0))
     assert len(link.states) == MAX_PEER_STATES and link.states.evicted >= 51
+
+
+def _patrol(t: float) -> dict[str, Any]:
+    from swarm_agent.hfa import HFA, FeatureSpec, Sample, StateSpec
+    from swarm_agent.training import fit_hfa
+
+    h = HFA("Patrol", states=(StateSpec("start"), StateSpec("go", "Wander")),
+            features=(FeatureSpec("t", "@time"),))  # fmt: skip
+    return fit_hfa(h.with_samples([Sample(0, 1, (t,)), Sample(1, 1, (t,), True)])).to_dict()
+
+
+def test_a_library_version_the_host_did_not_issue_lasts_one_heartbeat() -> None:
+    from swarm_agent.wire.messages import LibraryEntry
+
+    p, link, _ = _proc(1)
+    (a,) = p.ids
+    real = LibraryEntry.create("Patrol", 3, "hfa", _patrol(1.0))
+    assert p.add_library_entry(real)
+    issued = {"Patrol": (3, real.sha256)}
+    snap = HierarchySnapshot(1, _snap(1, [a]).root, {"infantry": 1}, {}, issued)
+    link.hierarchy.put(snap)
+    p.service()
+    assert p.library.entry("Patrol").version == 3 and p.stats["library_rolled_back"] == 0
+    # a forged entry with a huge version (it replaced the behavior for good before)
+    forged = LibraryEntry.create("Patrol", 2**31 - 1, "hfa", _patrol(9.0))
+    assert p.add_library_entry(forged)
+    assert p.library.entry("Patrol").version == 2**31 - 1
+    # the host's next heartbeat re-publishes the same snapshot: the forged version goes
+    link.hierarchy.put(HierarchySnapshot(1, snap.root, {"infantry": 1}, {}, issued))
+    p.service()
+    assert p.library.entry("Patrol").version == 3
+    assert p.library.entry("Patrol").sha256 == real.sha256
+    assert p.stats["library_rolled_back"] == 1
+    assert p.counter.counts()[("library", "not_issued")] == 1
+    # a forged entry reusing the host's next version number goes the same way
+    assert p.add_library_entry(LibraryEntry.create("Patrol", 4, "hfa", _patrol(7.0)))
+    link.hierarchy.put(HierarchySnapshot(1, snap.root, {"infantry": 1}, {}, issued))
+    p.service()
+    assert p.library.entry("Patrol").version == 3
+    # while the host's own new version (listed by its next snapshot) stays
+    mine = LibraryEntry.create("Patrol", 4, "hfa", _patrol(2.0))
+    assert p.add_library_entry(mine)
+    link.hierarchy.put(
+        HierarchySnapshot(1, snap.root, {"infantry": 1}, {}, {"Patrol": (4, mine.sha256)})
+    )
+    p.service()
+    assert p.library.entry("Patrol").version == 4 and p.stats["library_rolled_back"] == 2

@@ -8,7 +8,7 @@ import threading
 
 from swarm_agent.agent_process import LIBRARY_KEEP, MAX_LIBRARY_NAMES, AgentProcess
 from swarm_agent.drivers import DriverOptions, LoopbackDriver
-MAX_IDLE_ROOTS = 64
+from swarm_agent.engine import MAX_IDLE_ROOTS
 from swarm_agent.hfa import HFA, FeatureSpec, Sample, StateSpec
 from swarm_agent.hierarchy_path import HierarchyView, resolve_all
 from swarm_agent.learning.model import FeatureKind

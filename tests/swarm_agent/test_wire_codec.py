@@ -483,7 +483,15 @@ def test_hierarchy_shape_is_checked_recursively() -> None:
             }
         ],
     }
-    m = {"v": 1, "t": "hierarchy", "version": 1, "root": root, "allocated": {}, "unallocated": {}}
+    m = {
+        "v": 1,
+        "t": "hierarchy",
+        "version": 1,
+        "root": root,
+        "allocated": {},
+        "unallocated": {},
+        "library": {},
+    }
     with pytest.raises(
         DecodeError,
         match=r"hierarchy\.root\.groups\[0\]\.members\[0\]\.groups\[0\]"

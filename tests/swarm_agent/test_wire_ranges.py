@@ -41,7 +41,9 @@ VALID: dict[str, Message] = {
         3, "Wander", {"t": {"kind": "ground", "name": "X", "n": 1}}, "host", 1.0, 2.0
     ),
     "Role": M.Role("a1", "infantry", 1, "0", 0, 0, "Squad@0"),
-    "HierarchySnapshot": M.HierarchySnapshot(1, NODE, {"infantry": 1}, {"infantry": 0}),
+    "HierarchySnapshot": M.HierarchySnapshot(
+        1, NODE, {"infantry": 1}, {"infantry": 0}, {"X": (2, "0" * 64)}
+    ),
     "LibraryEntry": M.LibraryEntry.create("X", 1, "hfa", {"name": "X"}),
     "ControllerState": M.ControllerState("Squad@0", "Squad", 1, 1.0),
     "Sensors": M.Sensors(
@@ -217,6 +219,7 @@ def test_an_agent_placed_twice_is_rejected() -> None:
                     "root": root,
                     "allocated": {},
                     "unallocated": {},
+                    "library": {},
                 }
             )
         )
