@@ -47,7 +47,7 @@ from swarm_agent.wire.codec import (
     packb,
     unpack_map,
 )
-from swarm_agent.wire.messages import ACTION_KINDS, Actuate, Sensors
+from swarm_agent.wire.messages import ACTION_KINDS, MAX_COORD, MAX_TICK, Actuate, Sensors
 from swarm_agent.wire.session import QOS_LOCKSTEP, QOS_TELEMETRY, FifoInbox
 
 __all__ = [
@@ -78,6 +78,7 @@ ACTION_CODES = {name: i for i, name in enumerate(ACTION_NAMES)}
 _TARGETED = {"attack", "shield", "attach"}
 _TYPE_CODES = {t.name.lower(): int(t) for t in ObjType}
 INFO_LIMIT = 4 << 20
+INFO_MAX_ROBOTS = 1 << 16
 """Largest info reply accepted (bytes)."""
 
 
@@ -154,7 +155,7 @@ def decode_actuate(
     """An Actuate message and its desired heading (NaN without ``x_face``); None if rejected."""
     try:
         msg, ext = _decode_ext(Actuate, payload, expect_id)
-        face = as_opt_float(ext.get("x_face"), "actuate.x_face")
+        face = as_opt_float(ext.get("x_face"), "actuate.x_face", -MAX_COORD, MAX_COORD)
         return msg, (math.nan if face is None else face)
     except DecodeError as exc:
         count_reject(counter, key, exc, "actuate")
@@ -201,10 +202,14 @@ class RobotInfo:
         self.type = keys.validate_type(d.get("type"), "robot type")
         self.wid = as_int(d.get("wid"), "info.robots.wid", 0, 1 << 31)
         self.team = as_int(d.get("team"), "info.robots.team", -1, 1 << 16)
-        self.speed = as_float(d.get("speed"), "info.robots.speed", 0.0)
-        self.attack_range = as_float(d.get("attack_range"), "info.robots.attack_range", 0.0)
-        self.reach = as_float(d.get("reach"), "info.robots.reach", 0.0)
-        self.shield_radius = as_float(d.get("shield_radius"), "info.robots.shield_radius", 0.0)
+        self.speed = as_float(d.get("speed"), "info.robots.speed", 0.0, MAX_COORD)
+        self.attack_range = as_float(
+            d.get("attack_range"), "info.robots.attack_range", 0.0, MAX_COORD
+        )
+        self.reach = as_float(d.get("reach"), "info.robots.reach", 0.0, MAX_COORD)
+        self.shield_radius = as_float(
+            d.get("shield_radius"), "info.robots.shield_radius", 0.0, MAX_COORD
+        )
 
 
 def decode_info(payload: Any) -> dict[str, Any]:
@@ -221,11 +226,13 @@ def decode_info(payload: Any) -> dict[str, Any]:
     robots = obj.get("robots")
     if not isinstance(robots, list):
         raise SimInfoError("info reply has no robots list")
+    if len(robots) > INFO_MAX_ROBOTS:
+        raise SimInfoError(f"info reply lists {len(robots)} robots, more than {INFO_MAX_ROBOTS}")
     try:
         return {
             "world": keys.validate_name(obj.get("world"), "world name"),
-            "tick": as_int(obj.get("tick"), "info.tick", 0),
-            "map_size": as_float(obj.get("map_size"), "info.map_size", 0.0),
+            "tick": as_int(obj.get("tick"), "info.tick", 0, MAX_TICK),
+            "map_size": as_float(obj.get("map_size"), "info.map_size", 0.0, MAX_COORD),
             "robots": [RobotInfo(r) for r in robots if isinstance(r, dict)],
         }
     except (DecodeError, keys.KeyFormatError) as exc:

@@ -207,9 +207,6 @@ class AgentLink:
             aid = None
         if aid in self.row_of:
             return  # our own state echoed back: nothing to learn
-        want = self.want_state
-        if aid is not None and want is not None and not want(aid):
-            return  # an id this agent never looks up (another world's, or forged)
         msg = decode_or_count(
             AgentState,
             sample.payload,
@@ -217,8 +214,9 @@ class AgentLink:
             key,
             expect=None if aid is None else {"id": aid},
         )
-        if msg is not None and aid is not None:
-            self.states.put(aid, msg)
+        want = self.want_state
+        if msg is not None and aid is not None and (want is None or want(aid)):
+            self.states.put(aid, msg)  # (not an id it never looks up: another world's, forged)
 
     # -- main-loop calls ----------------------------------------------------------------------
     def catch_up(self, timeout: float = 2.0) -> None:
