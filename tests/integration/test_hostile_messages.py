@@ -125,7 +125,8 @@ def test_stale_commands_from_anyone_do_not_feed_the_watchdog(
         stop = threading.Event()
 
         def replay() -> None:  # the host is gone; someone replays old commands
-            stale = Command(50, "Wander", issued_by="host", ttl=1e9).to_wire()
+            # the longest ttl the wire allows (1e9 is a decode reject now: test_wire_ranges)
+            stale = Command(50, "Wander", issued_by="host", ttl=3600.0).to_wire()
             while not stop.is_set():
                 s.put(key, stale, **QOS_COMMAND.put_kwargs())
                 stop.wait(0.05)
