@@ -350,9 +350,10 @@ class HostProcess:
         for aid in change.left:
             self.states.pop(aid)
             self.last_commands.pop(aid, None)
-            pub = self._pubs.pop(agent_cmd_key(self.cfg.fleet, aid), None)
-            if pub is not None:
-                pub.undeclare()
+            for key in (agent_cmd_key(self.cfg.fleet, aid), agent_role_key(self.cfg.fleet, aid)):
+                pub = self._pubs.pop(key, None)  # per-id state goes with the agent
+                if pub is not None:
+                    pub.undeclare()
         self._put(hierarchy_key(self.cfg.fleet), self.hierarchy_wire(), QOS_BULK)
         self._publish_roles()
         self.flush_commands()

@@ -45,7 +45,7 @@ from swarm_agent.wire import (
     HierarchySnapshot,
     Role,
 )
-from swarm_agent.wire.messages import MAX_SEQ
+from swarm_agent.wire.messages import MAX_MEMBERS, MAX_SEQ
 
 __all__ = ["FeatureTable", "NetHierarchy", "NetSubordinates", "SeqCounter"]
 
@@ -310,7 +310,10 @@ class NetHierarchy:
             self.view = HierarchyView(d["root"], validate=False)
             self.allocated = dict(self.assigned.allocated)
             for aid, slot in self.assigned.placement().items():
+                self.memory.pop(aid, None)  # re-inserted last: the dict is oldest-placed first
                 self.memory[aid] = slot
+            while len(self.memory) > MAX_MEMBERS:  # ids come from tokens: bounded (issue 16)
+                del self.memory[next(iter(self.memory))]
         self.snapshot_wire = snap.to_wire()
         self._build(states)
         self._roles = self._role_payloads()

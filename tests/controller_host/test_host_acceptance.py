@@ -128,3 +128,14 @@ def test_the_published_snapshot_lists_the_library_the_host_issued(tmp_path: Path
     (snap,) = [HierarchySnapshot.from_wire(p) for k, p in fs.out if k == "swarm/f/hierarchy"]
     assert snap.library == {e.name: (e.version, e.sha256) for e in host.library.entries()}
     assert "SquadControl" in snap.library
+
+
+def test_an_agent_that_leaves_takes_its_publishers_and_state_with_it(tmp_path: Path) -> None:
+    host, _ = _host(tmp_path)
+    host.heartbeat()  # role publishers for every roster agent
+    assert "swarm/f/agent/spotter-0/role" in host._pubs
+    host.states.put("spotter-0", AgentState("spotter-0", "spotter", 1, 0.0))
+    host.roster.apply("swarm/f/alive/spotter/spotter-0", False)
+    host._rescale(host.roster.settle_now())
+    assert not any("spotter-0" in k for k in host._pubs)  # kept forever before (role key)
+    assert host.states.get("spotter-0") is None
