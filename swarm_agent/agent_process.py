@@ -172,6 +172,10 @@ class AgentProcess:
         self._pending_roles: dict[str, Role] = {}  # naming a snapshot not received yet
         self._snap: HierarchySnapshot | None = None  # the snapshot accepted
         self._snap_seen: HierarchySnapshot | None = None  # the newest one looked at
+        self._held_tree: tuple[Any, ...] | None = None  # another tree, same version: once
+        self._held_view: HierarchyView | None = None
+        self._last_index: dict[str, tuple[int, str]] | None = None  # previous library index
+        self._fetched: dict[str, float] = {}  # behavior name -> when it was last fetched
         self._host_tick: HostTick | None = None  # the HostTick accepted
         self._ht_seen: HostTick | None = None
         #: per robot, features its current command asks it to report (a trainer's draft)
@@ -200,6 +204,7 @@ class AgentProcess:
             "hierarchy_refused": 0,
             "host_ticks_refused": 0,
             "library_rolled_back": 0,
+            "hierarchy_held": 0,
         }
 
     # -- commands -----------------------------------------------------------------------------
@@ -348,60 +353,92 @@ class AgentProcess:
                 self.add_library_entry(msg)
 
     def _hierarchy(self) -> HierarchyView | None:
-        """The view of the accepted hierarchy snapshot (the newest one that passes the checks
-        of :meth:`_snapshot_problem`; a refused one is counted and the previous one kept)."""
+        """The view of the accepted hierarchy snapshot (see docs/protocol.md, "Host-only
+        messages"): the newest one that passes :meth:`_snapshot_problem`; one with the accepted
+        version but another tree is taken only once it arrives twice in a row (the host
+        re-publishes its snapshot every heartbeat, a one-shot forgery does not; a restarted
+        host's first version does). A refused one is counted and the previous one kept."""
         if self.link is None:
             return None
         snap = self.link.hierarchy.latest()
-        if snap is not None and snap is not self._snap_seen:
-            self._snap_seen = snap
-            if snap == self._snap:  # the host re-publishes it every heartbeat: same content
-                self._check_library(snap)
-            else:
-                view = None
-                try:
-                    problem = self._snapshot_problem(snap)
-                    if problem is None and snap.root is not None:
-                        view = HierarchyView(snap.root)
-                except (HierarchyError, ValueError, KeyError, TypeError) as exc:
-                    problem = str(exc)
-                if problem is not None:
-                    self.stats["hierarchy_refused"] += 1
-                    self._refuse("hierarchy", "mismatch", f"snapshot v{snap.version}: {problem}")
-                else:
-                    self._snap, self._view = snap, view
-                    self._check_library(snap)
+        if snap is None or snap is self._snap_seen:
+            return self._view
+        self._snap_seen = snap
+        tree = self._tree(snap)
+        if self._snap is not None and tree == self._tree(self._snap):
+            self._snap = snap  # the same hierarchy (its library index may be newer)
+            self._held_tree = None  # the host spoke again: a held tree must arrive twice anew
+            self._library_index(snap)
+            return self._view
+        view = None
+        try:
+            problem = self._snapshot_problem(snap)
+            if problem is None and snap.root is not None:
+                view = HierarchyView(snap.root)
+        except (HierarchyError, ValueError, KeyError, TypeError) as exc:
+            problem = str(exc)
+        if problem is not None:
+            self.stats["hierarchy_refused"] += 1
+            self._refuse("hierarchy", "mismatch", f"snapshot v{snap.version}: {problem}")
+            return self._view
+        held, self._held_tree = self._held_tree, None
+        if self._snap is not None and snap.version == self._snap.version and held != tree:
+            self._held_tree = tree  # another tree under the version we run: wait for a second
+            self._held_view = view
+            self.stats["hierarchy_held"] += 1
+            return self._view
+        self._snap, self._view = snap, view
+        self._library_index(snap)
         return self._view
 
+    @staticmethod
+    def _tree(snap: HierarchySnapshot) -> tuple[Any, ...]:
+        return (snap.version, snap.root, snap.allocated, snap.unallocated)
+
+    def _library_index(self, snap: HierarchySnapshot) -> None:
+        """Check the library against the index of two snapshots in a row that agree (so a
+        forged index alone changes nothing)."""
+        index, self._last_index = self._last_index, snap.library
+        if index == snap.library:
+            self._check_library(snap)
+
     def _check_library(self, snap: HierarchySnapshot) -> None:
-        """Drop every behavior version the host did not issue (its snapshot lists the newest
-        version and hash of each behavior it has): a forged entry, however high its version,
-        lasts until the host's next heartbeat. Robots then run the host's version again."""
-        issued = snap.library
-        for name in self.library.names():
+        """Versions never stay past what the host issued: the snapshot lists the newest version
+        and hash of each behavior the host has. A robot drops a version above it (or at it with
+        another hash) and runs the host's again, and fetches a version it lacks. A name the
+        host does not list is left alone (nothing of the host's commands it)."""
+        now = self.clock()
+        for name, (wv, ws) in snap.library.items():
             newest = self.library.entry(name)
-            if newest is None or newest.kind != "hfa":
+            if newest is not None and newest.kind != "hfa":
                 continue
-            want = issued.get(name)
-            if want is not None and (newest.version < want[0] or
-                                     (newest.version, newest.sha256) == want):  # fmt: skip
-                continue  # the host's, or older than the host's newest (which is on its way)
-            wv, ws = want if want is not None else (0, "")
-            gone = self.library.discard(
-                name, lambda e, wv=wv, ws=ws: e.version > wv or (e.version == wv and e.sha256 != ws)
-            )
-            self.stats["library_rolled_back"] += 1
-            self._refuse("library", "not_issued", f"{name}: dropped v{[e.version for e in gone]}"
-                         f", the host's newest is v{wv}")  # fmt: skip
-            self._lib_version += 1
-            if want is not None and self.library.entry(name, wv) is None and self.link is not None:
-                try:  # the host's version, which the forged one displaced
+            if newest is not None and (newest.version, newest.sha256) == (wv, ws):
+                continue
+            if newest is not None and newest.version >= wv:
+                gone = self.library.discard(
+                    name, lambda e, wv=wv, ws=ws: e.version > wv or (
+                        e.version == wv and e.sha256 != ws)
+                )  # fmt: skip
+                self.stats["library_rolled_back"] += 1
+                dropped = [e.version for e in gone]
+                self._refuse("library", "not_issued",
+                             f"{name}: dropped v{dropped}, the host's newest is v{wv}")  # fmt: skip
+                self._lib_version += 1
+            if self.library.entry(name, wv) is None:
+                if self.link is None or now < self._fetched.get(name, -math.inf) + 5.0:
+                    continue  # asked recently: the reply (or the next publication) will come
+                if len(self._fetched) > 2 * MAX_LIBRARY_NAMES:
+                    self._fetched.clear()
+                self._fetched[name] = now
+                try:  # the host's version, which this robot missed or a forged one displaced
                     self.link.fetch_library(name, timeout=0.5)
-                except Exception as exc:  # zenoh.ZError: no route now; the next heartbeat retries
+                except Exception as exc:  # zenoh.ZError: no route now; a later heartbeat retries
                     log.debug("fetching %s: %s", name, exc)
                 self._absorb_library()
+            if self.library.entry(name, wv) is None:
+                continue
             hfa = self.library.get_hfa(name)
-            if hfa is not None:
+            if hfa is not None and self.running_version.get(name) != wv:
                 try:
                     self.runner.refresh(hfa)
                     self.running_version[name] = wv
@@ -473,15 +510,21 @@ class AgentProcess:
             return "pending"
         if role.hierarchy_version < snap.version:
             return "stale"
-        view = self._view
+        problem = self._role_problem(aid, role, self._view)
+        if problem is None:
+            return "ok"
+        if self._held_tree is not None and self._role_problem(aid, role, self._held_view) is None:
+            return "pending"  # it fits the tree held for a second arrival (a restarted host)
+        return f"{problem} in snapshot v{snap.version}"
+
+    @staticmethod
+    def _role_problem(aid: str, role: Role, view: HierarchyView | None) -> str | None:
         pos = view.position(aid) if view is not None and aid in view else None
         if not role.allocated:
-            return "ok" if pos is None else f"unallocated, but snapshot v{snap.version} places it"
+            return None if pos is None else "unallocated, but the snapshot places it"
         want = None if pos is None else (pos[0], pos[0].split("@", 1)[-1], pos[1], pos[2])
         got = (role.controller, role.path, role.group, role.index)
-        if got != want:
-            return f"{got} is not its place {want} in snapshot v{snap.version}"
-        return "ok"
+        return None if got == want else f"{got} is not its place {want}"
 
     def _hier_resolver(self, ctx: Any, idx: np.ndarray, level: int, subpath: str) -> list[Any]:
         view = self._hierarchy()

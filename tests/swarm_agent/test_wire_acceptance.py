@@ -232,3 +232,55 @@ def test_a_library_version_the_host_did_not_issue_lasts_one_heartbeat() -> None:
     )
     p.service()
     assert p.library.entry("Patrol").version == 4 and p.stats["library_rolled_back"] == 2
+
+
+def test_another_tree_under_the_running_version_needs_two_arrivals() -> None:
+    """A one-shot forged snapshot with the running version is held; the host's heartbeat
+    (or a restarted host's first snapshot, sent every heartbeat) arrives again and is taken."""
+    p, link, _ = _proc(2)
+    a, b = p.ids
+    link.hierarchy.put(_snap(1, [a, b]))
+    first = p._hierarchy()
+    assert first is not None
+    link.hierarchy.put(_snap(1, [b]))  # same version, another tree
+    assert p._hierarchy() is first and p.stats["hierarchy_held"] == 1
+    link.hierarchy.put(_snap(1, [a, b]))  # the host's heartbeat: nothing changes
+    assert p._hierarchy() is first
+    link.hierarchy.put(_snap(1, [b]))
+    assert p._hierarchy() is first and p.stats["hierarchy_held"] == 2
+    link.hierarchy.put(_snap(1, [b]))  # twice in a row (a restarted host): taken
+    view = p._hierarchy()
+    assert view is not first and view is not None and a not in view
+
+
+def test_a_forged_library_index_alone_drops_nothing() -> None:
+    from swarm_agent.wire.messages import LibraryEntry
+
+    p, link, _ = _proc(1)
+    (a,) = p.ids
+    real = LibraryEntry.create("Patrol", 3, "hfa", _patrol(1.0))
+    assert p.add_library_entry(real)
+    root = _snap(1, [a]).root
+    issued = {"Patrol": (3, real.sha256)}
+    for lib in (issued, issued, {"Patrol": (1, "0" * 64)}, issued, {}, issued):
+        link.hierarchy.put(HierarchySnapshot(1, root, {"infantry": 1}, {}, lib))
+        p.service()
+    assert p.library.entry("Patrol").version == 3 and p.stats["library_rolled_back"] == 0
+
+
+def test_roles_of_a_held_tree_wait_with_it_instead_of_being_refused() -> None:
+    """A restarted host's first snapshot may reuse the running version with another tree: its
+    roles wait for its second arrival rather than count as forged."""
+    p, link, _ = _proc(2)
+    a, b = p.ids
+    link.hierarchy.put(_snap(1, [a, b]))
+    link.roles.put(a, _role(a, 1, index=0))
+    p.service()
+    assert p.roles[a].index == 0
+    link.hierarchy.put(_snap(1, [b, a]))  # the new host placed a second
+    link.roles.put(a, _role(a, 1, index=1))
+    p.service()
+    assert p.roles[a].index == 0 and p.counter.total == 0  # held, pending: nothing refused
+    link.hierarchy.put(_snap(1, [b, a]))  # its heartbeat
+    p.service()
+    assert p.roles[a].index == 1 and p.counter.total == 0
