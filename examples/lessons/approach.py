@@ -112,12 +112,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--fleet", default="small")
     p.add_argument("--connect", default="tcp/127.0.0.1:7447", help="the fleet's router")
+    p.add_argument(
+        "--zenoh-config",
+        metavar="FILE",
+        help="a client config, e.g. the trainer's of a secure fleet "
+        "(runs/up-small/pki/configs/trainer.json5); its endpoints are used, not --connect",
+    )
     p.add_argument("--robot", default="infantry-0", help="the robot to demonstrate on")
     p.add_argument("--name", default="Guard", help="the behavior's library name")
     p.add_argument("--seconds", type=float, default=20.0, help="longest demonstration")
     p.add_argument("--deploy", action="store_true", help="make the squad's infantry run it")
     a = p.parse_args(argv)
-    opts = ZenohOptions(mode="client", connect=(a.connect,))
+    if a.zenoh_config:
+        opts = ZenohOptions(mode="client", config_file=a.zenoh_config)
+    else:
+        opts = ZenohOptions(mode="client", connect=(a.connect,))
     try:
         with open_session(opts) as s:
             tc = TrainerClient(s, a.fleet)
