@@ -238,6 +238,12 @@ def _same_shape(a: HFA, b: HFA) -> bool:
     return a.states == b.states and a.features == b.features and a.params == b.params
 
 
+MAX_IDLE_ROOTS = 64
+"""Compiled roots kept beyond one per agent: past ``n + MAX_IDLE_ROOTS`` a new (behavior,
+bindings) pair reuses the slot of a root no agent runs, so commands with ever new bindings
+(they come from the network) cannot grow a runner without bound."""
+
+
 class Runner:
     """Runs commanded behaviors for the N agents of one context.
 
@@ -265,6 +271,9 @@ class Runner:
         self._target_memos: list[_TargetMemo] = []
         self._feature_slots: dict[FeatureSpec, int] = {}
         self._feature_memos: list[_FeatureMemo] = []
+        #: slots no compiled node refers to any more, handed out again (see _collect_slots)
+        self._free_target_slots: list[int] = []
+        self._free_feature_slots: list[int] = []
         self.registry = registry
         self.library = library
         n = ctx.n
@@ -339,20 +348,54 @@ class Runner:
         return node
 
     def _target_slot(self, t: TargetRef) -> int:
-        """The memo slot of target ``t`` (a new one on its first use)."""
+        """The memo slot of target ``t`` (a new or freed one on its first use)."""
         slot = self._target_slots.get(t)
         if slot is None:
-            slot = self._target_slots[t] = len(self._target_memos)
-            self._target_memos.append(_TargetMemo(self.ctx.n))
+            if self._free_target_slots:
+                slot = self._free_target_slots.pop()
+                self._target_memos[slot].tick = -1
+            else:
+                slot = len(self._target_memos)
+                self._target_memos.append(_TargetMemo(self.ctx.n))
+            self._target_slots[t] = slot
         return slot
 
     def _feature_slot(self, f: FeatureSpec) -> int:
-        """The memo slot of feature spec ``f`` (a new one on its first use)."""
+        """The memo slot of feature spec ``f`` (a new or freed one on its first use)."""
         slot = self._feature_slots.get(f)
         if slot is None:
-            slot = self._feature_slots[f] = len(self._feature_memos)
-            self._feature_memos.append(_FeatureMemo(self.ctx.n))
+            if self._free_feature_slots:
+                slot = self._free_feature_slots.pop()
+                self._feature_memos[slot].tick = -1
+            else:
+                slot = len(self._feature_memos)
+                self._feature_memos.append(_FeatureMemo(self.ctx.n))
+            self._feature_slots[f] = slot
         return slot
+
+    def _collect_slots(self) -> None:
+        """Free the memo slots no compiled root or loose feature refers to: commands with ever
+        new bindings (they come from the network) cannot grow the memo tables without bound."""
+        used_t: set[int] = set()
+        used_f: set[int] = set()
+
+        def feature(f: _Feature) -> None:
+            used_t.update(s for _, _, s in f.targets)
+            if f.slot >= 0:
+                used_f.add(f.slot)
+
+        for root in self.roots:
+            for node in root.walk():
+                for st in node.states:
+                    used_t.update(s for _, _, s in st.targets)
+                for f in node.features:
+                    feature(f)
+        for f in self._loose.values():
+            feature(f)
+        self._target_slots = {t: s for t, s in self._target_slots.items() if s in used_t}
+        self._feature_slots = {f: s for f, s in self._feature_slots.items() if s in used_f}
+        self._free_target_slots = sorted(set(range(len(self._target_memos))) - used_t)
+        self._free_feature_slots = sorted(set(range(len(self._feature_memos))) - used_f)
 
     def _subst(
         self, owner: str, binds: tuple[tuple[str, TargetRef], ...], env: Mapping[str, TargetRef]
@@ -433,10 +476,28 @@ class Runner:
             # The path keys the random streams: it names what runs, never the compile order.
             path = f"{behavior}({', '.join(f'{k}={t}' for k, t in key[1])})"
             node = self.compile(hfa, dict(bindings or {}), path=path)
-            self.roots.append(node)
-            self._root_keys[key] = len(self.roots) - 1
-            self._key_of_root.append(key)
+            free = self._free_root() if len(self.roots) >= MAX_IDLE_ROOTS + self.ctx.n else -1
+            if free < 0:
+                self.roots.append(node)
+                self._key_of_root.append(key)
+                free = len(self.roots) - 1
+            else:  # bindings come from the network: reuse a root nobody runs (issue 16 item 15)
+                old = self._key_of_root[free]
+                if self._root_keys.get(old) == free:
+                    del self._root_keys[old]
+                self.roots[free] = node
+                self._key_of_root[free] = key
+            self._root_keys[key] = free
+            if len(self._target_memos) + len(self._feature_memos) > 16 * MAX_IDLE_ROOTS:
+                self._collect_slots()  # memos of targets no compiled node binds any more
         return self._root_keys[key]
+
+    def _free_root(self) -> int:
+        """A compiled root no agent runs (-1 if every one is in use)."""
+        used = np.zeros(len(self.roots), dtype=bool)
+        used[self.root_of[self.root_of >= 0]] = True
+        free = np.flatnonzero(~used)
+        return int(free[0]) if len(free) else -1
 
     def command(
         self,
@@ -757,6 +818,9 @@ class Runner:
         """
         f = self._loose.get(spec)
         if f is None:
+            if len(self._loose) >= 1024:  # specs come from commands' report lists
+                self._loose.clear()
+                self._collect_slots()
             holder = HFA(name="_loose", states=(StateSpec("start"),), features=(spec,))
             f = self._loose[spec] = self._compile_feature(holder, spec, {})
         if memo and f.fdef is not None and f.fdef.columns is None:
