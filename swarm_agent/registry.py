@@ -20,6 +20,17 @@ Everything is vectorized: one call handles every agent of ``idx`` (an int array 
 context). Behaviors with per-agent state keep it in arrays on the context. A behavior that needs
 entry or exit hooks subclasses :class:`AtomicBehavior` (start / step / stop, py_trees style).
 Registries can be layered: ``Registry("mining", parent=BASE)`` sees ``BASE``'s entries.
+
+Extensions. A registered part is ordinary Python: the engine calls it once per state group with
+numpy arrays, in a robot process and in a batch runner alike, so a user's behavior or feature
+needs nothing beyond this API (the slower, open path). A part whose per-agent work is a loop may
+put that loop in its own kernel module (functions marked :func:`swarm_agent.accel.kernel`, read
+through :class:`swarm_agent.accel.KernelSet`): it then runs as plain Python where numba is not
+loaded and compiled where it is, from the same source, as the shipped vocabulary does. Either
+way, run :func:`swarm_agent.domains.conformance.check_domain` on the registry: it checks the
+shapes, values, batch invariance and locality the engine relies on (its per-tick memos serve
+one resolution of a target or feature to every state group of the tick).
+tests/swarm_agent/test_extensions.py is a worked example.
 """
 
 from __future__ import annotations
@@ -145,6 +156,11 @@ class FeatureDef:
     #: ``fn(ctx, idx, spec=FeatureSpec, cols={label: values so far})`` (group and composite
     #: features of controllers, whose bindings are meant for subordinates).
     passthrough: bool = False
+    #: For a feature computed from other columns of the node asking (``cols``; a controller's
+    #: composite of its own features): ``columns(spec)`` names them. Such a value depends on
+    #: the node, not only on the tick's inputs, so the engine never shares it between nodes
+    #: through its per-tick memo. None: the feature reads no column.
+    columns: Callable[[Any], tuple[str, ...]] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -204,15 +220,24 @@ class Registry:
         params: tuple[str, ...] = (),
         args: tuple[str, ...] = (),
         passthrough: bool = False,
+        columns: Callable[[Any], tuple[str, ...]] | None = None,
     ) -> Callable[[FeatureFn], FeatureFn]:
-        """Decorator registering a feature function."""
+        """Decorator registering a feature function (``columns`` implies ``passthrough``; see
+        :class:`FeatureDef`)."""
 
         def deco(fn: FeatureFn) -> FeatureFn:
             if name in self.features:
                 raise RegistryError(f"{self.name}: feature {name!r} registered twice")
             doc = (fn.__doc__ or "").strip().split("\n")[0]
             self.features[name] = FeatureDef(
-                name, fn, FeatureKind(kind), params, args, doc, passthrough
+                name,
+                fn,
+                FeatureKind(kind),
+                params,
+                args,
+                doc,
+                passthrough or columns is not None,
+                columns,
             )
             return fn
 

@@ -17,6 +17,9 @@ from swarm_agent.registry import AtomicBehavior, Registry
 from swarm_agent.targets import Scalar, TargetValues, ground, param
 from swarm_agent.training import fit_hfa
 
+# every test here on both kernel paths (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("kernel_path")
+
 CAT, CONT = FeatureKind.CATEGORICAL, FeatureKind.CONTINUOUS
 
 # -- a 1-D test world ------------------------------------------------------------------------
@@ -764,3 +767,21 @@ def test_a_version_that_cannot_be_compiled_is_refused_and_changes_nothing() -> N
     assert runner.roots[runner.root_of[0]] is node and node.state.tolist() == [2]
     assert len(node.models) == 3
     _tick(world, runner)
+
+
+def test_memo_tables_stay_bounded_under_ever_new_bindings() -> None:
+    """Commands with ever new bindings (as from the network) reuse freed memo slots: the
+    tables stop growing once no compiled root binds the old targets, and results hold."""
+    from swarm_agent.engine import MAX_IDLE_ROOTS
+
+    world = LineWorld(2)
+    runner = Runner(world, REG)
+    for i in range(3000):
+        runner.command([i % 2], "Move", {"target": ground("Spot", at=float(i))})
+        runner.step()
+        world.advance()
+    assert len(runner.roots) <= world.n + MAX_IDLE_ROOTS
+    assert len(runner._target_memos) <= 16 * MAX_IDLE_ROOTS + 4
+    # the live targets still resolve to their own values after slots were handed out again
+    tv = runner.resolve(ground("Spot", at=2999.0), np.array([1]))
+    assert tv.pos[0, 0] == 2999.0
