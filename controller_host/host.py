@@ -57,7 +57,7 @@ from swarm_agent.wire.keys import (
     parse_agent_key,
     train_op_selector,
 )
-from swarm_agent.wire.messages import Command, HostTick, LibraryEntry
+from swarm_agent.wire.messages import Command, HostTick, LibraryEntry, Role
 from swarm_agent.wire.session import (
     QOS_BULK,
     QOS_COMMAND,
@@ -99,6 +99,8 @@ class HostConfig:
     journal_dir: Path | None = None  # training journals (default: <library>/.training)
     max_training_sessions: int = 8  # open training sessions at once (a start past it: refused)
     formation_grace: float = 5.0  # seconds after start before an unformable hierarchy warns
+    stale_after: float = 1.0  # a member whose states stopped this long (others' did not) leaves
+    max_pending: int = 1024  # liveliness tokens kept while waiting for their agent's first state
 
     def __post_init__(self) -> None:
         if self.rate <= 0:
@@ -108,6 +110,9 @@ class HostConfig:
         if self.max_training_sessions < 1:
             n = self.max_training_sessions
             raise ValueError(f"max_training_sessions must be >= 1, got {n}")
+        if self.stale_after < 0 or self.max_pending < 1:
+            raise ValueError(f"stale_after must be >= 0 s and max_pending >= 1, got "
+                             f"{self.stale_after} and {self.max_pending}")  # fmt: skip
 
 
 class HostProcess:
@@ -118,7 +123,13 @@ class HostProcess:
         self.session = session
         self.rejects = RejectCounter()
         self.library = controller_library(config.library_dir)
-        self.roster = Roster(config.fleet, debounce=config.debounce, rejects=self.rejects)
+        self.roster = Roster(
+            config.fleet,
+            debounce=config.debounce,
+            stale_after=config.stale_after,
+            max_pending=config.max_pending,
+            rejects=self.rejects,
+        )
         self.hs = NetHierarchy(
             config.spec,
             self.library,
@@ -166,8 +177,7 @@ class HostProcess:
         for reply in live.get(alive_selector(f), timeout=2.0):
             if reply.ok is not None:
                 self._alive.put((str(reply.ok.key_expr), True))
-        for key, alive in self._alive.drain():
-            self.roster.apply(key, alive)
+        self._apply_alive()
         self._rescale(self.roster.settle_now())
         for e in self.library.entries():
             self._lib_out.append(e)
@@ -230,12 +240,14 @@ class HostProcess:
 
     def poll_once(self) -> None:
         """Roster changes, new states, queries and library publications (no controller tick)."""
-        for key, alive in self._alive.drain():
-            self.roster.apply(key, alive)
+        self._apply_alive()
+        updated = self.states.drain_updated()
+        for aid, st in updated.items():  # a token joins the roster with its agent's states
+            self.roster.heard(aid, st.type)
+        self.roster.check_stale()
         change = self.roster.poll()
         if change is not None:
             self._rescale(change)
-        updated = self.states.drain_updated()
         self.counters["state_msgs"] += len(updated)
         self.hs.update_states(updated.values())
         self.training.on_states(updated)
@@ -245,6 +257,18 @@ class HostProcess:
             self._publish_library(entry)
             self._refresh_controllers(entry)
         self.hs.check_formation()
+
+    def _apply_alive(self) -> None:
+        """Liveliness samples into the roster; a new token gets an unallocated Role at once, so a
+        lockstep agent waiting for its role starts ticking (and its states admit it)."""
+        for key, alive in self._alive.drain():
+            self.roster.apply(key, alive)
+        for aid, atype in self.roster.take_new_tokens():
+            if aid in self.roster.pending:
+                role = Role(aid, atype, self.hs.version).to_wire()
+                # a plain put, no declared publisher: a flood of forged tokens leaves nothing
+                self.session.put(agent_role_key(self.cfg.fleet, aid), role,
+                                 **QOS_COMMAND.put_kwargs())  # fmt: skip
 
     def _refresh_controllers(self, entry: Any) -> None:
         """A new HFA version reaches the controllers running it (as it reaches the robots); a
@@ -342,6 +366,9 @@ class HostProcess:
             "hierarchy_version": self.hs.version,
             "tick": self.hs.tick,
             "roster": len(self.roster.live),
+            "roster_pending": len(self.roster.pending),
+            "stale_drops": self.roster.stale_drops,
+            "roster_evicted": self.roster.evicted,
             "allocated": dict(self.hs.allocated),
             "controllers": len(self.hs.controller_ids()),
             "rejects_total": self.rejects.total,
@@ -457,6 +484,10 @@ def add_host_args(p: argparse.ArgumentParser) -> None:
         "--formation-grace", type=float, default=5.0, metavar="SEC",
         help="seconds after start before an unformable hierarchy is a warning (agents connect)",
     )  # fmt: skip
+    p.add_argument(
+        "--stale-after", type=float, default=1.0, metavar="SEC",
+        help="drop an agent whose states stopped this long while others' keep coming (0: off)",
+    )  # fmt: skip
     add_zenoh_args(p, config_flag="--zenoh-config")
 
 
@@ -493,6 +524,7 @@ def config_from_args(args: argparse.Namespace) -> HostConfig:
         journal_dir=None,
         max_training_sessions=getattr(args, "max_training_sessions", 8),
         formation_grace=getattr(args, "formation_grace", 5.0),
+        stale_after=getattr(args, "stale_after", 1.0),
     )
 
 

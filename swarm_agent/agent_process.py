@@ -10,12 +10,15 @@ Each tick (docs/protocol.md, DESIGN.md §3):
 4. apply the newest pending command per robot (``seq`` not above the applied one: dropped and
    counted), ``runtime.step()``, write the actuators back.
 
-Watchdog: once the host has spoken (Command, HostTick or Role), silence longer than
---watchdog seconds (or the last command's ``ttl``) commands ``Stop`` and reports
-``safe:watchdog``; the next message from the host clears the status, the next command the
-behavior. A command feeds the watchdog only if it is accepted (its seq is fresh). Rejected
-input is counted: the total rides in every state as ``x_rejects`` and a ``REJECTS {json}``
-line (counts by key kind plus statistics) is printed at exit.
+Watchdog, per robot: what feeds a robot's watchdog is a command it accepts (a fresh seq) and,
+while its Role says it is allocated, any message from the host (Role heartbeat, HostTick).
+Once fed, starving longer than --watchdog seconds (or its last command's ``ttl``) commands
+``Stop`` and reports ``safe:watchdog``; the next feed clears the status, the next command the
+behavior. So when the host dies, or the hierarchy dissolves and a robot's role says
+unallocated (its controller is gone, its last command is nobody's), the robot goes safe
+within the watchdog although the host's heartbeats keep coming. Rejected input is counted:
+the total rides in every state as ``x_rejects`` and a ``REJECTS {json}`` line (counts by key
+kind plus statistics) is printed at exit.
 """
 
 from __future__ import annotations
@@ -133,10 +136,14 @@ class AgentProcess:
         self.applied_seq = np.full(self.n, -1, dtype=np.int64)
         self.received_seq = np.full(self.n, -1, dtype=np.int64)
         self.pending: dict[int, Command] = {}
-        self.last_host: float | None = None
-        self.cmd_ttl: float | None = None
-        self.safe = False
-        self._safe_since = 0.0
+        self.last_host: float | None = None  # the newest feed of any robot's watchdog
+        self.cmd_ttl: float | None = None  # the ttl of the newest accepted command
+        #: per robot: when its watchdog was last fed (nan: never, the watchdog is not armed),
+        #: the ttl of its last accepted command (nan: --watchdog) and whether it went safe
+        self.fed = np.full(self.n, np.nan)
+        self.ttl = np.full(self.n, np.nan)
+        self.safe_rows = np.zeros(self.n, dtype=bool)
+        self._heard: float | None = None  # the newest link.last_host taken in
         self.tick = -1
         self._lib_version = 0
         self._exports: dict[tuple[str, int, int], list[FeatureSpec]] = {}
@@ -163,12 +170,23 @@ class AgentProcess:
         }
 
     # -- commands -----------------------------------------------------------------------------
-    def host_spoke(self, now: float | None = None) -> None:
-        """The host sent something (Command, HostTick, Role): feed the watchdog."""
-        self.last_host = self.clock() if now is None else now
-        if self.safe:
-            self.safe = False
-            log.info("host is back: watchdog cleared")
+    @property
+    def safe(self) -> bool:
+        """Whether any robot is in watchdog safe mode."""
+        return bool(self.safe_rows.any())
+
+    def host_spoke(self, now: float | None = None, rows: Sequence[int] | None = None) -> None:
+        """Feed the watchdog of ``rows`` (default: every robot): the host commanded them, or
+        spoke while they hold an allocated role."""
+        now = self.clock() if now is None else now
+        idx = np.arange(self.n) if rows is None else np.asarray(rows, dtype=np.int64)
+        if len(idx) == 0:
+            return
+        self.last_host = now if self.last_host is None else max(self.last_host, now)
+        self.fed[idx] = now
+        if self.safe_rows[idx].any():
+            self.safe_rows[idx] = False
+            log.info("host is back for %d robot(s): watchdog cleared", len(idx))
 
     def offer(self, row: int, cmd: Command, now: float | None = None) -> bool:
         """Queue ``cmd`` for robot ``row``; False (and counted) if its seq is stale.
@@ -179,8 +197,9 @@ class AgentProcess:
         if cmd.seq <= self.applied_seq[row] or (prev is not None and cmd.seq <= prev.seq):
             self.stats["stale_commands"] += 1
             return False
-        self.host_spoke(now)
+        self.host_spoke(now, [row])
         self.cmd_ttl = cmd.ttl
+        self.ttl[row] = np.nan if cmd.ttl is None else cmd.ttl
         if prev is not None:
             self.stats["superseded_commands"] += 1
         self.received_seq[row] = max(int(self.received_seq[row]), cmd.seq)
@@ -232,18 +251,21 @@ class AgentProcess:
             return False
 
     def check_watchdog(self, now: float | None = None) -> bool:
-        """Go safe if the host has been silent too long; True when it trips now."""
+        """Stop the robots whose watchdog starved too long; True when one trips now."""
         now = self.clock() if now is None else now
-        limit = self.cmd_ttl if self.cmd_ttl is not None else self.watchdog
-        if self.safe or limit <= 0 or self.last_host is None or now - self.last_host <= limit:
+        limit = np.where(np.isnan(self.ttl), self.watchdog, self.ttl)
+        with np.errstate(invalid="ignore"):  # nan (never fed) compares False: not armed
+            starving = (now - self.fed > limit) & (limit > 0) & ~self.safe_rows
+        rows = np.flatnonzero(starving)
+        if len(rows) == 0:
             return False
-        self.pending.clear()
-        self.runner.command(np.arange(self.n), SAFE_BEHAVIOR)
-        self.safe = True
-        self._safe_since = now
+        for r in rows.tolist():
+            self.pending.pop(r, None)
+        self.runner.command(rows, SAFE_BEHAVIOR)
+        self.safe_rows[rows] = True
         self.stats["watchdog_trips"] += 1
-        log.warning("no word from the host for %.1f s: %s, status safe:watchdog",
-                    now - self.last_host, SAFE_BEHAVIOR)  # fmt: skip
+        log.warning("%d robot(s) unfed for %.1f s (no host, or no role): %s, status safe:watchdog",
+                    len(rows), now - float(np.nanmin(self.fed[rows])), SAFE_BEHAVIOR)  # fmt: skip
         return True
 
     # -- library and hierarchy -----------------------------------------------------------------
@@ -356,7 +378,7 @@ class AgentProcess:
 
     def status(self, row: int) -> str:
         """``safe:watchdog``, ``training:<sid>`` (a trainer commands it), ``idle`` or ``ok``."""
-        if self.safe:
+        if self.safe_rows[row]:
             return "safe:watchdog"
         by = self.commander[row]
         if by.startswith("trainer:"):
@@ -381,6 +403,7 @@ class AgentProcess:
         pos, head = frame.pos.tolist(), frame.heading.tolist()
         done, failed = self.runner.done.tolist(), self.runner.failed.tolist()
         rejects = self.counter.total
+        safe = self.safe_rows.tolist()
         out = []
         for i in range(self.n):
             stack = [s[:_MAX_NAME] for s in self.runner.stack(i) if s][:_MAX_STACK]
@@ -395,7 +418,7 @@ class AgentProcess:
                         "tick": max(0, int(frame.tick)),
                         "ts": ts,
                         "stack": stack,
-                        "flags": {"done": done[i], "failed": failed[i], "safe": self.safe},
+                        "flags": {"done": done[i], "failed": failed[i], "safe": safe[i]},
                         "features": feats[i],
                         "pose": pose,
                         "cmd_seq": int(self.applied_seq[i]),
@@ -425,8 +448,9 @@ class AgentProcess:
             except _INPUT_ERRORS as exc:
                 self._input_error("cmd", exc)
         heard = link.last_host
-        if heard is not None and (self.last_host is None or heard > self.last_host):
-            self.host_spoke(heard)
+        if heard is not None and (self._heard is None or heard > self._heard):
+            self._heard = heard  # the host spoke: it vouches for the robots it gave a slot
+            self.host_spoke(heard, self._allocated_rows())
 
     def _wait(self, done: Callable[[], bool], timeout: float, stop: threading.Event) -> bool:
         deadline = self.clock() + timeout

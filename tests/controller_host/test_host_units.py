@@ -26,11 +26,17 @@ def _key(t: str, i: str, fleet: str = "f") -> str:
     return f"swarm/{fleet}/alive/{t}/{i}"
 
 
+def _join(r: Roster, atype: str, aid: str) -> None:
+    """A real agent: its token, then its first state."""
+    r.apply(_key(atype, aid), True)
+    assert r.heard(aid, atype)
+
+
 def test_roster_debounces_a_burst_into_one_change() -> None:
     clk = Clock()
     r = Roster("f", debounce=0.5, clock=clk)
     for k in range(5):
-        r.apply(_key("infantry", f"infantry-{k}"), True)
+        _join(r, "infantry", f"infantry-{k}")
         clk.t += 0.2
         assert r.poll() is None  # still arriving
     clk.t += 0.5
@@ -42,11 +48,11 @@ def test_roster_debounces_a_burst_into_one_change() -> None:
 def test_roster_flap_within_window_is_no_change_and_odd_keys_are_counted() -> None:
     clk = Clock()
     r = Roster("f", debounce=0.5, clock=clk)
-    r.apply(_key("spotter", "spotter-0"), True)
+    _join(r, "spotter", "spotter-0")
     clk.t += 1
     assert r.poll() is not None
     r.apply(_key("spotter", "spotter-0"), False)
-    r.apply(_key("spotter", "spotter-0"), True)
+    _join(r, "spotter", "spotter-0")
     clk.t += 1
     assert r.poll() is None
     for bad in (
@@ -66,10 +72,62 @@ def test_roster_max_delay_bounds_a_trickle() -> None:
     r = Roster("f", debounce=0.5, max_delay=1.0, clock=clk)
     out = None
     for k in range(10):
-        r.apply(_key("infantry", f"infantry-{k}"), True)
+        _join(r, "infantry", f"infantry-{k}")
         clk.t += 0.3
         out = out or r.poll()
     assert out is not None and 0 < len(out.members) < 10
+
+
+def test_tokens_without_states_never_join_and_pending_ids_are_bounded() -> None:
+    """Issue 16 item 5: forged liveliness tokens (anyone can declare one) are only pending; an
+    agent joins with its token and a state of the token's type; pending ids are bounded."""
+    clk = Clock()
+    r = Roster("f", debounce=0.5, max_pending=100, clock=clk)
+    for k in range(2000):
+        assert r.apply(_key("infantry", f"ghost-{k}"), True)
+    clk.t += 1
+    assert r.poll() is None and r.live == {}
+    assert len(r.pending) == 100 and r.evicted == 1900
+    assert r.rejects.by_kind() == {"alive": 1900}
+    assert not r.heard("stranger-0", "infantry")  # a state without a token admits nobody
+    assert not r.heard("ghost-1999", "spotter")  # nor one of another type than its token
+    assert r.heard("ghost-1999", "infantry")
+    clk.t += 1
+    ch = r.poll()
+    assert ch is not None and dict(ch.members) == {"ghost-1999": "infantry"}
+    assert len(r.pending) == 99
+
+
+def test_a_member_whose_states_stop_leaves_at_once_and_comes_back_with_them() -> None:
+    """Issue 16 item 9: a hung agent (SIGSTOP, a silent link) keeps its token until the lease
+    ends; its state age drops it while the others' states keep coming."""
+    clk = Clock()
+    r = Roster("f", debounce=0.5, stale_after=1.0, clock=clk)
+    for aid in ("a-0", "a-1", "a-2"):
+        _join(r, "infantry", aid)
+    for _ in range(10):  # everyone publishes at 10 Hz
+        clk.t += 0.1
+        for aid in ("a-0", "a-1", "a-2"):
+            r.heard(aid, "infantry")
+    assert r.poll() is not None
+    for _ in range(9):  # a-2 hangs; the others publish at 10 Hz
+        clk.t += 0.1
+        r.heard("a-0", "infantry")
+        r.heard("a-1", "infantry")
+        assert r.check_stale() == [] and r.poll() is None
+    clk.t += 0.15
+    r.heard("a-0", "infantry")
+    r.heard("a-1", "infantry")
+    assert r.check_stale() == ["a-2"]
+    ch = r.poll()  # at once, not after the debounce
+    assert ch is not None and ch.left == ("a-2",) and r.stale_drops == 1
+    assert r.pending == {"a-2": "infantry"}  # its token is still there
+    clk.t += 5  # everyone silent (a paused world): nobody is dropped by state age
+    assert r.check_stale() == [] and set(r.live) == {"a-0", "a-1"}
+    assert r.heard("a-2", "infantry")  # it resumed
+    clk.t += 0.6
+    ch = r.poll()
+    assert ch is not None and ch.joined == ("a-2",)
 
 
 def test_ids_by_type_sorts_naturally() -> None:

@@ -63,6 +63,7 @@ def _host(tmp_path: Path, **kw: Any) -> tuple[HostProcess, FakeSession]:
     host = HostProcess(cfg, fs)  # type: ignore[arg-type]
     for aid, t in ROBOTS.items():
         host.roster.apply(f"swarm/f/alive/{t}/{aid}", True)
+        host.roster.heard(aid, t)
     host._rescale(host.roster.settle_now())
     return host, fs
 

@@ -120,12 +120,17 @@ def test_garbage_everywhere_is_counted_and_the_host_keeps_working(
         after = _stats(s)
         assert after["rejects_total"] >= base["rejects_total"] + len(bad) + 7
         assert after["roster"] == 0  # none of the odd tokens got in
-        # 4. the host still does its job: real-looking agents join and get a hierarchy
-        good = [s.liveliness().declare_token(f"{P}/alive/{t}/{i}")
-                for t, i in (("excavator", "excavator-0"), ("infantry", "infantry-0"),
-                             ("spotter", "spotter-0"))]  # fmt: skip
+        # 4. the host still does its job: real-looking agents (a token and states) join and get
+        # a hierarchy
+        agents = (("excavator", "excavator-0"), ("infantry", "infantry-0"),
+                  ("spotter", "spotter-0"))  # fmt: skip
+        good = [s.liveliness().declare_token(f"{P}/alive/{t}/{i}") for t, i in agents]
+        tick = [10]
 
         def scaled() -> bool:
+            tick[0] += 1
+            for t, i in agents:  # an agent joins with its states
+                s.put(f"{P}/agent/{i}/state", AgentState(i, t, tick[0], time.time()).to_wire())
             for r in s.get(f"{P}/hierarchy", timeout=2.0):
                 if r.ok is not None:
                     return HierarchySnapshot.from_wire(r.ok.payload.to_bytes()).root is not None

@@ -110,12 +110,13 @@ def test_watchdog_stops_robots_and_a_new_command_clears_it() -> None:
     _tick(p, hw)
     assert np.array_equal(hw.frame.pos, pos)  # stopped
     p.offer(0, _cmd(2, ttl=30.0))
-    assert not p.safe  # the host spoke again
+    # the host commanded robot 0 again: it alone leaves safe mode, robot 1 has no command
+    assert p.status(0) != "safe:watchdog" and p.status(1) == "safe:watchdog"
     _tick(p, hw)
     assert p.runner.current_behavior(np.arange(2)) == ["Wander", "Stop"]
     clock.t += 10.0  # within the command's ttl, which overrides --watchdog
     _tick(p, hw)
-    assert not p.safe
+    assert p.safe_rows.tolist() == [False, True] and p.stats["watchdog_trips"] == 1
 
 
 def test_state_payloads_decode_under_the_contract() -> None:
@@ -297,3 +298,61 @@ def test_a_stale_command_neither_feeds_the_watchdog_nor_sets_its_ttl() -> None:
     clock.t += 0.4  # 1.2 s after the last accepted command
     _tick(p, hw)
     assert p.safe and p.stats["watchdog_trips"] == 1
+
+
+class _FakeLink:
+    """What AgentProcess reads from its AgentLink, without a network."""
+
+    def __init__(self) -> None:
+        from swarm_agent.wire.session import FifoInbox, LatestMap, LatestSlot
+
+        self.wake = threading.Event()
+        self.last_host: float | None = None
+        self.commands: FifoInbox = FifoInbox(64)
+        self.library: FifoInbox = FifoInbox(64)
+        self.roles: LatestMap = LatestMap()
+        self.states: LatestMap = LatestMap()
+        self.hierarchy: LatestSlot = LatestSlot()
+        self.host_tick: LatestSlot = LatestSlot()
+        self.published: list[bytes] = []
+
+    def publish_state(self, row: int, data: bytes) -> None:
+        self.published.append(data)
+
+    def role(self, aid: str, version: int, allocated: bool, now: float) -> None:
+        from swarm_agent.wire.messages import Role
+
+        r = (
+            Role(aid, "infantry", version, "0", 1, 0, "Squad@0")
+            if allocated
+            else Role(aid, "infantry", version)
+        )
+        self.roles.put(aid, r)
+        self.last_host = now
+
+
+def test_heartbeats_feed_only_robots_with_a_slot_so_a_dissolved_hierarchy_goes_safe() -> None:
+    """Issue 16 item 10: the host keeps publishing roles after the hierarchy dissolved; a robot
+    whose role says unallocated has no controller, its last command is nobody's: it goes safe
+    within the watchdog although the heartbeats keep coming. A robot still in a slot does not."""
+    hw = LoopbackDriver(DriverOptions(count=2, agent_type="infantry"))
+    clock = FakeClock()
+    link = _FakeLink()
+    p = AgentProcess(hw, link, watchdog=1.0, clock=clock)  # type: ignore[arg-type]
+    a, b = p.ids
+    for aid in (a, b):
+        link.role(aid, 1, True, clock.t)
+    assert p.offer(0, _cmd(1)) and p.offer(1, _cmd(1))
+    _tick(p, hw)
+    for _ in range(5):  # 3 s of heartbeats: robot a keeps its slot, robot b lost it
+        clock.t += 0.6
+        link.role(a, 2, True, clock.t)
+        link.role(b, 2, False, clock.t)
+        _tick(p, hw)
+    assert p.status(0) == "ok" and p.status(1) == "safe:watchdog"
+    assert p.runner.current_behavior(np.arange(2)) == ["Wander", "Stop"]
+    assert p.stats["watchdog_trips"] == 1
+    clock.t += 0.6  # the hierarchy forms again: b's heartbeat feeds it and clears the status
+    link.role(b, 3, True, clock.t)
+    _tick(p, hw)
+    assert p.status(1) != "safe:watchdog"
