@@ -295,6 +295,16 @@ class SquadFleet:
     host: Proc
     agents: dict[str, Proc]
     lib: Path
+    host_cmd: list[str] = field(default_factory=list)  # to start the host again
+    sim: Proc | None = None
+    fleet: str = ""
+    world: str = ""
+
+    def agent_cmd(self, atype: str, aid: str) -> list[str]:
+        """The command line that started (and restarts) robot ``aid``."""
+        return [*SWARM, "agent", "--fleet", self.fleet, "--type", atype, "--id", aid,
+                "--hardware", f"sim:{self.world}", "--mode", "client",
+                "--connect", self.router.endpoint]  # fmt: skip
 
 
 def start_squad_fleet(
@@ -317,19 +327,19 @@ def start_squad_fleet(
     hier.write_text(json.dumps(tomllib.loads(SQUAD_SPEC)))
     router = start_router(procs)
     client = ["--mode", "client", "--connect", router.endpoint]
-    host = procs.spawn([*SWARM, "host", "--fleet", fleet, "--hierarchy", str(hier),
-                        "--library", str(tmp / "lib"), "--seed-library", "demo",
-                        "--debounce", "0.3", *host_args, *client], "host")  # fmt: skip
+    host_cmd = [*SWARM, "host", "--fleet", fleet, "--hierarchy", str(hier),
+                "--library", str(tmp / "lib"), "--seed-library", "demo",
+                "--debounce", "0.3", *host_args, *client]  # fmt: skip
+    host = procs.spawn(host_cmd, "host")
     sim = procs.spawn([*SWARM, "sim", "serve", "--world", world, "--map", "small",
                        "--seed", "1", *client], "sim")  # fmt: skip
     host.wait_for_line("HOST_READY", 30)
     sim.wait_for_line("SIM_READY", 30)
     with open_session(router.options()) as s:  # agents ask the sim first: make sure it answers
         assert wait_until(lambda: any(r.ok for r in s.get(f"sim/{world}/info", timeout=2)), 30)
-    agents: dict[str, Proc] = {}
+    sq = SquadFleet(router, host, {}, tmp / "lib", host_cmd, sim, fleet, world)
     for atype, aid in robots:
-        agents[aid] = procs.spawn([*SWARM, "agent", "--fleet", fleet, "--type", atype, "--id", aid,
-                                   "--hardware", f"sim:{world}", *client], aid)  # fmt: skip
-    for p in agents.values():
+        sq.agents[aid] = procs.spawn(sq.agent_cmd(atype, aid), aid)
+    for p in sq.agents.values():
         p.wait_for_line("AGENT_READY", 30)
-    return SquadFleet(router, host, agents, tmp / "lib")
+    return sq

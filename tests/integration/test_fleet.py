@@ -1,15 +1,13 @@
 """A small real fleet over loopback: router, sim bridge, host and one process per robot.
 
-Roster, roles, joint-behavior commands and group features flow end to end; killing a robot's
-process makes the host rescale (the liveliness token goes with the process), restarting it
-puts it back in its slot; training a controller over the network saves a new library version
-that is published to the fleet.
+Roster, roles, joint-behavior commands and group features flow end to end; training a
+controller over the network saves a new library version that is published to the fleet.
+Killing, hanging and restarting processes is the fault suite's (tests/faults/).
 """
 
 from __future__ import annotations
 
 import json
-import signal
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -168,33 +166,6 @@ def test_roster_roles_commands_and_group_features(fleet: Fleet) -> None:
 
         assert wait_until(same_values, 5), [c.features for c in w.cs[-3:]]
         assert w.cs[-1].stack[0] == "SquadControl"
-
-
-def test_killed_agent_is_dropped_within_2s_and_taken_back_in_its_slot(fleet: Fleet) -> None:
-    with open_session(fleet.router.options()) as s:
-        w = Watch(s)
-        assert wait_until(lambda: "infantry-1" in _members(w.hierarchy())[1], 15)
-        before = w.hierarchy().version
-        victim = fleet.agents["infantry-1"]
-        t0 = time.monotonic()
-        victim.popen.send_signal(signal.SIGKILL)
-        victim.popen.wait(5)
-
-        def dropped() -> bool:
-            return any(snap.version > before and "infantry-1" not in _members(snap)[1]
-                       for _, snap in w.snaps if snap.root)  # fmt: skip
-
-        assert wait_until(dropped, 5)
-        t_drop = next(t for t, snap in w.snaps if snap.version > before)
-        assert t_drop - t0 < 2.0, f"rescaled after {t_drop - t0:.2f} s"
-        assert _members(w.hierarchy())[1] == ["infantry-0"]
-        fleet.agents["infantry-1"] = fleet.procs.spawn(
-            fleet.agent_cmd("infantry", "infantry-1"), "infantry-1-again"
-        )
-        assert wait_until(lambda: "infantry-1" in _members(w.hierarchy())[1], 20)
-        assert _members(w.hierarchy())[1] == ["infantry-0", "infantry-1"]  # same slot
-        assert wait_until(lambda: w.roles.get("infantry-1") is not None
-                          and w.roles["infantry-1"].group == 1, 5)  # fmt: skip
 
 
 def test_training_a_controller_over_the_network_saves_a_published_version(fleet: Fleet) -> None:

@@ -1,0 +1,69 @@
+"""Processes of a real fleet killed, hung and restarted (issue 16's fault suite).
+
+One Squad fleet of seven robots in seven ``swarm agent`` processes, a host, a sim and a router
+on loopback (:mod:`tests.faults.scenarios`) takes, in turn: SIGKILL of 3 of its 7 agents
+(43 %) and their restart; SIGSTOP of one agent, which only state age can detect (its token
+outlives it); the loss of the excavator the hierarchy cannot do without; SIGKILL of the host in
+the middle of a training session; and a router restart. After each the fleet is whole again,
+and at the end every process we did not kill exits 0. Timings are bounded generously here
+(the machine is shared); ``benchmarks/bench_faults.py`` measures them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from tests.faults import scenarios as sc
+
+pytestmark = pytest.mark.integration
+
+
+@pytest.fixture(scope="module")
+def ff(tmp_path_factory: pytest.TempPathFactory) -> Iterator[sc.FaultFleet]:
+    with sc.fault_fleet(tmp_path_factory.mktemp("faults"), "ffleet", "fworld") as f:
+        yield f
+
+
+def test_sigkill_of_30_percent_of_the_agents_then_their_restart(ff: sc.FaultFleet) -> None:
+    victims = ["infantry-2", "infantry-3", "spotter-1"]
+    assert len(victims) / len(ff.robots) >= 0.3
+    t = sc.kill_agents(ff, victims)  # each back in its old slot, or it raises
+    # the tokens go with the processes: the roster, not the state age, drops them
+    assert t["drop"] < 5.0 and t["rejoin"] < 30.0, t
+
+
+def test_a_hung_agent_is_dropped_by_state_age_and_rejoins_on_sigcont(ff: sc.FaultFleet) -> None:
+    t = sc.stop_agent(ff, "infantry-1")
+    # the token lives on (the lease is 10 s): only the host's state-age check could drop it
+    assert t["stale_drops"] >= 1, t
+    assert t["drop"] < 8.0, t  # well inside the lease; the benchmark times it (about 1.1 s)
+
+
+def test_when_the_hierarchy_dissolves_the_robots_go_safe(ff: sc.FaultFleet) -> None:
+    t = sc.lose_excavator(ff)
+    # the host is alive and keeps sending (unallocated) roles: they must not feed watchdogs
+    assert t["safe"] < 10.0, t
+    ff.wait_healthy()
+
+
+def test_host_sigkill_mid_training_robots_go_safe_and_the_journal_resumes(
+    ff: sc.FaultFleet,
+) -> None:
+    t = sc.kill_host(ff, "faults1")  # the journal's samples are all there, or it raises
+    assert t["samples"] >= 2 and t["safe"] < 10.0, t
+    ff.wait_healthy()
+
+
+def test_router_restart_the_fleet_forms_again(ff: sc.FaultFleet) -> None:
+    t = sc.restart_router(ff)
+    assert t["back"] < 40.0, t
+    ff.wait_healthy()
+
+
+def test_nothing_else_died(ff: sc.FaultFleet) -> None:
+    alive = {p.name for p in ff.procs.procs if p.popen.poll() is None}
+    expected = {ff.sq.host.name, ff.sq.router.proc.name} | {p.name for p in ff.sq.agents.values()}
+    assert expected <= alive, (expected - alive, Path(ff.procs.log_dir or "."))
