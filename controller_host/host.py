@@ -488,6 +488,10 @@ def add_host_args(p: argparse.ArgumentParser) -> None:
         "--stale-after", type=float, default=1.0, metavar="SEC",
         help="drop an agent whose states stopped this long while others' keep coming (0: off)",
     )  # fmt: skip
+    p.add_argument(
+        "--max-pending", type=int, default=1024, metavar="N",
+        help="liveliness tokens kept while they wait for their agent's first state",
+    )  # fmt: skip
     add_zenoh_args(p, config_flag="--zenoh-config")
 
 
@@ -525,6 +529,7 @@ def config_from_args(args: argparse.Namespace) -> HostConfig:
         max_training_sessions=getattr(args, "max_training_sessions", 8),
         formation_grace=getattr(args, "formation_grace", 5.0),
         stale_after=getattr(args, "stale_after", 1.0),
+        max_pending=getattr(args, "max_pending", 1024),
     )
 
 

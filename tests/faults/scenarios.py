@@ -252,14 +252,19 @@ class FaultFleet:
 
 @contextmanager
 def fault_fleet(
-    tmp: Path, fleet: str, world: str, robots: Sequence[tuple[str, str]] = ROBOTS
+    tmp: Path,
+    fleet: str,
+    world: str,
+    robots: Sequence[tuple[str, str]] = ROBOTS,
+    *,
+    host_args: Sequence[str] = (),
 ) -> Iterator[FaultFleet]:
     """Start the fleet and its observer; on exit stop everything and check nobody died that we
     did not kill (every other process exits 0 on SIGTERM)."""
     procs = Procs(log_dir=tmp / "logs")
     codes: dict[str, int] = {}
     try:
-        sq = start_squad_fleet(procs, tmp, fleet, world, robots)
+        sq = start_squad_fleet(procs, tmp, fleet, world, robots, host_args=host_args)
         with open_session(sq.router.options()) as s:
             watch = FleetWatch(s, fleet)
             ff = FaultFleet(procs, sq, {aid: t for t, aid in robots}, s, watch)

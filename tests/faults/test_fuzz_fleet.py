@@ -1,0 +1,87 @@
+"""A flood of hostile messages on every key type of a running fleet (issue 16's fault suite).
+
+10,000 payloads per key type (cmd, role, sensors, actuate, state, hierarchy, host tick,
+library, training and host-op queries, liveliness tokens), each checked beforehand to be a
+reject for the process that receives it (:mod:`tests.faults.fuzz`): random bytes, other
+schemas, fields out of range or of the wrong type, ids contradicting keys, truncated and
+oversized payloads, 5,000 tokens with keys outside the contract and 5,000 ghosts' tokens. No
+process dies, the fleet keeps its hierarchy (no ghost ever enters it), and every process's
+reject counters rise by exactly what it was sent.
+"""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import msgpack
+import pytest
+import zenoh
+
+from swarm_agent.wire.keys import agent_key_selector
+from tests.faults import fuzz
+from tests.faults import scenarios as sc
+from tests.integration.harness import rejects_line, wait_until
+
+pytestmark = pytest.mark.integration
+
+N = 10_000
+MAX_PENDING = 256
+ROBOTS = (("excavator", "excavator-0"), ("infantry", "infantry-0"), ("spotter", "spotter-0"))
+
+
+def test_hostile_messages_on_every_key_kill_nothing_and_every_reject_is_counted(
+    tmp_path: Path,
+) -> None:
+    args = ["--max-pending", str(MAX_PENDING)]
+    with sc.fault_fleet(tmp_path, "fzf", "fzw", ROBOTS, host_args=args) as ff:
+        totals: dict[str, int] = {}
+        lock = threading.Lock()
+
+        def on_state(sample: zenoh.Sample) -> None:  # the agents' running reject totals
+            try:
+                m = msgpack.unpackb(sample.payload.to_bytes())
+                aid, x = m["id"], m["x_rejects"]
+            except Exception:
+                return  # our own garbage on a state key
+            if aid in ff.robots and isinstance(x, int):
+                with lock:
+                    totals[aid] = x
+
+        sub = ff.session.declare_subscriber(agent_key_selector("fzf", "state"), on_state)
+        base = ff.stats()["rejects"]
+        out = fuzz.flood(ff, N, seed=16, max_pending=MAX_PENDING)
+        assert all(v >= N for v in out["sent"].values()) and len(out["sent"]) == 11, out["sent"]
+        assert out["replies"] == 2 * N  # every query answered (with a failure)
+
+        def host_counted() -> bool:
+            got = ff.stats()["rejects"]
+            return all(got.get(k, 0) - base.get(k, 0) >= v for k, v in out["host"].items())
+
+        assert wait_until(host_counted, 60), (ff.stats()["rejects"], out["host"])
+        st = ff.stats()
+        assert {k: st["rejects"].get(k, 0) - base.get(k, 0) for k in out["host"]} == out["host"]
+        # 5,000 ghosts' tokens: bounded pending, none in the roster or the hierarchy
+        assert st["roster"] == len(ROBOTS) and st["roster_pending"] == MAX_PENDING, st
+        assert st["roster_evicted"] == N - N // 2 - MAX_PENDING
+        assert all(sc.members(snap) <= set(ff.robots) for _, snap in ff.watch.snaps)
+        want = {a: sum(k.values()) for a, k in out["agents"].items()}
+        assert wait_until(lambda: all(totals.get(a, 0) >= w for a, w in want.items()), 60), (
+            totals,
+            want,
+        )
+        for t in out["tokens"]:
+            t.undeclare()
+        sub.undeclare()
+        ff.wait_healthy()  # the fleet still works
+        procs = [ff.sq.host, ff.sq.router.proc, *ff.sq.agents.values()]
+        assert ff.sq.sim is not None
+        procs.append(ff.sq.sim)
+        assert all(p.popen.poll() is None for p in procs), "a process died"
+        for aid, p in ff.sq.agents.items():
+            assert ff.procs.stop(p, timeout=10) == 0, p.log()[-3000:]
+            kinds = rejects_line(p.log())["rejects"]
+            assert {k: kinds.get(k, 0) for k in out["agents"][aid]} == out["agents"][aid], aid
+        assert ff.procs.stop(ff.sq.sim, timeout=10) == 0
+        sim_kinds = rejects_line(ff.sq.sim.log())["rejects"]
+        assert {k: sim_kinds.get(k, 0) for k in out["sim"]} == out["sim"]
