@@ -24,6 +24,7 @@ import logging
 import sys
 import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -46,6 +47,7 @@ from swarm_agent.wire.keys import (
     agent_cmd_key,
     agent_key_selector,
     agent_role_key,
+    alive_key,
     alive_selector,
     controller_state_key,
     controller_state_selector,
@@ -154,6 +156,7 @@ class HostProcess:
         self.last_commands: dict[str, Command] = {}
         self._decl: list[Any] = []
         self._queryables: dict[str, Any] = {}
+        self._asked: OrderedDict[str, float] = OrderedDict()  # token queries by id (_ask_token)
 
     # -- setup -----------------------------------------------------------------------------
     def start(self) -> None:
@@ -243,7 +246,8 @@ class HostProcess:
         self._apply_alive()
         updated = self.states.drain_updated()
         for aid, st in updated.items():  # a token joins the roster with its agent's states
-            self.roster.heard(aid, st.type)
+            if not self.roster.heard(aid, st.type) and self.roster.type_of(aid) is None:
+                self._ask_token(aid, st.type)
         self.roster.check_stale()
         change = self.roster.poll()
         if change is not None:
@@ -264,11 +268,40 @@ class HostProcess:
         for key, alive in self._alive.drain():
             self.roster.apply(key, alive)
         for aid, atype in self.roster.take_new_tokens():
-            if aid in self.roster.pending:
-                role = Role(aid, atype, self.hs.version).to_wire()
-                # a plain put, no declared publisher: a flood of forged tokens leaves nothing
-                self.session.put(agent_role_key(self.cfg.fleet, aid), role,
-                                 **QOS_COMMAND.put_kwargs())  # fmt: skip
+            if self.roster.type_of(aid) == atype:  # still pending (not evicted)
+                self._put_role(aid, atype)
+
+    def _put_role(self, aid: str, atype: str) -> None:
+        """An unallocated Role to a pending id: a plain put, no declared publisher, so a flood
+        of forged tokens leaves nothing behind here."""
+        role = Role(aid, atype, self.hs.version).to_wire()
+        self.session.put(agent_role_key(self.cfg.fleet, aid), role, **QOS_COMMAND.put_kwargs())
+
+    def _ask_token(self, aid: str, atype: str) -> None:
+        """States from an id whose token we do not know (forgotten past the pending bound while
+        forged tokens flooded in, or a liveliness sample we missed): ask for that one token,
+        at most once per id every 5 s and for a bounded set of ids."""
+        now = time.monotonic()
+        last = self._asked.get(aid)
+        if last is not None and now - last < 5.0:
+            return
+        self._asked[aid] = now
+        self._asked.move_to_end(aid)
+        while len(self._asked) > 1024:
+            self._asked.popitem(last=False)
+        try:
+            key = alive_key(self.cfg.fleet, atype, aid)
+        except ValueError:
+            return
+        try:
+            self.session.liveliness().get(key, self._on_token_reply, timeout=2.0)
+        except zenoh.ZError as exc:  # closing, or no route now: the next state asks again
+            log.debug("token query for %s failed: %s", aid, exc)
+
+    def _on_token_reply(self, reply: zenoh.Reply) -> None:
+        if reply.ok is not None:
+            self._alive.put((str(reply.ok.key_expr), True))
+            self._wake.set()
 
     def _refresh_controllers(self, entry: Any) -> None:
         """A new HFA version reaches the controllers running it (as it reaches the robots); a
@@ -320,6 +353,9 @@ class HostProcess:
             pub = self._pubs.pop(agent_cmd_key(self.cfg.fleet, aid), None)
             if pub is not None:
                 pub.undeclare()
+            atype = self.roster.type_of(aid)
+            if atype is not None:  # dropped by state age, token still there: no slot any more
+                self._put_role(aid, atype)
         self._put(hierarchy_key(self.cfg.fleet), snap, QOS_BULK)
         self._publish_roles()
         self.flush_commands()

@@ -117,6 +117,10 @@ class Roster:
         """Agent id -> type of every token still waiting for a state."""
         return dict(self._pending)
 
+    def type_of(self, aid: str) -> str | None:
+        """The type of a member's or a pending id's token (None: no token known)."""
+        return self._live.get(aid) or self._pending.get(aid)
+
     def apply(self, key: str, alive: bool) -> bool:
         """Apply one liveliness sample; returns False (and counts it) for a rejected key."""
         try:

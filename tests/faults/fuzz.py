@@ -225,6 +225,9 @@ def flood(ff: Any, n: int, seed: int, *, max_pending: int, batch: int = 400) -> 
     for i in range(n - bad):
         tokens.append(live.declare_token(keys.alive_key(fleet, "infantry", f"ghost-{i}")))
     sent["alive"] = n
+    # the ghosts past the bound are forgotten, counted; so may be a real agent that was pending
+    # again meanwhile (dropped by state age on a loaded machine): it comes back by its states
     host["alive"] = bad + max(0, (n - bad) - max_pending)
+    host["alive/invalid"] = bad
     return {"agents": agents, "sim": sim, "host": host, "sent": sent, "replies": replies,
             "tokens": tokens}  # fmt: skip

@@ -235,7 +235,7 @@ class FaultFleet:
 
     def stats(self) -> dict[str, Any]:
         """The host's statistics."""
-        for r in self.session.get(host_stats_key(self.sq.fleet), timeout=3.0):
+        for r in self.session.get(host_stats_key(self.sq.fleet), timeout=10.0):
             if r.ok is not None:
                 return dict(msgpack.unpackb(r.ok.payload.to_bytes(), raw=False))
         raise AssertionError("the host did not answer its stats query")

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import threading
 from pathlib import Path
+from typing import Any
 
 import msgpack
 import pytest
@@ -49,21 +50,30 @@ def test_hostile_messages_on_every_key_kill_nothing_and_every_reject_is_counted(
                     totals[aid] = x
 
         sub = ff.session.declare_subscriber(agent_key_selector("fzf", "state"), on_state)
-        base = ff.stats()["rejects"]
+        st0 = ff.stats()
+        base = {**st0["rejects"], **st0["rejects_by_reason"]}
         out = fuzz.flood(ff, N, seed=16, max_pending=MAX_PENDING)
         assert all(v >= N for v in out["sent"].values()) and len(out["sent"]) == 11, out["sent"]
         assert out["replies"] == 2 * N  # every query answered (with a failure)
 
+        def delta(st: dict[str, Any]) -> dict[str, int]:
+            now = {**st["rejects"], **st["rejects_by_reason"]}
+            return {k: now.get(k, 0) - base.get(k, 0) for k in out["host"]}
+
         def host_counted() -> bool:
-            got = ff.stats()["rejects"]
-            return all(got.get(k, 0) - base.get(k, 0) >= v for k, v in out["host"].items())
+            return all(delta(ff.stats())[k] >= v for k, v in out["host"].items())
 
         assert wait_until(host_counted, 60), (ff.stats()["rejects"], out["host"])
-        st = ff.stats()
-        assert {k: st["rejects"].get(k, 0) - base.get(k, 0) for k in out["host"]} == out["host"]
+        got = delta(ff.stats())
+        exact = {k: v for k, v in out["host"].items() if k != "alive"}
+        assert {k: got[k] for k in exact} == exact
+        # alive: exactly the bad keys, and at least the ghosts past the pending bound (a real
+        # agent dropped by state age under this load and pending again may be forgotten too)
+        assert out["host"]["alive"] <= got["alive"] <= out["host"]["alive"] + len(ROBOTS), got
         # 5,000 ghosts' tokens: bounded pending, none in the roster or the hierarchy
-        assert st["roster"] == len(ROBOTS) and st["roster_pending"] == MAX_PENDING, st
-        assert st["roster_evicted"] == N - N // 2 - MAX_PENDING
+        st = ff.stats()
+        assert st["roster_pending"] <= MAX_PENDING, st
+        assert st["roster_evicted"] >= N - N // 2 - MAX_PENDING
         assert all(sc.members(snap) <= set(ff.robots) for _, snap in ff.watch.snaps)
         want = {a: sum(k.values()) for a, k in out["agents"].items()}
         assert wait_until(lambda: all(totals.get(a, 0) >= w for a, w in want.items()), 60), (
@@ -73,7 +83,8 @@ def test_hostile_messages_on_every_key_kill_nothing_and_every_reject_is_counted(
         for t in out["tokens"]:
             t.undeclare()
         sub.undeclare()
-        ff.wait_healthy()  # the fleet still works
+        ff.wait_healthy(60)  # the fleet still works, every real agent back in it
+        assert ff.stats()["roster"] == len(ROBOTS)
         procs = [ff.sq.host, ff.sq.router.proc, *ff.sq.agents.values()]
         assert ff.sq.sim is not None
         procs.append(ff.sq.sim)

@@ -11,12 +11,16 @@ and at the end every process we did not kill exits 0. Timings are bounded genero
 
 from __future__ import annotations
 
+import signal
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
+from swarm_agent.wire.keys import alive_key
 from tests.faults import scenarios as sc
+from tests.integration.harness import wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -55,6 +59,35 @@ def test_host_sigkill_mid_training_robots_go_safe_and_the_journal_resumes(
     t = sc.kill_host(ff, "faults1")  # the journal's samples are all there, or it raises
     assert t["samples"] >= 2 and t["safe"] < 10.0, t
     ff.wait_healthy()
+
+
+def test_an_agent_whose_token_was_forgotten_in_a_token_flood_is_taken_back_by_its_states(
+    ff: sc.FaultFleet,
+) -> None:
+    """A hung agent is pending again; 1,100 forged tokens push it out of the bounded pending
+    table (1,024). When it resumes, its states make the host ask for its token: it rejoins."""
+    ff.wait_healthy()
+    victim, n = "spotter-0", 1100
+    evicted0 = ff.stats()["roster_evicted"]
+    popen = ff.sq.agents[victim].popen
+    live = ff.session.liveliness()
+    ghosts: list[object] = []
+    t0 = time.monotonic()
+    popen.send_signal(signal.SIGSTOP)
+    try:
+        ff.watch.wait_snap(t0, lambda s: victim not in sc.members(s), 8.0, "stale drop")
+        ghosts += [live.declare_token(alive_key("ffleet", "spotter", f"g-{i}")) for i in range(n)]
+        # the victim was the oldest pending id: it goes first
+        assert wait_until(lambda: ff.stats()["roster_evicted"] - evicted0 >= n + 1 - 1024, 20)
+    finally:
+        t1 = time.monotonic()
+        popen.send_signal(signal.SIGCONT)
+    try:
+        ff.watch.wait_snap(t1, ff.formed, 20.0, "rejoin of an agent whose token was forgotten")
+        assert all(sc.members(snap) <= set(ff.robots) for _, snap in ff.watch.snaps)
+    finally:
+        for g in ghosts:
+            g.undeclare()  # type: ignore[attr-defined]
 
 
 def test_router_restart_the_fleet_forms_again(ff: sc.FaultFleet) -> None:
