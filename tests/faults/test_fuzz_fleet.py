@@ -67,13 +67,15 @@ def test_hostile_messages_on_every_key_kill_nothing_and_every_reject_is_counted(
         got = delta(ff.stats())
         exact = {k: v for k, v in out["host"].items() if k != "alive"}
         assert {k: got[k] for k in exact} == exact
-        # alive: exactly the bad keys, and at least the ghosts past the pending bound (a real
-        # agent dropped by state age under this load and pending again may be forgotten too)
-        assert out["host"]["alive"] <= got["alive"] <= out["host"]["alive"] + len(ROBOTS), got
-        # 5,000 ghosts' tokens: bounded pending, none in the roster or the hierarchy
+        # alive: the bad keys and every pending id forgotten, each counted once; at least the
+        # ghosts past the bound are forgotten (a real agent dropped by state age under this
+        # load, pending again meanwhile, may be too: it comes back by its states, below)
         st = ff.stats()
+        evicted = st["roster_evicted"] - st0["roster_evicted"]
+        assert got["alive"] == N // 2 + evicted, (got, evicted)
+        assert evicted >= N - N // 2 - MAX_PENDING
+        # 5,000 ghosts' tokens: bounded pending, none in the roster or the hierarchy
         assert st["roster_pending"] <= MAX_PENDING, st
-        assert st["roster_evicted"] >= N - N // 2 - MAX_PENDING
         assert all(sc.members(snap) <= set(ff.robots) for _, snap in ff.watch.snaps)
         want = {a: sum(k.values()) for a, k in out["agents"].items()}
         assert wait_until(lambda: all(totals.get(a, 0) >= w for a, w in want.items()), 60), (
