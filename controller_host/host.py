@@ -263,17 +263,13 @@ class HostProcess:
         self.hs.check_formation()
 
     def _apply_alive(self) -> None:
-        """Liveliness samples into the roster; a new token gets an unallocated Role at once, so a
-        lockstep agent waiting for its role starts ticking (and its states admit it)."""
+        """Liveliness samples into the roster (a new token is pending until its states come)."""
         for key, alive in self._alive.drain():
             self.roster.apply(key, alive)
-        for aid, atype in self.roster.take_new_tokens():
-            if self.roster.type_of(aid) == atype:  # still pending (not evicted)
-                self._put_role(aid, atype)
 
     def _put_role(self, aid: str, atype: str) -> None:
-        """An unallocated Role to a pending id: a plain put, no declared publisher, so a flood
-        of forged tokens leaves nothing behind here."""
+        """An unallocated Role to an id that is pending again (dropped by state age): a plain
+        put, no declared publisher."""
         role = Role(aid, atype, self.hs.version).to_wire()
         self.session.put(agent_role_key(self.cfg.fleet, aid), role, **QOS_COMMAND.put_kwargs())
 

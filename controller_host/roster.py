@@ -3,11 +3,11 @@
 An agent is a member only while it holds a liveliness token and its states keep arriving: a
 token alone (anyone on the network can declare one) makes it *pending*, and the number of
 pending ids is bounded (the oldest is forgotten first, counted). A member whose newest state is
-older than ``stale_after`` while other members' states still arrive -- a hung process
-(SIGSTOP), a link that went silent without closing -- leaves at once, without waiting for the
-Zenoh lease to drop its token; its next state brings it back. When *every* member is silent
-the roster drops nobody by state age: the world is paused (a lockstep sim waiting for a
-robot, the host's own link down) and the lease decides.
+more than ``stale_after`` older than another member's -- a hung process (SIGSTOP), a link that
+went silent without closing, while the others keep publishing -- leaves at once, without
+waiting for the Zenoh lease to drop its token; its next state brings it back. When *every*
+member goes silent the roster drops nobody by state age: the world is paused (a lockstep sim
+waiting for a robot, a finished run, the host's own link down) and the lease decides.
 
 The host's callbacks only queue ``(key, alive)`` pairs and states; the main loop feeds them to
 :meth:`Roster.apply` and :meth:`Roster.heard`, and asks :meth:`Roster.poll` whether a settled
@@ -61,8 +61,8 @@ class Roster:
         fleet: only tokens of this fleet count; others are rejected (counted).
         debounce: seconds without any change before a change is reported.
         max_delay: report at the latest this long after the first pending change.
-        stale_after: a member whose newest state is this many seconds old while others' are
-            fresh leaves (0: never by state age). Agents publish a state every tick (10 Hz
+        stale_after: a member whose newest state is this many seconds older than another
+            member's leaves (0: never by state age). Agents publish a state every tick (10 Hz
             by default): it must be well above their tick period.
         max_pending: tokens without a state kept at most (the oldest is forgotten, counted
             ``alive/evicted``).
@@ -101,7 +101,6 @@ class Roster:
         self._first_pending: float | None = None
         self._last_change = 0.0
         self._urgent = False  # a stale member left: report at the next poll
-        self._new_tokens: list[tuple[str, str]] = []
         #: members dropped because their states stopped while others' kept coming
         self.stale_drops = 0
         #: pending tokens forgotten to keep the bound
@@ -140,7 +139,6 @@ class Roster:
                 self.rejects.count("alive", "duplicate", f"{key}: {aid} is already a {known}")
                 return False
             self._add_pending(aid, atype)
-            self._new_tokens.append((aid, atype))
             return True
         if known != atype:
             return True  # the token of an id we rejected, or already gone
@@ -148,11 +146,6 @@ class Roster:
         if aid in self._live:
             self._leave(aid)
         return True
-
-    def take_new_tokens(self) -> list[tuple[str, str]]:
-        """``(id, type)`` of the tokens that appeared since the last call (now pending)."""
-        out, self._new_tokens = self._new_tokens, []
-        return out
 
     def heard(self, aid: str, atype: str) -> bool:
         """A valid state of ``aid`` (a ``atype``) arrived now; True if it is or became a member.
@@ -176,10 +169,11 @@ class Roster:
         They stay pending (their token is still there): their next state brings them back."""
         if self.stale_after <= 0 or not self._seen:
             return []
-        now = self.clock()
-        if now - max(self._seen.values()) > self.stale_after:
-            return []  # everyone is silent: a paused world or our own link, not a hung agent
-        gone = [aid for aid, t in self._seen.items() if now - t > self.stale_after]
+        # stale = others kept publishing for stale_after after its last state: when everyone
+        # goes silent (a paused world, our own link) nobody is newer, so nobody is dropped --
+        # not even the one that happened to stop a tick before the rest
+        newest = max(self._seen.values())
+        gone = [aid for aid, t in self._seen.items() if newest - t > self.stale_after]
         for aid in gone:
             atype = self._live[aid]
             self._leave(aid)

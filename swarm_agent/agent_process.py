@@ -537,11 +537,25 @@ class AgentProcess:
                     continue
                 if first and self.lockstep and self.link is not None and role_timeout > 0:
                     # the first tick decides whether we wait for the host: learn our role first
-                    self._wait(self._roles_known, role_timeout, stop)
+                    self._await_roles(frame, role_timeout, stop)
                 first = False
                 self.step(frame, stop)
             except _INPUT_ERRORS as exc:  # one hostile reading or message costs one tick
                 self._input_error("tick", exc)
+
+    def _await_roles(self, frame: SensorFrame, timeout: float, stop: threading.Event) -> None:
+        """Wait up to ``timeout`` for every robot's Role. The host admits an agent on its token
+        *and* its states, so this frame's states go out meanwhile, again every 0.5 s (a host
+        that starts later misses the first); the tick publishes them once more."""
+        assert self.link is not None
+        self.runtime.observe(frame)
+        deadline = self.clock() + timeout
+        while not stop.is_set():
+            for row, data in enumerate(self.state_payloads(frame, time.time())):
+                self.link.publish_state(row, data)
+            left = deadline - self.clock()
+            if left <= 0 or self._wait(self._roles_known, min(0.5, left), stop):
+                return
 
     def _input_error(self, kind: str, exc: BaseException) -> None:
         """Count (as a reject of ``kind``) and log, rate-limited, what broke one tick."""

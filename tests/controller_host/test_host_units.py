@@ -124,10 +124,30 @@ def test_a_member_whose_states_stop_leaves_at_once_and_comes_back_with_them() ->
     assert r.pending == {"a-2": "infantry"}  # its token is still there
     clk.t += 5  # everyone silent (a paused world): nobody is dropped by state age
     assert r.check_stale() == [] and set(r.live) == {"a-0", "a-1"}
+    r.heard("a-0", "infantry")  # a-0 publishes again, a-1 still does not: now it is stale
+    assert r.check_stale() == ["a-1"]
+    r.heard("a-1", "infantry")
+    assert set(r.live) == {"a-0", "a-1"}
     assert r.heard("a-2", "infantry")  # it resumed
     clk.t += 0.6
     ch = r.poll()
     assert ch is not None and ch.joined == ("a-2",)
+
+
+def test_members_that_stop_a_tick_apart_are_not_dropped_when_all_go_silent() -> None:
+    """A finished run (or a paused lockstep world): every agent stops, one a tick before the
+    others; nobody published after it for a whole stale_after, so nobody is stale."""
+    clk = Clock()
+    r = Roster("f", debounce=0.0, stale_after=1.0, clock=clk)
+    for aid in ("a-0", "a-1"):
+        _join(r, "infantry", aid)
+    r.poll()
+    clk.t += 0.1
+    r.heard("a-1", "infantry")  # a-0's last state was a tick earlier
+    for _ in range(50):
+        clk.t += 0.1
+        assert r.check_stale() == []
+    assert set(r.live) == {"a-0", "a-1"}
 
 
 def test_ids_by_type_sorts_naturally() -> None:
