@@ -136,12 +136,17 @@ def run_faults(ff: sc.FaultFleet, repeats: int) -> dict[str, dict[str, list[floa
     return out
 
 
+def _host_counts(st: dict[str, Any]) -> dict[str, int]:
+    """The host's rejects by kind and by ``kind/reason``."""
+    return {**st["rejects"], **st["rejects_by_reason"]}
+
+
 def run_flood(ff: sc.FaultFleet, n: int) -> dict[str, Any]:
     """The flood, then wait until every process counted it; what was sent and counted."""
     raw = RawTotals(ff)
     assert wait_until(lambda: set(raw.snapshot()[0]) == set(ff.robots), 10)
     a0, s0 = raw.snapshot()
-    h0 = ff.stats()["rejects"]
+    h0 = _host_counts(ff.stats())
     t0 = time.monotonic()
     out = fuzz.flood(ff, n, seed=16, max_pending=MAX_PENDING)
     t_sent = time.monotonic() - t0
@@ -149,7 +154,7 @@ def run_flood(ff: sc.FaultFleet, n: int) -> dict[str, Any]:
     want_sim = s0 + sum(out["sim"].values())
 
     def counted() -> bool:
-        got = ff.stats()["rejects"]
+        got = _host_counts(ff.stats())
         agents, sim = raw.snapshot()
         return (all(got.get(k, 0) - h0.get(k, 0) >= v for k, v in out["host"].items())
                 and all(agents.get(a, 0) >= w for a, w in want_agents.items())
@@ -167,7 +172,7 @@ def run_flood(ff: sc.FaultFleet, n: int) -> dict[str, Any]:
         "complete": done,
         "t_sent": t_sent,
         "t_counted": t_counted,
-        "host": {k: (st["rejects"].get(k, 0) - h0.get(k, 0), v) for k, v in out["host"].items()},
+        "host": {k: (_host_counts(st).get(k, 0) - h0.get(k, 0), v) for k, v in out["host"].items()},
         "agents": {
             a: (agents.get(a, 0) - a0[a], sum(k.values())) for a, k in out["agents"].items()
         },
