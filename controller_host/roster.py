@@ -120,6 +120,11 @@ class Roster:
         """The type of a member's or a pending id's token (None: no token known)."""
         return self._live.get(aid) or self._pending.get(aid)
 
+    def is_live(self, aid: str) -> bool:
+        """Whether ``aid`` holds a token we know of now, member or pending (no copy: callable
+        from a zenoh callback): its states are worth decoding."""
+        return aid in self._live or aid in self._pending
+
     def apply(self, key: str, alive: bool) -> bool:
         """Apply one liveliness sample; returns False (and counts it) for a rejected key."""
         try:

@@ -307,52 +307,65 @@ class _FakeLink:
         from swarm_agent.wire.session import FifoInbox, LatestMap, LatestSlot
 
         self.wake = threading.Event()
-        self.last_host: float | None = None
         self.commands: FifoInbox = FifoInbox(64)
         self.library: FifoInbox = FifoInbox(64)
         self.roles: LatestMap = LatestMap()
         self.states: LatestMap = LatestMap()
         self.hierarchy: LatestSlot = LatestSlot()
         self.host_tick: LatestSlot = LatestSlot()
+        self.want_state = None
         self.published: list[bytes] = []
 
     def publish_state(self, row: int, data: bytes) -> None:
         self.published.append(data)
 
-    def role(self, aid: str, version: int, allocated: bool, now: float) -> None:
+    def fetch_library(self, name: str | None, timeout: float = 1.0) -> None:
+        pass
+
+    def hierarchy_of(self, version: int, members: list[str]) -> None:
+        from swarm_agent.wire.messages import HierarchySnapshot
+
+        root = {"type": "Squad", "path": "0", "groups": [
+            {"index": 0, "of": "infantry", "kind": "agent", "min": 0, "pref": 1, "max": 8,
+             "members": members}]}  # fmt: skip
+        self.hierarchy.put(HierarchySnapshot(version, root, {"infantry": len(members)}, {}))
+
+    def role(self, aid: str, version: int, index: int | None) -> None:
+        """The host's Role heartbeat for ``aid`` (``index`` None: unallocated)."""
         from swarm_agent.wire.messages import Role
 
-        r = (
-            Role(aid, "infantry", version, "0", 1, 0, "Squad@0")
-            if allocated
-            else Role(aid, "infantry", version)
-        )
-        self.roles.put(aid, r)
-        self.last_host = now
+        if index is None:
+            self.roles.put(aid, Role(aid, "infantry", version))
+        else:
+            self.roles.put(aid, Role(aid, "infantry", version, "0", 0, index, "Squad@0"))
 
 
 def test_heartbeats_feed_only_robots_with_a_slot_so_a_dissolved_hierarchy_goes_safe() -> None:
-    """Issue 16 item 10: the host keeps publishing roles after the hierarchy dissolved; a robot
-    whose role says unallocated has no controller, its last command is nobody's: it goes safe
+    """Issue 16 item 10: the host keeps publishing roles after a robot lost its slot; its role
+    says unallocated, its controller is gone and its last command is nobody's: it goes safe
     within the watchdog although the heartbeats keep coming. A robot still in a slot does not."""
     hw = LoopbackDriver(DriverOptions(count=2, agent_type="infantry"))
     clock = FakeClock()
     link = _FakeLink()
     p = AgentProcess(hw, link, watchdog=1.0, clock=clock)  # type: ignore[arg-type]
     a, b = p.ids
-    for aid in (a, b):
-        link.role(aid, 1, True, clock.t)
+    link.hierarchy_of(1, [a, b])
+    link.role(a, 1, 0)
+    link.role(b, 1, 1)
     assert p.offer(0, _cmd(1)) and p.offer(1, _cmd(1))
     _tick(p, hw)
+    link.hierarchy_of(2, [a])  # b is rescaled out
     for _ in range(5):  # 3 s of heartbeats: robot a keeps its slot, robot b lost it
         clock.t += 0.6
-        link.role(a, 2, True, clock.t)
-        link.role(b, 2, False, clock.t)
+        link.role(a, 2, 0)
+        link.role(b, 2, None)
         _tick(p, hw)
     assert p.status(0) == "ok" and p.status(1) == "safe:watchdog"
     assert p.runner.current_behavior(np.arange(2)) == ["Wander", "Stop"]
     assert p.stats["watchdog_trips"] == 1
-    clock.t += 0.6  # the hierarchy forms again: b's heartbeat feeds it and clears the status
-    link.role(b, 3, True, clock.t)
+    clock.t += 0.6  # the hierarchy takes b back: its heartbeat feeds it and clears the status
+    link.hierarchy_of(3, [a, b])
+    link.role(a, 3, 0)
+    link.role(b, 3, 1)
     _tick(p, hw)
     assert p.status(1) != "safe:watchdog"
