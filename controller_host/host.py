@@ -24,6 +24,7 @@ import logging
 import sys
 import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -64,6 +65,7 @@ from swarm_agent.wire.messages import (
     HierarchySnapshot,
     HostTick,
     LibraryEntry,
+    Role,
 )
 from swarm_agent.wire.session import (
     QOS_BULK,
@@ -111,6 +113,8 @@ class HostConfig:
     max_training_sessions: int = 8  # open training sessions at once (a start past it: refused)
     training_idle_timeout: float = 600.0  # a session with no op for this long is stopped
     formation_grace: float = 5.0  # seconds after start before an unformable hierarchy warns
+    stale_after: float = 1.0  # a member whose states stopped this long (others' did not) leaves
+    max_pending: int = 1024  # liveliness tokens kept while waiting for their agent's first state
 
     def __post_init__(self) -> None:
         if self.rate <= 0:
@@ -124,6 +128,9 @@ class HostConfig:
         if self.max_training_sessions < 1:
             n = self.max_training_sessions
             raise ValueError(f"max_training_sessions must be >= 1, got {n}")
+        if self.stale_after < 0 or self.max_pending < 1:
+            raise ValueError(f"stale_after must be >= 0 s and max_pending >= 1, got "
+                             f"{self.stale_after} and {self.max_pending}")  # fmt: skip
 
 
 class HostProcess:
@@ -134,7 +141,13 @@ class HostProcess:
         self.session = session
         self.rejects = RejectCounter()
         self.library = controller_library(config.library_dir)
-        self.roster = Roster(config.fleet, debounce=config.debounce, rejects=self.rejects)
+        self.roster = Roster(
+            config.fleet,
+            debounce=config.debounce,
+            stale_after=config.stale_after,
+            max_pending=config.max_pending,
+            rejects=self.rejects,
+        )
         self.hs = NetHierarchy(
             config.spec,
             self.library,
@@ -148,6 +161,7 @@ class HostProcess:
         #: counted) in the callback, and the map is bounded anyway, so forged ids cost nothing
         self.states: LatestMap[AgentState] = LatestMap(maxlen=MAX_MEMBERS)
         self._alive: FifoInbox[tuple[str, bool]] = FifoInbox(65536)
+        self._unknown: FifoInbox[str] = FifoInbox(1024)  # ids of states with no known token
         self._wake = threading.Event()
         self._lib_out: list[Any] = []
         self.library.listeners.append(self._lib_out.append)
@@ -162,6 +176,8 @@ class HostProcess:
         self.last_commands: dict[str, Command] = {}
         self._decl: list[Any] = []
         self._queryables: dict[str, Any] = {}
+        self._asked: OrderedDict[str, float] = OrderedDict()  # token queries by id (_ask_token)
+        self._ask_window = (0, 0)  # (second, token queries in it)
 
     # -- setup -----------------------------------------------------------------------------
     def start(self) -> None:
@@ -185,8 +201,7 @@ class HostProcess:
         for reply in live.get(alive_selector(f), timeout=2.0):
             if reply.ok is not None:
                 self._alive.put((str(reply.ok.key_expr), True))
-        for key, alive in self._alive.drain():
-            self.roster.apply(key, alive)
+        self._apply_alive()
         self._rescale(self.roster.settle_now())
         for e in self.library.entries():
             self._lib_out.append(e)
@@ -213,6 +228,7 @@ class HostProcess:
             return
         if not self.roster.is_live(aid):
             self.rejects.count("state", "unknown_agent", f"{key}: no live token for {aid!r}")
+            self._unknown.put(aid)  # the main loop may ask for its token (_ask_token)
             return
         msg = decode_or_count(AgentState, sample.payload, self.rejects, key, expect={"id": aid})
         if msg is not None:
@@ -287,12 +303,17 @@ class HostProcess:
 
     def poll_once(self) -> None:
         """Roster changes, new states, queries and library publications (no controller tick)."""
-        for key, alive in self._alive.drain():
-            self.roster.apply(key, alive)
+        self._apply_alive()
+        for aid in self._unknown.drain():
+            self._ask_token(aid)
+        updated = self.states.drain_updated()
+        for aid, st in updated.items():  # a token joins the roster with its agent's states
+            if not self.roster.heard(aid, st.type) and self.roster.type_of(aid) is None:
+                self._ask_token(aid)
+        self.roster.check_stale()
         change = self.roster.poll()
         if change is not None:
             self._rescale(change)
-        updated = self.states.drain_updated()
         self.counters["state_msgs"] += len(updated)
         self.hs.update_states(updated.values())
         self.training.on_states(updated)
@@ -302,6 +323,45 @@ class HostProcess:
             self._publish_library(entry)
             self._refresh_controllers(entry)
         self.hs.check_formation()
+
+    def _apply_alive(self) -> None:
+        """Liveliness samples into the roster (a new token is pending until its states come)."""
+        for key, alive in self._alive.drain():
+            self.roster.apply(key, alive)
+
+    def _put_role(self, aid: str, atype: str) -> None:
+        """An unallocated Role to an id that is pending again (dropped by state age): a plain
+        put, no declared publisher."""
+        role = Role(aid, atype, self.hs.version).to_wire()
+        self.session.put(agent_role_key(self.cfg.fleet, aid), role, **QOS_COMMAND.put_kwargs())
+
+    def _ask_token(self, aid: str) -> None:
+        """States from an id whose token we do not know (forgotten past the pending bound while
+        forged tokens flooded in, or a liveliness sample we missed): ask for that one token,
+        at most once per id every 5 s, for a bounded set of ids, and 50 asks a second."""
+        now = time.monotonic()
+        last = self._asked.get(aid)
+        if last is not None and now - last < 5.0:
+            return
+        second, n = self._ask_window
+        if int(now) == second and n >= 50:
+            return
+        self._ask_window = (int(now), n + 1 if int(now) == second else 1)
+        self._asked[aid] = now
+        self._asked.move_to_end(aid)
+        while len(self._asked) > 1024:
+            self._asked.popitem(last=False)
+        # any type: the id came from a state key (parsed, so no wildcard in it)
+        key = f"{alive_selector(self.cfg.fleet).rsplit('/', 1)[0]}/{aid}"
+        try:
+            self.session.liveliness().get(key, self._on_token_reply, timeout=2.0)
+        except zenoh.ZError as exc:  # closing, or no route now: the next state asks again
+            log.debug("token query for %s failed: %s", aid, exc)
+
+    def _on_token_reply(self, reply: zenoh.Reply) -> None:
+        if reply.ok is not None:
+            self._alive.put((str(reply.ok.key_expr), True))
+            self._wake.set()
 
     def _refresh_controllers(self, entry: Any) -> None:
         """A new HFA version reaches the controllers running it (as it reaches the robots); a
@@ -354,6 +414,9 @@ class HostProcess:
                 pub = self._pubs.pop(key, None)  # per-id state goes with the agent
                 if pub is not None:
                     pub.undeclare()
+            atype = self.roster.type_of(aid)
+            if atype is not None:  # dropped by state age, token still there: no slot any more
+                self._put_role(aid, atype)
         self._put(hierarchy_key(self.cfg.fleet), self.hierarchy_wire(), QOS_BULK)
         self._publish_roles()
         self.flush_commands()
@@ -400,6 +463,9 @@ class HostProcess:
             "hierarchy_version": self.hs.version,
             "tick": self.hs.tick,
             "roster": len(self.roster.live),
+            "roster_pending": len(self.roster.pending),
+            "stale_drops": self.roster.stale_drops,
+            "roster_evicted": self.roster.evicted,
             "allocated": dict(self.hs.allocated),
             "controllers": len(self.hs.controller_ids()),
             "rejects_total": self.rejects.total,
@@ -521,6 +587,14 @@ def add_host_args(p: argparse.ArgumentParser) -> None:
         "--formation-grace", type=float, default=5.0, metavar="SEC",
         help="seconds after start before an unformable hierarchy is a warning (agents connect)",
     )  # fmt: skip
+    p.add_argument(
+        "--stale-after", type=float, default=1.0, metavar="SEC",
+        help="drop an agent whose states stopped this long while others' keep coming (0: off)",
+    )  # fmt: skip
+    p.add_argument(
+        "--max-pending", type=int, default=1024, metavar="N",
+        help="liveliness tokens kept while they wait for their agent's first state",
+    )  # fmt: skip
     add_zenoh_args(p, config_flag="--zenoh-config")
 
 
@@ -558,6 +632,8 @@ def config_from_args(args: argparse.Namespace) -> HostConfig:
         max_training_sessions=getattr(args, "max_training_sessions", 8),
         training_idle_timeout=getattr(args, "training_idle_timeout", 600.0),
         formation_grace=getattr(args, "formation_grace", 5.0),
+        stale_after=getattr(args, "stale_after", 1.0),
+        max_pending=getattr(args, "max_pending", 1024),
     )
 
 

@@ -140,7 +140,9 @@ def test_a_host_tick_with_seqs_ahead_of_the_clock_is_refused() -> None:
     assert p._host_tick is None and p.stats["host_ticks_refused"] == 1 and p.last_host is None
     link.host_tick.put(HostTick(6, NOW, {a: int(NOW * 1e6)}))
     p.service()
-    assert p._host_tick is not None and p._host_tick.tick == 6 and p.last_host is not None
+    assert p._host_tick is not None and p._host_tick.tick == 6
+    # accepted, it feeds the watchdog of robots with a slot only (issue 16 item 10): none here
+    assert p.last_host is None
 
 
 class _FakeSession:
