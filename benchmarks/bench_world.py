@@ -19,7 +19,7 @@ import numpy as np
 import pymunk
 import pymunk.batch as pb
 
-from sim_bridge.mining import kernels
+from sim_bridge.mining import jit
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.policies import AttackMined, BatchRunner, RandomPolicy
 from sim_bridge.mining.world import MiningWorld, slice_frame
@@ -119,8 +119,8 @@ def large_ratio(warmup: int, steps: int, seed: int) -> None:
 def jit_cache_counts() -> tuple[int, int]:
     """(cache hits, cache misses) over the numba kernels used so far."""
     hits = misses = 0
-    for name in kernels.__all__:
-        stats = getattr(kernels, name).stats
+    for disp in jit.dispatchers():
+        stats = disp.stats
         hits += sum(stats.cache_hits.values())
         misses += sum(stats.cache_misses.values())
     return hits, misses

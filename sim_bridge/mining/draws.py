@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_bridge.mining import kernels
+from sim_bridge.mining import draws_kernels as DK
 
 __all__ = ["WanderDraws"]
 
@@ -65,4 +65,4 @@ class WanderDraws:
 
     def _bounded(self, low: int, span: int, size: int) -> np.ndarray:
         raw = self._raw((size - int(self.state[0]) + 1) // 2)
-        return kernels.bounded_u32(raw, self.state, low, span, size)
+        return DK.bounded_u32(raw, self.state, low, span, size)

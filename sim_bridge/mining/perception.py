@@ -1,11 +1,12 @@
 """Perception: who sees what, as the CSR arrays of a SensorFrame.
 
 Mining agents observe every agent and deposit; archers observe only mining agents and
-deposits. The pair search is the compiled sweep in :func:`sim_bridge.mining.kernels.perceive`:
-objects are bucketed in 40-unit columns and sorted by (column, y), and each observer scans,
-in every column its vision circle touches, the y-run inside the circle's chord there, so the
-cost follows the observations, not n². Within one observer, a mining agent's observations
-come in (column, y) order and an archer's in ascending world id.
+deposits. The pair search is the sweep in :func:`sim_bridge.mining.perception_kernels.perceive`
+(compiled, see :mod:`sim_bridge.mining.jit`): objects are bucketed in 40-unit columns and sorted
+by (column, y), and each observer scans, in every column its vision circle touches, the y-run
+inside the circle's chord there, so the cost follows the observations, not n². Within one
+observer, a mining agent's observations come in (column, y) order and an archer's in ascending
+world id.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_bridge.mining import kernels
+from sim_bridge.mining import perception_kernels as PK
 
 __all__ = ["HeadingTrig", "Percepts", "cos_half_fov", "expand_runs", "perceive"]
 
@@ -74,7 +75,7 @@ def perceive(
             flags. Active spotters (type SPOTTER, not disabled) make archers they see SPOTTED
             for every observer of their team.
     """
-    owner, obj, rel, dist, flags, ptype, spotted = kernels.perceive(
+    owner, obj, rel, dist, flags, ptype, spotted = PK.perceive(
         pos,
         dep_pos,
         heading_cos,
@@ -112,8 +113,8 @@ class HeadingTrig:
 
     def update(self, heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(cos, sin) of ``heading``; the arrays are reused across calls."""
-        k = kernels.changed_values(heading, self.last, self._rows, self._vals)  # copies too
+        k = PK.changed_values(heading, self.last, self._rows, self._vals)  # copies too
         if k:
             h = self._vals[:k]
-            kernels.scatter_dirs(self.cos, self.sin, self._rows, np.cos(h), np.sin(h))
+            PK.scatter_dirs(self.cos, self.sin, self._rows, np.cos(h), np.sin(h))
         return self.cos, self.sin

@@ -1,7 +1,7 @@
 """Scripted placeholder policies and the lockstep batch runner.
 
 A policy maps the SensorFrame of the robots it drives to their ActuatorFrame in one call for
-all robots (the scripted ones are compiled loops in kernels.py). The learned HFA behaviors
+all robots (the scripted ones are compiled loops in policies_kernels.py). The learned HFA behaviors
 plug in later through the same :class:`Policy` protocol and :func:`resolve_policy`.
 """
 
@@ -12,7 +12,8 @@ from typing import Protocol
 
 import numpy as np
 
-from sim_bridge.mining import kernels
+from sim_bridge.mining import perception_kernels as PK
+from sim_bridge.mining import policies_kernels as PoK
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.draws import WanderDraws
 from sim_bridge.mining.world import MiningWorld, slice_actuators, slice_frame
@@ -95,7 +96,7 @@ class _Wander:
         # Index work in kernels; the draws (numpy's streams) and cos / sin / arctan2 stay
         # numpy, in the same order, so the values are those of the plain numpy rule.
         margin = 20.0
-        kd, kn = kernels.wander_plan(
+        kd, kn = PoK.wander_plan(
             self.next_change,
             frame.tick,
             frame.pos,
@@ -117,7 +118,7 @@ class _Wander:
                 ang = np.arctan2(inward[:, 1], inward[:, 0])
             else:
                 ang = _NO_F
-            k = kernels.wander_turn(
+            k = PoK.wander_turn(
                 self.heading,
                 self.next_change,
                 frame.tick,
@@ -135,7 +136,7 @@ class _Wander:
             )
             # Only turned rows: cos / sin of 555 headings every tick cost more than the rest.
             h = self._h[:k]
-            kernels.scatter_dirs(self.dir_x, self.dir_y, self._rows, np.cos(h), np.sin(h))
+            PK.scatter_dirs(self.dir_x, self.dir_y, self._rows, np.cos(h), np.sin(h))
         return self.dir_x, self.dir_y
 
 
@@ -155,7 +156,7 @@ class RandomPolicy:
         """Commands for mining agents (rows of other types are left untouched)."""
         cfg = self.config
         dir_x, dir_y = self.wander.directions(frame)
-        kernels.random_policy(
+        PoK.random_policy(
             frame.p_owner,
             frame.p_type,
             frame.p_id,
@@ -192,7 +193,7 @@ class AttackMined:
     def act(self, frame: SensorFrame, out: ActuatorFrame) -> None:
         """Commands for archer rows."""
         dir_x, dir_y = self.wander.directions(frame)
-        kernels.attack_mined(
+        PoK.attack_mined(
             frame.p_owner,
             frame.p_type,
             frame.p_id,

@@ -2,7 +2,7 @@
 deposit relocation (paper §5, §7; mechanics ours where it is silent).
 
 Everything here acts on a :class:`WorldState`, the plain-array state of the world; physics
-lives in world.py, the loops over agents in kernels.py. Actions of one tick are simultaneous:
+lives in world.py, the loops over agents in rules_kernels.py. Actions of one tick are simultaneous:
 they are all judged on the state at the start of the tick, in this order: recover, detach /
 attach, shield, attack, zero health, mine, deposits.
 """
@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_bridge.mining import kernels
+from sim_bridge.mining import rules_kernels as RK
 from sim_bridge.mining.constants import MiningConfig
 
 __all__ = [
@@ -130,7 +130,7 @@ def resolve_actions(s: WorldState, action: np.ndarray, target: np.ndarray) -> No
     health, mine, deposits. Random draws, in this order: one uniform per attack that rolls,
     one spawn point per archer to respawn, one free cell per depleted deposit."""
     tb, cfg = s.table, s.config
-    shielded, rows, tgt, p_hit = kernels.rules_start(
+    shielded, rows, tgt, p_hit = RK.rules_start(
         s.tick,
         s.n_mining,
         action,
@@ -161,7 +161,7 @@ def resolve_actions(s: WorldState, action: np.ndarray, target: np.ndarray) -> No
         cfg.spotted_accuracy,
     )
     u = s.rng.random(len(rows)) if len(rows) else _NONE_F
-    archers = kernels.rules_damage(
+    archers = RK.rules_damage(
         u,
         rows,
         tgt,
@@ -183,7 +183,7 @@ def resolve_actions(s: WorldState, action: np.ndarray, target: np.ndarray) -> No
         cfg.splash_fraction,
     )
     pick = s.rng.integers(0, len(s.spawn_cell), size=len(archers)) if len(archers) else _NONE_I
-    depleted = kernels.rules_mine(
+    depleted = RK.rules_mine(
         archers,
         pick,
         s.grid,

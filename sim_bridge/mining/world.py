@@ -19,7 +19,8 @@ import numpy as np
 import pymunk
 import pymunk.batch as pb
 
-from sim_bridge.mining import kernels
+from sim_bridge.mining import perception_kernels as PK
+from sim_bridge.mining import world_kernels as WK
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.perception import HeadingTrig, cos_half_fov, expand_runs
 from sim_bridge.mining.rules import STATE_ARRAYS, WorldState, resolve_actions
@@ -131,7 +132,7 @@ class _Physics:
 
         Loops only over rows whose state changes (agents getting disabled or recovering).
         """
-        k = kernels.changed_rows(frozen, self.frozen, self._rows)  # also copies them over
+        k = WK.changed_rows(frozen, self.frozen, self._rows)  # also copies them over
         for i in self._rows[:k].tolist() if k else ():
             b = self.bodies[i]
             if frozen[i]:
@@ -148,7 +149,7 @@ class _Physics:
             # Positions mostly come straight back from the last step: write velocities in
             # bulk and only the positions the rules moved (respawns, pinned agents) one by
             # one. Setting a body's position to the value it holds would change nothing.
-            k = kernels.stage_velocities(pos, vel, known, self._vio, self._vv, self._moved)
+            k = WK.stage_velocities(pos, vel, known, self._vio, self._vv, self._moved)
             if k <= self.n // 16:
                 pb.set_space_bodies(self.space, _VFIELDS, self._vset)
                 for i in self._moved[:k].tolist() if k else ():
@@ -166,7 +167,7 @@ class _Physics:
         self.space.step(1.0)
         self._get.clear()
         pb.get_space_bodies(self.space, _FIELDS, self._get)
-        pos, vel = kernels.unpack_bodies(self._out, self._known_buf, self._p, self._v)
+        pos, vel = WK.unpack_bodies(self._out, self._known_buf, self._p, self._v)
         self._known = self._known_buf
         return pos, vel
 
@@ -342,7 +343,7 @@ class MiningWorld:
         s, st = self.state, self._static
         hx, hy = self._trig.update(s.heading)
         # perception.perceive's kernel, called directly (one Python call and dataclass less).
-        owner, obj, rel, dist, flags, ptype, _ = kernels.perceive(
+        owner, obj, rel, dist, flags, ptype, _ = PK.perceive(
             s.pos,
             s.dep_pos,
             hx,
@@ -392,11 +393,11 @@ class MiningWorld:
             self._base = self._state_dict()
             self._log = []
         if _standard(act):
-            vel, face, action, action8, target = kernels.stage_actuation(
+            vel, face, action, action8, target = WK.stage_actuation(
                 act.vel, act.face, act.action, act.target
             )
         else:  # other dtypes or layouts (a user's frame): convert, then the same
-            vel = kernels.sanitize(np.asarray(act.vel, dtype=np.float64))  # a copy
+            vel = WK.sanitize(np.asarray(act.vel, dtype=np.float64))  # a copy
             face = np.array(act.face, dtype=np.float64)
             action = np.array(act.action, dtype=np.int64)
             target = np.array(act.target, dtype=np.int64)
@@ -415,14 +416,14 @@ class MiningWorld:
 
     def _move(self, vel: np.ndarray, face: np.ndarray) -> None:
         s = self.state
-        kernels.move_pre(vel, s.table.max_speed, s.disabled, self._clamped, self._speed)
+        WK.move_pre(vel, s.table.max_speed, s.disabled, self._clamped, self._speed)
         vel, speed = self._clamped, self._speed  # buffers, rewritten next tick
         # Heading along the clamped velocity: numpy's arctan2 (libm's differs in the last bit).
         along = np.arctan2(vel[:, 1], vel[:, 0])
         self._physics.freeze(s.disabled)
         pos, vel = self._physics.step(s.pos, vel)
         # Disabled agents stay in place (paper §5) even when pushed by others.
-        kernels.move_post(
+        WK.move_post(
             pos,
             vel,
             s.heading,

@@ -1,4 +1,5 @@
-"""WanderDraws gives numpy's own Generator values, in order, for interleaved calls."""
+"""WanderDraws gives numpy's own Generator values, in order, for interleaved calls, with its
+kernel compiled and as plain Python."""
 
 import numpy as np
 import pytest
@@ -6,6 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sim_bridge.mining.draws import WanderDraws
+
+pytestmark = pytest.mark.usefixtures("kernel_path")  # compiled and Python kernels (conftest)
 
 # Spans: the wander's 41; tiny; one that rejects about half of all 32-bit draws
 # (threshold (2**32 - 1 - 2**31) % (2**31 + 1) = 2**31 - 1), so the retry path runs often; and

@@ -1,6 +1,9 @@
-"""The compiled kernels against plain per-agent Python references, on random situations and
+"""The world's kernels against plain per-agent Python references, on random situations and
 on edge cases (exactly at vision range, on the edge of the field of view, disabled agents,
 no agents at all). Floats must agree bit for bit: the references do the same IEEE operations.
+
+Every test here runs twice, on the compiled path and on the Python path (the kernels' own
+code run by the interpreter), switched explicitly by the ``kernel_path`` fixture (conftest).
 """
 
 from __future__ import annotations
@@ -10,10 +13,12 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim_bridge.mining import kernels
+from sim_bridge.mining import codes, jit
+from sim_bridge.mining import world_kernels as WK
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.perception import HeadingTrig, cos_half_fov, perceive
 from sim_bridge.mining.policies import AttackMined, RandomPolicy
@@ -24,33 +29,42 @@ from swarm_agent.hardware import Action, ActuatorFrame, PerceptFlag
 
 F = PerceptFlag
 SEEDS = st.integers(0, 2**32 - 1)
+pytestmark = pytest.mark.usefixtures("kernel_path")  # every test on both paths (conftest)
+
+
+def test_the_path_is_the_one_asked_for(kernel_path):
+    from sim_bridge.mining import perception_kernels as PK
+
+    assert jit.compiled() is kernel_path
+    assert hasattr(PK.perceive, "py_func") is kernel_path
+    assert hasattr(WK._sq, "py_func") is kernel_path  # imported from rules_kernels: switched too
 
 
 def test_kernel_codes_mirror_the_enums():
-    assert [kernels.T_INFANTRY, kernels.T_SHIELD, kernels.T_EXCAVATOR, kernels.T_SPOTTER] == [
+    assert [codes.T_INFANTRY, codes.T_SHIELD, codes.T_EXCAVATOR, codes.T_SPOTTER] == [
         ObjType.INFANTRY,
         ObjType.SHIELD,
         ObjType.EXCAVATOR,
         ObjType.SPOTTER,
     ]
-    assert [kernels.T_SEEKER, kernels.T_ARCHER, kernels.T_ORE] == [
+    assert [codes.T_SEEKER, codes.T_ARCHER, codes.T_ORE] == [
         ObjType.SEEKER,
         ObjType.ARCHER,
         ObjType.ORE,
     ]
-    assert [kernels.A_NONE, kernels.A_ATTACK, kernels.A_SHIELD, kernels.A_ATTACH] == [
+    assert [codes.A_NONE, codes.A_ATTACK, codes.A_SHIELD, codes.A_ATTACH] == [
         Action.NONE,
         Action.ATTACK,
         Action.SHIELD,
         Action.ATTACH,
     ]
-    assert [kernels.A_MINE, kernels.A_DETACH] == [Action.MINE, Action.DETACH]
-    assert [kernels.F_MINED, kernels.F_ATTACHED, kernels.F_DISABLED] == [
+    assert [codes.A_MINE, codes.A_DETACH] == [Action.MINE, Action.DETACH]
+    assert [codes.F_MINED, codes.F_ATTACHED, codes.F_DISABLED] == [
         F.MINED,
         F.ATTACHED,
         F.DISABLED,
     ]
-    assert [kernels.F_SPOTTED, kernels.F_FRIEND] == [F.SPOTTED, F.FRIEND]
+    assert [codes.F_SPOTTED, codes.F_FRIEND] == [F.SPOTTED, F.FRIEND]
 
 
 # ---- perception ----------------------------------------------------------------------------
@@ -440,9 +454,9 @@ def test_move_kernels_match_numpy(seed):
     vel[rng.random((n, 2)) < 0.1] = rng.choice([np.nan, np.inf, -np.inf])
     vmax, disabled = rng.choice([0.75, 1.0], n), rng.random(n) < 0.3
     clean = np.nan_to_num(vel, nan=0.0, posinf=0.0, neginf=0.0)
-    assert np.array_equal(kernels.sanitize(vel), clean)
+    assert np.array_equal(WK.sanitize(vel), clean)
     out, speed = np.full((n, 2), np.nan), np.full(n, np.nan)
-    kernels.move_pre(clean, vmax, disabled, out, speed)
+    WK.move_pre(clean, vmax, disabled, out, speed)
     want_speed = np.hypot(clean[:, 0], clean[:, 1])
     scale = np.where(want_speed > vmax, vmax / np.maximum(want_speed, 1e-300), 1.0)
     want = clean * scale[:, None]
@@ -461,7 +475,7 @@ def test_move_kernels_match_numpy(seed):
     far = np.sum((want_pos - dep) ** 2, axis=1) > 144.0
     want_attached = np.where(far, -1, attached)
     p2, v2 = pos.copy(), out.copy()
-    kernels.move_post(p2, v2, heading, face, along, speed, disabled, frozen, attached, dep, 144.0)
+    WK.move_post(p2, v2, heading, face, along, speed, disabled, frozen, attached, dep, 144.0)
     assert np.array_equal(heading, want_heading) and np.array_equal(p2, want_pos)
     assert np.array_equal(attached, want_attached)
     assert not v2[disabled].any()

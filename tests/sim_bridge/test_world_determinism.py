@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 
+from sim_bridge.mining import jit
 from sim_bridge.mining import world as world_mod
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.policies import AttackMined, BatchRunner, RandomPolicy
@@ -162,3 +163,31 @@ def test_velocity_only_writes_match_full_writes(monkeypatch):
     slow, n_slow = trajectory(True)
     assert n_fast > 250 and n_slow == 0  # the fast path really ran, and really was bypassed
     assert all(np.array_equal(a, b) for a, b in zip(quick, slow))
+
+
+def _scripted_run(steps: int) -> tuple[list[bytes], dict]:
+    """Per tick, the bytes of the world state and of its sensed frame; then the score."""
+    cfg = dataclasses.replace(MiningConfig.small(), n_archers=60)
+    world = MiningWorld(cfg, [TEAM, TEAM], 5)
+    runner = BatchRunner(world, RandomPolicy(cfg, 6), AttackMined(cfg, 7))
+    ticks = []
+    for _ in range(steps):
+        runner.step()
+        f = world.sense()
+        parts = [getattr(world.state, k) for k in STATE_ARRAYS]
+        parts += [f.p_owner, f.p_id, f.p_rel, f.p_dist, f.p_flags, f.p_type, f.heading]
+        ticks.append(b"".join(np.ascontiguousarray(a).tobytes() for a in parts))
+    return ticks, world.score()
+
+
+def test_python_path_runs_the_world_bit_for_bit_as_compiled():
+    """The kernels' own code run by the interpreter moves, senses, fights and mines exactly as
+    their compiled versions: one source, two ways to run it."""
+    with jit.path(True):
+        fast, fast_score = _scripted_run(60)
+    with jit.path(False):
+        slow, slow_score = _scripted_run(60)
+    assert fast_score == slow_score
+    for t, (a, b) in enumerate(zip(fast, slow, strict=True)):
+        assert a == b, f"tick {t}"
+    assert fast_score["ore"] > 0 or any(fast_score["losses"].values())  # the rules ran

@@ -1,0 +1,134 @@
+"""Kernels of the world's step (world.py): staging commands, the physics' batch records,
+movement before and after the physics step. See :mod:`sim_bridge.mining.jit`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sim_bridge.mining.jit import kernel
+from sim_bridge.mining.rules_kernels import _sq
+
+__all__ = [
+    "changed_rows",
+    "move_post",
+    "move_pre",
+    "sanitize",
+    "stage_actuation",
+    "stage_velocities",
+    "unpack_bodies",
+]
+
+
+@kernel
+def changed_rows(new, last, rows):
+    """Fills ``rows`` with the rows where ``new`` differs from ``last`` (NaN counts as
+    changed) and copies those over; returns their count."""
+    k = 0
+    for i in range(len(new)):
+        if not new[i] == last[i]:
+            last[i] = new[i]
+            rows[k] = i
+            k += 1
+    return k
+
+
+@kernel
+def sanitize(vel):
+    """A copy of (n, 2) velocities with NaN and infinities replaced by 0."""
+    out = np.empty(vel.shape)
+    for i in range(vel.shape[0]):
+        for c in range(2):
+            v = vel[i, c]
+            out[i, c] = v if math.isfinite(v) else 0.0
+    return out
+
+
+@kernel
+def stage_actuation(vel, face, action, target):
+    """One tick's commands, copied: (velocities with NaN and infinities replaced by 0, faces,
+    actions, actions as int8 for the replay log, targets)."""
+    n = len(action)
+    v = np.empty((n, 2))
+    f = np.empty(n)
+    a = np.empty(n, np.int64)
+    a8 = np.empty(n, np.int8)
+    t = np.empty(n, np.int64)
+    for i in range(n):
+        for c in range(2):
+            x = vel[i, c]
+            v[i, c] = x if math.isfinite(x) else 0.0
+        f[i] = face[i]
+        a[i] = action[i]
+        a8[i] = ((action[i] + 128) & 255) - 128  # wraps as numpy's astype(int8) does
+        t[i] = target[i]
+    return v, f, a, a8, t
+
+
+@kernel
+def stage_velocities(pos, vel, known, vio, vcol, moved):
+    """Copy ``vel`` into the batch records' velocity columns ``vcol, vcol + 1``; fill
+    ``moved`` with the rows whose position differs from ``known`` (NaN counts as differing),
+    copy those into ``known``, and return their count."""
+    k = 0
+    for i in range(len(pos)):
+        vio[i, vcol] = vel[i, 0]
+        vio[i, vcol + 1] = vel[i, 1]
+        if not (pos[i, 0] == known[i, 0] and pos[i, 1] == known[i, 1]):
+            known[i, 0], known[i, 1] = pos[i, 0], pos[i, 1]
+            moved[k] = i
+            k += 1
+    return k
+
+
+@kernel
+def unpack_bodies(out, known, pcol, vcol):
+    """From the first n = len(known) batch records: (positions, velocities), each (n, 2) and
+    new; the positions are also copied into ``known``."""
+    n = len(known)
+    pos = np.empty((n, 2))
+    vel = np.empty((n, 2))
+    for i in range(n):
+        known[i, 0], known[i, 1] = out[i, pcol], out[i, pcol + 1]
+        pos[i, 0], pos[i, 1] = out[i, pcol], out[i, pcol + 1]
+        vel[i, 0], vel[i, 1] = out[i, vcol], out[i, vcol + 1]
+    return pos, vel
+
+
+@kernel
+def move_pre(vel, vmax, disabled, out, speed):
+    """Fills ``out`` with the velocities clamped to max speed (zero while disabled) and
+    ``speed`` with the requested speeds."""
+    for i in range(len(vel)):
+        s = np.hypot(vel[i, 0], vel[i, 1])
+        speed[i] = s
+        if disabled[i]:
+            out[i, 0], out[i, 1] = 0.0, 0.0
+        else:
+            scale = vmax[i] / max(s, 1e-300) if s > vmax[i] else 1.0
+            out[i, 0], out[i, 1] = vel[i, 0] * scale, vel[i, 1] * scale
+
+
+@kernel
+def move_post(
+    pos, vel, heading, face, along_angle, speed, disabled, frozen_pos, attached, dep_pos, reach2
+):
+    """After the physics step: turn headings (to ``face`` if finite, else along a nonzero
+    velocity), pin disabled agents, and detach agents out of reach of their deposit."""
+    n = len(pos)
+    for i in range(n):
+        if disabled[i]:
+            pos[i, 0], pos[i, 1] = frozen_pos[i, 0], frozen_pos[i, 1]
+            vel[i, 0], vel[i, 1] = 0.0, 0.0
+            continue
+        f = face[i]
+        if math.isfinite(f):
+            heading[i] = (f + math.pi) % (2 * math.pi) - math.pi
+        elif speed[i] > 1e-9:
+            heading[i] = (along_angle[i] + math.pi) % (2 * math.pi) - math.pi
+    for i in range(n):
+        a = attached[i]
+        if a >= 0 and _sq(pos[i, 0], pos[i, 1], dep_pos[a - n, 0], dep_pos[a - n, 1]) > reach2:
+            attached[i] = -1
