@@ -301,8 +301,14 @@ class MiningWorld:
             a.flags.writeable = False
         self._cos_half_fov = cos_half_fov(state.table.fov_deg)
         self._trig = HeadingTrig(state.heading)
-        self._clamped = np.zeros((state.n, 2))  # move_pre's outputs, rewritten each tick
+        # Movement carried between ticks (WK.move_pre): last requests, clamped velocities, their
+        # speeds and wrapped headings; NaN so that the first tick computes every row.
+        self._asked = np.full((state.n, 2), np.nan)
+        self._clamped = np.full((state.n, 2), np.nan)
         self._speed = np.zeros(state.n)
+        self._along = np.zeros(state.n)
+        self._turn_rows = np.empty(state.n, np.int64)
+        self._turned = np.empty((state.n, 2))
         self.pending = ActuatorFrame.zeros(state.n)
         """Staging frame that :class:`SimHardware` writes into; see :meth:`step_pending`."""
 
@@ -416,10 +422,22 @@ class MiningWorld:
 
     def _move(self, vel: np.ndarray, face: np.ndarray) -> None:
         s = self.state
-        WK.move_pre(vel, s.table.max_speed, s.disabled, self._clamped, self._speed)
-        vel, speed = self._clamped, self._speed  # buffers, rewritten next tick
-        # Heading along the clamped velocity: numpy's arctan2 (libm's differs in the last bit).
-        along = np.arctan2(vel[:, 1], vel[:, 0])
+        k = WK.move_pre(
+            vel,
+            s.table.max_speed,
+            s.disabled,
+            self._asked,
+            self._clamped,
+            self._speed,
+            self._turn_rows,
+            self._turned,
+        )
+        vel = self._clamped  # a buffer, rewritten next tick
+        if k:
+            # Headings along the clamped velocities that changed: numpy's arctan2 (libm's differs
+            # in the last bit), on strided columns of a (k, 2) array as it always ran on (n, 2).
+            t = self._turned[:k]
+            WK.set_along(self._along, self._turn_rows, np.arctan2(t[:, 1], t[:, 0]))
         self._physics.freeze(s.disabled)
         pos, vel = self._physics.step(s.pos, vel)
         # Disabled agents stay in place (paper §5) even when pushed by others.
@@ -428,8 +446,8 @@ class MiningWorld:
             vel,
             s.heading,
             face,
-            along,
-            speed,
+            self._along,
+            self._speed,
             s.disabled,
             s.frozen_pos,
             s.attached,

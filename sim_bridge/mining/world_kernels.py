@@ -16,6 +16,7 @@ __all__ = [
     "move_post",
     "move_pre",
     "sanitize",
+    "set_along",
     "stage_actuation",
     "stage_velocities",
     "unpack_bodies",
@@ -98,25 +99,55 @@ def unpack_bodies(out, known, pcol, vcol):
 
 
 @kernel
-def move_pre(vel, vmax, disabled, out, speed):
+def _same(a, b):
+    """Whether floats ``a`` and ``b`` are the same value, signs of zero included (NaN never is)."""
+    return a == b and (a != 0.0 or math.copysign(1.0, a) == math.copysign(1.0, b))
+
+
+@kernel
+def move_pre(vel, vmax, disabled, asked, out, speed, rows, turned):
     """Fills ``out`` with the velocities clamped to max speed (zero while disabled) and
-    ``speed`` with the requested speeds."""
+    ``speed`` with the requested speeds. Returns k, having filled ``rows[:k]`` and
+    ``turned[:k]`` with the rows whose clamped velocity changed and their new values.
+
+    ``asked`` (the last requests), ``out`` and ``speed`` carry over between calls: most agents
+    hold one course for tens of ticks, so a request equal to the last keeps its speed, and an
+    unchanged clamped velocity keeps its heading (:func:`set_along`). Start them as NaN.
+    """
+    k = 0
     for i in range(len(vel)):
-        s = np.hypot(vel[i, 0], vel[i, 1])
-        speed[i] = s
+        vx, vy = vel[i, 0], vel[i, 1]
+        if not (_same(vx, asked[i, 0]) and _same(vy, asked[i, 1])):
+            asked[i, 0], asked[i, 1] = vx, vy
+            speed[i] = np.hypot(vx, vy)
+        s = speed[i]
         if disabled[i]:
-            out[i, 0], out[i, 1] = 0.0, 0.0
+            cx, cy = 0.0, 0.0
         else:
             scale = vmax[i] / max(s, 1e-300) if s > vmax[i] else 1.0
-            out[i, 0], out[i, 1] = vel[i, 0] * scale, vel[i, 1] * scale
+            cx, cy = vx * scale, vy * scale
+        if not (_same(cx, out[i, 0]) and _same(cy, out[i, 1])):
+            out[i, 0], out[i, 1] = cx, cy
+            rows[k], turned[k, 0], turned[k, 1] = i, cx, cy
+            k += 1
+    return k
+
+
+@kernel
+def set_along(along, rows, angle):
+    """``along[rows[j]]``: the heading along a velocity of angle ``angle[j]`` (numpy's arctan2,
+    computed by the caller), wrapped to [-pi, pi) as :func:`move_post` turns headings."""
+    for j in range(len(angle)):
+        along[rows[j]] = (angle[j] + math.pi) % (2 * math.pi) - math.pi
 
 
 @kernel
 def move_post(
-    pos, vel, heading, face, along_angle, speed, disabled, frozen_pos, attached, dep_pos, reach2
+    pos, vel, heading, face, along, speed, disabled, frozen_pos, attached, dep_pos, reach2
 ):
-    """After the physics step: turn headings (to ``face`` if finite, else along a nonzero
-    velocity), pin disabled agents, and detach agents out of reach of their deposit."""
+    """After the physics step: turn headings (to ``face`` if finite, else to ``along``, the
+    wrapped heading along the clamped velocity, if that is nonzero), pin disabled agents, and
+    detach agents out of reach of their deposit."""
     n = len(pos)
     for i in range(n):
         if disabled[i]:
@@ -127,7 +158,7 @@ def move_post(
         if math.isfinite(f):
             heading[i] = (f + math.pi) % (2 * math.pi) - math.pi
         elif speed[i] > 1e-9:
-            heading[i] = (along_angle[i] + math.pi) % (2 * math.pi) - math.pi
+            heading[i] = along[i]
     for i in range(n):
         a = attached[i]
         if a >= 0 and _sq(pos[i, 0], pos[i, 1], dep_pos[a - n, 0], dep_pos[a - n, 1]) > reach2:

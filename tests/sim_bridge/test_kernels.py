@@ -448,37 +448,54 @@ def test_rules_random_situations_exercise_every_rule():
 @settings(max_examples=60, deadline=None)
 @given(SEEDS)
 def test_move_kernels_match_numpy(seed):
+    """Clamping, speeds and headings over a few ticks: rows that keep their request keep their
+    speed and heading from the last tick, and still equal numpy's values computed afresh."""
     rng = np.random.default_rng(seed)
     n = int(rng.integers(0, 30))
+    vmax = rng.choice([0.75, 1.0], n)
+    asked, out = np.full((n, 2), np.nan), np.full((n, 2), np.nan)
+    speed, along = np.zeros(n), np.zeros(n)
+    rows, turned = np.empty(n, np.int64), np.empty((n, 2))
     vel = rng.normal(0.0, 2.0, (n, 2))
-    vel[rng.random((n, 2)) < 0.1] = rng.choice([np.nan, np.inf, -np.inf])
-    vmax, disabled = rng.choice([0.75, 1.0], n), rng.random(n) < 0.3
-    clean = np.nan_to_num(vel, nan=0.0, posinf=0.0, neginf=0.0)
-    assert np.array_equal(WK.sanitize(vel), clean)
-    out, speed = np.full((n, 2), np.nan), np.full(n, np.nan)
-    WK.move_pre(clean, vmax, disabled, out, speed)
-    want_speed = np.hypot(clean[:, 0], clean[:, 1])
-    scale = np.where(want_speed > vmax, vmax / np.maximum(want_speed, 1e-300), 1.0)
-    want = clean * scale[:, None]
-    want[disabled] = 0.0
-    assert np.array_equal(speed, want_speed) and np.array_equal(out, want)
-    face = np.where(rng.random(n) < 0.5, np.nan, rng.uniform(-9.0, 9.0, n))
+    disabled = rng.random(n) < 0.3
     heading = rng.uniform(-np.pi, np.pi, n)
-    along = np.arctan2(out[:, 1], out[:, 0])
-    turn_to = np.where(np.isfinite(face), face, along)
-    turn = ~disabled & (np.isfinite(face) | (want_speed > 1e-9))
-    want_heading = np.where(turn, (turn_to + np.pi) % (2 * np.pi) - np.pi, heading)
-    pos, frozen = rng.uniform(0.0, 50.0, (n, 2)), rng.uniform(0.0, 50.0, (n, 2))
-    attached = np.where(rng.random(n) < 0.5, n, -1)
-    dep = np.array([[25.0, 25.0]])
-    want_pos = np.where(disabled[:, None], frozen, pos)
-    far = np.sum((want_pos - dep) ** 2, axis=1) > 144.0
-    want_attached = np.where(far, -1, attached)
-    p2, v2 = pos.copy(), out.copy()
-    WK.move_post(p2, v2, heading, face, along, speed, disabled, frozen, attached, dep, 144.0)
-    assert np.array_equal(heading, want_heading) and np.array_equal(p2, want_pos)
-    assert np.array_equal(attached, want_attached)
-    assert not v2[disabled].any()
+    for _ in range(4):
+        new = rng.random(n) < 0.4  # the other rows ask for what they asked for last tick
+        vel[new] = rng.choice([0.0, -0.0, 0.5, 3.0], (int(new.sum()), 2)) * rng.normal(
+            0.0, 1.0, (int(new.sum()), 2)
+        )
+        vel[rng.random((n, 2)) < 0.1] = rng.choice([np.nan, np.inf, -np.inf])
+        disabled ^= rng.random(n) < 0.1
+        clean = np.nan_to_num(vel, nan=0.0, posinf=0.0, neginf=0.0)
+        assert np.array_equal(WK.sanitize(vel), clean)
+        before = out.copy()
+        k = WK.move_pre(clean, vmax, disabled, asked, out, speed, rows, turned)
+        want_speed = np.hypot(clean[:, 0], clean[:, 1])
+        scale = np.where(want_speed > vmax, vmax / np.maximum(want_speed, 1e-300), 1.0)
+        want = clean * scale[:, None]
+        want[disabled] = 0.0
+        assert np.array_equal(speed, want_speed) and np.array_equal(out, want)
+        assert np.array_equal(np.signbit(out), np.signbit(want))
+        changed = np.flatnonzero(
+            (out.view(np.int64) != before.view(np.int64)).any(axis=1)  # bitwise
+        )
+        assert np.array_equal(rows[:k], changed) and np.array_equal(turned[:k], out[changed])
+        WK.set_along(along, rows, np.arctan2(turned[:k, 1], turned[:k, 0]))
+        face = np.where(rng.random(n) < 0.5, np.nan, rng.uniform(-9.0, 9.0, n))
+        turn_to = np.where(np.isfinite(face), face, np.arctan2(out[:, 1], out[:, 0]))
+        turn = ~disabled & (np.isfinite(face) | (want_speed > 1e-9))
+        want_heading = np.where(turn, (turn_to + np.pi) % (2 * np.pi) - np.pi, heading)
+        pos, frozen = rng.uniform(0.0, 50.0, (n, 2)), rng.uniform(0.0, 50.0, (n, 2))
+        attached = np.where(rng.random(n) < 0.5, n, -1)
+        dep = np.array([[25.0, 25.0]])
+        want_pos = np.where(disabled[:, None], frozen, pos)
+        far = np.sum((want_pos - dep) ** 2, axis=1) > 144.0
+        want_attached = np.where(far, -1, attached)
+        p2, v2 = pos.copy(), out.copy()
+        WK.move_post(p2, v2, heading, face, along, speed, disabled, frozen, attached, dep, 144.0)
+        assert np.array_equal(heading, want_heading) and np.array_equal(p2, want_pos)
+        assert np.array_equal(attached, want_attached)
+        assert not v2[disabled].any()
 
 
 def nearest(frame, i, ok) -> int:
