@@ -77,6 +77,21 @@ class TypeTable:
         return cls(**cols)
 
 
+class _Scratch:
+    """Buffers the rule kernels fill each tick: a kernel that returns a new array pays for
+    boxing it, more than the loop that fills it."""
+
+    __slots__ = ("archers", "depleted", "p_hit", "rows", "shielded", "tgt")
+
+    def __init__(self, n: int, n_dep: int) -> None:
+        self.shielded = np.zeros(n, dtype=bool)
+        self.rows = np.empty(n, dtype=np.int64)
+        self.tgt = np.empty(n, dtype=np.int64)
+        self.p_hit = np.empty(n)
+        self.archers = np.empty(n, dtype=np.int64)
+        self.depleted = np.empty(n_dep, dtype=np.int64)
+
+
 @dataclass(slots=True)
 class WorldState:
     """All of the world except physics: static layout, dynamic arrays, counters, rng."""
@@ -110,9 +125,11 @@ class WorldState:
     ore_team: np.ndarray
     rng: np.random.Generator
     table: TypeTable = field(init=False)
+    scratch: _Scratch = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.table = TypeTable.build(self.config, self.type)
+        self.scratch = _Scratch(len(self.type), len(self.dep_pos))
 
     @property
     def n(self) -> int:
@@ -129,8 +146,8 @@ def resolve_actions(s: WorldState, action: np.ndarray, target: np.ndarray) -> No
     """One tick of rules (not movement): recover, detach / attach, shield, attack, zero
     health, mine, deposits. Random draws, in this order: one uniform per attack that rolls,
     one spawn point per archer to respawn, one free cell per depleted deposit."""
-    tb, cfg = s.table, s.config
-    shielded, rows, tgt, p_hit = RK.rules_start(
+    tb, cfg, b = s.table, s.config, s.scratch
+    k = RK.rules_start(
         s.tick,
         s.n_mining,
         action,
@@ -159,14 +176,18 @@ def resolve_actions(s: WorldState, action: np.ndarray, target: np.ndarray) -> No
         cfg.shield_radius,
         cfg.spotter_assoc_radius**2,
         cfg.spotted_accuracy,
+        b.shielded,
+        b.rows,
+        b.tgt,
+        b.p_hit,
     )
-    u = s.rng.random(len(rows)) if len(rows) else _NONE_F
-    archers = RK.rules_damage(
+    u = s.rng.random(k) if k else _NONE_F
+    a = RK.rules_damage(
         u,
-        rows,
-        tgt,
-        p_hit,
-        shielded,
+        b.rows,
+        b.tgt,
+        b.p_hit,
+        b.shielded,
         s.tick,
         s.n_mining,
         s.type,
@@ -181,10 +202,11 @@ def resolve_actions(s: WorldState, action: np.ndarray, target: np.ndarray) -> No
         s.losses,
         cfg.splash_radius**2,
         cfg.splash_fraction,
+        b.archers,
     )
-    pick = s.rng.integers(0, len(s.spawn_cell), size=len(archers)) if len(archers) else _NONE_I
-    depleted = RK.rules_mine(
-        archers,
+    pick = s.rng.integers(0, len(s.spawn_cell), size=a) if a else _NONE_I
+    e = RK.rules_mine(
+        b.archers,
         pick,
         s.grid,
         s.spawn_cell,
@@ -203,9 +225,10 @@ def resolve_actions(s: WorldState, action: np.ndarray, target: np.ndarray) -> No
         s.ore_team,
         s.mining,
         s.dep_mined,
+        b.depleted,
     )
-    for k in depleted:  # at most a few deposits a tick
-        _relocate(s, int(k))
+    for d in b.depleted[:e].tolist() if e else ():  # at most a few deposits a tick
+        _relocate(s, d)
 
 
 def _relocate(s: WorldState, k: int) -> None:

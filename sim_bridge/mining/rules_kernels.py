@@ -64,11 +64,16 @@ def rules_start(
     shield_radius,
     assoc_r2,
     spotted_accuracy,
+    shielded,
+    rows,
+    tgt,
+    p_hit,
 ):
     """Recover, detach / attach, shield, and the attacks that will roll for a hit.
 
-    Returns (shielded (n,), attacker rows, their targets, their hit probabilities); the
-    caller draws one uniform per attacker and passes them to :func:`rules_damage`.
+    Fills ``shielded`` (n,) and, for the k attacks, ``rows``, ``tgt`` and ``p_hit`` (attacker
+    rows, their targets, their hit probabilities; buffers of n); returns k. The caller draws
+    one uniform per attack and passes them to :func:`rules_damage`.
     """
     n = len(typ)
     n_dep = len(dep_pos)
@@ -78,10 +83,7 @@ def rules_start(
             health[i] = max_health[i]
     mining[:] = False
     dep_mined[:] = False
-    shielded = np.zeros(n, np.bool_)
-    rows = np.empty(n, np.int64)
-    tgt = np.empty(n, np.int64)
-    p_hit = np.empty(n)
+    shielded[:] = False
     k = 0
     for i in range(n):
         if disabled[i]:
@@ -123,7 +125,7 @@ def rules_start(
                         break
             rows[k], tgt[k], p_hit[k] = i, t, p
             k += 1
-    return shielded, rows[:k], tgt[:k], p_hit[:k]
+    return k
 
 
 @kernel
@@ -147,14 +149,16 @@ def rules_damage(
     losses,
     splash_r2,
     splash_fraction,
+    archers,
 ):
-    """Hits (``u < p_hit``), damage, splash, then zero health: mining agents get disabled in
-    place; returns the rows of archers to respawn (the caller draws their spawn points)."""
+    """Hits (``u < p_hit``, for the first ``len(u)`` attacks), damage, splash, then zero
+    health: mining agents get disabled in place. Fills ``archers`` with the rows of archers to
+    respawn and returns their count (the caller draws their spawn points)."""
     n = len(typ)
     damage = np.zeros(n)
-    hits = np.empty(len(rows), np.int64)
+    hits = np.empty(len(u), np.int64)
     h = 0
-    for j in range(len(rows)):
+    for j in range(len(u)):
         if u[j] < p_hit[j]:
             hits[h] = j
             h += 1
@@ -176,7 +180,6 @@ def rules_damage(
             damage[s] += splash_fraction * acc
         for i in range(n):
             health[i] -= damage[i]
-    archers = np.empty(n, np.int64)
     a = 0
     for i in range(n):
         if health[i] <= 0.0 and not disabled[i]:
@@ -190,7 +193,7 @@ def rules_damage(
                 archers[a] = i
                 a += 1
             losses[typ[i]] += 1
-    return archers[:a]
+    return a
 
 
 @kernel
@@ -214,11 +217,13 @@ def rules_mine(
     ore_team,
     mining,
     dep_mined,
+    depleted,
 ):
-    """Respawn archers at ``grid[spawn_cell[spawn_pick]]``, then mine; returns the deposits
-    that ran out (the caller relocates them)."""
+    """Respawn the first ``len(spawn_pick)`` of ``archers`` at
+    ``grid[spawn_cell[spawn_pick]]``, then mine. Fills ``depleted`` with the deposits that ran
+    out and returns their count (the caller relocates them)."""
     n = len(pos)
-    for j in range(len(archers)):
+    for j in range(len(spawn_pick)):
         i = archers[j]
         c = spawn_cell[spawn_pick[j]]
         pos[i, 0], pos[i, 1] = grid[c, 0], grid[c, 1]
@@ -237,7 +242,7 @@ def rules_mine(
                 k += 1
                 count[attached[i] - n] += 1
     if k == 0:
-        return np.zeros(0, np.int64)
+        return 0
     scale = np.empty(n_dep)
     for d in range(n_dep):
         demand[d] = count[d] * mine_rate
@@ -250,12 +255,11 @@ def rules_mine(
         ore_team[team[i]] += got
         mining[i] = True
         dep_mined[d] = True
-    out = np.empty(n_dep, np.int64)
     e = 0
     for d in range(n_dep):
         left = dep_ore[d]
         dep_ore[d] = 0.0 if demand[d] >= left else left - demand[d]
         if dep_ore[d] <= 0.0:
-            out[e] = d
+            depleted[e] = d
             e += 1
-    return out[:e]
+    return e

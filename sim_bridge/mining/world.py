@@ -167,7 +167,9 @@ class _Physics:
         self.space.step(1.0)
         self._get.clear()
         pb.get_space_bodies(self.space, _FIELDS, self._get)
-        pos, vel = WK.unpack_bodies(self._out, self._known_buf, self._p, self._v)
+        n = self.n
+        pos, vel = np.empty((n, 2)), np.empty((n, 2))  # the world's new state arrays
+        WK.unpack_bodies(self._out, self._known_buf, self._p, self._v, pos, vel)
         self._known = self._known_buf
         return pos, vel
 
@@ -303,6 +305,7 @@ class MiningWorld:
         self._trig = HeadingTrig(state.heading)
         # Movement carried between ticks (WK.move_pre): last requests, clamped velocities, their
         # speeds and wrapped headings; NaN so that the first tick computes every row.
+        self._action = np.empty(state.n, np.int64)  # this tick's actions, staged
         self._asked = np.full((state.n, 2), np.nan)
         self._clamped = np.full((state.n, 2), np.nan)
         self._speed = np.zeros(state.n)
@@ -399,8 +402,12 @@ class MiningWorld:
             self._base = self._state_dict()
             self._log = []
         if _standard(act):
-            vel, face, action, action8, target = WK.stage_actuation(
-                act.vel, act.face, act.action, act.target
+            # Fresh arrays for the replay log; the int64 actions only serve this tick's rules.
+            vel, face = np.empty((n, 2)), np.empty(n)
+            action8, target = np.empty(n, np.int8), np.empty(n, np.int64)
+            action = self._action
+            WK.stage_actuation(
+                act.vel, act.face, act.action, act.target, vel, face, action, action8, target
             )
         else:  # other dtypes or layouts (a user's frame): convert, then the same
             vel = WK.sanitize(np.asarray(act.vel, dtype=np.float64))  # a copy

@@ -48,15 +48,11 @@ def sanitize(vel):
 
 
 @kernel
-def stage_actuation(vel, face, action, target):
-    """One tick's commands, copied: (velocities with NaN and infinities replaced by 0, faces,
-    actions, actions as int8 for the replay log, targets)."""
+def stage_actuation(vel, face, action, target, v, f, a, a8, t):
+    """One tick's commands, copied into ``v`` (velocities with NaN and infinities replaced by
+    0), ``f`` (faces), ``a`` (actions), ``a8`` (actions as int8, for the replay log) and ``t``
+    (targets). Outputs come from the caller: a returned array costs more to box than to fill."""
     n = len(action)
-    v = np.empty((n, 2))
-    f = np.empty(n)
-    a = np.empty(n, np.int64)
-    a8 = np.empty(n, np.int8)
-    t = np.empty(n, np.int64)
     for i in range(n):
         for c in range(2):
             x = vel[i, c]
@@ -65,7 +61,6 @@ def stage_actuation(vel, face, action, target):
         a[i] = action[i]
         a8[i] = ((action[i] + 128) & 255) - 128  # wraps as numpy's astype(int8) does
         t[i] = target[i]
-    return v, f, a, a8, t
 
 
 @kernel
@@ -85,17 +80,14 @@ def stage_velocities(pos, vel, known, vio, vcol, moved):
 
 
 @kernel
-def unpack_bodies(out, known, pcol, vcol):
-    """From the first n = len(known) batch records: (positions, velocities), each (n, 2) and
-    new; the positions are also copied into ``known``."""
+def unpack_bodies(out, known, pcol, vcol, pos, vel):
+    """From the first n = len(known) batch records: positions into ``pos`` and ``known``,
+    velocities into ``vel`` (each (n, 2))."""
     n = len(known)
-    pos = np.empty((n, 2))
-    vel = np.empty((n, 2))
     for i in range(n):
         known[i, 0], known[i, 1] = out[i, pcol], out[i, pcol + 1]
         pos[i, 0], pos[i, 1] = out[i, pcol], out[i, pcol + 1]
         vel[i, 0], vel[i, 1] = out[i, vcol], out[i, vcol + 1]
-    return pos, vel
 
 
 @kernel
