@@ -17,7 +17,7 @@ import numpy as np
 
 from sim_bridge.mining import perception_kernels as PK
 
-__all__ = ["HeadingTrig", "Percepts", "cos_half_fov", "expand_runs", "perceive"]
+__all__ = ["HeadingTrig", "PairRoom", "Percepts", "cos_half_fov", "expand_runs", "perceive"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,7 +75,8 @@ def perceive(
             flags. Active spotters (type SPOTTER, not disabled) make archers they see SPOTTED
             for every observer of their team.
     """
-    owner, obj, rel, dist, flags, ptype, spotted = PK.perceive(
+    spotted = np.empty((n_teams, len(pos) - n_mining), dtype=bool)
+    owner, obj, rel, dist, flags, ptype = PairRoom().perceive(
         pos,
         dep_pos,
         heading_cos,
@@ -89,8 +90,72 @@ def perceive(
         disabled,
         dep_mined,
         attached,
+        spotted,
     )
     return Percepts(owner, obj, ptype, rel, dist, flags, spotted)
+
+
+class PairRoom:
+    """Runs the perception kernel into fresh arrays with room for this tick's pairs, sized
+    from the last tick's count (the kernel says when they are too small, and it runs again).
+
+    The pair arrays returned are views of the first m entries.
+    """
+
+    __slots__ = ("room",)
+
+    def __init__(self, room: int = 256) -> None:
+        self.room = room
+
+    def perceive(
+        self,
+        pos: np.ndarray,
+        dep_pos: np.ndarray,
+        hx: np.ndarray,
+        hy: np.ndarray,
+        vrange: np.ndarray,
+        cos_half: np.ndarray,
+        n_mining: int,
+        team: np.ndarray,
+        n_teams: int,
+        type: np.ndarray,
+        disabled: np.ndarray,
+        dep_mined: np.ndarray,
+        attached: np.ndarray,
+        spotted: np.ndarray,
+    ) -> tuple[np.ndarray, ...]:
+        """(owner, obj, rel, dist, flags, type) of every pair, sorted by owner; fills
+        ``spotted`` (n_teams, n_archers). Arguments as :func:`perceive`'s."""
+        room = self.room
+        while True:
+            owner, obj = np.empty(room, np.int64), np.empty(room, np.int64)
+            rel, dist = np.empty((room, 2)), np.empty(room)
+            flags, ptype = np.empty(room, np.int64), np.empty(room, np.int64)
+            m = PK.perceive(
+                pos,
+                dep_pos,
+                hx,
+                hy,
+                vrange,
+                cos_half,
+                n_mining,
+                team,
+                n_teams,
+                type,
+                disabled,
+                dep_mined,
+                attached,
+                owner,
+                obj,
+                rel,
+                dist,
+                flags,
+                ptype,
+                spotted,
+            )
+            if m >= 0:
+                return owner[:m], obj[:m], rel[:m], dist[:m], flags[:m], ptype[:m]
+            room = self.room = -m + (-m >> 2) + 64  # a quarter more than needed now
 
 
 def cos_half_fov(fov_deg: np.ndarray) -> np.ndarray:

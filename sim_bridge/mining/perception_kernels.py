@@ -214,13 +214,23 @@ def perceive(
     disabled,
     dep_mined,
     attached,
+    owner,
+    obj,
+    rel,
+    dist,
+    flags,
+    ptype,
+    spotted,
 ):
     """Observations of every agent, sorted by owner (see perception.perceive for the contract).
 
     ``cos_half`` is cos(fov / 2) per row, below -1 for all around (then every direction
-    passes ``dot >= cos_half * dist``). Returns (owner, obj, rel, dist, flags, type,
-    spotted). Within one mining observer, objects come in (40-unit column, y) order; within
-    one archer, in ascending world id.
+    passes ``dot >= cos_half * dist``). Fills the first m entries of ``owner``, ``obj``,
+    ``rel``, ``dist``, ``flags`` and ``ptype`` and all of ``spotted`` (n_teams, n_archers),
+    and returns m; when the buffers hold fewer than m pairs, fills nothing and returns -m
+    (the caller retries with room). Buffers, not new arrays: each array a kernel returns costs
+    a boxing, more than its loop. Within one mining observer, objects come in (40-unit column,
+    y) order; within one archer, in ascending world id.
     """
     n = len(pos)
     n_obj = n + len(dep_pos)
@@ -266,6 +276,8 @@ def perceive(
     )
     m_mining = m_off[-1]
     m = m_mining + a_off[-1]
+    if m > len(owner):
+        return -m
     # Spotting: an archer seen by an active spotter is SPOTTED for the spotter's whole team.
     # Branch-free: slot team * n_arch + archer, or the spare last slot for non-archers.
     spot = np.zeros(n_teams * n_arch + 1, np.bool_)
@@ -276,12 +288,6 @@ def perceive(
                 o = m_hit[j]
                 spot[base + o if n_mining <= o < n else len(spot) - 1] = True
     spot[-1] = False
-    owner = np.empty(m, np.int64)
-    obj = np.empty(m, np.int64)
-    rel = np.empty((m, 2))
-    dist = np.empty(m)
-    flags = np.empty(m, np.int64)
-    ptype = np.empty(m, np.int64)
     # The mining observers' pairs stay where the sweep put them; rel and dist are those it
     # judged. Flags and types are gathered; the plain copies go in loops of their own, which
     # vectorize.
@@ -317,8 +323,10 @@ def perceive(
                 flags[j] = obj_flags[o]  # archers see no archers: no FRIEND bits
                 ptype[j] = o_type[o]
 
-    spotted = spot[:-1].copy().reshape((n_teams, n_arch))
-    return owner, obj, rel, dist, flags, ptype, spotted
+    for t in range(n_teams):
+        for a in range(n_arch):
+            spotted[t, a] = spot[t * n_arch + a]
+    return m
 
 
 @kernel

@@ -19,10 +19,9 @@ import numpy as np
 import pymunk
 import pymunk.batch as pb
 
-from sim_bridge.mining import perception_kernels as PK
 from sim_bridge.mining import world_kernels as WK
 from sim_bridge.mining.constants import MiningConfig
-from sim_bridge.mining.perception import HeadingTrig, cos_half_fov, expand_runs
+from sim_bridge.mining.perception import HeadingTrig, PairRoom, cos_half_fov, expand_runs
 from sim_bridge.mining.rules import STATE_ARRAYS, WorldState, resolve_actions
 from swarm_agent.domains.mining_types import ObjType, type_code, type_name
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
@@ -303,6 +302,8 @@ class MiningWorld:
             a.flags.writeable = False
         self._cos_half_fov = cos_half_fov(state.table.fov_deg)
         self._trig = HeadingTrig(state.heading)
+        self._pairs = PairRoom(16 * state.n)
+        self._spotted = np.empty((state.n_teams, state.n - state.n_mining), dtype=bool)
         # Movement carried between ticks (WK.move_pre): last requests, clamped velocities, their
         # speeds and wrapped headings; NaN so that the first tick computes every row.
         self._action = np.empty(state.n, np.int64)  # this tick's actions, staged
@@ -351,8 +352,7 @@ class MiningWorld:
             return self._frame
         s, st = self.state, self._static
         hx, hy = self._trig.update(s.heading)
-        # perception.perceive's kernel, called directly (one Python call and dataclass less).
-        owner, obj, rel, dist, flags, ptype, _ = PK.perceive(
+        owner, obj, rel, dist, flags, ptype = self._pairs.perceive(
             s.pos,
             s.dep_pos,
             hx,
@@ -366,6 +366,7 @@ class MiningWorld:
             s.disabled,
             s.dep_mined,
             s.attached,
+            self._spotted,  # unused here: the frame carries SPOTTED flags
         )
         self._frame = SensorFrame(
             tick=s.tick,

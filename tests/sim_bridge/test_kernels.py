@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from sim_bridge.mining import codes, jit
 from sim_bridge.mining import world_kernels as WK
 from sim_bridge.mining.constants import MiningConfig
-from sim_bridge.mining.perception import HeadingTrig, cos_half_fov, perceive
+from sim_bridge.mining.perception import HeadingTrig, PairRoom, cos_half_fov, perceive
 from sim_bridge.mining.policies import AttackMined, RandomPolicy
 from sim_bridge.mining.rules import STATE_ARRAYS, WorldState, resolve_actions
 from sim_bridge.mining.world import MiningWorld, slice_frame
@@ -206,6 +206,38 @@ def assert_matches_reference(sc: Scene) -> None:
 @given(SEEDS)
 def test_perception_matches_all_pairs_reference(seed):
     assert_matches_reference(random_scene(seed))
+
+
+@settings(max_examples=30, deadline=None)
+@given(SEEDS)
+def test_pair_room_too_small_runs_again_with_room(seed):
+    """Pairs outgrowing the room are found again into bigger arrays: same observations, and
+    the room grows to hold them next time."""
+    sc = random_scene(seed)
+    want = sc.perceive()
+    room = PairRoom(0)
+    args = (
+        sc.pos,
+        sc.dep_pos,
+        np.cos(sc.heading),
+        np.sin(sc.heading),
+        sc.vrange,
+        cos_half_fov(sc.fov),
+        sc.n_mining,
+        sc.team,
+        sc.n_teams,
+        sc.type,
+        sc.disabled,
+        sc.dep_mined,
+        sc.attached,
+    )
+    for _ in range(2):  # the second call fits at once
+        spotted = np.zeros_like(want.spotted)
+        got = room.perceive(*args, spotted)
+        for g, w in zip(got, (want.owner, want.obj, want.rel, want.dist, want.flags, want.type)):
+            assert np.array_equal(g, w) and g.dtype == w.dtype
+        assert np.array_equal(spotted, want.spotted)
+        assert room.room >= len(want.owner)
 
 
 def edge_scene(**changes) -> Scene:
