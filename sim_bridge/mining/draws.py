@@ -57,12 +57,29 @@ class WanderDraws:
             raise ValueError(f"integers supports ranges of 1 to 2**32 - 2 values, got {span}")
         if span == 1 or size == 0:  # numpy draws nothing for these
             return np.full(size, low, dtype=np.int64)
+        out = np.empty(size, dtype=np.int64)
         # Exactly the 64-bit outputs numpy would take: one per two 32-bit draws.
-        out = self._bounded(low, span, size)
-        while len(out) < size:  # a rejection used a draw: take the missing ones
-            out = np.concatenate((out, self._bounded(low, span, size - len(out))))
+        got = DK.bounded_u32(self._raw(self._halves(size)), self.state, low, span, out)
+        self._complete(out, got, low, span)
         return out
 
-    def _bounded(self, low: int, span: int, size: int) -> np.ndarray:
-        raw = self._raw((size - int(self.state[0]) + 1) // 2)
-        return DK.bounded_u32(raw, self.state, low, span, size)
+    def random_then_integers(self, size: int, low: int, high: int) -> tuple[np.ndarray, ...]:
+        """``rng.random(size)`` then ``rng.integers(low, high, size)``: their values, from one
+        call for the raw outputs both take, in the order numpy takes them."""
+        span = high - low
+        if not 1 < span < _U32_RANGE or size == 0:
+            return self.random(size), self.integers(low, high, size)
+        unit, out = np.empty(size), np.empty(size, dtype=np.int64)
+        raw = self._raw(size + self._halves(size))
+        got = DK.units_then_bounded(raw, self.state, low, span, unit, out)
+        self._complete(out, got, low, span)
+        return unit, out
+
+    def _halves(self, size: int) -> int:
+        """64-bit outputs that ``size`` 32-bit draws take, given the kept half."""
+        return (size - int(self.state[0]) + 1) // 2
+
+    def _complete(self, out: np.ndarray, got: int, low: int, span: int) -> None:
+        while got < len(out):  # a rejection used a draw: take the missing ones
+            rest = out[got:]
+            got += DK.bounded_u32(self._raw(self._halves(len(rest))), self.state, low, span, rest)

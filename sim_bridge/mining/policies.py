@@ -108,8 +108,7 @@ class _Wander:
             self._inward,
         )
         if kd:  # uniform(-pi, pi), its affine step done in the kernel
-            unit = draws.random(kd)
-            wait = draws.integers(30, 71, kd)
+            unit, wait = draws.random_then_integers(kd, 30, 71)
         else:
             unit, wait = _NO_F, _NO_I
         if kd or kn:

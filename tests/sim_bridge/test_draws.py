@@ -15,7 +15,11 @@ pytestmark = pytest.mark.usefixtures("kernel_path")  # compiled and Python kerne
 # the largest supported.
 SPANS = (41, 2, 1, 1000, 2**31 + 1, 2**32 - 2)
 CALLS = st.lists(
-    st.tuples(st.sampled_from(("uniform", "integers")), st.integers(0, 9), st.sampled_from(SPANS)),
+    st.tuples(
+        st.sampled_from(("uniform", "integers", "random_then_integers")),
+        st.integers(0, 9),
+        st.sampled_from(SPANS),
+    ),
     min_size=1,
     max_size=60,
 )
@@ -28,6 +32,10 @@ def test_interleaved_draws_match_numpy(seed, calls):
     for kind, size, span in calls:
         if kind == "uniform":
             got, want = ours.uniform(-np.pi, np.pi, size), ref.uniform(-np.pi, np.pi, size=size)
+        elif kind == "random_then_integers":
+            unit, got = ours.random_then_integers(size, 30, 30 + span)
+            assert np.array_equal(unit, ref.random(size)) and unit.dtype == np.float64
+            want = ref.integers(30, 30 + span, size=size)
         else:
             got, want = ours.integers(30, 30 + span, size), ref.integers(30, 30 + span, size=size)
         assert got.dtype == want.dtype
@@ -48,6 +56,10 @@ def test_many_rejections_match_numpy():
     ours, ref = WanderDraws(5), np.random.default_rng(5)
     got = ours.integers(0, 2**31 + 1, 5001)
     assert np.array_equal(got, ref.integers(0, 2**31 + 1, size=5001))
+    assert np.array_equal(ours.integers(7, 48, 3), ref.integers(7, 48, size=3))
+    unit, got = ours.random_then_integers(4001, 0, 2**31 + 1)  # rejections after the units
+    assert np.array_equal(unit, ref.random(4001))
+    assert np.array_equal(got, ref.integers(0, 2**31 + 1, size=4001))
     assert np.array_equal(ours.integers(7, 48, 3), ref.integers(7, 48, size=3))
 
 
