@@ -568,29 +568,30 @@ def subset_frame(frame: SensorFrame, rows: np.ndarray) -> SensorFrame:
 def slice_frame(frame: SensorFrame, a: int, b: int) -> SensorFrame:
     """Rows ``a .. b-1`` as views (cheap; for contiguous row blocks such as 'all archers')."""
     po = frame.p_owner
-    lo = int(po.searchsorted(a)) if a > 0 else 0
-    hi = int(po.searchsorted(b)) if b < len(frame.ids) else len(po)
-    owner = po[lo:hi]
+    lo = po.searchsorted(a) if a > 0 else 0
+    hi = po.searchsorted(b) if b < len(frame.ids) else len(po)
+    # Positional, in SensorFrame's field order: batch runners slice every frame a few times,
+    # and keywords make the constructor a third slower (tests compare with subset_frame).
     return SensorFrame(
-        tick=frame.tick,
-        ids=frame.ids[a:b],
-        type=frame.type[a:b],
-        team=frame.team[a:b],
-        pos=frame.pos[a:b],
-        heading=frame.heading[a:b],
-        vel=frame.vel[a:b],
-        health=frame.health[a:b],
-        max_health=frame.max_health[a:b],
-        disabled=frame.disabled[a:b],
-        attached=frame.attached[a:b],
-        mining=frame.mining[a:b],
-        ore=frame.ore[a:b],
-        p_owner=owner - a if a else owner,
-        p_type=frame.p_type[lo:hi],
-        p_id=frame.p_id[lo:hi],
-        p_rel=frame.p_rel[lo:hi],
-        p_dist=frame.p_dist[lo:hi],
-        p_flags=frame.p_flags[lo:hi],
+        frame.tick,
+        frame.ids[a:b],
+        frame.type[a:b],
+        frame.team[a:b],
+        frame.pos[a:b],
+        frame.heading[a:b],
+        frame.vel[a:b],
+        frame.health[a:b],
+        frame.max_health[a:b],
+        frame.disabled[a:b],
+        frame.attached[a:b],
+        frame.mining[a:b],
+        frame.ore[a:b],
+        po[lo:hi] - a if a else po[lo:hi],
+        frame.p_type[lo:hi],
+        frame.p_id[lo:hi],
+        frame.p_rel[lo:hi],
+        frame.p_dist[lo:hi],
+        frame.p_flags[lo:hi],
     )
 
 

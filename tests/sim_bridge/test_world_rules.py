@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sim_bridge.mining.constants import MiningConfig
-from sim_bridge.mining.world import MiningWorld, SimHardware
+from sim_bridge.mining.world import MiningWorld, SimHardware, slice_frame, subset_frame
 from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.hardware import Action, ActuatorFrame, Hardware, PerceptFlag
 
@@ -255,6 +255,21 @@ def test_sim_hardware_reads_and_writes_its_rows():
     w.step_pending()
     assert np.allclose(w.state.pos[rows, 0], before[:, 0] + 0.5)
     assert not w.pending.vel.any()
+
+
+def test_slice_frame_equals_subset_frame_field_by_field():
+    """The views of a contiguous block are the readings and observations that the copying
+    subset gives, in every SensorFrame field."""
+    w = make_world([{"infantry": 3, "spotter": 2, "excavator": 1}] * 2, n_archers=12)
+    for _ in range(5):
+        w.step(ActuatorFrame.zeros(w.n))
+    frame = w.sense()
+    for a, b in ((0, w.n_mining), (w.n_mining, w.n), (2, 9), (0, w.n)):
+        got, want = slice_frame(frame, a, b), subset_frame(frame, np.arange(a, b))
+        for name in type(frame).__dataclass_fields__:
+            x, y = getattr(got, name), getattr(want, name)
+            assert np.array_equal(x, y) and np.asarray(x).dtype == np.asarray(y).dtype, name
+        assert len(got.p_owner) > 0
 
 
 def test_bad_team_spec_is_rejected():
