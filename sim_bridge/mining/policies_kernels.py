@@ -79,6 +79,8 @@ def random_policy(
     for i in range(n):
         ti = typ[i]
         vel[i, 0], vel[i, 1] = dir_x[i] * vmax[i], dir_y[i] * vmax[i]
+        if ti != T_EXCAVATOR and ti != T_SEEKER and ti != T_INFANTRY and ti != T_SHIELD:
+            continue  # spotters just wander: no observation is of use to them
         best = -1
         bd = np.inf
         for e in range(off[i], off[i + 1]):  # closest of the observations this type wants
