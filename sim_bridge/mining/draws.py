@@ -1,18 +1,20 @@
-"""The scripted wander's random draws: numpy's ``Generator.uniform`` and ``.integers``, bit for
-bit, at a fraction of their per-call cost.
+"""The scripted wander's random draws: numpy's ``Generator.random``, ``.uniform`` and
+``.integers``, bit for bit, with less work per call.
 
-Why: the wander draws a few numbers for a few robots every tick, and ``Generator.integers``
-spends ~4 µs (warm) to ~15 µs (inside a tick, cold) per call on argument handling, more than
-the rest of the wander. The streams must not change: the demonstrators train against the
-scripted archers, so a different stream would be a different trained library.
+Why: the wander draws a few numbers for a few robots every tick, so numpy's argument handling
+in each call, not the drawing, was most of the wander's work. The streams must not change: the
+demonstrators train against the scripted archers, so a different stream would be a different
+trained library.
 
 How: ``uniform(low, high)`` is numpy's ``low + (high - low) * random()``. ``integers`` for a
 range below 2**32 is Lemire's method on 32-bit draws, and PCG64 makes those by splitting one
 64-bit output, low half first, keeping the high half for the next 32-bit draw (numpy keeps it
 inside the bit generator; here it is kept in :attr:`WanderDraws.state`, since the 64-bit
 outputs come from ``random_raw``, which does not touch numpy's kept half). 64-bit draws
-(``random``) never use the kept half, in numpy or here. tests/sim_bridge/test_draws.py
-compares long interleaved sequences with numpy's own calls.
+(``random``) never use the kept half, in numpy or here: numpy's ``random()`` is PCG64's
+``next_double``, ``(x >> 11) * 2**-53`` of one output, so :meth:`WanderDraws.random_then_integers`
+makes a wander turn's unit draws and waits from one ``random_raw`` call.
+tests/sim_bridge/test_draws.py compares long interleaved sequences with numpy's own calls.
 """
 
 from __future__ import annotations

@@ -8,9 +8,10 @@ the numba dispatcher and the function's own Python code. There is one implementa
 loop: no numpy twin to keep in step. The simulator runs compiled; tests run both paths
 explicitly (``with jit.path(False): ...``) and compare them bit for bit.
 
-Why compiled at all: a tick over ~650 agents is a few thousand small array operations, and
-numpy's fixed cost per call, not the arithmetic, set the tick's cost; one loop per phase does
-the same work in a few µs.
+Why compiled at all: a tick over ~650 agents is a few thousand small array operations, whose
+per-call overhead in numpy, not their arithmetic, was the tick; one loop per phase does the
+same work. For the same reason kernels fill buffers the caller passes rather than returning
+arrays (each returned array is boxed into a new numpy object).
 
 Bit-identity, compiled or not, and with the numpy code the kernels once replaced: kernels use
 only comparisons, integer arithmetic, +, -, *, /, ``math.sqrt``, ``np.hypot`` and float ``%``

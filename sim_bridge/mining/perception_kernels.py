@@ -232,9 +232,9 @@ def perceive(
     passes ``dot >= cos_half * dist``). Fills the first m entries of ``owner``, ``obj``,
     ``rel``, ``dist``, ``flags`` and ``ptype`` and all of ``spotted`` (n_teams, n_archers),
     and returns m; when the buffers hold fewer than m pairs, fills nothing and returns -m
-    (the caller retries with room). Buffers, not new arrays: each array a kernel returns costs
-    a boxing, more than its loop. Within one mining observer, objects come in (40-unit column,
-    y) order; within one archer, in ascending world id.
+    (the caller retries with room). Buffers, not new arrays: see :mod:`sim_bridge.mining.jit`.
+    Within one mining observer, objects come in (40-unit column, y) order; within one archer,
+    in ascending world id.
     """
     n = len(pos)
     n_obj = n + len(dep_pos)

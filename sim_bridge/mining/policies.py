@@ -89,7 +89,7 @@ class _Wander:
             self.heading = draws.uniform(-np.pi, np.pi, n)
             self.next_change = frame.tick + draws.integers(30, 71, n)
             self.dir_x, self.dir_y = np.cos(self.heading), np.sin(self.heading)
-            # Kernel outputs go to buffers: a returned array costs more to box than its loop.
+            # Kernel outputs go to buffers made once (see sim_bridge.mining.jit).
             self._due, self._near = np.empty(n, np.int64), np.empty(n, np.int64)
             self._inward = np.empty((n, 2))
             self._rows, self._h = np.empty(2 * n, np.int64), np.empty(2 * n)
@@ -133,7 +133,7 @@ class _Wander:
                 self._rows,
                 self._h,
             )
-            # Only turned rows: cos / sin of 555 headings every tick cost more than the rest.
+            # Only the turned rows: most headings hold for tens of ticks.
             h = self._h[:k]
             PK.scatter_dirs(self.dir_x, self.dir_y, self._rows, np.cos(h), np.sin(h))
         return self.dir_x, self.dir_y

@@ -163,7 +163,7 @@ def wander_plan(next_change, tick, pos, lo, hi, centre, due, near, inward):
     (``next_change <= tick``), ``near`` with the rows with a coordinate below ``lo`` or above
     ``hi`` (near a wall, both ascending), and ``inward`` (n, 2) with the vectors from each of
     those to the map centre. Returns the counts (due, near). Buffers, not new arrays: each
-    array a kernel returns costs a boxing, which in a tick costs more than this loop."""
+    array a kernel returns is boxed into a new numpy object."""
     kd = 0
     kn = 0
     for i in range(len(next_change)):

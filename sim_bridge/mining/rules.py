@@ -78,8 +78,8 @@ class TypeTable:
 
 
 class _Scratch:
-    """Buffers the rule kernels fill each tick: a kernel that returns a new array pays for
-    boxing it, more than the loop that fills it."""
+    """Buffers the rule kernels fill each tick (kernels return no arrays: see
+    :mod:`sim_bridge.mining.jit`)."""
 
     __slots__ = ("archers", "depleted", "p_hit", "rows", "shielded", "tgt")
 

@@ -20,6 +20,7 @@ import pymunk
 import pymunk.batch as pb
 
 from sim_bridge.mining import world_kernels as WK
+from sim_bridge.mining.codes import T_ARCHER
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.perception import HeadingTrig, PairRoom, cos_half_fov, expand_runs
 from sim_bridge.mining.rules import STATE_ARRAYS, WorldState, resolve_actions
@@ -36,8 +37,6 @@ __all__ = [
     "subset_frame",
 ]
 
-# Plain ints: IntEnum member lookups cost ~1 µs each in the hot path (Python 3.11).
-_T_ARCHER = int(ObjType.ARCHER)
 
 SNAPSHOT_FORMAT = "hitab-swarm/mining-world/1"
 # Types a mining team may contain (archers come from the config).
@@ -231,7 +230,7 @@ def _initial_state(config: MiningConfig, teams: list[dict[str, int]], seed: int)
         team_ids.extend([t] * m)
     n_mining = len(types)
     pos.append(rng.uniform(margin, size - margin, size=(config.n_archers, 2)))
-    types.extend([int(_T_ARCHER)] * config.n_archers)
+    types.extend([T_ARCHER] * config.n_archers)
     team_ids.extend([-1] * config.n_archers)
     n = len(types)
     type_arr = np.array(types, dtype=np.int64)
@@ -471,8 +470,8 @@ class MiningWorld:
         return {
             "ore": float(s.ore_team.sum()),
             "ore_per_team": [float(x) for x in s.ore_team],
-            "losses": {type_name(c): int(s.losses[c]) for c in range(int(_T_ARCHER))},
-            "archer_deaths": int(s.losses[_T_ARCHER]),
+            "losses": {type_name(c): int(s.losses[c]) for c in range(T_ARCHER)},
+            "archer_deaths": int(s.losses[T_ARCHER]),
         }
 
     # ---- snapshot / restore ---------------------------------------------------------------
@@ -570,8 +569,9 @@ def slice_frame(frame: SensorFrame, a: int, b: int) -> SensorFrame:
     po = frame.p_owner
     lo = po.searchsorted(a) if a > 0 else 0
     hi = po.searchsorted(b) if b < len(frame.ids) else len(po)
-    # Positional, in SensorFrame's field order: batch runners slice every frame a few times,
-    # and keywords make the constructor a third slower (tests compare with subset_frame).
+    # Positional, in SensorFrame's field order: batch runners slice every frame a few times a
+    # tick, and matching keywords was most of the constructor's work (tests compare the
+    # fields with subset_frame).
     return SensorFrame(
         frame.tick,
         frame.ids[a:b],

@@ -51,7 +51,7 @@ def sanitize(vel):
 def stage_actuation(vel, face, action, target, v, f, a, a8, t):
     """One tick's commands, copied into ``v`` (velocities with NaN and infinities replaced by
     0), ``f`` (faces), ``a`` (actions), ``a8`` (actions as int8, for the replay log) and ``t``
-    (targets). Outputs come from the caller: a returned array costs more to box than to fill."""
+    (targets). Outputs come from the caller (see :mod:`sim_bridge.mining.jit`)."""
     n = len(action)
     for i in range(n):
         for c in range(2):
