@@ -76,22 +76,9 @@ def perceive(
             for every observer of their team.
     """
     spotted = np.empty((n_teams, len(pos) - n_mining), dtype=bool)
-    owner, obj, rel, dist, flags, ptype = PairRoom().perceive(
-        pos,
-        dep_pos,
-        heading_cos,
-        heading_sin,
-        vrange,
-        cos_half_fov,
-        n_mining,
-        team,
-        n_teams,
-        type,
-        disabled,
-        dep_mined,
-        attached,
-        spotted,
-    )
+    inputs = (pos, dep_pos, heading_cos, heading_sin, vrange, cos_half_fov, n_mining, team)
+    inputs += (n_teams, type, disabled, dep_mined, attached)
+    owner, obj, rel, dist, flags, ptype = PairRoom().perceive(inputs, spotted)
     return Percepts(owner, obj, ptype, rel, dist, flags, spotted)
 
 
@@ -107,52 +94,18 @@ class PairRoom:
     def __init__(self, room: int = 256) -> None:
         self.room = room
 
-    def perceive(
-        self,
-        pos: np.ndarray,
-        dep_pos: np.ndarray,
-        hx: np.ndarray,
-        hy: np.ndarray,
-        vrange: np.ndarray,
-        cos_half: np.ndarray,
-        n_mining: int,
-        team: np.ndarray,
-        n_teams: int,
-        type: np.ndarray,
-        disabled: np.ndarray,
-        dep_mined: np.ndarray,
-        attached: np.ndarray,
-        spotted: np.ndarray,
-    ) -> tuple[np.ndarray, ...]:
+    def perceive(self, inputs: tuple, spotted: np.ndarray) -> tuple[np.ndarray, ...]:
         """(owner, obj, rel, dist, flags, type) of every pair, sorted by owner; fills
-        ``spotted`` (n_teams, n_archers). Arguments as :func:`perceive`'s."""
+        ``spotted`` (n_teams, n_archers). ``inputs``: the kernel's first 13 arguments, in its
+        order (those of :func:`perceive`: pos, dep_pos, heading cos, heading sin, vision
+        range, cos of half the field of view, n_mining, team, n_teams, type, disabled,
+        dep_mined, attached)."""
         room = self.room
         while True:
             owner, obj = np.empty(room, np.int64), np.empty(room, np.int64)
             rel, dist = np.empty((room, 2)), np.empty(room)
             flags, ptype = np.empty(room, np.int64), np.empty(room, np.int64)
-            m = PK.perceive(
-                pos,
-                dep_pos,
-                hx,
-                hy,
-                vrange,
-                cos_half,
-                n_mining,
-                team,
-                n_teams,
-                type,
-                disabled,
-                dep_mined,
-                attached,
-                owner,
-                obj,
-                rel,
-                dist,
-                flags,
-                ptype,
-                spotted,
-            )
+            m = PK.perceive(*inputs, owner, obj, rel, dist, flags, ptype, spotted)
             if m >= 0:
                 return owner[:m], obj[:m], rel[:m], dist[:m], flags[:m], ptype[:m]
             room = self.room = -m + (-m >> 2) + 64  # a quarter more than needed now

@@ -352,19 +352,21 @@ class MiningWorld:
         s, st = self.state, self._static
         hx, hy = self._trig.update(s.heading)
         owner, obj, rel, dist, flags, ptype = self._pairs.perceive(
-            s.pos,
-            s.dep_pos,
-            hx,
-            hy,
-            s.table.vision_range,
-            self._cos_half_fov,
-            s.n_mining,
-            s.team,
-            s.n_teams,
-            s.type,
-            s.disabled,
-            s.dep_mined,
-            s.attached,
+            (
+                s.pos,
+                s.dep_pos,
+                hx,
+                hy,
+                s.table.vision_range,
+                self._cos_half_fov,
+                s.n_mining,
+                s.team,
+                s.n_teams,
+                s.type,
+                s.disabled,
+                s.dep_mined,
+                s.attached,
+            ),
             self._spotted,  # unused here: the frame carries SPOTTED flags
         )
         self._frame = SensorFrame(  # positional, in field order (see slice_frame)

@@ -233,7 +233,7 @@ def test_pair_room_too_small_runs_again_with_room(seed):
     )
     for _ in range(2):  # the second call fits at once
         spotted = np.zeros_like(want.spotted)
-        got = room.perceive(*args, spotted)
+        got = room.perceive(args, spotted)
         for g, w in zip(got, (want.owner, want.obj, want.rel, want.dist, want.flags, want.type)):
             assert np.array_equal(g, w) and g.dtype == w.dtype
         assert np.array_equal(spotted, want.spotted)
