@@ -166,13 +166,10 @@ def _sweep(queries, plan, s_pts, ox, oy, owner_is_query, hx, hy, vrange, cos_hal
                     dx = sx[e] - x0
                     dy = sy[e] - y0
                     d2 = dx * dx + dy * dy
-                    # Out of range: skip. A run is sorted by y, so misses come in blocks at its
-                    # ends and the branch predicts well. In range, the view test is branch-free
-                    # (half fail it, at random): write, then keep.
-                    if d2 > vr2:
-                        continue
+                    # Branch-free: about half the candidates fail, at random; write, then keep.
                     dist = math.sqrt(d2)
-                    ok = (own != s_pts[e]) & (dx * hxo + dy * hyo >= cho * dist)
+                    ok = (own != s_pts[e]) & (d2 <= vr2)
+                    ok &= dx * hxo + dy * hyo >= cho * dist
                     hit[m], h_dx[m], h_dy[m], h_dist[m] = s_pts[e], dx, dy, dist
                     m += ok
             h_off[j + 1] = m
@@ -193,10 +190,9 @@ def _sweep(queries, plan, s_pts, ox, oy, owner_is_query, hx, hy, vrange, cos_hal
                 dx = x1 - sx[e]
                 dy = y1 - sy[e]
                 d2 = dx * dx + dy * dy
-                if d2 > svr2[e]:  # as above
-                    continue
                 dist = math.sqrt(d2)
-                ok = (s_pts[e] != obj) & (dx * shx[e] + dy * shy[e] >= sch[e] * dist)
+                ok = (s_pts[e] != obj) & (d2 <= svr2[e])
+                ok &= dx * shx[e] + dy * shy[e] >= sch[e] * dist
                 hit[m], h_dx[m], h_dy[m], h_dist[m] = s_pts[e], dx, dy, dist
                 m += ok
         h_off[j + 1] = m
