@@ -78,18 +78,58 @@ class TypeTable:
 
 
 class _Scratch:
-    """Buffers the rule kernels fill each tick (kernels return no arrays: see
-    :mod:`sim_bridge.mining.jit`)."""
+    """What the rule kernels take besides the tick's state arrays, fixed for a WorldState's
+    life: buffers they fill each tick (kernels return no arrays: see
+    :mod:`sim_bridge.mining.jit`) and, per kernel, its fixed arguments in one tuple.
 
-    __slots__ = ("archers", "depleted", "p_hit", "rows", "shielded", "tgt")
+    Only arrays outside STATE_ARRAYS go in the tuples: a restore replaces those.
+    """
 
-    def __init__(self, n: int, n_dep: int) -> None:
-        self.shielded = np.zeros(n, dtype=bool)
-        self.rows = np.empty(n, dtype=np.int64)
-        self.tgt = np.empty(n, dtype=np.int64)
-        self.p_hit = np.empty(n)
-        self.archers = np.empty(n, dtype=np.int64)
-        self.depleted = np.empty(n_dep, dtype=np.int64)
+    __slots__ = ("damage", "depleted", "mine", "start")
+
+    def __init__(self, s: WorldState) -> None:
+        n, tb, cfg = len(s.type), s.table, s.config
+        shielded, rows = np.zeros(n, dtype=bool), np.empty(n, dtype=np.int64)
+        tgt, p_hit = np.empty(n, dtype=np.int64), np.empty(n)
+        archers = np.empty(n, dtype=np.int64)
+        self.depleted = np.empty(len(s.dep_pos), dtype=np.int64)
+        self.start = (
+            s.n_mining,
+            s.type,
+            s.team,
+            tb.max_health,
+            tb.can_attach,
+            tb.can_shield,
+            tb.attack_damage,
+            tb.attack_range,
+            tb.attack_accuracy,
+            tb.attack_cooldown,
+            tb.attackable,
+            tb.vision_range,
+            cfg.attach_reach,
+            cfg.shield_radius,
+            cfg.spotter_assoc_radius**2,
+            cfg.spotted_accuracy,
+            shielded,
+            rows,
+            tgt,
+            p_hit,
+        )
+        self.damage = (
+            rows,
+            tgt,
+            p_hit,
+            shielded,
+            s.n_mining,
+            s.type,
+            tb.attack_damage,
+            tb.disable_ticks,
+            cfg.splash_radius**2,
+            cfg.splash_fraction,
+            archers,
+        )
+        self.mine = (archers, s.grid, tb.max_health, tb.can_mine, s.team, cfg.mine_rate)
+        self.mine += (self.depleted,)
 
 
 @dataclass(slots=True)
@@ -129,7 +169,7 @@ class WorldState:
 
     def __post_init__(self) -> None:
         self.table = TypeTable.build(self.config, self.type)
-        self.scratch = _Scratch(len(self.type), len(self.dep_pos))
+        self.scratch = _Scratch(self)
 
     @property
     def n(self) -> int:
@@ -146,86 +186,51 @@ def resolve_actions(s: WorldState, action: np.ndarray, target: np.ndarray) -> No
     """One tick of rules (not movement): recover, detach / attach, shield, attack, zero
     health, mine, deposits. Random draws, in this order: one uniform per attack that rolls,
     one spawn point per archer to respawn, one free cell per depleted deposit."""
-    tb, cfg, b = s.table, s.config, s.scratch
+    b = s.scratch
     k = RK.rules_start(
         s.tick,
-        s.n_mining,
         action,
         target,
-        s.type,
-        s.team,
         s.pos,
         s.dep_pos,
         s.disabled,
         s.disabled_until,
         s.health,
-        tb.max_health,
         s.attached,
         s.mining,
         s.dep_mined,
         s.next_attack,
-        tb.can_attach,
-        tb.can_shield,
-        tb.attack_damage,
-        tb.attack_range,
-        tb.attack_accuracy,
-        tb.attack_cooldown,
-        tb.attackable,
-        tb.vision_range,
-        cfg.attach_reach,
-        cfg.shield_radius,
-        cfg.spotter_assoc_radius**2,
-        cfg.spotted_accuracy,
-        b.shielded,
-        b.rows,
-        b.tgt,
-        b.p_hit,
+        *b.start,
     )
     u = s.rng.random(k) if k else _NONE_F
     a = RK.rules_damage(
         u,
-        b.rows,
-        b.tgt,
-        b.p_hit,
-        b.shielded,
         s.tick,
-        s.n_mining,
-        s.type,
         s.pos,
         s.vel,
         s.health,
         s.disabled,
         s.disabled_until,
         s.frozen_pos,
-        tb.attack_damage,
-        tb.disable_ticks,
         s.losses,
-        cfg.splash_radius**2,
-        cfg.splash_fraction,
-        b.archers,
+        *b.damage,
     )
     pick = s.rng.integers(0, len(s.spawn_cell), size=a) if a else _NONE_I
     e = RK.rules_mine(
-        b.archers,
         pick,
-        s.grid,
         s.spawn_cell,
         s.pos,
         s.vel,
         s.health,
-        tb.max_health,
         s.attached,
         action,
         s.disabled,
-        tb.can_mine,
-        s.team,
         s.dep_ore,
-        cfg.mine_rate,
         s.ore,
         s.ore_team,
         s.mining,
         s.dep_mined,
-        b.depleted,
+        *b.mine,
     )
     for d in b.depleted[:e].tolist() if e else ():  # at most a few deposits a tick
         _relocate(s, d)

@@ -1,5 +1,9 @@
 """Kernels of the world's rules (rules.py): recover, attach, shield, attack, damage, respawn,
 mine. See :mod:`sim_bridge.mining.jit`.
+
+Each kernel takes the state arrays of the tick first, then what is fixed for a WorldState's
+life (types, teams, the type table, constants, scratch buffers), which rules.py passes as one
+prepared tuple.
 """
 
 from __future__ import annotations
@@ -37,21 +41,21 @@ def _sq(ax, ay, bx, by):
 @kernel
 def rules_start(
     tick,
-    n_mining,
     action,
     target,
-    typ,
-    team,
     pos,
     dep_pos,
     disabled,
     disabled_until,
     health,
-    max_health,
     attached,
     mining,
     dep_mined,
     next_attack,
+    n_mining,
+    typ,
+    team,
+    max_health,
     can_attach,
     can_shield,
     attack_damage,
@@ -131,22 +135,22 @@ def rules_start(
 @kernel
 def rules_damage(
     u,
-    rows,
-    tgt,
-    p_hit,
-    shielded,
     tick,
-    n_mining,
-    typ,
     pos,
     vel,
     health,
     disabled,
     disabled_until,
     frozen_pos,
+    losses,
+    rows,
+    tgt,
+    p_hit,
+    shielded,
+    n_mining,
+    typ,
     attack_damage,
     disable_ticks,
-    losses,
     splash_r2,
     splash_fraction,
     archers,
@@ -198,25 +202,25 @@ def rules_damage(
 
 @kernel
 def rules_mine(
-    archers,
     spawn_pick,
-    grid,
     spawn_cell,
     pos,
     vel,
     health,
-    max_health,
     attached,
     action,
     disabled,
-    can_mine,
-    team,
     dep_ore,
-    mine_rate,
     ore,
     ore_team,
     mining,
     dep_mined,
+    archers,
+    grid,
+    max_health,
+    can_mine,
+    team,
+    mine_rate,
     depleted,
 ):
     """Respawn the first ``len(spawn_pick)`` of ``archers`` at
