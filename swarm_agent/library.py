@@ -94,12 +94,19 @@ class Library:
     Args:
         root: folder to load from and save to (None: in memory only).
         validators: extra document kinds and how to validate them (``kind -> fn(doc)``).
+        keep: most versions kept per name by :meth:`add_entry` (None: all). A robot's copy of
+            the library is fed from the network, so it keeps only the newest few.
     """
 
     def __init__(
-        self, root: str | Path | None = None, *, validators: Mapping[str, Validator] | None = None
+        self,
+        root: str | Path | None = None,
+        *,
+        validators: Mapping[str, Validator] | None = None,
+        keep: int | None = None,
     ) -> None:
         self.root = None if root is None else Path(root)
+        self.keep = keep
         self._validators: dict[str, Validator] = {"hfa": HFA.from_dict}
         self._validators.update(validators or {})
         self._entries: dict[str, list[LibraryEntry]] = {}
@@ -183,11 +190,31 @@ class Library:
             return False
         vs.append(entry)
         vs.sort(key=lambda e: e.version)
+        if self.keep is not None and len(vs) > self.keep:
+            for old in vs[: len(vs) - self.keep]:
+                self._hfa_cache.pop((old.name, old.version), None)
+            del vs[: len(vs) - self.keep]
         if self.root is not None:
             self._write(entry)
         for cb in self.listeners:
             cb(entry)
         return True
+
+    def discard(self, name: str, drop: Callable[[LibraryEntry], bool]) -> list[LibraryEntry]:
+        """Forget the versions of ``name`` for which ``drop`` is true (in memory only: files on
+        disk are untouched). A robot uses it to drop a version its host never issued; returns
+        the dropped entries."""
+        vs = self._entries.get(name, [])
+        gone = [e for e in vs if drop(e)]
+        if gone:
+            for e in gone:
+                self._hfa_cache.pop((e.name, e.version), None)
+            rest = [e for e in vs if not drop(e)]
+            if rest:
+                self._entries[name] = rest
+            else:
+                del self._entries[name]
+        return gone
 
     def _validate(self, kind: str, doc: Mapping[str, Any]) -> str:
         fn = self._validators.get(kind)
