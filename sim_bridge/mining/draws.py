@@ -1,25 +1,27 @@
-"""The scripted wander's random draws: numpy's ``Generator.uniform`` and ``.integers``, bit for
-bit, at a fraction of their per-call cost.
+"""The scripted wander's random draws: numpy's ``Generator.random``, ``.uniform`` and
+``.integers``, bit for bit, with less work per call.
 
-Why: the wander draws a few numbers for a few robots every tick, and ``Generator.integers``
-spends ~4 µs (warm) to ~15 µs (inside a tick, cold) per call on argument handling, more than
-the rest of the wander. The streams must not change: the demonstrators train against the
-scripted archers, so a different stream would be a different trained library.
+Why: the wander draws a few numbers for a few robots every tick, so numpy's argument handling
+in each call, not the drawing, was most of the wander's work. The streams must not change: the
+demonstrators train against the scripted archers, so a different stream would be a different
+trained library.
 
 How: ``uniform(low, high)`` is numpy's ``low + (high - low) * random()``. ``integers`` for a
 range below 2**32 is Lemire's method on 32-bit draws, and PCG64 makes those by splitting one
 64-bit output, low half first, keeping the high half for the next 32-bit draw (numpy keeps it
 inside the bit generator; here it is kept in :attr:`WanderDraws.state`, since the 64-bit
 outputs come from ``random_raw``, which does not touch numpy's kept half). 64-bit draws
-(``random``) never use the kept half, in numpy or here. tests/sim_bridge/test_draws.py
-compares long interleaved sequences with numpy's own calls.
+(``random``) never use the kept half, in numpy or here: numpy's ``random()`` is PCG64's
+``next_double``, ``(x >> 11) * 2**-53`` of one output, so :meth:`WanderDraws.random_then_integers`
+makes a wander turn's unit draws and waits from one ``random_raw`` call.
+tests/sim_bridge/test_draws.py compares long interleaved sequences with numpy's own calls.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from sim_bridge.mining import kernels
+from sim_bridge.mining import draws_kernels as DK
 
 __all__ = ["WanderDraws"]
 
@@ -57,12 +59,29 @@ class WanderDraws:
             raise ValueError(f"integers supports ranges of 1 to 2**32 - 2 values, got {span}")
         if span == 1 or size == 0:  # numpy draws nothing for these
             return np.full(size, low, dtype=np.int64)
+        out = np.empty(size, dtype=np.int64)
         # Exactly the 64-bit outputs numpy would take: one per two 32-bit draws.
-        out = self._bounded(low, span, size)
-        while len(out) < size:  # a rejection used a draw: take the missing ones
-            out = np.concatenate((out, self._bounded(low, span, size - len(out))))
+        got = DK.bounded_u32(self._raw(self._halves(size)), self.state, low, span, out)
+        self._complete(out, got, low, span)
         return out
 
-    def _bounded(self, low: int, span: int, size: int) -> np.ndarray:
-        raw = self._raw((size - int(self.state[0]) + 1) // 2)
-        return kernels.bounded_u32(raw, self.state, low, span, size)
+    def random_then_integers(self, size: int, low: int, high: int) -> tuple[np.ndarray, ...]:
+        """``rng.random(size)`` then ``rng.integers(low, high, size)``: their values, from one
+        call for the raw outputs both take, in the order numpy takes them."""
+        span = high - low
+        if not 1 < span < _U32_RANGE or size == 0:
+            return self.random(size), self.integers(low, high, size)
+        unit, out = np.empty(size), np.empty(size, dtype=np.int64)
+        raw = self._raw(size + self._halves(size))
+        got = DK.units_then_bounded(raw, self.state, low, span, unit, out)
+        self._complete(out, got, low, span)
+        return unit, out
+
+    def _halves(self, size: int) -> int:
+        """64-bit outputs that ``size`` 32-bit draws take, given the kept half."""
+        return (size - int(self.state[0]) + 1) // 2
+
+    def _complete(self, out: np.ndarray, got: int, low: int, span: int) -> None:
+        while got < len(out):  # a rejection used a draw: take the missing ones
+            rest = out[got:]
+            got += DK.bounded_u32(self._raw(self._halves(len(rest))), self.state, low, span, rest)

@@ -1,11 +1,12 @@
 """Perception: who sees what, as the CSR arrays of a SensorFrame.
 
 Mining agents observe every agent and deposit; archers observe only mining agents and
-deposits. The pair search is the compiled sweep in :func:`sim_bridge.mining.kernels.perceive`:
-objects are bucketed in 40-unit columns and sorted by (column, y), and each observer scans,
-in every column its vision circle touches, the y-run inside the circle's chord there, so the
-cost follows the observations, not n². Within one observer, a mining agent's observations
-come in (column, y) order and an archer's in ascending world id.
+deposits. The pair search is the sweep in :func:`sim_bridge.mining.perception_kernels.perceive`
+(compiled, see :mod:`sim_bridge.mining.jit`): objects are bucketed in 40-unit columns and sorted
+by (column, y), and each observer scans, in every column its vision circle touches, the y-run
+inside the circle's chord there, so the cost follows the observations, not n². Within one
+observer, a mining agent's observations come in (column, y) order and an archer's in ascending
+world id.
 """
 
 from __future__ import annotations
@@ -14,9 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_bridge.mining import kernels
+from sim_bridge.mining import perception_kernels as PK
 
-__all__ = ["HeadingTrig", "Percepts", "cos_half_fov", "expand_runs", "perceive"]
+__all__ = ["HeadingTrig", "PairRoom", "Percepts", "cos_half_fov", "expand_runs", "perceive"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,22 +75,40 @@ def perceive(
             flags. Active spotters (type SPOTTER, not disabled) make archers they see SPOTTED
             for every observer of their team.
     """
-    owner, obj, rel, dist, flags, ptype, spotted = kernels.perceive(
-        pos,
-        dep_pos,
-        heading_cos,
-        heading_sin,
-        vrange,
-        cos_half_fov,
-        n_mining,
-        team,
-        n_teams,
-        type,
-        disabled,
-        dep_mined,
-        attached,
-    )
+    spotted = np.empty((n_teams, len(pos) - n_mining), dtype=bool)
+    inputs = (pos, dep_pos, heading_cos, heading_sin, vrange, cos_half_fov, n_mining, team)
+    inputs += (n_teams, type, disabled, dep_mined, attached)
+    owner, obj, rel, dist, flags, ptype = PairRoom().perceive(inputs, spotted)
     return Percepts(owner, obj, ptype, rel, dist, flags, spotted)
+
+
+class PairRoom:
+    """Runs the perception kernel into fresh arrays with room for this tick's pairs, sized
+    from the last tick's count (the kernel says when they are too small, and it runs again).
+
+    The pair arrays returned are views of the first m entries.
+    """
+
+    __slots__ = ("room",)
+
+    def __init__(self, room: int = 256) -> None:
+        self.room = room
+
+    def perceive(self, inputs: tuple, spotted: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(owner, obj, rel, dist, flags, type) of every pair, sorted by owner; fills
+        ``spotted`` (n_teams, n_archers). ``inputs``: the kernel's first 13 arguments, in its
+        order (those of :func:`perceive`: pos, dep_pos, heading cos, heading sin, vision
+        range, cos of half the field of view, n_mining, team, n_teams, type, disabled,
+        dep_mined, attached)."""
+        room = self.room
+        while True:
+            owner, obj = np.empty(room, np.int64), np.empty(room, np.int64)
+            rel, dist = np.empty((room, 2)), np.empty(room)
+            flags, ptype = np.empty(room, np.int64), np.empty(room, np.int64)
+            m = PK.perceive(*inputs, owner, obj, rel, dist, flags, ptype, spotted)
+            if m >= 0:
+                return owner[:m], obj[:m], rel[:m], dist[:m], flags[:m], ptype[:m]
+            room = self.room = -m + (-m >> 2) + 64  # a quarter more than needed now
 
 
 def cos_half_fov(fov_deg: np.ndarray) -> np.ndarray:
@@ -112,8 +131,8 @@ class HeadingTrig:
 
     def update(self, heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(cos, sin) of ``heading``; the arrays are reused across calls."""
-        k = kernels.changed_values(heading, self.last, self._rows, self._vals)  # copies too
+        k = PK.changed_values(heading, self.last, self._rows, self._vals)  # copies too
         if k:
             h = self._vals[:k]
-            kernels.scatter_dirs(self.cos, self.sin, self._rows, np.cos(h), np.sin(h))
+            PK.scatter_dirs(self.cos, self.sin, self._rows, np.cos(h), np.sin(h))
         return self.cos, self.sin

@@ -1,7 +1,7 @@
 """Scripted placeholder policies and the lockstep batch runner.
 
 A policy maps the SensorFrame of the robots it drives to their ActuatorFrame in one call for
-all robots (the scripted ones are compiled loops in kernels.py). The learned HFA behaviors
+all robots (the scripted ones are compiled loops in policies_kernels.py). The learned HFA behaviors
 plug in later through the same :class:`Policy` protocol and :func:`resolve_policy`.
 """
 
@@ -12,7 +12,8 @@ from typing import Protocol
 
 import numpy as np
 
-from sim_bridge.mining import kernels
+from sim_bridge.mining import perception_kernels as PK
+from sim_bridge.mining import policies_kernels as PoK
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.draws import WanderDraws
 from sim_bridge.mining.world import MiningWorld, slice_actuators, slice_frame
@@ -88,14 +89,14 @@ class _Wander:
             self.heading = draws.uniform(-np.pi, np.pi, n)
             self.next_change = frame.tick + draws.integers(30, 71, n)
             self.dir_x, self.dir_y = np.cos(self.heading), np.sin(self.heading)
-            # Kernel outputs go to buffers: a returned array costs more to box than its loop.
+            # Kernel outputs go to buffers made once (see sim_bridge.mining.jit).
             self._due, self._near = np.empty(n, np.int64), np.empty(n, np.int64)
             self._inward = np.empty((n, 2))
             self._rows, self._h = np.empty(2 * n, np.int64), np.empty(2 * n)
         # Index work in kernels; the draws (numpy's streams) and cos / sin / arctan2 stay
         # numpy, in the same order, so the values are those of the plain numpy rule.
         margin = 20.0
-        kd, kn = kernels.wander_plan(
+        kd, kn = PoK.wander_plan(
             self.next_change,
             frame.tick,
             frame.pos,
@@ -107,8 +108,7 @@ class _Wander:
             self._inward,
         )
         if kd:  # uniform(-pi, pi), its affine step done in the kernel
-            unit = draws.random(kd)
-            wait = draws.integers(30, 71, kd)
+            unit, wait = draws.random_then_integers(kd, 30, 71)
         else:
             unit, wait = _NO_F, _NO_I
         if kd or kn:
@@ -117,7 +117,7 @@ class _Wander:
                 ang = np.arctan2(inward[:, 1], inward[:, 0])
             else:
                 ang = _NO_F
-            k = kernels.wander_turn(
+            k = PoK.wander_turn(
                 self.heading,
                 self.next_change,
                 frame.tick,
@@ -133,9 +133,9 @@ class _Wander:
                 self._rows,
                 self._h,
             )
-            # Only turned rows: cos / sin of 555 headings every tick cost more than the rest.
+            # Only the turned rows: most headings hold for tens of ticks.
             h = self._h[:k]
-            kernels.scatter_dirs(self.dir_x, self.dir_y, self._rows, np.cos(h), np.sin(h))
+            PK.scatter_dirs(self.dir_x, self.dir_y, self._rows, np.cos(h), np.sin(h))
         return self.dir_x, self.dir_y
 
 
@@ -155,7 +155,7 @@ class RandomPolicy:
         """Commands for mining agents (rows of other types are left untouched)."""
         cfg = self.config
         dir_x, dir_y = self.wander.directions(frame)
-        kernels.random_policy(
+        PoK.random_policy(
             frame.p_owner,
             frame.p_type,
             frame.p_id,
@@ -192,7 +192,7 @@ class AttackMined:
     def act(self, frame: SensorFrame, out: ActuatorFrame) -> None:
         """Commands for archer rows."""
         dir_x, dir_y = self.wander.directions(frame)
-        kernels.attack_mined(
+        PoK.attack_mined(
             frame.p_owner,
             frame.p_type,
             frame.p_id,

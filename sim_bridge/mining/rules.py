@@ -2,7 +2,7 @@
 deposit relocation (paper §5, §7; mechanics ours where it is silent).
 
 Everything here acts on a :class:`WorldState`, the plain-array state of the world; physics
-lives in world.py, the loops over agents in kernels.py. Actions of one tick are simultaneous:
+lives in world.py, the loops over agents in rules_kernels.py. Actions of one tick are simultaneous:
 they are all judged on the state at the start of the tick, in this order: recover, detach /
 attach, shield, attack, zero health, mine, deposits.
 """
@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_bridge.mining import kernels
+from sim_bridge.mining import rules_kernels as RK
 from sim_bridge.mining.constants import MiningConfig
 
 __all__ = [
@@ -77,6 +77,61 @@ class TypeTable:
         return cls(**cols)
 
 
+class _Scratch:
+    """What the rule kernels take besides the tick's state arrays, fixed for a WorldState's
+    life: buffers they fill each tick (kernels return no arrays: see
+    :mod:`sim_bridge.mining.jit`) and, per kernel, its fixed arguments in one tuple.
+
+    Only arrays outside STATE_ARRAYS go in the tuples: a restore replaces those.
+    """
+
+    __slots__ = ("damage", "depleted", "mine", "start")
+
+    def __init__(self, s: WorldState) -> None:
+        n, tb, cfg = len(s.type), s.table, s.config
+        shielded, rows = np.zeros(n, dtype=bool), np.empty(n, dtype=np.int64)
+        tgt, p_hit = np.empty(n, dtype=np.int64), np.empty(n)
+        archers = np.empty(n, dtype=np.int64)
+        self.depleted = np.empty(len(s.dep_pos), dtype=np.int64)
+        self.start = (
+            s.n_mining,
+            s.type,
+            s.team,
+            tb.max_health,
+            tb.can_attach,
+            tb.can_shield,
+            tb.attack_damage,
+            tb.attack_range,
+            tb.attack_accuracy,
+            tb.attack_cooldown,
+            tb.attackable,
+            tb.vision_range,
+            cfg.attach_reach,
+            cfg.shield_radius,
+            cfg.spotter_assoc_radius**2,
+            cfg.spotted_accuracy,
+            shielded,
+            rows,
+            tgt,
+            p_hit,
+        )
+        self.damage = (
+            rows,
+            tgt,
+            p_hit,
+            shielded,
+            s.n_mining,
+            s.type,
+            tb.attack_damage,
+            tb.disable_ticks,
+            cfg.splash_radius**2,
+            cfg.splash_fraction,
+            archers,
+        )
+        self.mine = (archers, s.grid, tb.max_health, tb.can_mine, s.team, cfg.mine_rate)
+        self.mine += (self.depleted,)
+
+
 @dataclass(slots=True)
 class WorldState:
     """All of the world except physics: static layout, dynamic arrays, counters, rng."""
@@ -110,9 +165,11 @@ class WorldState:
     ore_team: np.ndarray
     rng: np.random.Generator
     table: TypeTable = field(init=False)
+    scratch: _Scratch = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.table = TypeTable.build(self.config, self.type)
+        self.scratch = _Scratch(self)
 
     @property
     def n(self) -> int:
@@ -129,83 +186,54 @@ def resolve_actions(s: WorldState, action: np.ndarray, target: np.ndarray) -> No
     """One tick of rules (not movement): recover, detach / attach, shield, attack, zero
     health, mine, deposits. Random draws, in this order: one uniform per attack that rolls,
     one spawn point per archer to respawn, one free cell per depleted deposit."""
-    tb, cfg = s.table, s.config
-    shielded, rows, tgt, p_hit = kernels.rules_start(
+    b = s.scratch
+    k = RK.rules_start(
         s.tick,
-        s.n_mining,
         action,
         target,
-        s.type,
-        s.team,
         s.pos,
         s.dep_pos,
         s.disabled,
         s.disabled_until,
         s.health,
-        tb.max_health,
         s.attached,
         s.mining,
         s.dep_mined,
         s.next_attack,
-        tb.can_attach,
-        tb.can_shield,
-        tb.attack_damage,
-        tb.attack_range,
-        tb.attack_accuracy,
-        tb.attack_cooldown,
-        tb.attackable,
-        tb.vision_range,
-        cfg.attach_reach,
-        cfg.shield_radius,
-        cfg.spotter_assoc_radius**2,
-        cfg.spotted_accuracy,
+        *b.start,
     )
-    u = s.rng.random(len(rows)) if len(rows) else _NONE_F
-    archers = kernels.rules_damage(
+    u = s.rng.random(k) if k else _NONE_F
+    a = RK.rules_damage(
         u,
-        rows,
-        tgt,
-        p_hit,
-        shielded,
         s.tick,
-        s.n_mining,
-        s.type,
         s.pos,
         s.vel,
         s.health,
         s.disabled,
         s.disabled_until,
         s.frozen_pos,
-        tb.attack_damage,
-        tb.disable_ticks,
         s.losses,
-        cfg.splash_radius**2,
-        cfg.splash_fraction,
+        *b.damage,
     )
-    pick = s.rng.integers(0, len(s.spawn_cell), size=len(archers)) if len(archers) else _NONE_I
-    depleted = kernels.rules_mine(
-        archers,
+    pick = s.rng.integers(0, len(s.spawn_cell), size=a) if a else _NONE_I
+    e = RK.rules_mine(
         pick,
-        s.grid,
         s.spawn_cell,
         s.pos,
         s.vel,
         s.health,
-        tb.max_health,
         s.attached,
         action,
         s.disabled,
-        tb.can_mine,
-        s.team,
         s.dep_ore,
-        cfg.mine_rate,
         s.ore,
         s.ore_team,
         s.mining,
         s.dep_mined,
+        *b.mine,
     )
-    for k in depleted:  # at most a few deposits a tick
-        _relocate(s, int(k))
+    for d in b.depleted[:e].tolist() if e else ():  # at most a few deposits a tick
+        _relocate(s, d)
 
 
 def _relocate(s: WorldState, k: int) -> None:

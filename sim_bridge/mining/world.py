@@ -19,9 +19,10 @@ import numpy as np
 import pymunk
 import pymunk.batch as pb
 
-from sim_bridge.mining import kernels
+from sim_bridge.mining import world_kernels as WK
+from sim_bridge.mining.codes import T_ARCHER
 from sim_bridge.mining.constants import MiningConfig
-from sim_bridge.mining.perception import HeadingTrig, cos_half_fov, expand_runs
+from sim_bridge.mining.perception import HeadingTrig, PairRoom, cos_half_fov, expand_runs
 from sim_bridge.mining.rules import STATE_ARRAYS, WorldState, resolve_actions
 from swarm_agent.domains.mining_types import ObjType, type_code, type_name
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
@@ -36,8 +37,6 @@ __all__ = [
     "subset_frame",
 ]
 
-# Plain ints: IntEnum member lookups cost ~1 µs each in the hot path (Python 3.11).
-_T_ARCHER = int(ObjType.ARCHER)
 
 SNAPSHOT_FORMAT = "hitab-swarm/mining-world/1"
 # Types a mining team may contain (archers come from the config).
@@ -131,7 +130,7 @@ class _Physics:
 
         Loops only over rows whose state changes (agents getting disabled or recovering).
         """
-        k = kernels.changed_rows(frozen, self.frozen, self._rows)  # also copies them over
+        k = WK.changed_rows(frozen, self.frozen, self._rows)  # also copies them over
         for i in self._rows[:k].tolist() if k else ():
             b = self.bodies[i]
             if frozen[i]:
@@ -148,7 +147,7 @@ class _Physics:
             # Positions mostly come straight back from the last step: write velocities in
             # bulk and only the positions the rules moved (respawns, pinned agents) one by
             # one. Setting a body's position to the value it holds would change nothing.
-            k = kernels.stage_velocities(pos, vel, known, self._vio, self._vv, self._moved)
+            k = WK.stage_velocities(pos, vel, known, self._vio, self._vv, self._moved)
             if k <= self.n // 16:
                 pb.set_space_bodies(self.space, _VFIELDS, self._vset)
                 for i in self._moved[:k].tolist() if k else ():
@@ -166,7 +165,9 @@ class _Physics:
         self.space.step(1.0)
         self._get.clear()
         pb.get_space_bodies(self.space, _FIELDS, self._get)
-        pos, vel = kernels.unpack_bodies(self._out, self._known_buf, self._p, self._v)
+        n = self.n
+        pos, vel = np.empty((n, 2)), np.empty((n, 2))  # the world's new state arrays
+        WK.unpack_bodies(self._out, self._known_buf, self._p, self._v, pos, vel)
         self._known = self._known_buf
         return pos, vel
 
@@ -229,7 +230,7 @@ def _initial_state(config: MiningConfig, teams: list[dict[str, int]], seed: int)
         team_ids.extend([t] * m)
     n_mining = len(types)
     pos.append(rng.uniform(margin, size - margin, size=(config.n_archers, 2)))
-    types.extend([int(_T_ARCHER)] * config.n_archers)
+    types.extend([T_ARCHER] * config.n_archers)
     team_ids.extend([-1] * config.n_archers)
     n = len(types)
     type_arr = np.array(types, dtype=np.int64)
@@ -300,8 +301,17 @@ class MiningWorld:
             a.flags.writeable = False
         self._cos_half_fov = cos_half_fov(state.table.fov_deg)
         self._trig = HeadingTrig(state.heading)
-        self._clamped = np.zeros((state.n, 2))  # move_pre's outputs, rewritten each tick
+        self._pairs = PairRoom(16 * state.n)
+        self._spotted = np.empty((state.n_teams, state.n - state.n_mining), dtype=bool)
+        # Movement carried between ticks (WK.move_pre): last requests, clamped velocities, their
+        # speeds and wrapped headings; NaN so that the first tick computes every row.
+        self._action = np.empty(state.n, np.int64)  # this tick's actions, staged
+        self._asked = np.full((state.n, 2), np.nan)
+        self._clamped = np.full((state.n, 2), np.nan)
         self._speed = np.zeros(state.n)
+        self._along = np.zeros(state.n)
+        self._turn_rows = np.empty(state.n, np.int64)
+        self._turned = np.empty((state.n, 2))
         self.pending = ActuatorFrame.zeros(state.n)
         """Staging frame that :class:`SimHardware` writes into; see :meth:`step_pending`."""
 
@@ -341,42 +351,44 @@ class MiningWorld:
             return self._frame
         s, st = self.state, self._static
         hx, hy = self._trig.update(s.heading)
-        # perception.perceive's kernel, called directly (one Python call and dataclass less).
-        owner, obj, rel, dist, flags, ptype, _ = kernels.perceive(
-            s.pos,
-            s.dep_pos,
-            hx,
-            hy,
-            s.table.vision_range,
-            self._cos_half_fov,
-            s.n_mining,
-            s.team,
-            s.n_teams,
-            s.type,
-            s.disabled,
-            s.dep_mined,
-            s.attached,
+        owner, obj, rel, dist, flags, ptype = self._pairs.perceive(
+            (
+                s.pos,
+                s.dep_pos,
+                hx,
+                hy,
+                s.table.vision_range,
+                self._cos_half_fov,
+                s.n_mining,
+                s.team,
+                s.n_teams,
+                s.type,
+                s.disabled,
+                s.dep_mined,
+                s.attached,
+            ),
+            self._spotted,  # unused here: the frame carries SPOTTED flags
         )
-        self._frame = SensorFrame(
-            tick=s.tick,
-            ids=st["ids"],
-            type=st["type"],
-            team=st["team"],
-            pos=s.pos.copy(),
-            heading=s.heading.copy(),
-            vel=s.vel.copy(),
-            health=s.health.copy(),
-            max_health=st["max_health"],
-            disabled=s.disabled.copy(),
-            attached=s.attached.copy(),
-            mining=s.mining.copy(),
-            ore=s.ore.copy(),
-            p_owner=owner,
-            p_type=ptype,
-            p_id=obj,
-            p_rel=rel,
-            p_dist=dist,
-            p_flags=flags,
+        self._frame = SensorFrame(  # positional, in field order (see slice_frame)
+            s.tick,
+            st["ids"],
+            st["type"],
+            st["team"],
+            s.pos.copy(),
+            s.heading.copy(),
+            s.vel.copy(),
+            s.health.copy(),
+            st["max_health"],
+            s.disabled.copy(),
+            s.attached.copy(),
+            s.mining.copy(),
+            s.ore.copy(),
+            owner,
+            ptype,
+            obj,
+            rel,
+            dist,
+            flags,
         )
         return self._frame
 
@@ -392,11 +404,15 @@ class MiningWorld:
             self._base = self._state_dict()
             self._log = []
         if _standard(act):
-            vel, face, action, action8, target = kernels.stage_actuation(
-                act.vel, act.face, act.action, act.target
+            # Fresh arrays for the replay log; the int64 actions only serve this tick's rules.
+            vel, face = np.empty((n, 2)), np.empty(n)
+            action8, target = np.empty(n, np.int8), np.empty(n, np.int64)
+            action = self._action
+            WK.stage_actuation(
+                act.vel, act.face, act.action, act.target, vel, face, action, action8, target
             )
         else:  # other dtypes or layouts (a user's frame): convert, then the same
-            vel = kernels.sanitize(np.asarray(act.vel, dtype=np.float64))  # a copy
+            vel = WK.sanitize(np.asarray(act.vel, dtype=np.float64))  # a copy
             face = np.array(act.face, dtype=np.float64)
             action = np.array(act.action, dtype=np.int64)
             target = np.array(act.target, dtype=np.int64)
@@ -415,20 +431,32 @@ class MiningWorld:
 
     def _move(self, vel: np.ndarray, face: np.ndarray) -> None:
         s = self.state
-        kernels.move_pre(vel, s.table.max_speed, s.disabled, self._clamped, self._speed)
-        vel, speed = self._clamped, self._speed  # buffers, rewritten next tick
-        # Heading along the clamped velocity: numpy's arctan2 (libm's differs in the last bit).
-        along = np.arctan2(vel[:, 1], vel[:, 0])
+        k = WK.move_pre(
+            vel,
+            s.table.max_speed,
+            s.disabled,
+            self._asked,
+            self._clamped,
+            self._speed,
+            self._turn_rows,
+            self._turned,
+        )
+        vel = self._clamped  # a buffer, rewritten next tick
+        if k:
+            # Headings along the clamped velocities that changed: numpy's arctan2 (libm's differs
+            # in the last bit), on strided columns of a (k, 2) array as it always ran on (n, 2).
+            t = self._turned[:k]
+            WK.set_along(self._along, self._turn_rows, np.arctan2(t[:, 1], t[:, 0]))
         self._physics.freeze(s.disabled)
         pos, vel = self._physics.step(s.pos, vel)
         # Disabled agents stay in place (paper §5) even when pushed by others.
-        kernels.move_post(
+        WK.move_post(
             pos,
             vel,
             s.heading,
             face,
-            along,
-            speed,
+            self._along,
+            self._speed,
             s.disabled,
             s.frozen_pos,
             s.attached,
@@ -444,8 +472,8 @@ class MiningWorld:
         return {
             "ore": float(s.ore_team.sum()),
             "ore_per_team": [float(x) for x in s.ore_team],
-            "losses": {type_name(c): int(s.losses[c]) for c in range(int(_T_ARCHER))},
-            "archer_deaths": int(s.losses[_T_ARCHER]),
+            "losses": {type_name(c): int(s.losses[c]) for c in range(T_ARCHER)},
+            "archer_deaths": int(s.losses[T_ARCHER]),
         }
 
     # ---- snapshot / restore ---------------------------------------------------------------
@@ -541,29 +569,31 @@ def subset_frame(frame: SensorFrame, rows: np.ndarray) -> SensorFrame:
 def slice_frame(frame: SensorFrame, a: int, b: int) -> SensorFrame:
     """Rows ``a .. b-1`` as views (cheap; for contiguous row blocks such as 'all archers')."""
     po = frame.p_owner
-    lo = int(po.searchsorted(a)) if a > 0 else 0
-    hi = int(po.searchsorted(b)) if b < len(frame.ids) else len(po)
-    owner = po[lo:hi]
+    lo = po.searchsorted(a) if a > 0 else 0
+    hi = po.searchsorted(b) if b < len(frame.ids) else len(po)
+    # Positional, in SensorFrame's field order: batch runners slice every frame a few times a
+    # tick, and matching keywords was most of the constructor's work (tests compare the
+    # fields with subset_frame).
     return SensorFrame(
-        tick=frame.tick,
-        ids=frame.ids[a:b],
-        type=frame.type[a:b],
-        team=frame.team[a:b],
-        pos=frame.pos[a:b],
-        heading=frame.heading[a:b],
-        vel=frame.vel[a:b],
-        health=frame.health[a:b],
-        max_health=frame.max_health[a:b],
-        disabled=frame.disabled[a:b],
-        attached=frame.attached[a:b],
-        mining=frame.mining[a:b],
-        ore=frame.ore[a:b],
-        p_owner=owner - a if a else owner,
-        p_type=frame.p_type[lo:hi],
-        p_id=frame.p_id[lo:hi],
-        p_rel=frame.p_rel[lo:hi],
-        p_dist=frame.p_dist[lo:hi],
-        p_flags=frame.p_flags[lo:hi],
+        frame.tick,
+        frame.ids[a:b],
+        frame.type[a:b],
+        frame.team[a:b],
+        frame.pos[a:b],
+        frame.heading[a:b],
+        frame.vel[a:b],
+        frame.health[a:b],
+        frame.max_health[a:b],
+        frame.disabled[a:b],
+        frame.attached[a:b],
+        frame.mining[a:b],
+        frame.ore[a:b],
+        po[lo:hi] - a if a else po[lo:hi],
+        frame.p_type[lo:hi],
+        frame.p_id[lo:hi],
+        frame.p_rel[lo:hi],
+        frame.p_dist[lo:hi],
+        frame.p_flags[lo:hi],
     )
 
 

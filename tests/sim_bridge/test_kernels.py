@@ -1,6 +1,9 @@
-"""The compiled kernels against plain per-agent Python references, on random situations and
+"""The world's kernels against plain per-agent Python references, on random situations and
 on edge cases (exactly at vision range, on the edge of the field of view, disabled agents,
 no agents at all). Floats must agree bit for bit: the references do the same IEEE operations.
+
+Every test here runs twice, on the compiled path and on the Python path (the kernels' own
+code run by the interpreter), switched explicitly by the ``kernel_path`` fixture (conftest).
 """
 
 from __future__ import annotations
@@ -10,12 +13,14 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim_bridge.mining import kernels
+from sim_bridge.mining import codes, jit
+from sim_bridge.mining import world_kernels as WK
 from sim_bridge.mining.constants import MiningConfig
-from sim_bridge.mining.perception import HeadingTrig, cos_half_fov, perceive
+from sim_bridge.mining.perception import HeadingTrig, PairRoom, cos_half_fov, perceive
 from sim_bridge.mining.policies import AttackMined, RandomPolicy
 from sim_bridge.mining.rules import STATE_ARRAYS, WorldState, resolve_actions
 from sim_bridge.mining.world import MiningWorld, slice_frame
@@ -24,33 +29,42 @@ from swarm_agent.hardware import Action, ActuatorFrame, PerceptFlag
 
 F = PerceptFlag
 SEEDS = st.integers(0, 2**32 - 1)
+pytestmark = pytest.mark.usefixtures("kernel_path")  # every test on both paths (conftest)
+
+
+def test_the_path_is_the_one_asked_for(kernel_path):
+    from sim_bridge.mining import perception_kernels as PK
+
+    assert jit.compiled() is kernel_path
+    assert hasattr(PK.perceive, "py_func") is kernel_path
+    assert hasattr(WK._sq, "py_func") is kernel_path  # imported from rules_kernels: switched too
 
 
 def test_kernel_codes_mirror_the_enums():
-    assert [kernels.T_INFANTRY, kernels.T_SHIELD, kernels.T_EXCAVATOR, kernels.T_SPOTTER] == [
+    assert [codes.T_INFANTRY, codes.T_SHIELD, codes.T_EXCAVATOR, codes.T_SPOTTER] == [
         ObjType.INFANTRY,
         ObjType.SHIELD,
         ObjType.EXCAVATOR,
         ObjType.SPOTTER,
     ]
-    assert [kernels.T_SEEKER, kernels.T_ARCHER, kernels.T_ORE] == [
+    assert [codes.T_SEEKER, codes.T_ARCHER, codes.T_ORE] == [
         ObjType.SEEKER,
         ObjType.ARCHER,
         ObjType.ORE,
     ]
-    assert [kernels.A_NONE, kernels.A_ATTACK, kernels.A_SHIELD, kernels.A_ATTACH] == [
+    assert [codes.A_NONE, codes.A_ATTACK, codes.A_SHIELD, codes.A_ATTACH] == [
         Action.NONE,
         Action.ATTACK,
         Action.SHIELD,
         Action.ATTACH,
     ]
-    assert [kernels.A_MINE, kernels.A_DETACH] == [Action.MINE, Action.DETACH]
-    assert [kernels.F_MINED, kernels.F_ATTACHED, kernels.F_DISABLED] == [
+    assert [codes.A_MINE, codes.A_DETACH] == [Action.MINE, Action.DETACH]
+    assert [codes.F_MINED, codes.F_ATTACHED, codes.F_DISABLED] == [
         F.MINED,
         F.ATTACHED,
         F.DISABLED,
     ]
-    assert [kernels.F_SPOTTED, kernels.F_FRIEND] == [F.SPOTTED, F.FRIEND]
+    assert [codes.F_SPOTTED, codes.F_FRIEND] == [F.SPOTTED, F.FRIEND]
 
 
 # ---- perception ----------------------------------------------------------------------------
@@ -192,6 +206,38 @@ def assert_matches_reference(sc: Scene) -> None:
 @given(SEEDS)
 def test_perception_matches_all_pairs_reference(seed):
     assert_matches_reference(random_scene(seed))
+
+
+@settings(max_examples=30, deadline=None)
+@given(SEEDS)
+def test_pair_room_too_small_runs_again_with_room(seed):
+    """Pairs outgrowing the room are found again into bigger arrays: same observations, and
+    the room grows to hold them next time."""
+    sc = random_scene(seed)
+    want = sc.perceive()
+    room = PairRoom(0)
+    args = (
+        sc.pos,
+        sc.dep_pos,
+        np.cos(sc.heading),
+        np.sin(sc.heading),
+        sc.vrange,
+        cos_half_fov(sc.fov),
+        sc.n_mining,
+        sc.team,
+        sc.n_teams,
+        sc.type,
+        sc.disabled,
+        sc.dep_mined,
+        sc.attached,
+    )
+    for _ in range(2):  # the second call fits at once
+        spotted = np.zeros_like(want.spotted)
+        got = room.perceive(args, spotted)
+        for g, w in zip(got, (want.owner, want.obj, want.rel, want.dist, want.flags, want.type)):
+            assert np.array_equal(g, w) and g.dtype == w.dtype
+        assert np.array_equal(spotted, want.spotted)
+        assert room.room >= len(want.owner)
 
 
 def edge_scene(**changes) -> Scene:
@@ -434,37 +480,54 @@ def test_rules_random_situations_exercise_every_rule():
 @settings(max_examples=60, deadline=None)
 @given(SEEDS)
 def test_move_kernels_match_numpy(seed):
+    """Clamping, speeds and headings over a few ticks: rows that keep their request keep their
+    speed and heading from the last tick, and still equal numpy's values computed afresh."""
     rng = np.random.default_rng(seed)
     n = int(rng.integers(0, 30))
+    vmax = rng.choice([0.75, 1.0], n)
+    asked, out = np.full((n, 2), np.nan), np.full((n, 2), np.nan)
+    speed, along = np.zeros(n), np.zeros(n)
+    rows, turned = np.empty(n, np.int64), np.empty((n, 2))
     vel = rng.normal(0.0, 2.0, (n, 2))
-    vel[rng.random((n, 2)) < 0.1] = rng.choice([np.nan, np.inf, -np.inf])
-    vmax, disabled = rng.choice([0.75, 1.0], n), rng.random(n) < 0.3
-    clean = np.nan_to_num(vel, nan=0.0, posinf=0.0, neginf=0.0)
-    assert np.array_equal(kernels.sanitize(vel), clean)
-    out, speed = np.full((n, 2), np.nan), np.full(n, np.nan)
-    kernels.move_pre(clean, vmax, disabled, out, speed)
-    want_speed = np.hypot(clean[:, 0], clean[:, 1])
-    scale = np.where(want_speed > vmax, vmax / np.maximum(want_speed, 1e-300), 1.0)
-    want = clean * scale[:, None]
-    want[disabled] = 0.0
-    assert np.array_equal(speed, want_speed) and np.array_equal(out, want)
-    face = np.where(rng.random(n) < 0.5, np.nan, rng.uniform(-9.0, 9.0, n))
+    disabled = rng.random(n) < 0.3
     heading = rng.uniform(-np.pi, np.pi, n)
-    along = np.arctan2(out[:, 1], out[:, 0])
-    turn_to = np.where(np.isfinite(face), face, along)
-    turn = ~disabled & (np.isfinite(face) | (want_speed > 1e-9))
-    want_heading = np.where(turn, (turn_to + np.pi) % (2 * np.pi) - np.pi, heading)
-    pos, frozen = rng.uniform(0.0, 50.0, (n, 2)), rng.uniform(0.0, 50.0, (n, 2))
-    attached = np.where(rng.random(n) < 0.5, n, -1)
-    dep = np.array([[25.0, 25.0]])
-    want_pos = np.where(disabled[:, None], frozen, pos)
-    far = np.sum((want_pos - dep) ** 2, axis=1) > 144.0
-    want_attached = np.where(far, -1, attached)
-    p2, v2 = pos.copy(), out.copy()
-    kernels.move_post(p2, v2, heading, face, along, speed, disabled, frozen, attached, dep, 144.0)
-    assert np.array_equal(heading, want_heading) and np.array_equal(p2, want_pos)
-    assert np.array_equal(attached, want_attached)
-    assert not v2[disabled].any()
+    for _ in range(4):
+        new = rng.random(n) < 0.4  # the other rows ask for what they asked for last tick
+        vel[new] = rng.choice([0.0, -0.0, 0.5, 3.0], (int(new.sum()), 2)) * rng.normal(
+            0.0, 1.0, (int(new.sum()), 2)
+        )
+        vel[rng.random((n, 2)) < 0.1] = rng.choice([np.nan, np.inf, -np.inf])
+        disabled ^= rng.random(n) < 0.1
+        clean = np.nan_to_num(vel, nan=0.0, posinf=0.0, neginf=0.0)
+        assert np.array_equal(WK.sanitize(vel), clean)
+        before = out.copy()
+        k = WK.move_pre(clean, vmax, disabled, asked, out, speed, rows, turned)
+        want_speed = np.hypot(clean[:, 0], clean[:, 1])
+        scale = np.where(want_speed > vmax, vmax / np.maximum(want_speed, 1e-300), 1.0)
+        want = clean * scale[:, None]
+        want[disabled] = 0.0
+        assert np.array_equal(speed, want_speed) and np.array_equal(out, want)
+        assert np.array_equal(np.signbit(out), np.signbit(want))
+        changed = np.flatnonzero(
+            (out.view(np.int64) != before.view(np.int64)).any(axis=1)  # bitwise
+        )
+        assert np.array_equal(rows[:k], changed) and np.array_equal(turned[:k], out[changed])
+        WK.set_along(along, rows, np.arctan2(turned[:k, 1], turned[:k, 0]))
+        face = np.where(rng.random(n) < 0.5, np.nan, rng.uniform(-9.0, 9.0, n))
+        turn_to = np.where(np.isfinite(face), face, np.arctan2(out[:, 1], out[:, 0]))
+        turn = ~disabled & (np.isfinite(face) | (want_speed > 1e-9))
+        want_heading = np.where(turn, (turn_to + np.pi) % (2 * np.pi) - np.pi, heading)
+        pos, frozen = rng.uniform(0.0, 50.0, (n, 2)), rng.uniform(0.0, 50.0, (n, 2))
+        attached = np.where(rng.random(n) < 0.5, n, -1)
+        dep = np.array([[25.0, 25.0]])
+        want_pos = np.where(disabled[:, None], frozen, pos)
+        far = np.sum((want_pos - dep) ** 2, axis=1) > 144.0
+        want_attached = np.where(far, -1, attached)
+        p2, v2 = pos.copy(), out.copy()
+        WK.move_post(p2, v2, heading, face, along, speed, disabled, frozen, attached, dep, 144.0)
+        assert np.array_equal(heading, want_heading) and np.array_equal(p2, want_pos)
+        assert np.array_equal(attached, want_attached)
+        assert not v2[disabled].any()
 
 
 def nearest(frame, i, ok) -> int:
