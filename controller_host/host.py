@@ -178,6 +178,9 @@ class HostProcess:
         self._queryables: dict[str, Any] = {}
         self._asked: OrderedDict[str, float] = OrderedDict()  # token queries by id (_ask_token)
         self._ask_window = (0, 0)  # (second, token queries in it)
+        #: ids whose token sample arrived, as the zenoh thread sees them (see _heard_token)
+        self._heard: dict[str, None] = {}
+        self._heard_cap = config.max_pending + MAX_MEMBERS
 
     # -- setup -----------------------------------------------------------------------------
     def start(self) -> None:
@@ -226,7 +229,7 @@ class HostProcess:
         except KeyFormatError as exc:
             self.rejects.count("state", "invalid", f"{key}: {exc}")
             return
-        if not self.roster.is_live(aid):
+        if not self.roster.is_live(aid) and aid not in self._heard:
             self.rejects.count("state", "unknown_agent", f"{key}: no live token for {aid!r}")
             self._unknown.put(aid)  # the main loop may ask for its token (_ask_token)
             return
@@ -236,8 +239,19 @@ class HostProcess:
             self._wake.set()
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
-        self._alive.put((str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT))
+        key, put = str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT
+        self._heard_token(key, put)
+        self._alive.put((key, put))
         self._wake.set()
+
+    def _heard_token(self, key: str, put: bool) -> None:
+        # The roster applies tokens in the main loop; an agent's first states can arrive in
+        # between, and must not be taken for states of an id with no token (nor counted so).
+        aid = key.rsplit("/", 1)[-1]
+        if not put:
+            self._heard.pop(aid, None)
+        elif len(self._heard) < self._heard_cap:  # a token flood fills it: the roster decides
+            self._heard[aid] = None
 
     # -- main loop -------------------------------------------------------------------------
     def run(self, stop: threading.Event) -> None:
@@ -360,6 +374,7 @@ class HostProcess:
 
     def _on_token_reply(self, reply: zenoh.Reply) -> None:
         if reply.ok is not None:
+            self._heard_token(str(reply.ok.key_expr), True)
             self._alive.put((str(reply.ok.key_expr), True))
             self._wake.set()
 

@@ -39,6 +39,22 @@ def test_states_of_ids_without_a_live_token_cost_nothing_and_are_counted(tmp_pat
     assert host.rejects.counts()[("state", "unknown_agent")] == 4000
 
 
+def test_a_state_right_after_its_token_is_taken_before_the_loop_applies_the_token(
+    tmp_path: Path,
+) -> None:
+    host, _ = _host(tmp_path)
+    host._on_alive(_Sample("swarm/f/alive/infantry/newbie-0", b""))  # not applied yet
+    st = AgentState("newbie-0", "infantry", 1, 0.0)
+    host._on_state(_Sample("swarm/f/agent/newbie-0/state", st.to_wire()))
+    assert host.states.get("newbie-0") is not None  # decoded, kept for the roster
+    assert ("state", "unknown_agent") not in host.rejects.counts()  # a race is no attack
+    gone = _Sample("swarm/f/alive/infantry/newbie-0", b"")
+    gone.kind = zenoh.SampleKind.DELETE  # type: ignore[misc]
+    host._on_alive(gone)
+    host._on_state(_Sample("swarm/f/agent/newbie-0/state", st.to_wire()))
+    assert host.rejects.counts()[("state", "unknown_agent")] == 1  # once the token is gone
+
+
 def test_a_forged_state_does_not_move_the_hosts_command_seqs(tmp_path: Path) -> None:
     host, fs = _host(tmp_path)
     host.states.put("infantry-0", AgentState("infantry-0", "infantry", 1, 0.0, cmd_seq=MAX_SEQ))
