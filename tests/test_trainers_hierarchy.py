@@ -43,8 +43,9 @@ def test_formation_behaviors_agree_with_their_trainers_on_a_fresh_seed(lib: Libr
     assert keep.per_state["fix"][1] >= THRESHOLD and keep.switch_agree > 0.5
 
 
-def test_the_defense_formation_completes(tmp_path: Path) -> None:
-    res = run_configuration(map_name="small", teams=1, behavior="hierarchy", steps=2500, seed=5)
+@pytest.mark.parametrize("seed", [1, 4])
+def test_the_defense_formation_completes(seed: int) -> None:
+    res = run_configuration(map_name="small", teams=1, behavior="hierarchy", steps=2500, seed=seed)
     occ = res["occupancy"]
     assert share_of(occ, LEADER_ROLE, "DefendPost") > 0.05  # the leaders reach their posts
     assert share_of(occ, "Mining", "AlignDefensive") > 0.05

@@ -181,6 +181,23 @@ ESCORT = _guard_hfa(
 )
 
 
+#: How far from the excavator its shields stand. The atomic Shield's own 5 puts five shields
+#: on one spot beside it, and their jostling pushes the excavator off its deposit (reach 12);
+#: at 9 they still cover it (shield radius 15).
+COVER = 9.0
+COVER_HFA = HFA(
+    name="Cover",
+    agent_type="shield",
+    params=("T",),
+    states=(
+        _s("start"),
+        _s("cover", "Shield", {"target": param("T"), "threat": THREAT}, distance=COVER),
+    ),
+    features=(_f("near", "DistanceTo", CONT, {"target": param("T")}),),
+    doc="Stand between T (the excavator) and the nearest archer, COVER from T, shielding it.",
+)
+
+
 def _guard(state: str, f: np.ndarray) -> str | None:
     thr = f[0]
     if state == "start":
@@ -192,20 +209,42 @@ def _guard(state: str, f: np.ndarray) -> str | None:
     return None
 
 
-PROSPECT = HFA(
-    name="Prospect",
-    agent_type="excavator",
-    states=(
-        _s("start"),
-        _s("seek", "GoTo", {"target": SPOTTERS}),
+ORE_NEAR = 100.0  # the excavator goes for free ore closer than this
+ON_ORE = 2.0  # ... right onto it: attaching at the edge of reach, a nudge would detach it
+#: Ore closer than this to a wall leaves no room for the formation (leaders on a circle of
+#: radius 60, their supports up to 30 beyond): the leaders circling it press into the wall and
+#: the spreading never ends. The spotters and the excavator pass such ore by.
+ROOM = RADIUS + 30.0
+
+
+def _excavator_hfa(name: str, work: StateSpec, doc: str, seek: bool) -> HFA:
+    states = [_s("start")]
+    if seek:
+        states.append(_s("seek", "GoTo", {"target": SPOTTERS}))
+    states += [
+        _s("approach", "GoTo", {"target": FREE_ORE}),
         _s("attach", "Attach", {"target": FREE_ORE}),
-        _s("mine", "Mine"),
-    ),
-    features=(
-        _f("ore", "DistanceTo", CONT, {"target": FREE_ORE}),
-        _f("att", "Attached", CAT),
-    ),
-    doc="Follow the team's spotters until free ore is near, attach, mine until depleted.",
+        work,
+    ]
+    return HFA(
+        name=name,
+        agent_type="excavator",
+        states=tuple(states),
+        features=(
+            _f("ore", "DistanceTo", CONT, {"target": FREE_ORE}),
+            _f("att", "Attached", CAT),
+            _f("wall", "WallClearance", CONT, {"target": FREE_ORE}),
+        ),
+        doc=doc,
+    )
+
+
+PROSPECT = _excavator_hfa(
+    "Prospect",
+    _s("mine", "Mine"),
+    "Follow the team's spotters until free ore is near, go onto it, attach and mine it; "
+    "when knocked off it, go back onto it.",
+    seek=True,
 )
 
 
@@ -213,15 +252,17 @@ class _TakeOreAway:
     """The trainer removes the deposit the excavator is about to attach to, once, to show
     what to do when the ore is lost (it reappears elsewhere, as a depleted deposit does)."""
 
-    def __init__(self) -> None:
+    def __init__(self, state: str = "approach", wait: int = 3) -> None:
+        self.state = state
+        self.wait = wait
         self.done = False
         self.waited = 0
 
     def __call__(self, scene: Scene, s: object) -> None:
-        if self.done or getattr(s, "state", "") != "attach":
+        if self.done or getattr(s, "state", "") != self.state:
             return
         self.waited += 1
-        if self.waited < 3:
+        if self.waited < self.wait:
             return
         st = scene.world.state
         ex = st.pos[getattr(s, "agent", 0)]
@@ -232,36 +273,156 @@ class _TakeOreAway:
         self.done = True
 
 
-def _prospect(state: str, f: np.ndarray) -> str | None:
-    ore, att = f
-    if state == "start":
-        return "seek"
-    if state == "seek" and ore < 100.0:
-        return "attach"
-    if state == "attach" and att:
-        return "mine"
-    if state == "attach" and not att and ore > 100.0:  # the ore is gone: look again
-        return "seek"
-    if state == "mine" and not att:
-        return "seek"
-    return None
+class _ClearSight:
+    """Once, ``wait`` ticks into ``state``, every deposit within ``radius`` of the trainee moves
+    away (as mined-out deposits do), so the spotter is shown searching again."""
+
+    def __init__(self, state: str, wait: int, radius: float) -> None:
+        self.state, self.wait, self.radius = state, wait, radius
+        self.waited = 0
+        self.done = False
+
+    def __call__(self, scene: Scene, s: object) -> None:
+        if self.done or getattr(s, "state", "") != self.state:
+            return
+        self.waited += 1
+        if self.waited < self.wait:
+            return
+        from sim_bridge.mining.rules import _relocate
+
+        st = scene.world.state
+        me = st.pos[getattr(s, "agent", 0)]
+        for _ in range(20):  # a relocated deposit may land in sight again: move it again
+            near = np.flatnonzero(np.linalg.norm(st.dep_pos - me, axis=1) < self.radius)
+            if len(near) == 0:
+                break
+            for k in near:
+                _relocate(st, int(k))
+        self.done = True
+
+
+class _OreToWall:
+    """Once, ``wait`` ticks into ``state``, the deposit closest to the trainee moves to the
+    open grid cell nearest to it among those by a wall (the others near it move away), so the
+    lesson shows ore with no room for a formation around it (a third of the cells)."""
+
+    def __init__(self, state: str, wait: int) -> None:
+        self.state, self.wait = state, wait
+        self.waited = 0
+        self.done = False
+
+    def __call__(self, scene: Scene, s: object) -> None:
+        if self.done or getattr(s, "state", "") != self.state:
+            return
+        self.waited += 1
+        if self.waited < self.wait:
+            return
+        st = scene.world.state
+        me = st.pos[getattr(s, "agent", 0)]
+        size = scene.world.config.map_size
+        taken = np.zeros(len(st.grid), dtype=bool)
+        taken[st.dep_cell] = True
+        taken[st.spawn_cell] = True
+        clear = np.minimum(st.grid, size - st.grid).min(axis=1)
+        ok = np.flatnonzero(~taken & (clear < ROOM - 20.0))
+        if len(ok) == 0:
+            return
+        cell = int(ok[np.argmin(np.linalg.norm(st.grid[ok] - me, axis=1))])
+        k = int(np.argmin(np.linalg.norm(st.dep_pos - me, axis=1)))
+        st.dep_cell[k] = cell
+        st.dep_pos[k] = st.grid[cell]
+        st.attached[st.attached == k + st.n] = -1
+        from sim_bridge.mining.rules import _relocate
+
+        reach = float(np.linalg.norm(st.grid[cell] - me)) + 5.0
+        for _ in range(20):  # it must be the closest free ore the trainee sees
+            d = np.linalg.norm(st.dep_pos - me, axis=1)
+            near = [j for j in np.flatnonzero(d < reach) if j != k]
+            if not near:
+                break
+            for j in near:
+                _relocate(st, int(j))
+        self.done = True
+
+
+class _KnockOff:
+    """The trainer detaches the excavator from its deposit ``times`` times, each ``after``
+    ticks into a state: in a crowd its escort pushes it off, and this shows what to do then."""
+
+    def __init__(self, state: str, after: int = 30, times: int = 2) -> None:
+        self.state = state
+        self.after = after
+        self.times = times
+        self.held = 0
+
+    def __call__(self, scene: Scene, s: object) -> None:
+        if self.times <= 0:
+            return
+        self.held = self.held + 1 if getattr(s, "state", "") == self.state else 0
+        if self.held > self.after:
+            scene.world.state.attached[getattr(s, "agent", 0)] = -1
+            self.held = 0
+            self.times -= 1
+
+
+def _events(*events: Callable[[Scene, object], None]) -> Callable[[Scene, object], None]:
+    def run(scene: Scene, s: object) -> None:
+        for e in events:
+            e(scene, s)
+
+    return run
+
+
+def _excavator(work: str, seek: bool) -> Callable[[str, np.ndarray], str | None]:
+    lost = "seek" if seek else "approach"
+
+    def decide(state: str, f: np.ndarray) -> str | None:
+        ore, att, wall = f
+        good = ore < ORE_NEAR and wall > ROOM  # free ore near, with room around it
+        if state == "start":
+            if att:
+                return work
+            return "approach" if good or not seek else "seek"
+        if state == "seek" and good:
+            return "approach"
+        if state == "approach" and ore < ON_ORE:
+            return "attach"
+        if state == "approach" and seek and not good:  # the ore is gone: look again
+            return "seek"
+        if state == "attach" and att:
+            return work
+        if state == "attach" and ore > ORE_NEAR:
+            return lost
+        if state == work and not att:
+            return "approach" if good else lost
+        return None
+
+    return decide
+
+
+_prospect = _excavator("mine", seek=True)
 
 
 SEEK_ORE = HFA(
     name="SeekOre",
     agent_type="spotter",
     states=(_s("start"), _s("wander", "Wander"), _s("hold", "Follow", {"target": FREE_ORE})),
-    features=(_f("vis", "Visible", CAT, {"target": FREE_ORE}),),
-    doc="Search for free ore; stay by it so the team can find it.",
+    features=(
+        _f("vis", "Visible", CAT, {"target": FREE_ORE}),
+        _f("wall", "WallClearance", CONT, {"target": FREE_ORE}),
+    ),
+    doc="Search for free ore with room for a formation around it; stay by it so the team "
+    "can find it.",
 )
 
 
 def _seek(state: str, f: np.ndarray) -> str | None:
+    good = bool(f[0]) and f[1] > ROOM
     if state == "start":
-        return "wander"
-    if state == "wander" and f[0]:
+        return "hold" if good else "wander"
+    if state == "wander" and good:
         return "hold"
-    if state == "hold" and not f[0]:
+    if state == "hold" and not good:
         return "wander"
     return None
 
@@ -281,7 +442,7 @@ JOINTS = (
         "S_Protect",
         "Support",
         (0, "Escort", {}),
-        (1, "Shield", {"target": EXCAVATOR_FROM_SUPPORT, "threat": THREAT}),
+        (1, "Cover", {"T": EXCAVATOR_FROM_SUPPORT}),
         (2, "KeepBehind", {"target": LEADER, "threat": THREAT}),
         doc="Infantry escort the formation leader, shields cover the excavator, spotters spot.",
     ),
@@ -309,7 +470,7 @@ SUPPORT_LEADER = HFA(
         group_feature("inf_err", 0, "RadiusError", "max", bind={"target": LEADER}, radius=15.0),
         # shields cover the excavator (see docs/mining.md), so their circle is around it
         group_feature(
-            "sh_err", 1, "RadiusError", "max", bind={"target": EXCAVATOR_FROM_SUPPORT}, radius=5.0
+            "sh_err", 1, "RadiusError", "max", bind={"target": EXCAVATOR_FROM_SUPPORT}, radius=COVER
         ),
         group_feature("sp_err", 2, "RadiusError", "max", bind={"target": LEADER}, radius=30.0),
         composite_feature("DefenseAligned", ["inf_err", "sh_err", "sp_err"], "max"),
@@ -494,8 +655,10 @@ class _Team:
             self.scene.step()
 
 
-def _scene(lib: Library, seed: int, archers: int = 0) -> tuple[Scene, _Team]:
-    sc = Scene(lib, seed=seed, archers=archers)
+def _scene(
+    lib: Library, seed: int, archers: int = 0, map_size: float = 580.0
+) -> tuple[Scene, _Team]:
+    sc = Scene(lib, seed=seed, archers=archers, map_size=map_size)
     return sc, _Team(sc)
 
 
@@ -507,6 +670,18 @@ def _mining_scene(lib: Library, seed: int, archers: int) -> tuple[Scene, _Team]:
     for _ in range(3000):
         sc.step()
         if sc.world.sense().mining[t.row(t.excavator)]:
+            break
+    return sc, t
+
+
+def _holding_scene(lib: Library, seed: int, archers: int = 0) -> tuple[Scene, _Team]:
+    """A team whose excavator holds ore (Prospect found it and attached), not mining yet."""
+    sc, t = _scene(lib, seed, archers)
+    sc.command([t.excavator], "Prospect")
+    sc.command(t.scouts, "SeekOre")
+    for _ in range(3000):
+        sc.step()
+        if sc.world.sense().attached[t.row(t.excavator)] >= 0:
             break
     return sc, t
 
@@ -546,8 +721,13 @@ def hierarchy_lessons(lib: Library) -> list[Lesson]:
         sc.command(t.scouts, "SeekOre")
         return sc, sc.robots, t.row(t.excavator)
 
+    def shield_scene(seed: int) -> tuple[Scene, object, int]:
+        sc, t = _holding_scene(lib, seed)
+        return sc, sc.robots, t.row(t.support_agents[1][0])
+
     def scout_scene(seed: int) -> tuple[Scene, object, int]:
-        sc, t = _scene(lib, seed)
+        # odd seeds on the large map, where a spotter often starts with no free ore in sight
+        sc, t = _scene(lib, seed, map_size=1080.0 if seed % 2 else 580.0)
         return sc, sc.robots, t.row(t.scouts[0])
 
     def ctl_scene(ctype: str, prep: Callable[[Scene, _Team], None] | None = None, archers: int = 0):
@@ -594,10 +774,36 @@ def hierarchy_lessons(lib: Library) -> list[Lesson]:
         ),
         L(FIND_PEER, _find_peer, ring_scene, 2, 300, stop_on="done", correct_rounds=3),
         L(SPREAD_EVENLY, _spread, ring_scene, 2, 400, stop_on="done", correct_rounds=2),
-        L(SEEK_ORE, _seek, scout_scene, 1, 800, correct_ticks=400),
-        L(PROSPECT, _prospect, excavator_scene, 1, 2500, correct_ticks=1000, event=_TakeOreAway()),
+        L(
+            SEEK_ORE,
+            _seek,
+            scout_scene,
+            2,
+            800,
+            correct_ticks=300,
+            correct_rounds=8,
+            event=_events(_OreToWall("hold", 30), _ClearSight("hold", 200, 260.0)),
+        ),
+        L(
+            PROSPECT,
+            _prospect,
+            excavator_scene,
+            2,
+            2500,
+            correct_ticks=1000,
+            correct_rounds=2,
+            event=_events(_TakeOreAway(), _KnockOff("mine", 40, 2)),
+        ),
         L(DEFEND_POST, _guard, guard_scene("leader"), 1, 800, correct_ticks=400, correct_rounds=2),
         L(ESCORT, _guard, guard_scene("support"), 1, 800, correct_ticks=400, correct_rounds=4),
+        L(
+            COVER_HFA,
+            _start_only("cover"),
+            shield_scene,
+            1,
+            5,
+            bindings={"T": EXCAVATOR_FROM_SUPPORT},
+        ),
         # controllers, bottom-up
         L(SUPPORT_LEADER, _start_only("protect"), ctl_scene("Support"), 1, 5),
         *(L(h, _start_only("run"), ctl_scene("Defense"), 1, 5) for h in DEFENSE_HFAS),

@@ -202,6 +202,9 @@ def test_demos_check_passes_on_the_committed_mining_library(
     got = json.loads(capsys.readouterr().out)
     assert got["passed"] and len(got["behaviors"]) >= 20
     assert all(b["refit_ok"] and b["samples"] > 0 for b in got["behaviors"])
+    # every behavior keeps its demonstration, and reproduces it
+    for b in got["behaviors"]:
+        assert b["episodes"] >= 1 and b["agreement"] >= 0.95, b
 
 
 def test_agreement_skips_episodes_of_another_shape() -> None:
