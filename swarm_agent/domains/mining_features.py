@@ -88,19 +88,6 @@ def distance_to(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, Target
     return d if d is not None else _dist(ctx, idx, targets)[2]
 
 
-@MINING.feature("WallClearance", params=("target",))
-def wall_clearance(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
-    """Distance from the target to the nearest map wall (1e6 with no target or no known map
-    size): whether a formation has room around it."""
-    tv = _tv(targets, "target", len(idx))
-    out = np.full(len(idx), NO_TARGET_DISTANCE)
-    if ctx.world_size is None:
-        return out
-    size = np.asarray(ctx.world_size, dtype=np.float64)
-    gap = np.minimum(tv.pos, size - tv.pos).min(axis=1)
-    return np.where(tv.valid, np.maximum(gap, 0.0), out)
-
-
 @MINING.feature("BearingTo", kind=FeatureKind.TOROIDAL, params=("target",))
 def bearing_to(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
     """Angle of the target relative to the heading, [-pi, pi), + = left (-pi when none)."""

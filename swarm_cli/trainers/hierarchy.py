@@ -211,10 +211,6 @@ def _guard(state: str, f: np.ndarray) -> str | None:
 
 ORE_NEAR = 100.0  # the excavator goes for free ore closer than this
 ON_ORE = 2.0  # ... right onto it: attaching at the edge of reach, a nudge would detach it
-#: Ore closer than this to a wall leaves no room for the formation (leaders on a circle of
-#: radius 60, their supports up to 30 beyond): the leaders circling it press into the wall and
-#: the spreading never ends. The spotters and the excavator pass such ore by.
-ROOM = RADIUS + 30.0
 
 
 def _excavator_hfa(name: str, work: StateSpec, doc: str, seek: bool) -> HFA:
@@ -233,7 +229,6 @@ def _excavator_hfa(name: str, work: StateSpec, doc: str, seek: bool) -> HFA:
         features=(
             _f("ore", "DistanceTo", CONT, {"target": FREE_ORE}),
             _f("att", "Attached", CAT),
-            _f("wall", "WallClearance", CONT, {"target": FREE_ORE}),
         ),
         doc=doc,
     )
@@ -301,50 +296,6 @@ class _ClearSight:
         self.done = True
 
 
-class _OreToWall:
-    """Once, ``wait`` ticks into ``state``, the deposit closest to the trainee moves to the
-    open grid cell nearest to it among those by a wall (the others near it move away), so the
-    lesson shows ore with no room for a formation around it (a third of the cells)."""
-
-    def __init__(self, state: str, wait: int) -> None:
-        self.state, self.wait = state, wait
-        self.waited = 0
-        self.done = False
-
-    def __call__(self, scene: Scene, s: object) -> None:
-        if self.done or getattr(s, "state", "") != self.state:
-            return
-        self.waited += 1
-        if self.waited < self.wait:
-            return
-        st = scene.world.state
-        me = st.pos[getattr(s, "agent", 0)]
-        size = scene.world.config.map_size
-        taken = np.zeros(len(st.grid), dtype=bool)
-        taken[st.dep_cell] = True
-        taken[st.spawn_cell] = True
-        clear = np.minimum(st.grid, size - st.grid).min(axis=1)
-        ok = np.flatnonzero(~taken & (clear < ROOM - 20.0))
-        if len(ok) == 0:
-            return
-        cell = int(ok[np.argmin(np.linalg.norm(st.grid[ok] - me, axis=1))])
-        k = int(np.argmin(np.linalg.norm(st.dep_pos - me, axis=1)))
-        st.dep_cell[k] = cell
-        st.dep_pos[k] = st.grid[cell]
-        st.attached[st.attached == k + st.n] = -1
-        from sim_bridge.mining.rules import _relocate
-
-        reach = float(np.linalg.norm(st.grid[cell] - me)) + 5.0
-        for _ in range(20):  # it must be the closest free ore the trainee sees
-            d = np.linalg.norm(st.dep_pos - me, axis=1)
-            near = [j for j in np.flatnonzero(d < reach) if j != k]
-            if not near:
-                break
-            for j in near:
-                _relocate(st, int(j))
-        self.done = True
-
-
 class _KnockOff:
     """The trainer detaches the excavator from its deposit ``times`` times, each ``after``
     ticks into a state: in a crowd its escort pushes it off, and this shows what to do then."""
@@ -377,8 +328,8 @@ def _excavator(work: str, seek: bool) -> Callable[[str, np.ndarray], str | None]
     lost = "seek" if seek else "approach"
 
     def decide(state: str, f: np.ndarray) -> str | None:
-        ore, att, wall = f
-        good = ore < ORE_NEAR and wall > ROOM  # free ore near, with room around it
+        ore, att = f
+        good = ore < ORE_NEAR  # free ore near
         if state == "start":
             if att:
                 return work
@@ -407,17 +358,13 @@ SEEK_ORE = HFA(
     name="SeekOre",
     agent_type="spotter",
     states=(_s("start"), _s("wander", "Wander"), _s("hold", "Follow", {"target": FREE_ORE})),
-    features=(
-        _f("vis", "Visible", CAT, {"target": FREE_ORE}),
-        _f("wall", "WallClearance", CONT, {"target": FREE_ORE}),
-    ),
-    doc="Search for free ore with room for a formation around it; stay by it so the team "
-    "can find it.",
+    features=(_f("vis", "Visible", CAT, {"target": FREE_ORE}),),
+    doc="Search for free ore; stay by it so the team can find it.",
 )
 
 
 def _seek(state: str, f: np.ndarray) -> str | None:
-    good = bool(f[0]) and f[1] > ROOM
+    good = bool(f[0])
     if state == "start":
         return "hold" if good else "wander"
     if state == "wander" and good:
@@ -782,7 +729,7 @@ def hierarchy_lessons(lib: Library) -> list[Lesson]:
             800,
             correct_ticks=300,
             correct_rounds=8,
-            event=_events(_OreToWall("hold", 30), _ClearSight("hold", 200, 260.0)),
+            event=_ClearSight("hold", 60, 260.0),
         ),
         L(
             PROSPECT,
