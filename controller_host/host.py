@@ -56,6 +56,7 @@ from swarm_agent.wire.keys import (
     library_key,
     library_selector,
     parse_agent_key,
+    snapshot_key,
     train_op_selector,
 )
 from swarm_agent.wire.messages import (
@@ -66,6 +67,7 @@ from swarm_agent.wire.messages import (
     HostTick,
     LibraryEntry,
     Role,
+    Snapshot,
 )
 from swarm_agent.wire.session import (
     QOS_BULK,
@@ -115,6 +117,7 @@ class HostConfig:
     formation_grace: float = 5.0  # seconds after start before an unformable hierarchy warns
     stale_after: float = 1.0  # a member whose states stopped this long (others' did not) leaves
     max_pending: int = 1024  # liveliness tokens kept while waiting for their agent's first state
+    world: str | None = None  # a world whose snapshots training episodes keep (None: none)
 
     def __post_init__(self) -> None:
         if self.rate <= 0:
@@ -128,6 +131,8 @@ class HostConfig:
         if self.max_training_sessions < 1:
             n = self.max_training_sessions
             raise ValueError(f"max_training_sessions must be >= 1, got {n}")
+        if self.world is not None:
+            snapshot_key(self.world)  # a name that is not a key chunk: KeyFormatError (ValueError)
         if self.stale_after < 0 or self.max_pending < 1:
             raise ValueError(f"stale_after must be >= 0 s and max_pending >= 1, got "
                              f"{self.stale_after} and {self.max_pending}")  # fmt: skip
@@ -178,6 +183,8 @@ class HostProcess:
         self._queryables: dict[str, Any] = {}
         self._asked: OrderedDict[str, float] = OrderedDict()  # token queries by id (_ask_token)
         self._ask_window = (0, 0)  # (second, token queries in it)
+        #: the world's newest snapshot (HostConfig.world), for training episodes
+        self.world_snapshot: Snapshot | None = None
 
     # -- setup -----------------------------------------------------------------------------
     def start(self) -> None:
@@ -186,6 +193,9 @@ class HostProcess:
         self._decl.append(s.declare_subscriber(agent_key_selector(f, "state"), self._on_state))
         live = s.liveliness()
         self._decl.append(live.declare_subscriber(alive_selector(f), self._on_alive, history=True))
+        if self.cfg.world:
+            key = snapshot_key(self.cfg.world)
+            self._decl.append(s.declare_subscriber(key, self._on_world_snapshot))
         for name, key in (
             ("hierarchy", hierarchy_key(f)),
             ("library", library_selector(f)),
@@ -234,6 +244,12 @@ class HostProcess:
         if msg is not None:
             self.states.put(aid, msg)
             self._wake.set()
+
+    def _on_world_snapshot(self, sample: zenoh.Sample) -> None:
+        # only the newest matters: episodes keep one every EpisodeRecorder.snapshot_every
+        msg = decode_or_count(Snapshot, sample.payload, self.rejects, str(sample.key_expr))
+        if msg is not None:
+            self.world_snapshot = msg
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         self._alive.put((str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT))
@@ -595,6 +611,10 @@ def add_host_args(p: argparse.ArgumentParser) -> None:
         "--max-pending", type=int, default=1024, metavar="N",
         help="liveliness tokens kept while they wait for their agent's first state",
     )  # fmt: skip
+    p.add_argument(
+        "--world", default=None, metavar="NAME",
+        help="a world (sim/<NAME>/snapshot) whose snapshots live training episodes keep",
+    )  # fmt: skip
     add_zenoh_args(p, config_flag="--zenoh-config")
 
 
@@ -634,6 +654,7 @@ def config_from_args(args: argparse.Namespace) -> HostConfig:
         formation_grace=getattr(args, "formation_grace", 5.0),
         stale_after=getattr(args, "stale_after", 1.0),
         max_pending=getattr(args, "max_pending", 1024),
+        world=getattr(args, "world", None),
     )
 
 

@@ -377,6 +377,11 @@ class _CtrlSession:
 Session = AgentSession | _CtrlSession
 
 
+#: seconds between the world snapshots a live session's episode keeps, and how many at most
+EPISODE_SNAPSHOT_EVERY = 2.0
+EPISODE_MAX_SNAPSHOTS = 600
+
+
 class TrainingService:
     """The host's training sessions by id (driven from the host's main loop)."""
 
@@ -531,6 +536,10 @@ class TrainingService:
                     states=[x.name for x in h.states],
                     features=[f.label for f in h.features],
                     fleet=self.host.cfg.fleet,
+                    world=self.host.cfg.world,
+                    # a mining-1team snapshot is ~50 KB as JSON: at most ~30 MB an episode
+                    snapshot_every=EPISODE_SNAPSHOT_EVERY,
+                    max_snapshots=EPISODE_MAX_SNAPSHOTS,
                 )
                 return
             rec = self.episodes.get(sid)
@@ -785,7 +794,11 @@ class TrainingService:
                 st = updated.get(s.aid)
                 if st is not None:
                     s.on_state(st)
+        snap = self.host.world_snapshot
+        world = snap.to_map() if snap is not None and self.episodes else None
         for sid, rec in self.episodes.items():
+            if world is not None:
+                rec.snapshot(world)
             held = self.sessions.get(sid)
             if isinstance(held, AgentSession) and not held.released and held.aid in updated:
                 x = self._episode_x(held)

@@ -313,12 +313,19 @@ class EpisodeRecorder:
             self._stream_step *= 2
 
     def snapshot(self, snap: Mapping[str, Any], *, ts: float | None = None) -> None:
-        """A world snapshot (the Snapshot message's map), kept at most every snapshot_every s."""
+        """A world snapshot (the Snapshot message's map), kept at most every snapshot_every s.
+
+        The kept entry's ``ts`` is this recorder's clock, as for ops and stream rows; the
+        snapshot's own (simulated) ``ts`` is kept as ``sim_ts``.
+        """
         t = self.clock() if ts is None else float(ts)
         if t - self._last_snapshot < self.snapshot_every:
             return
         self._last_snapshot = t
-        self.episode.snapshots.append({"ts": t, **dict(snap)})
+        entry = dict(snap)
+        if "ts" in entry:  # the Snapshot's own ts is simulated time; "ts" here is the clock's
+            entry["sim_ts"] = entry.pop("ts")
+        self.episode.snapshots.append({"ts": t, **entry})
         if len(self.episode.snapshots) > self.max_snapshots:
             del self.episode.snapshots[::2]
             self.snapshot_every *= 2

@@ -187,7 +187,7 @@ def access_for(ident: Identity, fleet: str, world: str | None) -> Access:
         return Access(
             put=(f"{f}/agent/*/cmd", f"{f}/agent/*/role", f"{f}/hierarchy", f"{f}/tick",
                  f"{f}/library/**", f"{f}/controller/*/state", f"{f}/train/*/event"),
-            read=(f"{f}/**",),
+            read=(f"{f}/**", *((f"{w}/snapshot",) if w else ())),  # episodes keep the world
             query=(f"{f}/**",),
             serve=(f"{f}/hierarchy", f"{f}/library/**", f"{f}/controller/*/state",
                    f"{f}/host/**", f"{f}/train/*/op"),

@@ -157,6 +157,8 @@ def plan(
             "--clock", h.clock, "--debounce", str(h.debounce)]  # fmt: skip
     if h.root_behavior is not None:
         host += ["--root-behavior", h.root_behavior]
+    if spec.sim is not None and "--world" not in h.args:
+        host += ["--world", spec.world]  # live training episodes keep the world's snapshots
     out.append(
         ProcPlan("host", "host", (*host, *h.args, *_client(spec, endpoint, ZC, pki, "host")))
     )
@@ -167,7 +169,8 @@ def plan(
                "--clock", s.clock, "--rate", str(s.rate)]  # fmt: skip
         if console is not None and "--snapshot-every" not in s.args:
             sim += ["--snapshot-every", str(console.snapshot_every)]
-        elif record is not None and "--snapshot-every" not in s.args:
+        elif "--snapshot-every" not in s.args:
+            # recordings and the host's training episodes keep the world's snapshots
             sim += ["--snapshot-every", "5"]
         out.append(
             ProcPlan("sim", "sim", (*sim, *s.args, *_client(spec, endpoint, ZC, pki, "sim")))

@@ -51,6 +51,10 @@ def test_small_fleet_inline_hierarchy_is_written_for_the_host(
     host = plan(spec, "tcp/127.0.0.1:1", tmp_path)[1]
     path = host.cmd[host.cmd.index("--hierarchy") + 1]
     assert Path(path).exists() and "Squad" in Path(path).read_text()
+    # the host keeps the world's snapshots in its training episodes, and the sim publishes them
+    assert host.cmd[host.cmd.index("--world") + 1] == spec.world
+    sim = next(p for p in plan(spec, "tcp/127.0.0.1:1", tmp_path) if p.role == "sim")
+    assert int(sim.cmd[sim.cmd.index("--snapshot-every") + 1]) >= 1
 
 
 @pytest.mark.parametrize(

@@ -1,5 +1,6 @@
 """A lesson over the network is kept as an episode beside the library it saved to, and
-``swarm demos check`` replays it: the host's TrainingService hooks (ops, the robot's features)."""
+``swarm demos check`` replays it: the host's TrainingService hooks (ops, the robot's features,
+the world's snapshots)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from controller_host.trainer_client import TrainerClient, TrainerError
 from swarm_agent.episodes import history, load_episodes
 from swarm_agent.hfa import HFA, FeatureSpec, StateSpec
 from swarm_agent.targets import ground, param
+from swarm_agent.wire.keys import snapshot_key
 from swarm_agent.wire.session import open_session
 from swarm_cli.main import main
 from tests.integration.harness import SWARM, Procs, start_router, wait_until
@@ -53,15 +55,22 @@ def test_a_network_lesson_is_kept_as_an_episode_and_replays(tmp_path: Path) -> N
                 str(lib),
                 "--seed-library",
                 "demo",
+                "--world",
+                WORLD,
                 *cl,
             ],
             "host",
         )
-        sim = procs.spawn([*SWARM, "sim", "serve", "--world", WORLD, "--seed", "1", *cl], "sim")
+        sim = procs.spawn(
+            [*SWARM, "sim", "serve", "--world", WORLD, "--seed", "1", "--snapshot-every", "2", *cl],
+            "sim",
+        )
         host.wait_for_line("HOST_READY", 30)
         sim.wait_for_line("SIM_READY", 30)
         with open_session(router.options()) as s:
             assert wait_until(lambda: any(r.ok for r in s.get(f"sim/{WORLD}/info", timeout=2)), 30)
+            snaps: list[int] = []
+            sub = s.declare_subscriber(snapshot_key(WORLD), lambda _: snaps.append(1))
             agents = [
                 procs.spawn(
                     [
@@ -104,13 +113,22 @@ def test_a_network_lesson_is_kept_as_an_episode_and_replays(tmp_path: Path) -> N
             with pytest.raises(TrainerError):
                 lesson.switch("nowhere")  # refused: kept in the episode as not ok
             lesson.keep()
+            seen = len(snaps)  # the session lasts a few of the world's snapshots
+            assert wait_until(lambda: len(snaps) >= seen + 10, 20)
             saved = lesson.save()
             lesson.stop()
+            sub.undeclare()
     finally:
         procs.stop_all()
     (ep,) = load_episodes(lib, "Approach")
     assert ep.version == saved["version"] and ep.sha256 == saved["sha256"]
     assert ep.target == "infantry-0" and ep.target_type == "infantry" and ep.fleet == FLEET
+    assert ep.world == WORLD and ep.snapshots  # the world as it was during the lesson
+    for snap in ep.snapshots:
+        assert {"ts", "sim_ts", "tick", "ids", "x", "y"} <= set(snap)
+        assert "infantry-0" in snap["ids"] and len(snap["x"]) == len(snap["ids"])
+    assert [x["ts"] for x in ep.snapshots] == sorted(x["ts"] for x in ep.snapshots)
+    assert ep.started <= ep.snapshots[0]["ts"] <= ep.ended
     ops = [(o["op"], o["state"], o["next"]) for o in ep.ops if o["ok"]]
     assert ops[:2] == [("switch", "start", "go"), ("keep", "go", "go")] and ops[-1][0] == "save"
     refused = [o for o in ep.ops if not o["ok"]]  # kept, and never counted as decisions
