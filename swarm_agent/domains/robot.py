@@ -173,7 +173,13 @@ def closest_percept(
     by_percept = key is None
     kv = frame.p_dist if by_percept else np.asarray(key, dtype=np.float64)
     keep = np.asarray(keep, dtype=np.bool_)
-    return _K.closest_kept(pc.flat, pc.seg, keep, kv, by_percept, frame.p_id, pc.k)
+    sel = np.flatnonzero(keep)  # the kept entries, in order: seg stays ascending
+    flat = pc.flat[sel]
+    best = seg_argmin(pc.seg[sel], kv[flat] if by_percept else kv[sel], frame.p_id[flat], pc.k)
+    out = np.full(pc.k, -1, np.int64)
+    hit = best >= 0
+    out[hit] = flat[best[hit]]
+    return out
 
 
 def count_percepts(pc: Percepts, keep: np.ndarray) -> np.ndarray:

@@ -62,37 +62,6 @@ def seg_argmin(seg, key, tie, k):
 
 
 @kernel
-def closest_kept(flat, seg, keep, key, key_by_percept, p_id, k):
-    """``robot.closest_percept``: per agent of the batch the kept percept with the smallest
-    key (``key[flat]`` when ``key_by_percept``, else ``key`` per entry), ties to the smaller
-    id; -1 when none (or when a kept key of the agent is NaN)."""
-    out = np.full(k, -1, np.int64)
-    n = len(seg)
-    a = 0
-    while a < n:
-        s = seg[a]
-        b = _run_end(seg, a)
-        best = -1
-        bv = 0.0
-        nan = False
-        for i in range(a, b):
-            if not keep[i]:
-                continue
-            p = flat[i]
-            v = key[p] if key_by_percept else key[i]
-            if v != v:
-                nan = True
-                break
-            if best < 0 or v < bv or (v == bv and p_id[p] < p_id[best]):
-                best = p
-                bv = v
-        if not nan and best >= 0:
-            out[s] = best
-        a = b
-    return out
-
-
-@kernel
 def percept_targets(best, idx, pos, p_rel, p_id):
     """Target positions, ids and validity of chosen percepts (``best`` -1: no target)."""
     k = len(idx)
@@ -171,30 +140,21 @@ def select_nearest(ids, seg, pos, my_pos, farthest):
     (largest) distance from ``my_pos``, ties to the smaller id, none if a candidate's distance
     is NaN. ``seg`` ascending."""
     k = len(my_pos)
+    n = len(seg)
+    key = np.empty(n)
+    for i in range(n):
+        s = seg[i]
+        d = np.hypot(pos[i, 0] - my_pos[s, 0], pos[i, 1] - my_pos[s, 1])
+        key[i] = -d if farthest else d
+    best = seg_argmin(seg, key, ids, k)
     tpos = np.full((k, 2), np.nan)
     ident = np.full(k, -1, np.int64)
     valid = np.zeros(k, np.bool_)
-    n = len(seg)
-    a = 0
-    while a < n:
-        s = seg[a]
-        b = _run_end(seg, a)
-        best = -1
-        bv = 0.0
-        nan = False
-        for i in range(a, b):
-            d = np.hypot(pos[i, 0] - my_pos[s, 0], pos[i, 1] - my_pos[s, 1])
-            v = -d if farthest else d
-            if v != v:
-                nan = True
-                break
-            if best < 0 or v < bv or (v == bv and ids[i] < ids[best]):
-                best = i
-                bv = v
-        if best >= 0 and not nan:
-            tpos[s, 0] = pos[best, 0]
-            tpos[s, 1] = pos[best, 1]
-            ident[s] = ids[best]
+    for s in range(k):
+        b = best[s]
+        if b >= 0:
+            tpos[s, 0] = pos[b, 0]
+            tpos[s, 1] = pos[b, 1]
+            ident[s] = ids[b]
             valid[s] = True
-        a = b
     return tpos, ident, valid
