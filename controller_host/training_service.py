@@ -795,10 +795,12 @@ class TrainingService:
                 if st is not None:
                     s.on_state(st)
         snap = self.host.world_snapshot
-        world = snap.to_map() if snap is not None and self.episodes else None
-        for sid, rec in self.episodes.items():
-            if world is not None:
+        due = [r for r in self.episodes.values() if r.snapshot_due()]
+        if snap is not None and due:  # converted once, when an episode keeps it (not each poll)
+            world = snap.to_map()
+            for rec in due:
                 rec.snapshot(world)
+        for sid, rec in self.episodes.items():
             held = self.sessions.get(sid)
             if isinstance(held, AgentSession) and not held.released and held.aid in updated:
                 x = self._episode_x(held)

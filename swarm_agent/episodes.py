@@ -312,6 +312,11 @@ class EpisodeRecorder:
             del st[::2]
             self._stream_step *= 2
 
+    def snapshot_due(self, ts: float | None = None) -> bool:
+        """Whether :meth:`snapshot` would keep a snapshot now (or at ``ts``)."""
+        t = self.clock() if ts is None else float(ts)
+        return t - self._last_snapshot >= self.snapshot_every
+
     def snapshot(self, snap: Mapping[str, Any], *, ts: float | None = None) -> None:
         """A world snapshot (the Snapshot message's map), kept at most every snapshot_every s.
 
@@ -319,7 +324,7 @@ class EpisodeRecorder:
         snapshot's own (simulated) ``ts`` is kept as ``sim_ts``.
         """
         t = self.clock() if ts is None else float(ts)
-        if t - self._last_snapshot < self.snapshot_every:
+        if not self.snapshot_due(t):
             return
         self._last_snapshot = t
         entry = dict(snap)
