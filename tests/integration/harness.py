@@ -253,6 +253,24 @@ def procs(tmp_path: Path) -> Iterator[Procs]:
         p.stop_all()
 
 
+def start_sim_and_wanderers(
+    procs: Procs, router: RouterHandle, fleet: str, world: str, count: int
+) -> tuple[Proc, Proc, list[str]]:
+    """A 20 Hz sim and one agent process of ``count`` robots wandering on it, no watchdog
+    (nothing commands them): the target of the hostile-message tests. Returns (sim, agent,
+    robot ids)."""
+    z = ["--mode", "client", "--connect", router.endpoint]
+    sim = procs.spawn([*SWARM, "sim", "serve", "--world", world, "--rate", "20", *z], "sim")
+    sim.wait_for_line("SIM_READY", 30)
+    agent = procs.spawn(
+        [*SWARM, "agent", "--fleet", fleet, "--count", str(count), "--hardware", f"sim:{world}",
+         "--watchdog", "0", "--behavior", "Wander", *z],
+        "agent",
+    )  # fmt: skip
+    ids = agent.wait_for_line("AGENT_READY", 30).split("ids=", 1)[1].strip().split(",")
+    return sim, agent, ids
+
+
 @dataclass(frozen=True)
 class SecureProfile:
     """A fleet's TLS + per-identity ACL profile rendered for one test (``swarm certs``'s

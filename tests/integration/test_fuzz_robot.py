@@ -30,12 +30,12 @@ from swarm_agent.wire.messages import (
 from swarm_agent.wire.session import QOS_COMMAND, open_session
 
 from .harness import (  # noqa: F401 - fixtures are used by name
-    SWARM,
     Proc,
     Procs,
     RouterHandle,
     rejects_line,
     router,
+    start_sim_and_wanderers,
     wait_until,
 )
 
@@ -84,15 +84,7 @@ def test_agent_and_sim_survive_garbage_on_every_key(
     procs: Procs,
     router: RouterHandle,  # noqa: F811
 ) -> None:
-    z = ["--mode", "client", "--connect", router.endpoint]
-    sim = procs.spawn([*SWARM, "sim", "serve", "--world", WORLD, "--rate", "20", *z], "sim")
-    sim.wait_for_line("SIM_READY", 30)
-    agent = procs.spawn(
-        [*SWARM, "agent", "--fleet", FLEET, "--count", "2", "--hardware", f"sim:{WORLD}",
-         "--watchdog", "0", "--behavior", "Wander", *z],
-        "agent",
-    )  # fmt: skip
-    ids = agent.wait_for_line("AGENT_READY", 30).split("ids=", 1)[1].split(",")
+    sim, agent, ids = start_sim_and_wanderers(procs, router, FLEET, WORLD, 2)
     raw_state: dict[str, dict[str, object]] = {}
     clock_rejects: list[int] = []
     lock = threading.Lock()

@@ -23,6 +23,7 @@ from .harness import (  # noqa: F401 - fixtures are used by name
     RouterHandle,
     rejects_line,
     router,
+    start_sim_and_wanderers,
     wait_until,
 )
 
@@ -46,15 +47,7 @@ def test_sensors_with_huge_team_attached_or_tick_are_counted_not_fatal(
     procs: Procs,
     router: RouterHandle,  # noqa: F811
 ) -> None:
-    z = ["--mode", "client", "--connect", router.endpoint]
-    sim = procs.spawn([*SWARM, "sim", "serve", "--world", WORLD, "--rate", "20", *z], "sim")
-    sim.wait_for_line("SIM_READY", 30)
-    agent = procs.spawn(
-        [*SWARM, "agent", "--fleet", FLEET, "--count", "1", "--hardware", f"sim:{WORLD}",
-         "--watchdog", "0", "--behavior", "Wander", *z],
-        "agent",
-    )  # fmt: skip
-    rid = agent.wait_for_line("AGENT_READY", 30).split("ids=", 1)[1].strip()
+    sim, agent, (rid,) = start_sim_and_wanderers(procs, router, FLEET, WORLD, 1)
     last: dict[str, dict[str, object]] = {}
     lock = threading.Lock()
 
