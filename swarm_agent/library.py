@@ -8,6 +8,7 @@ crash never leaves a half-written behavior and a restarted host rebuilds from th
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import os
@@ -155,6 +156,16 @@ class Library:
 
     def __contains__(self, name: object) -> bool:
         return name in self._entries
+
+    def digest(self) -> str:
+        """sha256 over every stored version's name, number and document hash: two libraries
+        with the same digest hold the same behaviors (results made with one stand for the
+        other)."""
+        h = hashlib.sha256()
+        for name in self.names():
+            for e in self._entries[name]:
+                h.update(f"{e.name}\t{e.version}\t{e.sha256}\n".encode())
+        return h.hexdigest()
 
     # -- writing ------------------------------------------------------------------------------
     def put(self, item: HFA | Mapping[str, Any], *, kind: str | None = None) -> LibraryEntry:

@@ -29,7 +29,7 @@ import traceback
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from multiprocessing import get_context
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
@@ -60,6 +60,7 @@ __all__ = [
     "register",
     "run",
     "run_seed",
+    "with_library_digest",
     "write_outputs",
 ]
 
@@ -74,6 +75,8 @@ RESULTS_FORMAT = "hitab-swarm/fig5-results/1"
 MAP_NAMES = ("small", "large")
 TEAM_COUNTS = (1, 2, 4)
 BEHAVIORS = ("hierarchy", "baseline", "random")
+SCRIPTED = ("random",)
+"""Behaviors the world scripts itself: they run no library."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,6 +138,8 @@ class Task:
     steps: int
     sample_every: int
     library_dir: str | None = None
+    #: digest of the library the protocol runs (:meth:`Library.digest`), checked on resume
+    library: str | None = None
 
     def kwargs(self) -> dict[str, Any]:
         """Keyword arguments of the runner."""
@@ -170,11 +175,21 @@ class Protocol:
     seed: int
     profile: str
     library_dir: str | None = None
+    #: digest of the library at ``library_dir`` (set by :func:`with_library_digest`)
+    library: str | None = None
 
     def tasks(self) -> list[Task]:
         """Every run, run index major so partial results cover all configurations early."""
         return [
-            Task(c, i, run_seed(self.seed, i), self.steps, self.sample_every, self.library_dir)
+            Task(
+                c,
+                i,
+                run_seed(self.seed, i),
+                self.steps,
+                self.sample_every,
+                self.library_dir,
+                self.library,
+            )
             for i in range(self.runs)
             for c in self.configs
         ]
@@ -191,7 +206,26 @@ class Protocol:
             "seed_rule": "run i uses numpy SeedSequence([seed, i]).generate_state(1, uint32)[0]"
             " for every configuration (paired design)",
             "library_dir": self.library_dir,
+            "library": self.library,
         }
+
+
+def with_library_digest(protocol: Protocol) -> Protocol:
+    """``protocol`` knowing the digest of its library, so a resumed protocol refuses runs made
+    with another one; unchanged when it runs no learned behavior.
+
+    Raises:
+        ExperimentError: the library cannot be loaded.
+    """
+    if all(c.behavior in SCRIPTED for c in protocol.configs):
+        return protocol
+    from swarm_cli.mining_batch import load_library
+
+    try:
+        lib = load_library(protocol.library_dir)
+    except (OSError, ValueError) as e:
+        raise ExperimentError(f"cannot load the library: {e}") from e
+    return replace(protocol, library=lib.digest())
 
 
 def build_protocol(
@@ -285,6 +319,8 @@ def load_run(task: Task, out_dir: str | Path) -> dict[str, Any] | None:
     if not isinstance(rec, dict) or rec.get("format") != RUN_FORMAT:
         return None
     want = {"seed": task.seed, "steps": task.steps, "sample_every": task.sample_every}
+    if task.library is not None and rec.get("library") is not None:
+        want["library"] = task.library  # runs from before libraries were recorded pass
     got = {k: rec.get(k) for k in want}
     if got != want:
         raise ExperimentError(
@@ -788,6 +824,7 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
             seed=args.seed,
             library_dir=args.library,
         )
+        protocol = with_library_digest(protocol)
         out = Path(args.out or f"docs/results/fig5-{args.profile}")
         _check_runner_exists(args.runner)
         todo, done = pending(protocol, out)

@@ -263,7 +263,7 @@ def run_configuration(
             ticks.append(t)
             ore.append(float(world.state.ore_team.sum()))
     elapsed = time.perf_counter() - t0
-    extra = {} if occ is None else {"occupancy": occ.shares()}
+    extra = {} if occ is None else {"occupancy": occ.shares(), "library": lib.digest()}
     return {
         **world.score(),
         **extra,

@@ -193,6 +193,41 @@ def test_runs_of_another_protocol_in_the_directory_are_refused(tmp_path: Path) -
         ex.execute(_smoke(runs=1, steps=100), tmp_path, runner=fake_runner, progress=None)
 
 
+def _library_runner(digest: str):
+    def run(**kw: Any) -> dict[str, Any]:
+        return {**fake_runner(**kw), "library": digest}
+
+    return run
+
+
+def test_runs_made_with_another_library_are_refused(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    p = replace(_smoke(runs=1), library="a" * 64)
+    ex.execute(p, tmp_path, runner=_library_runner("a" * 64), progress=None)
+    assert ex.execute(p, tmp_path, runner=fake_runner, progress=None).skipped == 2
+    with pytest.raises(ex.ExperimentError, match="library"):
+        ex.execute(replace(p, library="b" * 64), tmp_path, runner=fake_runner, progress=None)
+
+
+def test_runs_from_before_libraries_were_recorded_are_taken(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    ex.execute(_smoke(runs=1), tmp_path, runner=fake_runner, progress=None)  # no "library"
+    p = replace(_smoke(runs=1), library="b" * 64)
+    assert ex.execute(p, tmp_path, runner=fake_runner, progress=None).skipped == 2
+
+
+def test_the_protocol_knows_its_librarys_digest() -> None:
+    from swarm_cli.mining_batch import DEFAULT_LIBRARY, load_library
+
+    p = ex.with_library_digest(_smoke())
+    assert p.library == load_library(DEFAULT_LIBRARY).digest()
+    assert all(t.library == p.library for t in p.tasks())
+    scripted = ex.build_protocol("smoke", maps=["small"], teams=[1], behaviors=["random"])
+    assert ex.with_library_digest(scripted).library is None
+
+
 def test_a_crashing_run_is_reported_and_the_others_finish(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

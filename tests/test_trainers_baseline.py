@@ -9,7 +9,12 @@ import pytest
 
 from swarm_agent.hardware import Action
 from swarm_agent.library import Library
-from swarm_cli.mining_batch import ARCHER_BEHAVIOR, BASELINE_BEHAVIORS, run_configuration
+from swarm_cli.mining_batch import (
+    ARCHER_BEHAVIOR,
+    BASELINE_BEHAVIORS,
+    load_library,
+    run_configuration,
+)
 from swarm_cli.trainers.baseline import (
     BASELINE_LESSONS,
     Stage,
@@ -212,3 +217,4 @@ def test_learned_baseline_team_mines_ore(trained) -> None:
     )
     assert res["ore"] > 0
     assert res["archers"] == 160
+    assert res["library"] == load_library(str(root)).digest()  # fig5 refuses other libraries' runs
