@@ -335,7 +335,9 @@ class HostOps:
                 )
             gs = c.groups[g.group]
             if gs.kind == "agent":
-                known = AGENT_REGISTRY.has_behavior(g.behavior) or lib.get_hfa(g.behavior)
+                known = (
+                    AGENT_REGISTRY.has_behavior(g.behavior) or lib.get_hfa(g.behavior) is not None
+                )
             else:
                 e = lib.entry(g.behavior)
                 known = e is not None and e.kind in ("hfa", "joint")

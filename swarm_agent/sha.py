@@ -12,6 +12,6 @@ try:  # CPython 3.11
     from _sha256 import sha256
 except ImportError:  # pragma: no cover - CPython 3.12+ / other interpreters
     try:
-        from _sha2 import sha256  # type: ignore[no-redef]
+        from _sha2 import sha256  # type: ignore[no-redef, unused-ignore]
     except ImportError:
-        from hashlib import sha256  # type: ignore[no-redef]
+        from hashlib import sha256  # type: ignore[no-redef, unused-ignore]

@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from swarm_agent import rng
-from swarm_agent.engine import Node, Runner
+from swarm_agent.engine import BehaviorSource, Node, Runner
 from swarm_agent.errors import TrainingError
 from swarm_agent.hfa import HFA, Sample
-from swarm_agent.learning import fit_knn, fit_tree
+from swarm_agent.learning import KnnModel, TreeModel, fit_knn, fit_tree
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.library import Library, LibraryEntry, atomic_write
 from swarm_agent.targets import TargetRef
@@ -37,7 +37,9 @@ KEEP = "keep"
 
 
 def drive_by_hand(
-    runner: Runner, rows: Sequence[int], decide: Callable[[str, np.ndarray], str | None]
+    runner: Runner,
+    rows: Sequence[int] | np.ndarray,
+    decide: Callable[[str, np.ndarray], str | None],
 ) -> None:
     """Switch each row's top-level HFA where ``decide(state, features)`` says, recording nothing.
 
@@ -74,6 +76,7 @@ def fit_hfa(hfa: HFA) -> HFA:
         x = np.array([s.x for s in ss], dtype=np.float64).reshape(len(ss), len(kinds))
         y = np.array([s.next for s in ss], dtype=np.int64)
         dflt = np.array([s.default for s in ss], dtype=bool)
+        m: KnnModel | TreeModel
         if hfa.learner == "knn":
             m = fit_knn(x, y, kinds=kinds, n_classes=n)
         else:
@@ -294,7 +297,7 @@ class TrainingSession:
 class _Overlay:
     """A runner's library view where its sessions' drafts shadow the real library."""
 
-    def __init__(self, base: object) -> None:
+    def __init__(self, base: BehaviorSource | None) -> None:
         self.base = base
         self.drafts: dict[str, HFA] = {}
         self.owners: dict[str, object] = {}

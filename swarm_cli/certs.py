@@ -40,7 +40,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -625,7 +625,7 @@ def _backend(name: str | None) -> _Crypto | _OpenSSL:
 
 
 def ensure_pki(root: Path, identities: Sequence[Identity], *,
-               router_hosts: dict[str, Sequence[str]] | None = None,
+               router_hosts: Mapping[str, Sequence[str]] | None = None,
                backend: str | None = None) -> list[str]:  # fmt: skip
     """Make the fleet CA and a certificate per identity under ``root`` unless present and not
     about to expire; returns the names made. Routers' certificates also serve TLS (SANs:

@@ -117,7 +117,8 @@ class Recorder:
         """Write the .npz (compressed)."""
         header = np.frombuffer(json.dumps(self.header).encode(), dtype=np.uint8)
         arrays = {k: np.stack(v) for k, v in self.frames.items()}
-        np.savez_compressed(Path(path), header=header, **self.static, **arrays)
+        payload: dict[str, Any] = {"header": header, **self.static, **arrays}
+        np.savez_compressed(Path(path), **payload)
 
 
 def load_recording(path: str | Path) -> Recording:

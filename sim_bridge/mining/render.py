@@ -43,12 +43,13 @@ def draw_frame(rec: Recording, i: int, ax: Axes, *, vision: bool = False) -> Non
     ax.set_facecolor("#f4f1ea")
     ax.tick_params(labelsize=7)
 
-    ax.scatter(*rec.spawn.T, marker="x", s=18, c="0.55", lw=0.8, zorder=1)
+    ax.scatter(rec.spawn[:, 0], rec.spawn[:, 1], marker="x", s=18, c="0.55", lw=0.8, zorder=1)
     ore = rec.dep_ore[i]
     full = float(cfg["deposit_ore"])
     dep_size = 30.0 + 250.0 * np.clip(ore / full, 0.0, 1.0)
-    edge = np.where(rec.dep_mined[i], "red", "saddlebrown")
-    ax.scatter(*rec.dep_pos[i].T, s=dep_size, c="gold", edgecolors=edge, lw=1.2, zorder=2)
+    edge = ["red" if m else "saddlebrown" for m in rec.dep_mined[i]]
+    dep = rec.dep_pos[i]
+    ax.scatter(dep[:, 0], dep[:, 1], s=dep_size, c="gold", edgecolors=edge, lw=1.2, zorder=2)
 
     pos, kind, team = rec.pos[i], rec.type, rec.team
     disabled = rec.disabled[i]
@@ -56,12 +57,12 @@ def draw_frame(rec: Recording, i: int, ax: Axes, *, vision: bool = False) -> Non
         ranges = np.array([s["vision_range"] for s in cfg["specs"]])
         rows = np.flatnonzero((kind != ObjType.ARCHER) & ~disabled)
         patches = [Circle(tuple(pos[r]), ranges[kind[r]]) for r in rows]
-        colors = [_TEAM_COLORS[team[r] % len(_TEAM_COLORS)] for r in rows]
+        rings = [_TEAM_COLORS[team[r] % len(_TEAM_COLORS)] for r in rows]
         ax.add_collection(
-            PatchCollection(patches, facecolors="none", edgecolors=colors, lw=0.4, alpha=0.35)
+            PatchCollection(patches, facecolors="none", edgecolors=rings, lw=0.4, alpha=0.35)
         )
     arch = kind == ObjType.ARCHER
-    ax.scatter(*pos[arch].T, marker="x", s=10, c="crimson", lw=0.7, zorder=3)
+    ax.scatter(pos[arch, 0], pos[arch, 1], marker="x", s=10, c="crimson", lw=0.7, zorder=3)
     for code, (marker, msize) in _MARKERS.items():
         rows = np.flatnonzero((kind == code) & ~arch)
         if len(rows) == 0:
@@ -69,7 +70,14 @@ def draw_frame(rec: Recording, i: int, ax: Axes, *, vision: bool = False) -> Non
         colors = np.array([_TEAM_COLORS[t % len(_TEAM_COLORS)] for t in team[rows]], dtype=object)
         colors[disabled[rows]] = "0.6"
         ax.scatter(
-            *pos[rows].T, marker=marker, s=msize, c=list(colors), edgecolors="k", lw=0.4, zorder=4
+            pos[rows, 0],
+            pos[rows, 1],
+            marker=marker,
+            s=msize,
+            c=list(colors),
+            edgecolors="k",
+            lw=0.4,
+            zorder=4,
         )
     total = float(rec.ore_team[i].sum())
     ax.set_title(f"tick {int(rec.ticks[i])}   ore {total:.0f}", fontsize=9)
