@@ -86,6 +86,9 @@ __all__ = ["HostConfig", "HostProcess", "host_stats_key", "register", "run"]
 
 log = logging.getLogger(__name__)
 
+#: queries each queryable holds for the main loop; past it the oldest is dropped and counted
+QUERY_BACKLOG = 1024
+
 #: what a loop step can raise on input that passed the decoders (see HostProcess._guarded)
 _LOOP_ERRORS = (EngineError, ValueError, ArithmeticError, TypeError, KeyError, IndexError,
                 RecursionError)  # fmt: skip
@@ -175,6 +178,9 @@ class HostProcess:
         self._pubs: dict[str, zenoh.Publisher] = {}
         self.counters = {"state_msgs": 0, "commands_sent": 0, "commands_held": 0, "queries": 0,
                          "rescales": 0, "loop_errors": 0}  # fmt: skip
+        #: queries waiting for the main loop, per queryable: bounded, the oldest dropped and
+        #: counted (``queries_dropped``) so a query flood never stalls zenoh's network thread
+        self._query_inbox: dict[str, FifoInbox[Any]] = {}
         self.training = TrainingService(self)
         self.ops = HostOps(self)
         #: per robot, the newest command a controller sent it (handed back after training)
@@ -209,8 +215,7 @@ class HostProcess:
             ("library_index", host_key(f, "library_index")),
             ("op", host_key(f, "op")),
         ):
-            # a ring: a query flood drops the oldest instead of stalling zenoh's network thread
-            self._queryables[name] = s.declare_queryable(key, zenoh.handlers.RingChannel(1024))
+            self._declare_queryable(name, key)
         for reply in live.get(alive_selector(f), timeout=2.0):
             if reply.ok is not None:
                 self._alive.put((str(reply.ok.key_expr), True))
@@ -218,6 +223,12 @@ class HostProcess:
         self._rescale(self.roster.settle_now())
         for e in self.library.entries():
             self._lib_out.append(e)
+
+    def _declare_queryable(self, name: str, key: str) -> None:
+        inbox: FifoInbox[Any] = FifoInbox(QUERY_BACKLOG)
+        self._query_inbox[name] = inbox
+        # a dropped query is finalized as it is let go: its querier gets no reply, at once
+        self._queryables[name] = self.session.declare_queryable(key, inbox.put)
 
     def close(self) -> None:
         """Undeclare everything this host declared (the session is closed by its owner)."""
@@ -512,16 +523,14 @@ class HostProcess:
             "training_sessions": self.training.active(),
             "training_expired": self.training.expired,
             **self.counters,
+            "queries_dropped": sum(q.dropped for q in self._query_inbox.values()),
         }
 
     # -- queries ---------------------------------------------------------------------------
     def _serve_queries(self) -> None:
         f = self.cfg.fleet
-        for name, q in self._queryables.items():
-            while True:
-                query = q.try_recv()
-                if query is None:
-                    break
+        for name, inbox in self._query_inbox.items():
+            for query in inbox.drain():
                 self.counters["queries"] += 1
                 try:
                     if name == "hierarchy":

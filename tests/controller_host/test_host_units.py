@@ -293,3 +293,50 @@ def test_the_seq_counter_never_leaves_the_wire_range() -> None:
         Command(seq, "Stop").to_wire()  # still sendable
     assert seqs.saturated == 2
     assert SeqCounter().base < MAX_SEQ // 4  # a microsecond clock: two centuries of headroom
+
+
+class _Query:
+    """A query the host answers: what it replies and whether it let it go."""
+
+    def __init__(self, key: str) -> None:
+        import zenoh
+
+        self.key_expr = zenoh.KeyExpr(key)
+        self.replies: list[str] = []
+        self.dropped = False
+
+    def reply(self, key: str, payload: bytes) -> None:
+        self.replies.append(key)
+
+    def drop(self) -> None:
+        self.dropped = True
+
+
+class _QuerySession:
+    def __init__(self) -> None:
+        self.handlers: dict[str, object] = {}
+
+    def declare_queryable(self, key: str, handler: object) -> object:
+        self.handlers[key] = handler
+        return object()
+
+
+def test_a_query_flood_drops_the_oldest_queries_and_counts_them(tmp_path) -> None:
+    from controller_host.demo_library import seed_library
+    from controller_host.host import QUERY_BACKLOG, HostConfig, HostProcess, host_stats_key
+
+    spec = squad_spec()
+    seed_library(tmp_path / "lib", spec)
+    fs = _QuerySession()
+    host = HostProcess(HostConfig("f", spec, tmp_path / "lib"), fs)  # type: ignore[arg-type]
+    key = host_stats_key("f")
+    host._declare_queryable("stats", key)
+    flood = [_Query(key) for _ in range(QUERY_BACKLOG + 300)]
+    for q in flood:
+        fs.handlers[key](q)  # type: ignore[operator]
+    host._serve_queries()
+    answered = [q for q in flood if q.replies]
+    assert answered == flood[300:]  # the newest ones, each answered once and let go
+    assert all(q.dropped and q.replies == [key] for q in answered)
+    st = host.stats()
+    assert st["queries"] == QUERY_BACKLOG and st["queries_dropped"] == 300
