@@ -53,9 +53,6 @@ def pace(states: int) -> HFA:
     )
 
 
-
-
-
 def run(tmp: Path, robots: int, rounds: int, per_proc: int) -> dict[str, list[float]]:
     port = free_tcp_port()
     lib = controller_library(tmp / "lib")

@@ -133,7 +133,6 @@ def _stats(s: object, fleet: str) -> dict:
     raise RuntimeError("host stats did not answer")
 
 
-
 def _workers(port: int, fleet: str, ids: list[tuple[str, str]], per: int, secs: float
              ) -> list[subprocess.Popen[str]]:  # fmt: skip
     out = []
