@@ -102,7 +102,7 @@ def main() -> int:
         )  # fmt: skip
         sim.wait_for_line("SIM_READY", 60)
         agents = {}
-        light = [sys.executable, "-m", "swarm_agent.agent_process"]  # imports the agent only
+        light = [sys.executable, "-m", "swarm_cli.agent_cmd"]  # imports the agent only
         runs = [
             ("1 robot", SWARM, ["agent", "--count", "1"]),
             ("1 robot -m", light, ["--skip", "1", "--count", "1"]),
@@ -137,7 +137,7 @@ def main() -> int:
             ticks[k] = json.loads(line[len("REJECTS ") :])["ticks"]
     finally:
         procs.stop_all()
-    print("'1 robot': swarm agent; '-m' and '100 robots': python -m swarm_agent.agent_process; "
+    print("'1 robot': swarm agent; '-m' and '100 robots': python -m swarm_cli.agent_cmd; "
           f"bytecode {'compiled at each start' if args.no_compile else 'precompiled'}")  # fmt: skip
     print(f"swarm agent RSS (median of {len(samples['sim'])} samples over {args.seconds:.0f} s, "
           f"sim at {args.rate:g} Hz, large map, 5 teams)")  # fmt: skip

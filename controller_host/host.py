@@ -18,7 +18,6 @@ printed on exit.
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import sys
@@ -33,13 +32,15 @@ import numpy as np
 import zenoh
 
 from controller_host.controllers import controller_library
-from controller_host.demo_library import root_behavior_for, seed_library
+from controller_host.demo_library import root_behavior_for
+from controller_host.demo_library import seed_library as seed_library_demo
 from controller_host.host_ops import HostOps
 from controller_host.net_subordinates import NetHierarchy
 from controller_host.roster import Roster
 from controller_host.spec import HierarchySpec, load_spec, spec_from_mapping
 from controller_host.training_service import TrainingService
 from swarm_agent.errors import EngineError
+from swarm_agent.plugins import DEFAULT_DOMAIN, PluginError, load_domain
 from swarm_agent.wire import AgentState, RejectCounter, decode_or_count
 from swarm_agent.wire.codec import packb
 from swarm_agent.wire.keys import (
@@ -76,13 +77,12 @@ from swarm_agent.wire.session import (
     QOS_TELEMETRY,
     FifoInbox,
     LatestMap,
-    add_zenoh_args,
+    ZenohOptions,
     install_signal_handlers,
     open_session,
-    options_from_args,
 )
 
-__all__ = ["HostConfig", "HostProcess", "host_stats_key", "register", "run"]
+__all__ = ["HostConfig", "HostProcess", "build_config", "host_stats_key", "run_host"]
 
 log = logging.getLogger(__name__)
 
@@ -118,6 +118,7 @@ class HostConfig:
     stale_after: float = 1.0  # a member whose states stopped this long (others' did not) leaves
     max_pending: int = 1024  # liveliness tokens kept while waiting for their agent's first state
     world: str | None = None  # a world whose snapshots training episodes keep (None: none)
+    domain: str = DEFAULT_DOMAIN  # the robots' domain plugin (what drafts are checked against)
 
     def __post_init__(self) -> None:
         if self.rate <= 0:
@@ -144,6 +145,10 @@ class HostProcess:
     def __init__(self, config: HostConfig, session: zenoh.Session) -> None:
         self.cfg = config
         self.session = session
+        #: the robots' domain: training drafts and joint behaviors are checked against its
+        #: vocabulary (PluginError naming the installed domains if unknown)
+        self.domain = load_domain(config.domain)
+        self.agent_registry = self.domain.registry
         self.rejects = RejectCounter()
         self.library = controller_library(config.library_dir)
         self.roster = Roster(
@@ -567,137 +572,56 @@ def _recommand_users(runner: Any, joint: str) -> None:
 
 
 # -- CLI ---------------------------------------------------------------------------------------
-EPILOG = """\
-examples:
-  swarm host --fleet mining --hierarchy deploy/hierarchies/mining.toml --library runs/lib \\
-      --seed-library demo --mode client --connect tcp/127.0.0.1:7447
-  swarm host --fleet f --hierarchy h.toml --library lib --root-behavior SquadControl \\
-      --clock lockstep --lockstep-timeout 2
-"""
-
-
-def add_host_args(p: argparse.ArgumentParser) -> None:
-    """The ``swarm host`` flags (shared with ``swarm up``'s command lines)."""
-    p.add_argument("--fleet", required=True, help="fleet name (the swarm/<fleet>/ namespace)")
-    p.add_argument(
-        "--hierarchy", required=True, metavar="SPEC", help="hierarchy spec (.toml, or .json)"
-    )
-    p.add_argument("--library", metavar="DIR", help="behavior library folder (created if absent)")
-    p.add_argument(
-        "--seed-library",
-        choices=("none", "demo"),
-        default="none",
-        help="fill an empty --library with the demo behaviors (controller_host.demo_library)",
-    )
-    p.add_argument(
-        "--root-behavior",
-        default=None,
-        metavar="NAME",
-        help="behavior of the top controller (default: the demo's for this hierarchy, if the "
-        "library has it)",
-    )
-    p.add_argument("--rate", type=float, default=10.0, help="controller ticks per second")
-    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime")
-    p.add_argument("--debounce", type=float, default=0.5, metavar="SEC", help="roster quiet time")
-    p.add_argument("--lockstep-timeout", type=float, default=1.0, metavar="SEC")
-    p.add_argument(
-        "--heartbeat", type=float, default=1.0, metavar="SEC", help="role re-publication period"
-    )
-    p.add_argument("--command-ttl", type=float, default=None, metavar="SEC", help="Command.ttl")
-    p.add_argument("--seed", type=int, default=0, help="controllers' random seed")
-    p.add_argument(
-        "--max-training-sessions", type=int, default=8, metavar="N",
-        help="training sessions open at once (a start past it is refused)",
-    )  # fmt: skip
-    p.add_argument(
-        "--training-idle-timeout", type=float, default=600.0, metavar="SEC",
-        help="stop a training session after this long without an op (its robot goes back to "
-        "its controller: a trainer that went away does not leave it in the draft)",
-    )  # fmt: skip
-    p.add_argument(
-        "--formation-grace", type=float, default=5.0, metavar="SEC",
-        help="seconds after start before an unformable hierarchy is a warning (agents connect)",
-    )  # fmt: skip
-    p.add_argument(
-        "--stale-after", type=float, default=1.0, metavar="SEC",
-        help="drop an agent whose states stopped this long while others' keep coming (0: off)",
-    )  # fmt: skip
-    p.add_argument(
-        "--max-pending", type=int, default=1024, metavar="N",
-        help="liveliness tokens kept while they wait for their agent's first state",
-    )  # fmt: skip
-    p.add_argument(
-        "--world", default=None, metavar="NAME",
-        help="a world (sim/<NAME>/snapshot) whose snapshots live training episodes keep",
-    )  # fmt: skip
-    add_zenoh_args(p, config_flag="--zenoh-config")
-
-
-def config_from_args(args: argparse.Namespace) -> HostConfig:
-    """Validate the flags into a :class:`HostConfig` (seeding the library if asked)."""
-    path = Path(args.hierarchy)
+def build_config(
+    *,
+    fleet: str,
+    hierarchy: str | Path,
+    library: str | Path | None = None,
+    seed_library: str = "none",
+    root_behavior: str | None = None,
+    **options: Any,
+) -> HostConfig:
+    """A :class:`HostConfig` from a hierarchy spec file (.toml, or .json) and a library folder,
+    seeding the library with the demo behaviors if ``seed_library == "demo"`` and choosing the
+    demo's root behavior when ``root_behavior`` is None and the library has it. ``options``:
+    the other HostConfig fields. Raises OSError / ValueError naming the problem."""
+    path = Path(hierarchy)
     if path.suffix == ".json":
         spec = spec_from_mapping(json.loads(path.read_text("utf-8")))
     else:
         spec = load_spec(path)
-    lib = Path(args.library) if args.library else None
-    if args.seed_library == "demo":
+    lib = Path(library) if library else None
+    if seed_library not in ("none", "demo"):
+        raise ValueError(f"seed_library must be 'none' or 'demo', got {seed_library!r}")
+    if seed_library == "demo":
         if lib is None:
             raise ValueError("--seed-library demo needs --library DIR")
-        if seed_library(lib, spec):
+        if seed_library_demo(lib, spec):
             log.warning("seeded %s with the demo library", lib)
-    root = args.root_behavior
+    root = root_behavior
     if root is None:
         root = root_behavior_for(spec)
         if root and not (lib and any(lib.glob(f"{root}.v*.json"))):
             root = ""
-    return HostConfig(
-        fleet=args.fleet,
-        spec=spec,
-        library_dir=lib,
-        root_behavior=root,
-        rate=args.rate,
-        clock=args.clock,
-        debounce=args.debounce,
-        lockstep_timeout=args.lockstep_timeout,
-        heartbeat=args.heartbeat,
-        seed=args.seed,
-        command_ttl=args.command_ttl,
-        journal_dir=None,
-        max_training_sessions=getattr(args, "max_training_sessions", 8),
-        training_idle_timeout=getattr(args, "training_idle_timeout", 600.0),
-        formation_grace=getattr(args, "formation_grace", 5.0),
-        stale_after=getattr(args, "stale_after", 1.0),
-        max_pending=getattr(args, "max_pending", 1024),
-        world=getattr(args, "world", None),
-    )
+    return HostConfig(fleet=fleet, spec=spec, library_dir=lib, root_behavior=root, **options)
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``host`` subcommand."""
-    p = subparsers.add_parser(
-        "host",
-        help="run the controller host (roster, scaler, controllers, library, training)",
-        description=__doc__.split("\n\n")[0],
-        epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    add_host_args(p)
-    p.set_defaults(func=run)
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run the host until SIGINT/SIGTERM; exit 0 after a clean close."""
+def run_host(cfg: HostConfig, zenoh_options: ZenohOptions, stop: threading.Event | None = None
+             ) -> int:  # fmt: skip
+    """Run the host until ``stop`` (default: SIGINT/SIGTERM); exit 0 after a clean close, 1 if
+    zenoh failed, 2 for an unknown domain."""
+    if stop is None:
+        stop = threading.Event()
+        restore = install_signal_handlers(stop)
+    else:
+        restore = lambda: None  # noqa: E731
     try:
-        cfg = config_from_args(args)
-    except (OSError, ValueError) as exc:
-        print(f"swarm host: {exc}", file=sys.stderr)
-        return 2
-    stop = threading.Event()
-    restore = install_signal_handlers(stop)
-    try:
-        with open_session(options_from_args(args)) as session:
-            host = HostProcess(cfg, session)
+        with open_session(zenoh_options) as session:
+            try:
+                host = HostProcess(cfg, session)
+            except PluginError as exc:
+                print(f"swarm host: {exc}", file=sys.stderr)
+                return 2
             try:
                 host.start()
                 print(

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 import zenoh
 
 from controller_host.controllers import AGGREGATORS, CONTROLLER_BASE, JointBehavior
-from controller_host.training_service import AGENT_REGISTRY, TrainOpError, check_draft
+from controller_host.training_service import TrainOpError, check_draft
 from swarm_agent.errors import EngineError
 from swarm_agent.hfa import BUILTIN_FEATURES
 from swarm_agent.registry import Registry
@@ -72,7 +72,7 @@ def _features(reg: Registry, scope: str) -> list[dict[str, Any]]:
 
 def vocabulary(host: HostProcess) -> dict[str, Any]:
     """The vocabulary document (TRAINER_API.md, "Vocabulary")."""
-    reg = AGENT_REGISTRY
+    reg = host.agent_registry
     behaviors = []
     for name in sorted(reg.behavior_names()):
         b = reg.get_behavior(name)
@@ -335,7 +335,7 @@ class HostOps:
                 )
             gs = c.groups[g.group]
             if gs.kind == "agent":
-                known = AGENT_REGISTRY.has_behavior(g.behavior) or lib.get_hfa(g.behavior)
+                known = self.host.agent_registry.has_behavior(g.behavior) or lib.get_hfa(g.behavior)
             else:
                 e = lib.entry(g.behavior)
                 known = e is not None and e.kind in ("hfa", "joint")
@@ -344,7 +344,7 @@ class HostOps:
             unknown = [
                 t.name
                 for _, t in g.bind
-                if t.kind == "ground" and t.name not in AGENT_REGISTRY.target_names()
+                if t.kind == "ground" and t.name not in self.host.agent_registry.target_names()
             ]
             if gs.kind == "agent" and unknown:
                 raise TrainOpError(f"group {g.group}: unknown ground target(s) {unknown}")

@@ -79,7 +79,8 @@ __all__ = ["AGENT_REGISTRY", "AgentSession", "TrainOpError", "TrainingService", 
 
 log = logging.getLogger(__name__)
 
-#: The robots' domain (what ``swarm agent`` runs): drafts for robots are checked against it.
+#: The default domain's vocabulary (mining), for code that has no host at hand; a host checks
+#: drafts against its own domain's (``HostProcess.agent_registry``, ``swarm host --domain``).
 AGENT_REGISTRY: Registry = MINING
 
 
@@ -603,7 +604,7 @@ class TrainingService:
                 check_draft(
                     h,
                     {p: TargetRef("param", name=p) for p in h.params},
-                    AGENT_REGISTRY,
+                    self.host.agent_registry,
                     self.host.library,
                 )
             entry = self.host.library.put(h)
@@ -711,7 +712,7 @@ class TrainingService:
                     f"{hfa.name} is for {hfa.agent_type}, {target} is a "
                     f"{self.host.roster.live[target]}"
                 )
-            check_draft(hfa, binds, AGENT_REGISTRY, self.host.library)
+            check_draft(hfa, binds, self.host.agent_registry, self.host.library)
             s = AgentSession(self, sid, target, hfa, binds, journal)
             self.sessions[sid] = s  # owned before the first command, so the controller is held
             s.begin()  # its features arrive with its next states; switch reads them

@@ -18,10 +18,11 @@ from swarm_agent.context import BatchContext
 from swarm_agent.domains.robot import select_among
 from swarm_agent.hier_targets import IdHierResolver
 from swarm_agent.learning.model import FeatureKind
+from swarm_agent.plugins import Domain
 from swarm_agent.registry import Registry
 from swarm_agent.targets import TargetValues
 
-__all__ = ["FORAGE", "ForageConfig", "ForageWorld"]
+__all__ = ["DOMAIN", "FORAGE", "ForageConfig", "ForageWorld"]
 
 FORAGE = Registry("forage")
 
@@ -230,3 +231,16 @@ def _sees(ctx: ForageWorld, idx: np.ndarray, targets: Mapping[str, TargetValues]
 def _marked(ctx: ForageWorld, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> np.ndarray:
     """How many food items are marked now (team knowledge)."""
     return np.full(len(idx), float(ctx.marked.sum()))
+
+
+#: The forage domain as a plugin (entry point ``forage`` of ``hitab_swarm.domains``). Its
+#: behaviors run inside :class:`ForageWorld` (a batch world), not on robots' sensor frames.
+DOMAIN = Domain(
+    name="forage",
+    registry=FORAGE,
+    percepts=("forager", "scout", "food", "home"),
+    actions=("none", "pick_up", "drop", "mark"),
+    agent_types=("forager", "scout"),
+    context="world",
+    doc="the smallest HiTAB world: foragers carry food home, scouts mark it (swarm demo forage)",
+)

@@ -27,13 +27,13 @@ message carries the running reject total as ``x_rejects``.
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import math
 import sys
 import threading
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -54,22 +54,21 @@ from swarm_agent.wire.session import (
     QOS_LOCKSTEP,
     QOS_TELEMETRY,
     FifoInbox,
-    add_zenoh_args,
+    ZenohOptions,
     install_signal_handlers,
     open_session,
-    options_from_args,
 )
 
 __all__ = [
     "MAX_PERCEPTS",
+    "ServeConfig",
     "SimServer",
     "archer_seed",
     "build_world",
-    "register_serve",
     "robot_attributes",
     "robot_wire_ids",
-    "run",
     "sensors_payloads",
+    "serve",
 ]
 
 log = logging.getLogger(__name__)
@@ -78,18 +77,6 @@ MAX_PERCEPTS = 512  # Sensors.perception cap of the wire contract
 STALE_TICKS = 3  # realtime: an actuation older than this many ticks is ignored
 RESEND_S = 0.5  # lockstep: re-send Sensors(t) to silent robots this often
 _TYPE_NAMES = [t.name.lower() for t in ObjType]
-
-EPILOG = """\
-examples:
-  swarm router --listen tcp/127.0.0.1:7447 &
-  swarm sim serve --world w1 --map small --teams 1 --clock realtime --rate 10 \\
-      --mode client --connect tcp/127.0.0.1:7447
-  swarm agent --fleet f1 --count 21 --hardware sim:w1 --mode client --connect tcp/127.0.0.1:7447
-
-  # lockstep, deterministic: wait for all robots, 300 ticks, write the trajectory
-  swarm sim serve --world w1 --clock lockstep --wait-robots -1 --steps 300 --trace run.npz
-"""
-
 
 def archer_seed(seed: int) -> int:
     """The archers' policy seed for a world seed (as ``swarm sim run`` derives it)."""
@@ -499,85 +486,73 @@ class SimServer:
 
 
 # ---------------------------------------------------------------------------------------------
-# CLI
+# the process (swarm_cli.sim_cmd parses ``swarm sim serve``'s flags into a ServeConfig)
 
 
-def register_serve(sim_subparsers: Any) -> None:
-    """Add ``serve`` under the ``swarm sim`` subparsers."""
-    p = sim_subparsers.add_parser(
-        "serve",
-        help="run the mining world as networked robot hardware (Zenoh)",
-        description=__doc__.split("\n\n")[0],
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=EPILOG,
-    )
-    p.add_argument("--world", default="w1", help="world name: the sim/<world> namespace")
-    p.add_argument("--map", choices=("small", "large"), default="small", help="580 or 1080 map")
-    p.add_argument("--teams", type=int, default=1, help="mining teams (>= 1)")
-    p.add_argument(
-        "--allocation", choices=("hierarchy", "baseline"), default="hierarchy", help="Table 1"
-    )
-    p.add_argument("--seed", type=int, default=0, help="world seed (archers' seed derives)")
-    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime")
-    p.add_argument("--rate", type=float, default=10.0, help="ticks per second (and Clock dt)")
-    p.add_argument(
-        "--lockstep-timeout", type=float, default=5.0, metavar="SEC", help="per-tick wait"
-    )
-    p.add_argument(
-        "--wait-robots",
-        type=int,
-        default=0,
-        metavar="N",
-        help="lockstep: hold tick 0 until N robots answered (-1: all)",
-    )
-    p.add_argument("--start-timeout", type=float, default=60.0, metavar="SEC")
-    p.add_argument(
-        "--snapshot-every", type=int, default=0, metavar="K", help="publish a Snapshot (0: off)"
-    )
-    p.add_argument("--steps", type=int, default=0, help="stop after this many ticks (0: never)")
-    p.add_argument("--trace", metavar="FILE.npz", help="write positions per tick at exit")
-    add_zenoh_args(p, config_flag="--zenoh-config")
-    p.set_defaults(func=run)
+@dataclass(frozen=True, slots=True)
+class ServeConfig:
+    """Everything ``swarm sim serve`` needs."""
+
+    world: str = "w1"  # world name: the sim/<world> namespace
+    map: str = "small"  # "small" (580) or "large" (1080)
+    teams: int = 1  # mining teams (>= 1)
+    allocation: str = "hierarchy"  # Table 1 column
+    seed: int = 0  # world seed (the archers' seed derives)
+    lockstep: bool = False  # wait for every robot's Actuate each tick
+    rate: float = 10.0  # ticks per second (and Clock dt)
+    lockstep_timeout: float = 5.0  # per-tick wait
+    wait_robots: int = 0  # lockstep: hold tick 0 until N robots answered (-1: all)
+    start_timeout: float = 60.0
+    snapshot_every: int = 0  # publish a Snapshot every K ticks (0: off)
+    steps: int = 0  # stop after this many ticks (0: never)
+    trace: str | None = None  # write positions per tick at exit (.npz)
+    zenoh: ZenohOptions = field(default_factory=ZenohOptions)
+
+    def __post_init__(self) -> None:
+        if self.rate <= 0 or not math.isfinite(self.rate) or self.lockstep_timeout <= 0:
+            raise ValueError("--rate and --lockstep-timeout must be > 0")
+        keys.validate_name(self.world, "world name")
 
 
-def run(args: argparse.Namespace) -> int:
-    """``swarm sim serve``."""
-    if args.rate <= 0 or not math.isfinite(args.rate) or args.lockstep_timeout <= 0:
-        print("error: --rate and --lockstep-timeout must be > 0", file=sys.stderr)
-        return 2
+def serve(cfg: ServeConfig, stop: threading.Event | None = None) -> int:
+    """Run the world as networked robot hardware until ``stop`` (default: SIGINT/SIGTERM) or
+    ``steps``; the exit status (0 ok, 1 zenoh failed, 2 bad configuration)."""
     try:
-        world = build_world(args.map, args.teams, args.allocation, args.seed)
-        keys.validate_name(args.world, "world name")
+        world = build_world(cfg.map, cfg.teams, cfg.allocation, cfg.seed)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    stop = threading.Event()
-    restore = install_signal_handlers(stop)
+    if stop is None:
+        stop = threading.Event()
+        restore = install_signal_handlers(stop)
+    else:
+        restore = lambda: None  # noqa: E731
     server: SimServer | None = None
     try:
-        with open_session(options_from_args(args)) as session:
+        with open_session(cfg.zenoh) as session:
             server = SimServer(
                 session,
-                args.world,
+                cfg.world,
                 world,
-                lockstep=args.clock == "lockstep",
-                rate=args.rate,
-                seed=args.seed,
-                lockstep_timeout=args.lockstep_timeout,
-                start_timeout=args.start_timeout,
-                wait_robots=args.wait_robots,
-                snapshot_every=args.snapshot_every,
-                trace=args.trace,
+                lockstep=cfg.lockstep,
+                rate=cfg.rate,
+                seed=cfg.seed,
+                lockstep_timeout=cfg.lockstep_timeout,
+                start_timeout=cfg.start_timeout,
+                wait_robots=cfg.wait_robots,
+                snapshot_every=cfg.snapshot_every,
+                trace=cfg.trace,
             )
             world.sense()  # first call may JIT-compile kernels: before agents are told to come
+            clock = "lockstep" if cfg.lockstep else "realtime"
             print(
-                f"SIM_READY world={args.world} robots={server.m} archers={server.n - server.m} "
-                f"clock={args.clock}",
+                f"SIM_READY world={cfg.world} robots={server.m} archers={server.n - server.m} "
+                f"clock={clock}",
                 flush=True,
             )
             try:
-                server.run(stop, args.steps)
-                if args.steps > 0 and server.stats["ticks"] >= args.steps:
+                server.run(stop, cfg.steps)
+                if cfg.steps > 0 and server.stats["ticks"] >= cfg.steps:
                     print(f"SIM_DONE ticks={server.stats['ticks']}", flush=True)
             finally:
                 server.close()

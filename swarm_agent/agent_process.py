@@ -2,7 +2,8 @@
 
 Each tick (docs/protocol.md, DESIGN.md §3):
 
-1. read a SensorFrame from the hardware (``sim:<world>`` or a ``module:Class`` driver);
+1. read a SensorFrame from the hardware (a driver plugin such as ``sim:<world>``, or a
+   ``module:Class`` driver), whose codes mean what the ``--domain`` plugin says;
 2. ``runtime.observe(frame)``, then publish one ``AgentState`` per robot (stack, flags,
    the features its controller needs, pose, ``cmd_seq``, status);
 3. lockstep, robots with a role: wait for ``HostTick(t)`` and for every command the host says
@@ -27,28 +28,28 @@ exit.
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import math
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from swarm_agent.agent_io import AgentLink, bindings_from_wire
-from swarm_agent.domains.mining import MINING
 from swarm_agent.drivers import DriverError, DriverOptions, load_driver
 from swarm_agent.errors import EngineError, RegistryError
 from swarm_agent.exports import exports_for, feature_key
-from swarm_agent.hardware import SensorFrame
+from swarm_agent.hardware import Hardware, SensorFrame
 from swarm_agent.hfa import FeatureSpec
 from swarm_agent.hierarchy_path import HierarchyError, HierarchyView, resolve_all
 from swarm_agent.library import Library, LibraryError
 from swarm_agent.library import LibraryEntry as StoredEntry
+from swarm_agent.plugins import DEFAULT_DOMAIN, Domain, PluginError, load_domain
 from swarm_agent.robot_runtime import RobotRuntime
 from swarm_agent.wire import keys
 from swarm_agent.wire.codec import PROTOCOL_VERSION, RejectCounter, packb
@@ -60,12 +61,14 @@ from swarm_agent.wire.messages import (
     LibraryEntry,
     Role,
 )
+from swarm_agent.wire.session import ZenohOptions
 
-__all__ = ["SAFE_BEHAVIOR", "AgentProcess", "main", "register", "run"]
+__all__ = ["SAFE_BEHAVIOR", "AgentConfig", "AgentProcess", "release_startup_memory", "run_agent"]
 
 log = logging.getLogger(__name__)
 
 SAFE_BEHAVIOR = "Stop"
+"""The mining domain's safe behavior (each domain names its own: ``Domain.safe_behavior``)."""
 LIBRARY_KEEP = 4
 """Versions of each behavior a robot keeps (it runs the newest; the host keeps them all)."""
 MAX_LIBRARY_NAMES = 1024
@@ -76,26 +79,16 @@ _MAX_STACK, _MAX_NAME = 16, 128
 #: counted as a reject and the loop goes on; a programming error elsewhere still surfaces
 _INPUT_ERRORS = (EngineError, ValueError, ArithmeticError, TypeError, KeyError, IndexError)
 
-EPILOG = """\
-examples:
-  # 21 simulated robots in one process, through a router
-  swarm agent --fleet f1 --count 21 --hardware sim:w1 --mode client --connect tcp/127.0.0.1:7447
-  # one named robot, lockstep, 2 s watchdog
-  swarm agent --fleet f1 --id excavator-0 --hardware sim:w1 --clock lockstep --watchdog 2
-  # a robot without a simulator (kinematic loopback driver), running Wander on its own
-  swarm agent --fleet f1 --type infantry --id bot1 --hardware swarm_agent.drivers:LoopbackDriver \\
-      --behavior Wander --rate 10
-"""
-
-
 class AgentProcess:
     """The engine side of ``swarm agent``: commands, watchdog, states, one tick at a time.
 
     Works without a network (``link=None``) so its logic can be tested directly.
 
     Args:
-        hardware: the driver (``robots()``, ``read``, ``write``, ``close``...).
+        hardware: the driver (:class:`~swarm_agent.hardware.Hardware`).
         link: the wire side, or None.
+        domain: what the robots are (:mod:`swarm_agent.plugins`; default: the default
+            domain, mining).
         seed: run seed (the robots' random streams are keyed by world id and this).
         lockstep: wait for the host's HostTick on robots that have a role.
         watchdog: seconds of host silence before going safe (0: off).
@@ -110,9 +103,10 @@ class AgentProcess:
 
     def __init__(
         self,
-        hardware: Any,
+        hardware: Hardware,
         link: AgentLink | None = None,
         *,
+        domain: Domain | None = None,
         seed: int = 0,
         lockstep: bool = False,
         watchdog: float = 0.0,
@@ -138,21 +132,21 @@ class AgentProcess:
         self.watchdog = float(watchdog)
         self.lockstep_timeout = float(lockstep_timeout)
         self.library = Library(None, keep=LIBRARY_KEEP)
-        attrs = hardware.attributes() if hasattr(hardware, "attributes") else None
-        size = hardware.world_size() if hasattr(hardware, "world_size") else None
+        self.domain = domain or load_domain()
+        self.safe_behavior = self.domain.safe_behavior
         self.runtime = RobotRuntime(
             self.wids,
             seed=seed,
             library=self.library,
-            registry=MINING,
-            attributes=attrs,
-            world_size=size,
+            domain=self.domain,
+            attributes=hardware.attributes(),
+            world_size=hardware.world_size(),
             hier_resolver=self._hier_resolver,
             lookup=self._lookup,
         )
         self.runner = self.runtime.runner
         # agent id <-> world id of every robot we can name (ours, and the sim's catalogue)
-        known = dict(hardware.known_ids()) if hasattr(hardware, "known_ids") else {}
+        known = dict(hardware.known_ids())
         known.update(zip(self.ids, self.wids.tolist()))
         self.wid_of: dict[str, int] = known
         self.id_of_wid = {w: a for a, w in known.items()}
@@ -326,11 +320,12 @@ class AgentProcess:
             return False
         for r in rows.tolist():
             self.pending.pop(r, None)
-        self.runner.command(rows, SAFE_BEHAVIOR)
+        self.runner.command(rows, self.safe_behavior)
         self.safe_rows[rows] = True
         self.stats["watchdog_trips"] += 1
         log.warning("%d robot(s) unfed for %.1f s (no host, or no role): %s, status safe:watchdog",
-                    len(rows), now - float(np.nanmin(self.fed[rows])), SAFE_BEHAVIOR)  # fmt: skip
+                    len(rows), now - float(np.nanmin(self.fed[rows])),
+                    self.safe_behavior)  # fmt: skip
         return True
 
     # -- library and hierarchy -----------------------------------------------------------------
@@ -812,124 +807,104 @@ def _finite(v: float) -> float:
 
 
 # ---------------------------------------------------------------------------------------------
-# CLI
+# the process (swarm_cli.agent_cmd parses the command line into an AgentConfig)
 
 
-def register(subparsers: Any) -> None:
-    """Add the ``agent`` subcommand."""
-    from swarm_agent.wire.session import add_zenoh_args
+@dataclass(frozen=True, slots=True)
+class AgentConfig:
+    """Everything ``swarm agent`` needs: which robots, on which driver, of which domain."""
 
-    p = subparsers.add_parser(
-        "agent",
-        help="run the robot process for 1..N robots (sim or a driver)",
-        description=__doc__.split("\n\n")[0],
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=EPILOG,
-    )
-    p.add_argument("--fleet", default="f1", help="fleet name: the swarm/<fleet> namespace")
-    p.add_argument("--id", action="append", default=[], help="robot id to host (repeatable)")
-    p.add_argument("--type", default=None, help="robot type (filter for sim:, type for drivers)")
-    p.add_argument("--count", type=int, default=0, help="host this many robots (sim: first N)")
-    p.add_argument("--id-prefix", default="", help="only robots whose id starts with this")
-    p.add_argument("--skip", type=int, default=0, help="skip the first K matching robots")
-    p.add_argument(
-        "--hardware", required=True, help="sim:<world> or package.module:Class (a driver)"
-    )
-    p.add_argument(
-        "--driver-arg", action="append", default=[], metavar="KEY=VALUE", help="driver option"
-    )
-    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime")
-    p.add_argument("--rate", type=float, default=10.0, help="ticks/s for unclocked drivers")
-    p.add_argument("--watchdog", type=float, default=2.0, help="host silence before safe (0: off)")
-    p.add_argument("--lockstep-timeout", type=float, default=5.0, metavar="SEC")
-    p.add_argument(
-        "--role-timeout",
-        type=float,
-        default=5.0,
-        metavar="SEC",
-        help="lockstep: how long the first tick waits for the robots' roles",
-    )
-    p.add_argument(
-        "--seq-skew", type=float, default=10.0, metavar="SEC",
-        help="how far (s) a command's seq, the host's clock in us, may be ahead of this "
-        "robot's clock; further is refused as forged (0: no check)",
-    )  # fmt: skip
-    p.add_argument("--seed", type=int, default=0, help="run seed")
-    p.add_argument("--behavior", default=None, help="run this behavior from the start (no host)")
-    add_zenoh_args(p, config_flag="--zenoh-config")
-    p.set_defaults(func=run)
+    driver: str  # an installed driver NAME[:TARGET] ("sim:w1", "loopback") or module:Class
+    fleet: str = "f1"  # fleet name: the swarm/<fleet> namespace
+    domain: str = DEFAULT_DOMAIN  # the domain plugin (what type and action codes mean)
+    robot_ids: tuple[str, ...] = ()  # robots to host by id (else count / id_prefix / skip)
+    agent_type: str | None = None  # type filter (sim) or the type to create (drivers)
+    count: int = 0  # host this many robots
+    id_prefix: str = ""  # only robots whose id starts with this
+    skip: int = 0  # skip the first k matching robots
+    driver_args: Mapping[str, str] = field(default_factory=dict)  # driver options
+    lockstep: bool = False  # wait for the host's HostTick on robots with a role
+    rate: float = 10.0  # ticks/s for unclocked drivers
+    watchdog: float = 2.0  # host silence before safe (0: off)
+    lockstep_timeout: float = 5.0  # longest wait for HostTick and commands per tick
+    role_timeout: float = 5.0  # lockstep: how long the first tick waits for the roles
+    seq_skew: float = 10.0  # how far (s) a command's seq may be ahead of our clock (0: off)
+    seed: int = 0  # run seed
+    behavior: str | None = None  # run this behavior from the start (no host)
+    zenoh: ZenohOptions = field(default_factory=ZenohOptions)
+
+    def __post_init__(self) -> None:
+        if self.rate <= 0 or self.lockstep_timeout <= 0 or self.watchdog < 0 or self.count < 0:
+            raise ValueError("--rate/--lockstep-timeout must be > 0, --watchdog/--count >= 0")
+        keys.validate_name(self.fleet)
+        for i in self.robot_ids:
+            keys.validate_id(i)
 
 
-def _driver_args(items: Sequence[str]) -> dict[str, str]:
-    out = {}
-    for item in items:
-        k, sep, v = item.partition("=")
-        if not sep or not k:
-            raise DriverError(f"--driver-arg {item!r}: expected KEY=VALUE")
-        out[k] = v
-    return out
+def run_agent(cfg: AgentConfig, stop: threading.Event | None = None) -> int:
+    """Run ``swarm agent`` until ``stop`` (default: SIGINT/SIGTERM); the exit status (0 ok,
+    1 zenoh failed, 2 bad configuration: a message on stderr)."""
+    from swarm_agent.wire.session import install_signal_handlers, open_session
 
-
-def run(args: argparse.Namespace) -> int:
-    """``swarm agent``."""
-    from swarm_agent.wire.session import install_signal_handlers, open_session, options_from_args
-
-    if args.rate <= 0 or args.lockstep_timeout <= 0 or args.watchdog < 0 or args.count < 0:
-        print("error: --rate/--lockstep-timeout must be > 0, --watchdog/--count >= 0",
-              file=sys.stderr)  # fmt: skip
-        return 2
     try:
-        keys.validate_name(args.fleet)
-        ids = tuple(keys.validate_id(i) for i in args.id)
-        dargs = _driver_args(args.driver_arg)
-    except ValueError as exc:
+        domain = load_domain(cfg.domain)
+    except PluginError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    stop = threading.Event()
-    restore = install_signal_handlers(stop)
+    if domain.context != "robot":
+        print(f"error: domain {domain.name!r} runs in its own batch world, not on robots: "
+              "swarm agent needs a robot domain", file=sys.stderr)  # fmt: skip
+        return 2
+    if stop is None:
+        stop = threading.Event()
+        restore = install_signal_handlers(stop)
+    else:
+        restore = lambda: None  # noqa: E731
     counter = RejectCounter()
     proc: AgentProcess | None = None
     try:
-        with open_session(options_from_args(args)) as session:
+        with open_session(cfg.zenoh) as session:
             opts = DriverOptions(
                 session=session,
-                robot_ids=ids,
-                count=args.count,
-                id_prefix=args.id_prefix,
-                skip=args.skip,
-                agent_type=args.type,
-                lockstep=args.clock == "lockstep",
-                seed=args.seed,
+                robot_ids=tuple(cfg.robot_ids),
+                count=cfg.count,
+                id_prefix=cfg.id_prefix,
+                skip=cfg.skip,
+                agent_type=cfg.agent_type,
+                lockstep=cfg.lockstep,
+                seed=cfg.seed,
                 counter=counter,
-                args=dargs,
+                args=dict(cfg.driver_args),
+                domain=domain,
             )
             try:
-                hw = load_driver(args.hardware, opts)
+                hw = load_driver(cfg.driver, opts)
             except (DriverError, ValueError) as exc:
                 print(f"error: {exc}", file=sys.stderr)
                 return 2
             robots = [(r.id, r.type) for r in hw.robots()]
-            link = AgentLink(session, args.fleet, robots, lockstep=opts.lockstep, counter=counter)
+            link = AgentLink(session, cfg.fleet, robots, lockstep=cfg.lockstep, counter=counter)
             try:
                 proc = AgentProcess(
                     hw,
                     link,
-                    seed=args.seed,
-                    lockstep=opts.lockstep,
-                    watchdog=args.watchdog,
-                    lockstep_timeout=args.lockstep_timeout,
+                    domain=domain,
+                    seed=cfg.seed,
+                    lockstep=cfg.lockstep,
+                    watchdog=cfg.watchdog,
+                    lockstep_timeout=cfg.lockstep_timeout,
                     counter=counter,
-                    seq_skew=args.seq_skew,
+                    seq_skew=cfg.seq_skew,
                 )
                 link.catch_up()
                 proc.service()
-                if args.behavior:
-                    proc.runner.command(np.arange(proc.n), args.behavior)
+                if cfg.behavior:
+                    proc.runner.command(np.arange(proc.n), cfg.behavior)
                 link.announce()
                 release_startup_memory()
-                print(f"AGENT_READY fleet={args.fleet} n={proc.n} ids={','.join(proc.ids)}",
+                print(f"AGENT_READY fleet={cfg.fleet} n={proc.n} ids={','.join(proc.ids)}",
                       flush=True)  # fmt: skip
-                proc.run(stop, rate=args.rate, role_timeout=args.role_timeout)
+                proc.run(stop, rate=cfg.rate, role_timeout=cfg.role_timeout)
             except (EngineError, ValueError) as exc:
                 print(f"error: {exc}", file=sys.stderr)
                 return 2
@@ -948,21 +923,6 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Standalone entry (``python -m swarm_agent.agent_process``), same flags as ``swarm agent``.
-
-    Lighter than ``swarm agent``: it imports the agent only, not every subcommand's modules.
-    """
-    parser = argparse.ArgumentParser(prog="swarm")
-    register(parser.add_subparsers(dest="command", required=True))
-    argv = sys.argv[1:] if argv is None else argv
-    args = parser.parse_args(argv if argv[:1] == ["agent"] else ["agent", *argv])
-    logging.basicConfig(
-        level=logging.WARNING, format="%(asctime)s %(name)s %(levelname)s %(message)s"
-    )
-    return int(args.func(args))
-
-
 def release_startup_memory() -> None:
     """Hand back to the OS what start-up (imports, library fetch and decode) left free.
 
@@ -979,7 +939,3 @@ def release_startup_memory() -> None:
         trim = None
     if trim is not None:
         trim(0)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

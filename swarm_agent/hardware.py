@@ -13,52 +13,24 @@ with ``p_owner`` telling which robot (row of the frame) made each observation, s
 
 from __future__ import annotations
 
-import enum
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 __all__ = [
-    "Action",
+    "NO_ACTION",
     "ActuatorFrame",
     "Hardware",
-    "PerceptFlag",
+    "HardwareBase",
+    "Robot",
     "SensorFrame",
 ]
 
 
-class Action(enum.IntEnum):
-    """Discrete actions a robot can take in a tick (besides moving)."""
-
-    NONE = 0
-    """Do nothing besides moving."""
-    ATTACK = 1
-    """Attack the object ``action_target`` (must be in attack range)."""
-    SHIELD = 2
-    """Shield the agent ``action_target`` (absorb attacks aimed at it while in shield radius)."""
-    ATTACH = 3
-    """Attach to the ore deposit ``action_target`` (must be within reach)."""
-    MINE = 4
-    """Mine the deposit the robot is attached to."""
-    DETACH = 5
-    """Let go of the attached deposit."""
-
-
-class PerceptFlag(enum.IntFlag):
-    """Status bits of a perceived object."""
-
-    NONE = 0
-    MINED = 1
-    """A deposit that is being mined now."""
-    ATTACHED = 2
-    """A deposit with at least one agent attached."""
-    DISABLED = 4
-    """An agent at zero health (disabled or waiting to respawn)."""
-    SPOTTED = 8
-    """An adversary that a spotter of the observer's team currently spots."""
-    FRIEND = 16
-    """An agent of the observer's side (mining agents for mining agents, archers for archers)."""
+NO_ACTION = 0
+"""The action code every domain reserves for "do nothing besides moving"."""
 
 
 @dataclass(slots=True)
@@ -165,17 +137,38 @@ class ActuatorFrame:
         """Reset to 'stand still, no action' in place (done before each tick's behaviors)."""
         self.vel.fill(0.0)  # fill: a third cheaper than slice assignment, same values
         self.face.fill(np.nan)
-        self.action.fill(int(Action.NONE))
+        self.action.fill(NO_ACTION)
         self.target.fill(-1)
+
+
+@dataclass(frozen=True, slots=True)
+class Robot:
+    """One robot a driver controls: agent id (its wire id), agent type and world id."""
+
+    id: str
+    type: str
+    wid: int
 
 
 @runtime_checkable
 class Hardware(Protocol):
-    """What a robot driver implements so that ``swarm agent`` can run on it.
+    """What a robot driver implements so that ``swarm agent`` can run on it: everything the
+    agent process calls, nothing else (docs/drivers.md; :class:`HardwareBase` gives the
+    defaults of the last four members).
 
-    A driver may stand for one robot (n = 1) or several. ``read`` blocks at most ``timeout``
-    seconds and returns the latest readings; ``write`` sends one tick's commands.
+    A driver may stand for one robot (n = 1) or several; rows of its frames are its robots in
+    the order of :meth:`robots`. ``read`` blocks at most ``timeout`` seconds and returns the
+    latest readings; ``write`` sends one tick's commands. Run
+    :func:`swarm_agent.hardware_conformance.check_driver` on a driver to check it.
     """
+
+    clocked: bool
+    """True if ``read`` waits for the hardware's own ticks (a simulator); False: the agent
+    paces itself at ``--rate`` and calls ``read(0)`` once a period."""
+
+    def robots(self) -> Sequence[Robot]:
+        """The robots this driver controls (agent id, type, world id), in row order."""
+        ...
 
     def robot_ids(self) -> list[int]:
         """World ids of the robots this driver controls, in row order."""
@@ -186,9 +179,53 @@ class Hardware(Protocol):
         ...
 
     def write(self, tick: int, act: ActuatorFrame) -> None:
-        """Send the commands for ``tick``."""
+        """Send the commands for ``tick`` (computed from the frame of that tick)."""
         ...
 
     def close(self) -> None:
         """Release the hardware (stop motors)."""
         ...
+
+    def attributes(self) -> Mapping[str, np.ndarray] | None:
+        """Per-robot RobotContext attributes (``robot_runtime.ROBOT_ATTRIBUTES``), (n,) each;
+        None: the domain's defaults."""
+        ...
+
+    def world_size(self) -> tuple[float, float] | None:
+        """(width, height) of the world, so random walks turn back at the walls; None: open."""
+        ...
+
+    def known_ids(self) -> Mapping[str, int]:
+        """Agent id -> world id of robots this driver can name besides its own (hierarchy
+        targets); may be empty."""
+        ...
+
+
+class HardwareBase:
+    """Defaults of the optional part of :class:`Hardware`, for drivers to subclass: unclocked,
+    the domain's attributes, no world size, no other robots known."""
+
+    clocked: bool = False
+
+    def attributes(self) -> Mapping[str, np.ndarray] | None:
+        """None: the domain's default attributes."""
+        return None
+
+    def world_size(self) -> tuple[float, float] | None:
+        """None: an open plane."""
+        return None
+
+    def known_ids(self) -> Mapping[str, int]:
+        """No robots besides the driver's own."""
+        return {}
+
+
+def __getattr__(name: str) -> Any:
+    """``hardware.Action`` / ``hardware.PerceptFlag``: the mining domain's codes, which lived
+    here before domains were plugins; kept so existing imports work. New code imports them from
+    :mod:`swarm_agent.domains.mining_types` (or its own domain)."""
+    if name in ("Action", "PerceptFlag"):
+        from swarm_agent.domains import mining_types
+
+        return getattr(mining_types, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

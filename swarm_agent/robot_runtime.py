@@ -11,10 +11,10 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from swarm_agent.domains.mining import MINING
 from swarm_agent.domains.robot import HierResolver, Lookup, RobotContext
 from swarm_agent.engine import BehaviorSource, Runner
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
+from swarm_agent.plugins import Domain, load_domain
 from swarm_agent.registry import Registry
 
 __all__ = ["ROBOT_ATTRIBUTES", "RobotRuntime"]
@@ -30,7 +30,9 @@ class RobotRuntime:
         uid: (n,) world ids of the robots (their random streams are keyed by these).
         seed: run seed.
         library: where behaviors come from.
-        registry: the robots' vocabulary (the mining domain by default).
+        domain: the robots' domain (:mod:`swarm_agent.plugins`; default: the installed
+            default domain, mining): its type names and attribute defaults.
+        registry: the vocabulary, if not the domain's own (e.g. a layered registry).
         attributes: per-robot arrays of :data:`ROBOT_ATTRIBUTES` (defaults: the domain's).
         world_size: (width, height), so random walks turn back at the walls.
         hier_resolver / lookup: hierarchy-context targets (see :class:`RobotContext`).
@@ -42,14 +44,20 @@ class RobotRuntime:
         *,
         seed: int,
         library: BehaviorSource | None,
-        registry: Registry = MINING,
+        domain: Domain | None = None,
+        registry: Registry | None = None,
         attributes: Mapping[str, np.ndarray] | None = None,
         world_size: tuple[float, float] | None = None,
         hier_resolver: HierResolver | None = None,
         lookup: Lookup | None = None,
     ) -> None:
         uid = np.asarray(uid, dtype=np.int64)
-        attrs = dict(attributes or {})
+        domain = domain or load_domain()
+        if domain.context != "robot":
+            raise ValueError(f"domain {domain.name!r} runs in its own batch world, not on robots' "
+                             "sensor frames")  # fmt: skip
+        self.domain = domain
+        attrs: dict[str, float | np.ndarray] = {**domain.attributes, **(attributes or {})}
         unknown = set(attrs) - set(ROBOT_ATTRIBUTES)
         if unknown:
             raise ValueError(f"unknown robot attribute(s) {sorted(unknown)}")
@@ -57,12 +65,13 @@ class RobotRuntime:
             len(uid),
             seed=seed,
             uid=uid.astype(np.uint64),
+            type_names=domain.percepts,
             world_size=world_size,
             hier_resolver=hier_resolver,
             lookup=lookup,
             **attrs,  # type: ignore[arg-type]
         )
-        self.runner = Runner(self.ctx, registry, library)
+        self.runner = Runner(self.ctx, registry or domain.registry, library)
         self.act = ActuatorFrame.zeros(len(uid))
 
     @property

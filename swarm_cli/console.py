@@ -138,7 +138,7 @@ def serve(cfg: ConsoleConfig, *, ready: Any = None) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``console`` subcommand."""
-    from swarm_agent.wire.session import add_zenoh_args
+    from swarm_cli.zenoh_args import add_zenoh_args
 
     p = subparsers.add_parser(
         "console",
@@ -180,7 +180,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``swarm console``."""
-    from swarm_agent.wire.session import options_from_args
+    from swarm_cli.zenoh_args import options_from_args
 
     try:
         host, port = parse_http(args.http)

@@ -21,6 +21,11 @@ directory ``swarm up`` runs in (the repository root in the examples). Example::
 
 The hierarchy may instead be given inline as a top-level ``[hierarchy]`` table with the
 hierarchy spec's own schema (``root`` plus ``[hierarchy.controllers.<Type>]``).
+
+``domain = "NAME"`` (top level) names the robots' domain plugin (default mining); an agent
+group's ``driver = "NAME"`` (or its older spelling ``hardware``) names a driver plugin
+(``sim``, ``loopback``, any installed one: ``swarm plugins``) or a ``module:Class``. Unknown
+plugin names are refused with the installed ones listed.
 """
 
 from __future__ import annotations
@@ -32,6 +37,12 @@ from pathlib import Path
 from typing import Any
 
 from controller_host.spec import HierarchySpec, SpecError, load_spec, spec_from_mapping
+from swarm_agent.plugins import (
+    DRIVER_GROUP,
+    PluginError,
+    installed,
+    load_domain,
+)
 from swarm_agent.wire.keys import KeyFormatError, validate_name, validate_type
 
 __all__ = [
@@ -94,10 +105,11 @@ class AgentGroup:
     count: int  # how many robots
     first: int = 0  # index of the first id (ids are "<type>-<k>", as the sim names robots)
     per_process: int = 1  # robots per process; 1 = one process per robot (the real layout)
-    hardware: str = "sim"  # "sim" (sim:<world>) or a driver "module:Class"
+    hardware: str = "sim"  # a driver plugin ("sim": sim:<world>, "loopback", ...) or "module:Class"
     rate: float = 10.0  # agent ticks per second (realtime)
     clock: str = "realtime"  # "realtime" | "lockstep"
     args: tuple[str, ...] = ()  # extra `swarm agent` flags, passed through
+    driver_args: tuple[str, ...] = ()  # `--driver-arg KEY=VALUE` items for the driver
 
     def ids(self) -> list[str]:
         """Every robot id of the group."""
@@ -116,6 +128,7 @@ class FleetSpec:
     agents: tuple[AgentGroup, ...] = ()
     hierarchy_inline: Mapping[str, Any] | None = None  # a [hierarchy] table, if given
     source: str = "<fleet>"  # where the spec came from (error messages)
+    domain: str | None = None  # the robots' domain plugin (None: the default, mining)
 
     def hierarchy_spec(self) -> HierarchySpec:
         """The host's hierarchy, from the file or the inline table."""
@@ -133,7 +146,7 @@ class FleetSpec:
         return sum(g.count for g in self.agents)
 
 
-_TOP = {"fleet", "world", "router", "host", "sim", "agents", "hierarchy"}
+_TOP = {"fleet", "world", "domain", "router", "host", "sim", "agents", "hierarchy"}
 _CLOCKS = ("realtime", "lockstep")
 
 
@@ -154,9 +167,9 @@ def _build(cls: type, table: Any, where: str) -> Any:
         if f.name not in table:
             continue
         v = table[f.name]
-        if f.name == "args":
+        if f.name in ("args", "driver_args"):
             if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
-                raise FleetSpecError(f"{where}.args: must be an array of strings")
+                raise FleetSpecError(f"{where}.{f.name}: must be an array of strings")
             v = tuple(v)
         kw[f.name] = v
     try:
@@ -218,10 +231,25 @@ def parse_fleet(text: str, *, source: str = "<fleet>") -> FleetSpec:
     raw_agents = data.get("agents", [])
     if not isinstance(raw_agents, list):
         raise FleetSpecError(f"{source}: agents must be an array of tables ([[agents]])")
+    domain = data.get("domain")
+    if domain is not None:
+        if not isinstance(domain, str):
+            raise FleetSpecError(f"{source}: domain must be a string (a domain plugin's name)")
+        try:
+            dom = load_domain(domain)
+        except PluginError as exc:
+            raise FleetSpecError(f"{source}: domain: {exc}") from None
+        if dom.context != "robot":
+            raise FleetSpecError(f"{source}: domain {domain!r} runs in its own batch world, "
+                                 "not on robots: a fleet needs a robot domain")  # fmt: skip
     agents = []
     seen: set[str] = set()
     for i, a in enumerate(raw_agents):
         where = f"{source}: agents[{i}]"
+        if isinstance(a, Mapping) and "driver" in a:
+            if "hardware" in a:
+                raise FleetSpecError(f"{where}: give driver or hardware (its older name), not both")
+            a = {("hardware" if k == "driver" else k): v for k, v in a.items()}
         g = _build(AgentGroup, a, where)
         try:
             validate_type(g.type)
@@ -229,8 +257,10 @@ def parse_fleet(text: str, *, source: str = "<fleet>") -> FleetSpec:
             raise FleetSpecError(f"{where}: {exc}") from None
         if g.count < 1 or g.first < 0 or g.per_process < 1:
             raise FleetSpecError(f"{where}: count and per_process must be >= 1, first >= 0")
-        if g.hardware != "sim" and ":" not in g.hardware:
-            raise FleetSpecError(f"{where}.hardware: 'sim' or a driver 'module:Class'")
+        if ":" not in g.hardware and g.hardware not in installed(DRIVER_GROUP):
+            names = ", ".join(installed(DRIVER_GROUP)) or "none"
+            raise FleetSpecError(f"{where}.driver: unknown driver {g.hardware!r} (installed "
+                                 f"drivers: {names}; or a 'module:Class')")  # fmt: skip
         if g.hardware == "sim" and sim is None:
             raise FleetSpecError(f"{where}: sim hardware but the spec has no [sim] table")
         dup = seen & set(g.ids())
@@ -243,7 +273,7 @@ def parse_fleet(text: str, *, source: str = "<fleet>") -> FleetSpec:
         raise FleetSpecError(
             f"{source}: give the hierarchy once: host.hierarchy = FILE or a [hierarchy] table"
         )
-    spec = FleetSpec(fleet, world, router, host, sim, tuple(agents), inline, source)
+    spec = FleetSpec(fleet, world, router, host, sim, tuple(agents), inline, source, domain)
     spec.hierarchy_spec()  # fail now, not when the host starts
     return spec
 

@@ -19,8 +19,8 @@ SUBCOMMANDS: dict[str, str] = {
     "router": "controller_host.router",
     "scale": "controller_host.scale_cli",
     "sim": "swarm_cli.sim_cmd",
-    "agent": "swarm_agent.agent_process",
-    "host": "controller_host.host",
+    "agent": "swarm_cli.agent_cmd",
+    "host": "swarm_cli.host_cmd",
     "up": "swarm_cli.up",
     "certs": "swarm_cli.certs",
     "experiment": "swarm_cli.experiment",
@@ -30,6 +30,7 @@ SUBCOMMANDS: dict[str, str] = {
     "demos": "swarm_cli.demos",
     "console": "swarm_cli.console",
     "trainer": "swarm_cli.trainer",
+    "plugins": "swarm_cli.plugins_cmd",
 }
 
 

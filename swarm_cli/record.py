@@ -18,12 +18,8 @@ from typing import Any
 
 import zenoh
 
-from swarm_agent.wire.session import (
-    add_zenoh_args,
-    install_signal_handlers,
-    open_session,
-    options_from_args,
-)
+from swarm_agent.wire.session import install_signal_handlers, open_session
+from swarm_cli.zenoh_args import add_zenoh_args, options_from_args
 
 __all__ = ["register", "run_record", "run_replay"]
 

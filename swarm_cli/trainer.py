@@ -48,7 +48,7 @@ _COMMANDS: dict[str, tuple[str, str, bool]] = {
 
 def register(subparsers: Any) -> None:
     """Add ``swarm trainer`` and its subcommands."""
-    from swarm_agent.wire.session import add_zenoh_args
+    from swarm_cli.zenoh_args import add_zenoh_args
 
     p = subparsers.add_parser(
         "trainer",
@@ -210,7 +210,8 @@ def run(args: argparse.Namespace) -> int:
 
     from controller_host.trainer_client import TrainerClient, TrainerError
     from swarm_agent.errors import EngineError
-    from swarm_agent.wire.session import open_session, options_from_args
+    from swarm_agent.wire.session import open_session
+    from swarm_cli.zenoh_args import options_from_args
 
     try:
         with open_session(options_from_args(args)) as session:

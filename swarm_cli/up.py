@@ -157,6 +157,8 @@ def plan(
             "--clock", h.clock, "--debounce", str(h.debounce)]  # fmt: skip
     if h.root_behavior is not None:
         host += ["--root-behavior", h.root_behavior]
+    if spec.domain is not None:
+        host += ["--domain", spec.domain]
     if spec.sim is not None and "--world" not in h.args:
         host += ["--world", spec.world]  # live training episodes keep the world's snapshots
     out.append(
@@ -192,7 +194,16 @@ def plan(
         client = _client(spec, endpoint, ZC, pki, "console")
         out.append(ProcPlan("console", "console", (*con, *client)))
     for g, chunk in agent_chunks(spec):
-        hw = f"sim:{spec.world}" if g.hardware == "sim" else g.hardware
+        if g.hardware == "sim":
+            drive = ["--hardware", f"sim:{spec.world}"]
+        elif ":" in g.hardware:  # module:Class
+            drive = ["--hardware", g.hardware]
+        else:  # a driver plugin
+            drive = ["--driver", g.hardware]
+        for item in g.driver_args:
+            drive += ["--driver-arg", item]
+        if spec.domain is not None:
+            drive += ["--domain", spec.domain]
         if len(chunk) == 1:
             who = ["--type", g.type, "--id", chunk[0]]
             name = f"agent {chunk[0]}"
@@ -200,7 +211,7 @@ def plan(
             who = ["--type", g.type, "--count", str(len(chunk)), "--id-prefix", f"{g.type}-",
                    "--skip", chunk[0].rsplit("-", 1)[1]]  # fmt: skip
             name = f"agent {chunk[0]}..{chunk[-1]}"
-        cmd = [*SWARM, "agent", "--fleet", spec.fleet, *who, "--hardware", hw,
+        cmd = [*SWARM, "agent", "--fleet", spec.fleet, *who, *drive,
                "--clock", g.clock, "--rate", str(g.rate)]  # fmt: skip
         client = _client(spec, endpoint, ZC, pki, robot_identity_name(chunk[0]))
         out.append(ProcPlan(name, "agent", (*cmd, *g.args, *client)))

@@ -25,7 +25,7 @@ from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.perception import HeadingTrig, PairRoom, cos_half_fov, expand_runs
 from sim_bridge.mining.rules import STATE_ARRAYS, WorldState, resolve_actions
 from swarm_agent.domains.mining_types import ObjType, type_code, type_name
-from swarm_agent.hardware import ActuatorFrame, SensorFrame
+from swarm_agent.hardware import ActuatorFrame, Robot, SensorFrame
 
 __all__ = [
     "SNAPSHOT_FORMAT",
@@ -641,6 +641,40 @@ class SimHardware:
         p.face[self.rows] = act.face
         p.action[self.rows] = act.action
         p.target[self.rows] = act.target
+
+    clocked = False  # read never waits: whoever drives the world's clock paces the ticks
+
+    def robots(self) -> list[Robot]:
+        """The robots of these rows: ``<type>-<k>`` ids as the sim bridge names them."""
+        frame = self.world.sense()
+        codes = frame.type.tolist()
+        seen: dict[int, int] = {}
+        names = []
+        for c in codes:
+            names.append(f"{type_name(c)}-{seen.get(c, 0)}")
+            seen[c] = seen.get(c, 0) + 1
+        return [Robot(names[r], type_name(codes[r]), int(frame.ids[r])) for r in self.rows]
+
+    def attributes(self) -> dict[str, np.ndarray]:
+        """Per-robot RobotContext attributes from the world's configuration."""
+        cfg = self.world.config
+        codes = self.world.sense().type[self.rows]
+        return {
+            "speed": np.array([cfg.specs[c].max_speed for c in codes], dtype=np.float64),
+            "attack_range": np.array([cfg.specs[c].attack_range for c in codes], dtype=np.float64),
+            "reach": np.full(len(codes), float(cfg.attach_reach)),
+            "shield_radius": np.full(len(codes), float(cfg.shield_radius)),
+        }
+
+    def world_size(self) -> tuple[float, float]:
+        """(width, height) of the map."""
+        size = float(self.world.config.map_size)
+        return (size, size)
+
+    def known_ids(self) -> dict[str, int]:
+        """Agent id -> world id of every mining robot of the world."""
+        every = SimHardware(self.world, np.arange(self.world.n_mining))
+        return {r.id: r.wid for r in every.robots()}
 
     def close(self) -> None:
         """Stop these robots (zero their staged commands)."""

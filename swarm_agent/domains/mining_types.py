@@ -1,10 +1,11 @@
-"""Object type codes of the mining scenario, shared by the world and the agents' domain."""
+"""Object types, actions and percept flags of the mining scenario, shared by the world and the
+agents' domain (the codes of its SensorFrame / ActuatorFrame columns)."""
 
 from __future__ import annotations
 
 import enum
 
-__all__ = ["MINING_AGENT_TYPES", "ObjType", "type_code", "type_name"]
+__all__ = ["MINING_AGENT_TYPES", "Action", "ObjType", "PerceptFlag", "type_code", "type_name"]
 
 
 class ObjType(enum.IntEnum):
@@ -41,3 +42,36 @@ def type_code(name: str) -> int:
     except KeyError:
         known = ", ".join(t.name.lower() for t in ObjType)
         raise ValueError(f"unknown mining object type {name!r} (known: {known})") from None
+
+
+class Action(enum.IntEnum):
+    """Discrete actions a robot can take in a tick (besides moving)."""
+
+    NONE = 0
+    """Do nothing besides moving."""
+    ATTACK = 1
+    """Attack the object ``action_target`` (must be in attack range)."""
+    SHIELD = 2
+    """Shield the agent ``action_target`` (absorb attacks aimed at it while in shield radius)."""
+    ATTACH = 3
+    """Attach to the ore deposit ``action_target`` (must be within reach)."""
+    MINE = 4
+    """Mine the deposit the robot is attached to."""
+    DETACH = 5
+    """Let go of the attached deposit."""
+
+
+class PerceptFlag(enum.IntFlag):
+    """Status bits of a perceived object."""
+
+    NONE = 0
+    MINED = 1
+    """A deposit that is being mined now."""
+    ATTACHED = 2
+    """A deposit with at least one agent attached."""
+    DISABLED = 4
+    """An agent at zero health (disabled or waiting to respawn)."""
+    SPOTTED = 8
+    """An adversary that a spotter of the observer's team currently spots."""
+    FRIEND = 16
+    """An agent of the observer's side (mining agents for mining agents, archers for archers)."""

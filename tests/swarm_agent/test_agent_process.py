@@ -175,7 +175,7 @@ def test_loopback_driver_loads_by_entry_point() -> None:
         (":Cls", "expected"),
         ("no_such_module_xyz:Driver", "cannot import"),
         ("swarm_agent.drivers:NoSuchDriver", "has no"),
-        ("swarm_agent.drivers:SIM_DRIVER", "not a class"),
+        ("swarm_agent.drivers:HARDWARE_MEMBERS", "not a class"),
         ("swarm_agent.drivers:Robot", "cannot build"),
         ("swarm_agent.drivers:DriverOptions", "lacks"),
         ("sim:", "world name"),

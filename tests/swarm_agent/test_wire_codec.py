@@ -46,9 +46,8 @@ from swarm_agent.wire.session import (
     LatestMap,
     LatestSlot,
     ZenohOptions,
-    add_zenoh_args,
-    options_from_args,
 )
+from swarm_cli.zenoh_args import add_zenoh_args, options_from_args
 
 # --- strategies ---
 

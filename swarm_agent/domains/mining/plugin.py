@@ -1,0 +1,23 @@
+"""The mining domain as a plugin (entry point ``mining`` of ``hitab_swarm.domains``).
+
+Registered in this project's pyproject.toml exactly as a third party registers its own domain.
+"""
+
+from __future__ import annotations
+
+from swarm_agent.domains.mining import MINING
+from swarm_agent.domains.mining_types import MINING_AGENT_TYPES, Action, ObjType
+from swarm_agent.plugins import Domain
+
+__all__ = ["DOMAIN"]
+
+DOMAIN = Domain(
+    name="mining",
+    registry=MINING,
+    percepts=tuple(t.name.lower() for t in ObjType),
+    actions=tuple(a.name.lower() for a in Action),
+    agent_types=MINING_AGENT_TYPES,
+    context="robot",
+    doc="the paper's mining world: excavators mine ore, infantry and shields defend, spotters "
+    "look ahead, archers attack",
+)
