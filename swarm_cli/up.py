@@ -32,6 +32,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -58,7 +59,7 @@ from swarm_cli.certs import (
 )
 from swarm_cli.fleet import FleetSpec, FleetSpecError, load_fleet
 
-__all__ = ["ConsoleOptions", "ProcPlan", "plan", "register", "run"]
+__all__ = ["ConsoleOptions", "FleetLaunch", "ProcPlan", "plan", "register", "run", "run_fleet"]
 
 SWARM = (sys.executable, "-m", "swarm_cli.main")
 CORE = ("router", "host", "sim", "console")
@@ -210,14 +211,21 @@ def plan(
 class _Child:
     """A started process whose output is streamed with a prefix."""
 
-    def __init__(self, p: ProcPlan, out: TextIO, lock: threading.Lock) -> None:
+    def __init__(
+        self,
+        p: ProcPlan,
+        out: TextIO,
+        lock: threading.Lock,
+        env: Mapping[str, str] | None = None,
+        cwd: Path | None = None,
+    ) -> None:
         self.plan = p
-        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         self.popen = subprocess.Popen(
             list(p.cmd),
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
-            env=env,
+            env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})},
+            cwd=cwd,
             start_new_session=True,  # our Ctrl-C goes to us; we stop children in order
             text=True,
             errors="replace",
@@ -365,6 +373,106 @@ def _stop(children: list[_Child], timeout: float = 8.0) -> None:
         c.thread.join(2.0)
 
 
+class FleetLaunch:
+    """Start and stop a fleet's processes: what ``swarm up`` runs, also used by the pytest
+    plugin's fleets (``swarm_cli.testing``).
+
+    Making one prepares the secure profile (unless ``insecure`` or the spec brings its own
+    router / client configs); :meth:`start` starts the processes in order with readiness checks
+    and :meth:`stop` stops them in reverse order. Every process's output goes to ``out`` with a
+    ``[name]`` prefix, and the newest 200 lines of each stay in its ``lines``.
+
+    Raises CertError, ValueError or OSError when the fleet's certificates cannot be made.
+    """
+
+    def __init__(self, spec: FleetSpec, endpoint: str, *, run_dir: Path, out: TextIO = sys.stdout,
+                 console: ConsoleOptions | None = None, record: Path | None = None,
+                 insecure: bool = False, env: Mapping[str, str] | None = None,
+                 cwd: Path | None = None) -> None:  # fmt: skip
+        self.spec, self.endpoint, self.out = spec, endpoint, out
+        self.env, self.cwd = env, cwd
+        self.pki: FleetPki | None = None
+        if insecure:
+            self.note = "insecure: plain TCP, no authentication, no access control (--insecure)"
+        elif spec.router.config or spec.router.client_config:
+            self.note = "the spec's own router / client configs ([router] config, client_config)"
+        else:
+            self.pki = prepare_pki(spec, endpoint, run_dir)
+            root = self.pki.root
+            self.note = (f"secure: TLS + per-identity access control, certificates in {root} "
+                         f"(client configs in {root / 'configs'})")  # fmt: skip
+        self.lock = threading.Lock()
+        self.children: list[_Child] = []
+        self.procs = plan(spec, endpoint, run_dir, console, record, self.pki)
+        self.console_url: str | None = None
+        self.all_live = False
+
+    def say(self, text: str) -> None:
+        """Print an ``[up]`` line among the processes' output."""
+        with self.lock:
+            print(f"[up] {text}", file=self.out, flush=True)
+
+    def options(self, identity: str = "up") -> ZenohOptions:
+        """Session options for one of the fleet's client identities (``up``, ``trainer``,
+        ``console``, ``record``; with the secure profile, its certificate)."""
+        if self.pki is not None:
+            return ZenohOptions(config_file=str(self.pki.config(identity)))
+        return ZenohOptions(mode="client", connect=(self.endpoint,), scouting_multicast=False,
+                            config_file=self.spec.router.client_config)  # fmt: skip
+
+    def _start(self, role_names: tuple[str, ...]) -> list[_Child]:
+        new = [_Child(p, self.out, self.lock, self.env, self.cwd)
+               for p in self.procs if p.role in role_names]  # fmt: skip
+        self.children.extend(new)
+        return new
+
+    def core_dead(self) -> _Child | None:
+        """A core process (router, host, sim, console) that has exited, if any."""
+        return next((c for c in self.children if c.plan.role in CORE and not c.alive()), None)
+
+    def start(self, ready_timeout: float = 60.0, stop: threading.Event | None = None) -> None:
+        """Start every process in order, each waited for by its ready line; the agents last,
+        waited for (up to ``ready_timeout``) until every robot is live (``all_live``).
+
+        Raises RuntimeError naming the process that did not become ready (or ``stop`` was set).
+        """
+        stop = stop or threading.Event()
+        spec = self.spec
+
+        def ready(c: _Child, word: str, what: str) -> None:
+            if not _wait(lambda: c.seen(word) or not c.alive(), ready_timeout, stop):
+                raise RuntimeError(f"{what} did not print {word}")
+            if not c.alive():
+                raise RuntimeError(f"{what} exited at start (see its output above)")
+
+        (router,) = self._start(("router",))
+        ready(router, "ROUTER_READY", "the router")
+        for c in self._start(("host", "sim")):
+            ready(c, "HOST_READY" if c.plan.role == "host" else "SIM_READY", c.plan.name)
+        for c in self._start(("record",)):  # before the agents: the file sees every robot join
+            ready(c, "RECORD_READY", "swarm record")
+        for c in self._start(("console",)):
+            ready(c, "CONSOLE_READY", "the console")
+            line = next(x for x in c.lines if "CONSOLE_READY" in x)
+            self.console_url = line.split("url=")[1].split()[0]
+            self.say(f"console: {self.console_url}")
+        with open_session(self.options()) as session:
+            if spec.sim is not None:  # agents ask the sim's info first; make sure it answers
+                info = f"sim/{spec.world}/info"
+                if not _wait(lambda: _get_one(session, info) is not None, ready_timeout, stop):
+                    raise RuntimeError(f"the sim does not answer {info}")
+            n = len(self._start(("agent",)))
+            self.all_live = _wait(lambda: _count_alive(session, spec.fleet) >= spec.robot_count
+                                  or self.core_dead() is not None, ready_timeout, stop)  # fmt: skip
+        self.say(f"{n} agent processes started, {'all' if self.all_live else 'not all'} "
+                 "robots live")  # fmt: skip
+
+    def stop(self, timeout: float = 8.0) -> dict[str, int]:
+        """Stop every process (agents first, router last); returns each one's exit code."""
+        _stop(self.children, timeout)
+        return {c.plan.name: int(c.popen.returncode) for c in self.children}
+
+
 def run_fleet(spec: FleetSpec, endpoint: str, *, duration: float | None, run_dir: Path,
               ready_timeout: float = 60.0, out: TextIO = sys.stdout,
               console: ConsoleOptions | None = None, status_every: float = 5.0,
@@ -374,103 +482,44 @@ def run_fleet(spec: FleetSpec, endpoint: str, *, duration: float | None, run_dir
     Unless ``insecure``, the fleet runs with TLS and per-identity access control (certificates
     under ``run_dir/pki``), or with the spec's own ``[router] config`` / ``client_config``.
     """
-    pki = None
-    if insecure:
-        note = "insecure: plain TCP, no authentication, no access control (--insecure)"
-    elif spec.router.config or spec.router.client_config:
-        note = "the spec's own router / client configs ([router] config, client_config)"
-    else:
-        try:
-            pki = prepare_pki(spec, endpoint, run_dir)
-        except (CertError, ValueError, OSError) as exc:
-            print(f"[up] error: cannot secure the fleet: {exc}", file=out, flush=True)
-            return 1
-        note = (f"secure: TLS + per-identity access control, certificates in {pki.root} "
-                f"(client configs in {pki.root / 'configs'})")  # fmt: skip
-    print(f"[up] {note}", file=out, flush=True)
+    try:
+        fl = FleetLaunch(spec, endpoint, run_dir=run_dir, out=out, console=console,
+                         record=record, insecure=insecure)  # fmt: skip
+    except (CertError, ValueError, OSError) as exc:
+        print(f"[up] error: cannot secure the fleet: {exc}", file=out, flush=True)
+        return 1
+    print(f"[up] {fl.note}", file=out, flush=True)
     stop = threading.Event()
     restore = install_signal_handlers(stop)
-    lock = threading.Lock()
-    children: list[_Child] = []
-    procs = plan(spec, endpoint, run_dir, console, record, pki)
     status = 0
-
-    def start(role_names: tuple[str, ...]) -> list[_Child]:
-        new = [_Child(p, out, lock) for p in procs if p.role in role_names]
-        children.extend(new)
-        return new
-
-    def core_dead() -> _Child | None:
-        return next((c for c in children if c.plan.role in CORE and not c.alive()), None)
-
     try:
-        (router,) = start(("router",))
-        if not _wait(lambda: router.seen("ROUTER_READY") or not router.alive(), 20, stop):
-            raise RuntimeError("the router did not become ready")
-        if not router.alive():
-            raise RuntimeError("the router exited at start")
-        start(("host", "sim"))
-        for c in children[1:]:
-            word = "HOST_READY" if c.plan.role == "host" else "SIM_READY"
-            if not _wait(lambda c=c, w=word: c.seen(w) or not c.alive(), ready_timeout, stop):
-                raise RuntimeError(f"{c.plan.name} did not print {word}")
-            if not c.alive():
-                raise RuntimeError(f"{c.plan.name} exited at start")
-        for c in start(("record",)):  # before the agents: the file sees every robot join
-            if not _wait(lambda c=c: c.seen("RECORD_READY") or not c.alive(), ready_timeout,
-                         stop) or not c.alive():  # fmt: skip
-                raise RuntimeError("swarm record did not start (see its output above)")
-        for c in start(("console",)):
-            if not _wait(lambda c=c: c.seen("CONSOLE_READY") or not c.alive(), ready_timeout,
-                         stop) or not c.alive():  # fmt: skip
-                raise RuntimeError("the console did not start (see its output above)")
-            url = next(x for x in c.lines if "CONSOLE_READY" in x).split("url=")[1].split()[0]
-            with lock:
-                print(f"[up] console: {url}", file=out, flush=True)
-        if pki is not None:
-            opts = ZenohOptions(config_file=str(pki.config("up")))
-        else:
-            opts = ZenohOptions(mode="client", connect=(endpoint,), scouting_multicast=False,
-                                config_file=spec.router.client_config)  # fmt: skip
-        with open_session(opts) as session:
-            if spec.sim is not None:  # agents ask the sim's info first; make sure it answers
-                info = f"sim/{spec.world}/info"
-                if not _wait(lambda: _get_one(session, info) is not None, ready_timeout, stop):
-                    raise RuntimeError(f"the sim does not answer {info}")
-            agents = start(("agent",))
-            n = len(agents)
-            ok = _wait(lambda: _count_alive(session, spec.fleet) >= spec.robot_count or
-                       core_dead() is not None, ready_timeout, stop)  # fmt: skip
-            with lock:
-                live = "all" if ok else "not all"
-                print(f"[up] {n} agent processes started, {live} robots live", file=out, flush=True)
+        fl.start(ready_timeout, stop)
+        with open_session(fl.options()) as session:
             t0 = time.monotonic()
             next_status = t0 + status_every
-            cpu0 = {c.popen.pid: c.cpu_rss()[0] for c in children}
+            cpu0 = {c.popen.pid: c.cpu_rss()[0] for c in fl.children}
             while not stop.is_set():
-                dead = core_dead()
+                dead = fl.core_dead()
                 if dead is not None:
-                    with lock:
-                        print(f"[up] {dead.plan.name} exited ({dead.popen.returncode}); "
-                              "stopping the fleet", file=out, flush=True)  # fmt: skip
+                    fl.say(f"{dead.plan.name} exited ({dead.popen.returncode}); "
+                           "stopping the fleet")  # fmt: skip
                     status = 1
                     break
                 if duration is not None and time.monotonic() - t0 >= duration:
-                    with lock:
-                        _summary(session, spec, children, cpu0, time.monotonic() - t0, out)
+                    with fl.lock:
+                        _summary(session, spec, fl.children, cpu0, time.monotonic() - t0, out)
                     break
                 if status_every > 0 and time.monotonic() >= next_status:
                     line = _status_line(session, spec)
-                    with lock:
+                    with fl.lock:
                         print(line, file=out, flush=True)
                     next_status = time.monotonic() + status_every
                 stop.wait(0.2)
     except RuntimeError as exc:
-        with lock:
-            print(f"[up] error: {exc}", file=out, flush=True)
+        fl.say(f"error: {exc}")
         status = 1
     finally:
-        _stop(children)
+        fl.stop()
         restore()
     return status
 
