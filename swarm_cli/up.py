@@ -371,6 +371,8 @@ def _stop(children: list[_Child], timeout: float = 8.0) -> None:
                 c.popen.wait(5)
     for c in children:
         c.thread.join(2.0)
+        if c.popen.stdout is not None and not c.thread.is_alive():
+            c.popen.stdout.close()  # the pump read it to its end
 
 
 class FleetLaunch:

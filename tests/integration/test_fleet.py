@@ -10,8 +10,6 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -33,48 +31,22 @@ from swarm_agent.wire import (
 )
 from swarm_agent.wire.keys import train_op_key
 from swarm_agent.wire.session import open_session
-from tests.integration.harness import (
-    SWARM,
-    Proc,
-    Procs,
-    RouterHandle,
-    start_squad_fleet,
-    wait_until,
-)
+from swarm_cli.testing import Fleet, start_fleet
+from tests.integration.harness import REPO, wait_until
 
-FLEET, WORLD = "tfleet", "tworld"
-ROBOTS = [("excavator", "excavator-0"), ("infantry", "infantry-0"), ("infantry", "infantry-1"),
-          ("spotter", "spotter-0")]  # fmt: skip
-
-
-@dataclass
-class Fleet:
-    procs: Procs
-    router: RouterHandle
-    host: Proc
-    agents: dict[str, Proc]
-    lib: Path
-
-    def agent_cmd(self, atype: str, aid: str) -> list[str]:
-        return [*SWARM, "agent", "--fleet", FLEET, "--type", atype, "--id", aid,
-                "--hardware", f"sim:{WORLD}", *_client(self.router)]  # fmt: skip
-
-
-def _client(r: RouterHandle) -> list[str]:
-    return ["--mode", "client", "--connect", r.endpoint]
+FLEET, WORLD = "small", "tworld"  # deploy/fleets/small.toml's fleet, in a world of its own
 
 
 @pytest.fixture(scope="module")
 def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
-    tmp = tmp_path_factory.mktemp("fleet")
-    procs = Procs(log_dir=tmp / "logs")
-    try:
-        sq = start_squad_fleet(procs, tmp, FLEET, WORLD, ROBOTS)
-        f = Fleet(procs, sq.router, sq.host, sq.agents, sq.lib)
+    """The shipped small fleet (one Squad over excavator-0, infantry-0/1, spotter-0), started
+    by the pytest plugin's runner (swarm up's code) on a free loopback port."""
+    run_dir = tmp_path_factory.mktemp("fleet")
+    with start_fleet(REPO / "deploy/fleets/small.toml", run_dir=run_dir, world=WORLD,
+                     cwd=REPO) as f:  # fmt: skip
+        f.wait_formed()
         yield f
-    finally:
-        codes = procs.stop_all()
-        assert codes.get("host") == 0, "host did not exit cleanly"
+    assert f.exit_codes is not None and f.exit_codes["host"] == 0, "host did not exit cleanly"
 
 
 class Watch:
@@ -134,7 +106,7 @@ def _train(s: zenoh.Session, sid: str, op: str, **args: Any) -> TrainReply:
 
 
 def test_roster_roles_commands_and_group_features(fleet: Fleet) -> None:
-    with open_session(fleet.router.options()) as s:
+    with open_session(fleet.options()) as s:
         w = Watch(s)
         assert wait_until(lambda: (snap := w.hierarchy()).root is not None
                           and sum(map(len, _members(snap))) == 4, 15)  # fmt: skip
@@ -169,7 +141,7 @@ def test_roster_roles_commands_and_group_features(fleet: Fleet) -> None:
 
 
 def test_training_a_controller_over_the_network_saves_a_published_version(fleet: Fleet) -> None:
-    with open_session(fleet.router.options()) as s:
+    with open_session(fleet.options()) as s:
         w = Watch(s)
         assert wait_until(lambda: w.hierarchy().root is not None, 15)
         bad = _train(s, "t1", "switch", state="regroup")
@@ -182,7 +154,7 @@ def test_training_a_controller_over_the_network_saves_a_published_version(fleet:
         assert rep.ok and rep.data["state"] == "regroup", rep.error
         assert _train(s, "t1", "keep").data["samples"] == n0 + 3
         assert _train(s, "t1", "undo").data["samples"] == n0 + 2
-        journal = fleet.lib / ".training" / "t1.json"
+        journal = fleet.library / ".training" / "t1.json"
         assert len(json.loads(journal.read_text())["samples"]) == n0 + 2  # on disk already
         assert _train(s, "t1", "fit").ok
         saved = _train(s, "t1", "save")
@@ -193,7 +165,7 @@ def test_training_a_controller_over_the_network_saves_a_published_version(fleet:
         got = [LibraryEntry.from_wire(r.ok.payload.to_bytes()) for r in replies if r.ok]
         assert [e.version for e in got] == [2]
         assert _train(s, "t1", "stop").ok
-        assert (fleet.lib / "SquadControl.v2.json").exists()
+        assert (fleet.library / "SquadControl.v2.json").exists()
 
 
 def test_training_a_robot_over_the_network_reads_its_features_from_its_states(
@@ -213,7 +185,7 @@ def test_training_a_robot_over_the_network_reads_its_features_from_its_states(
             ),
         ),
     )
-    with open_session(fleet.router.options()) as s:
+    with open_session(fleet.options()) as s:
         rep = _train(s, "r1", "start", agent="infantry-1", behavior=draft.to_dict())
         assert rep.ok, rep.error
 

@@ -9,7 +9,6 @@ import json
 import subprocess
 import sys
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,38 +22,22 @@ from swarm_agent.hfa import HFA, FeatureSpec, StateSpec
 from swarm_agent.targets import ground, param
 from swarm_agent.wire import AgentState, TrainEvent
 from swarm_agent.wire.session import open_session
-from tests.integration.harness import SWARM, Procs, RouterHandle, start_squad_fleet, wait_until
+from swarm_cli.testing import Fleet, start_fleet
+from tests.integration.harness import REPO, SWARM, wait_until
 
-FLEET, WORLD = "trfleet", "trworld"
-ROBOTS = [("excavator", "excavator-0"), ("infantry", "infantry-0"), ("infantry", "infantry-1"),
-          ("spotter", "spotter-0")]  # fmt: skip
+FLEET, WORLD = "small", "trworld"  # deploy/fleets/small.toml's fleet
 EXCAVATOR = ground("ClosestAgent", type="excavator")
-
-
-@dataclass
-class Fleet:
-    procs: Procs
-    router: RouterHandle
-    lib: Path
-
-
-def _client(r: RouterHandle) -> list[str]:
-    return ["--mode", "client", "--connect", r.endpoint]
 
 
 @pytest.fixture(scope="module")
 def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
-    tmp = tmp_path_factory.mktemp("trainer")
-    procs = Procs(log_dir=tmp / "logs")
-    try:
-        sq = start_squad_fleet(procs, tmp, FLEET, WORLD, ROBOTS,
-                               host_args=("--max-training-sessions", "3"))  # fmt: skip
-        yield Fleet(procs, sq.router, sq.lib)
-    finally:
-        codes = procs.stop_all()
-        assert codes.get("host") == 0, "host did not exit cleanly"
-        for _, aid in ROBOTS:
-            assert codes.get(aid) == 0, f"{aid} did not exit cleanly"
+    """The shipped small fleet in a world of its own, at most 3 training sessions at a time."""
+    run_dir = tmp_path_factory.mktemp("trainer")
+    with start_fleet(REPO / "deploy/fleets/small.toml", run_dir=run_dir, world=WORLD, cwd=REPO,
+                     host_args=("--max-training-sessions", "3")) as f:  # fmt: skip
+        f.wait_formed()
+        yield f
+    assert f.unclean_exits() == {}, f"processes did not exit cleanly: {f.unclean_exits()}"
 
 
 class States:
@@ -114,7 +97,7 @@ def _switch(lesson: Any, state: str) -> dict[str, Any]:
 
 
 def test_the_catalogue_comes_from_the_host(fleet: Fleet) -> None:
-    with open_session(fleet.router.options()) as s:
+    with open_session(fleet.options()) as s:
         tc = TrainerClient(s, FLEET)
         v = tc.vocabulary()
         names = {b["name"]: b for b in v["behaviors"]}
@@ -139,7 +122,7 @@ def test_the_catalogue_comes_from_the_host(fleet: Fleet) -> None:
 
 
 def test_bad_starts_are_refused_with_a_reason_and_change_nothing(fleet: Fleet) -> None:
-    with open_session(fleet.router.options()) as s:
+    with open_session(fleet.options()) as s:
         tc = TrainerClient(s, FLEET)
         before = _stats(s)["rejects"].get("train_op", 0)
         cases = [
@@ -167,7 +150,7 @@ def test_bad_starts_are_refused_with_a_reason_and_change_nothing(fleet: Fleet) -
 def test_a_lesson_saves_a_two_state_approach_that_reaches_every_robot_running_it(
     fleet: Fleet,
 ) -> None:
-    with open_session(fleet.router.options()) as s:
+    with open_session(fleet.options()) as s:
         watch = States(s)
         tc = TrainerClient(s, FLEET)
         # the demo's Squad runs the three-state Approach on both infantry robots
@@ -223,7 +206,7 @@ def test_a_lesson_saves_a_two_state_approach_that_reaches_every_robot_running_it
 
 
 def test_sessions_are_capped(fleet: Fleet) -> None:
-    with open_session(fleet.router.options()) as s:
+    with open_session(fleet.options()) as s:
         tc = TrainerClient(s, FLEET)
         lessons = [tc.start(agent=a, behavior=HFA("Hold", states=(
             StateSpec("start"), StateSpec("wait", "Stop")))) for a in (
@@ -237,7 +220,7 @@ def test_sessions_are_capped(fleet: Fleet) -> None:
 
 
 def test_controller_lessons_joint_behaviors_and_what_a_controller_runs(fleet: Fleet) -> None:
-    with open_session(fleet.router.options()) as s:
+    with open_session(fleet.options()) as s:
         watch = States(s)
         tc = TrainerClient(s, FLEET)
         joint = {"schema": JOINT_SCHEMA, "v": 1, "name": "SquadHold", "controller_type": "Squad",
@@ -278,7 +261,7 @@ def test_controller_lessons_joint_behaviors_and_what_a_controller_runs(fleet: Fl
 
 
 def test_malformed_host_ops_are_refused_and_counted(fleet: Fleet) -> None:
-    with open_session(fleet.router.options()) as s:
+    with open_session(fleet.options()) as s:
         tc = TrainerClient(s, FLEET)
         before = _stats(s)["rejects"].get("host_op", 0)
         replies = list(s.get(f"swarm/{FLEET}/host/op", payload=b"\x93not-msgpack", timeout=3))
@@ -297,7 +280,8 @@ def test_malformed_host_ops_are_refused_and_counted(fleet: Fleet) -> None:
 
 
 def _cli(fleet: Fleet, *args: str) -> subprocess.CompletedProcess[str]:
-    cmd = [*SWARM, "trainer", args[0], "--fleet", FLEET, *_client(fleet.router), *args[1:]]
+    z = ["--mode", "client", "--connect", fleet.endpoint]
+    cmd = [*SWARM, "trainer", args[0], "--fleet", FLEET, *z, *args[1:]]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=60, check=False)
 
 
@@ -336,10 +320,10 @@ def test_swarm_trainer_subcommands_drive_a_session_from_the_shell(
 
 def test_the_example_lesson_teaches_guard_and_the_infantry_run_it(fleet: Fleet) -> None:
     script = Path(__file__).resolve().parents[2] / "examples" / "lessons" / "approach.py"
-    with open_session(fleet.router.options()) as s:
+    with open_session(fleet.options()) as s:
         watch = States(s)
         r = subprocess.run([sys.executable, str(script), "--fleet", FLEET, "--connect",
-                            fleet.router.endpoint, "--seconds", "6", "--deploy"],
+                            fleet.endpoint, "--seconds", "6", "--deploy"],
                            capture_output=True, text=True, timeout=120, check=False)  # fmt: skip
         assert r.returncode == 0, r.stderr
         out = json.loads(r.stdout)
