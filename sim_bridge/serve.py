@@ -46,6 +46,7 @@ from sim_bridge.mining.world import MiningWorld, slice_actuators, slice_frame
 from sim_bridge.net_hardware import ACTION_CODES, decode_actuate, info_key
 from swarm_agent.domains.mining_types import ObjType, type_name
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
+from swarm_agent.rng import run_seeds
 from swarm_agent.wire import keys
 from swarm_agent.wire.codec import PROTOCOL_VERSION, RejectCounter, packb
 from swarm_agent.wire.messages import Clock, Sensors, Snapshot
@@ -63,7 +64,6 @@ from swarm_agent.wire.session import (
 __all__ = [
     "MAX_PERCEPTS",
     "SimServer",
-    "archer_seed",
     "build_world",
     "register_serve",
     "robot_attributes",
@@ -89,11 +89,6 @@ examples:
   # lockstep, deterministic: wait for all robots, 300 ticks, write the trajectory
   swarm sim serve --world w1 --clock lockstep --wait-robots -1 --steps 300 --trace run.npz
 """
-
-
-def archer_seed(seed: int) -> int:
-    """The archers' policy seed for a world seed (as ``swarm sim run`` derives it)."""
-    return int(np.random.SeedSequence(seed).spawn(2)[1].generate_state(1)[0])
 
 
 def build_world(map_name: str, teams: int, allocation: str, seed: int) -> MiningWorld:
@@ -229,7 +224,7 @@ class SimServer:
         self.ids = robot_wire_ids(world.state.type[:m])
         self.row_of = {rid: i for i, rid in enumerate(self.ids)}
         self.wait_robots = m if wait_robots < 0 else min(wait_robots, m)
-        self.archers = AttackMined(world.config, archer_seed(seed))
+        self.archers = AttackMined(world.config, run_seeds(seed).archers)
         self.counter = RejectCounter()
         self.stats = {
             "ticks": 0,

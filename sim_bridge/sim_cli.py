@@ -14,8 +14,6 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.policies import (
     POLICIES,
@@ -25,6 +23,7 @@ from sim_bridge.mining.policies import (
     resolve_policy,
 )
 from sim_bridge.mining.world import MiningWorld
+from swarm_agent.rng import run_seeds
 
 __all__ = ["ALLOCATIONS", "register", "run", "run_render", "run_world", "simulate"]
 
@@ -117,10 +116,8 @@ def simulate(
     factory = resolve_policy(behavior)
     config = MAPS[map_name]()
     world = MiningWorld(config, [ALLOCATIONS[allocation]] * teams, seed)
-    policy_seed, archer_seed = (
-        int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(2)
-    )
-    runner = BatchRunner(world, factory(config, policy_seed), AttackMined(config, archer_seed))
+    seeds = run_seeds(seed)
+    runner = BatchRunner(world, factory(config, seeds.policy), AttackMined(config, seeds.archers))
     return run_world(
         world,
         runner.step,

@@ -10,14 +10,35 @@ from __future__ import annotations
 
 import functools
 import zlib
+from typing import NamedTuple
 
 import numpy as np
 
 from swarm_agent import accel
 
-__all__ = ["draw_base", "splitmix64", "stream_id", "tick_key", "uniform"]
+__all__ = ["RunSeeds", "draw_base", "run_seeds", "splitmix64", "stream_id", "tick_key", "uniform"]
 
 _K = accel.KernelSet("swarm_agent.rng_kernels")
+
+
+class RunSeeds(NamedTuple):
+    """The seeds of one mining run, derived from its seed by :func:`run_seeds`."""
+
+    engine: int  # the HFA engine's random draws (learned behaviors, batch and live)
+    policy: int  # a scripted robot policy (``swarm sim run --behavior random``)
+    archers: int  # the archers' AttackMined policy (batch runs and ``swarm sim serve``)
+
+
+def run_seeds(seed: int) -> RunSeeds:
+    """The one derivation of a run's seeds from its seed (world seed = ``seed`` itself): numpy's
+    ``SeedSequence(seed)``'s first 32-bit word for the engine, and the first word of each of its
+    two spawned children for the policy and the archers. ``swarm sim run``, ``swarm sim serve``
+    and the batch runs of ``swarm experiment`` all use it, so a seed means the same run in each.
+    """
+    root = np.random.SeedSequence(seed)
+    policy, archers = (int(s.generate_state(1)[0]) for s in root.spawn(2))
+    return RunSeeds(int(root.generate_state(1)[0]), policy, archers)
+
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)

@@ -32,6 +32,7 @@ from swarm_agent.engine import BehaviorSource
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
 from swarm_agent.hier_targets import IdHierResolver
 from swarm_agent.library import Library
+from swarm_agent.rng import run_seeds
 from swarm_agent.robot_runtime import RobotRuntime
 
 __all__ = [
@@ -206,7 +207,7 @@ def build(
     cfg = config or MAPS[map_name]()
     world = MiningWorld(cfg, [ALLOCATIONS[_allocation(behavior)]] * teams, seed)
     lib = library if isinstance(library, Library) else load_library()
-    engine_seed = int(np.random.SeedSequence(seed).generate_state(1)[0])
+    engine_seed = run_seeds(seed).engine
     if behavior == "hierarchy":
         return MiningBatch(
             world,
@@ -238,11 +239,9 @@ def run_configuration(
 
         cfg = MAPS[map_name]()
         world = MiningWorld(cfg, [ALLOCATIONS["hierarchy"]] * teams, seed)
-        p_seed, a_seed = (
-            int(x.generate_state(1)[0]) for x in np.random.SeedSequence(seed).spawn(2)
-        )
-        policy = resolve_policy(behavior)(cfg, p_seed)
-        step: Any = BatchRunner(world, policy, AttackMined(cfg, a_seed)).step
+        seeds = run_seeds(seed)
+        policy = resolve_policy(behavior)(cfg, seeds.policy)
+        step: Any = BatchRunner(world, policy, AttackMined(cfg, seeds.archers)).step
     else:
         from swarm_cli.occupancy import Occupancy
 

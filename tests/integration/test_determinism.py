@@ -23,10 +23,11 @@ import zenoh
 
 from sim_bridge.mining.policies import AttackMined
 from sim_bridge.mining.world import MiningWorld, slice_actuators, slice_frame
-from sim_bridge.serve import archer_seed, build_world, robot_attributes, robot_wire_ids
+from sim_bridge.serve import build_world, robot_attributes, robot_wire_ids
 from swarm_agent.agent_io import bindings_to_wire
 from swarm_agent.hardware import ActuatorFrame
 from swarm_agent.library import Library
+from swarm_agent.rng import run_seeds
 from swarm_agent.robot_runtime import RobotRuntime
 from swarm_agent.targets import TargetRef, ground
 from swarm_agent.wire import keys
@@ -84,7 +85,7 @@ def batch_trajectory(
         world_size=(cfg.map_size, cfg.map_size),
     )
     on_tick = setup(rt)
-    archers = AttackMined(cfg, archer_seed(SEED))
+    archers = AttackMined(cfg, run_seeds(SEED).archers)
     out = ActuatorFrame.zeros(n)
     arch_out = slice_actuators(out, m, n)
     traj = [world.state.pos.copy()]

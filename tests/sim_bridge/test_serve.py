@@ -22,7 +22,6 @@ from sim_bridge.net_hardware import (
     select_robots,
 )
 from sim_bridge.serve import (
-    archer_seed,
     build_world,
     robot_attributes,
     robot_wire_ids,
@@ -122,12 +121,6 @@ def test_wire_ids_count_per_type_and_attributes_follow_the_types() -> None:
     exc = ids.index("excavator-0")
     assert attrs["speed"][exc] == w.config.specs[2].max_speed == 0.75
     assert np.all(attrs["reach"] == w.config.attach_reach)
-
-
-def test_archer_seed_is_the_batch_runners() -> None:
-    # swarm sim run derives the archers' seed as the second child of SeedSequence(seed)
-    want = int(np.random.SeedSequence(9).spawn(2)[1].generate_state(1)[0])
-    assert archer_seed(9) == want and archer_seed(9) != archer_seed(10)
 
 
 def _info(robots: list[dict]) -> bytes:

@@ -107,3 +107,16 @@ def test_batch_context_draws_by_uid_and_tick() -> None:
     before = a.uniform(np.arange(4), 5)
     a.tick += 1
     assert not np.array_equal(before, a.uniform(np.arange(4), 5))
+
+
+def test_run_seeds_is_the_one_derivation_of_a_runs_seeds() -> None:
+    # the archers' seeds of world seeds 9 and 0 as swarm sim run / serve derived them before
+    # the derivation was one function: a seed still means the same run
+    assert rng.run_seeds(9).archers == 4053640108 and rng.run_seeds(0).archers == 673228719
+    root = np.random.SeedSequence(5)
+    children = root.spawn(2)
+    assert rng.run_seeds(5) == (int(root.generate_state(1)[0]),
+                            int(children[0].generate_state(1)[0]),
+                            int(children[1].generate_state(1)[0]))  # fmt: skip
+    assert rng.run_seeds(5).policy != rng.run_seeds(5).archers != rng.run_seeds(6).archers
+    assert all(0 <= s < 2**32 for s in rng.run_seeds(123))
