@@ -71,7 +71,7 @@ def _features(reg: Registry, scope: str) -> list[dict[str, Any]]:
 
 
 def vocabulary(host: HostProcess) -> dict[str, Any]:
-    """The vocabulary document (TRAINER_API.md, "Vocabulary")."""
+    """The vocabulary document (docs/protocol.md, "Host catalogue and library operations")."""
     reg = AGENT_REGISTRY
     behaviors = []
     for name in sorted(reg.behavior_names()):
@@ -161,7 +161,8 @@ def library_index(
     saved_at: Mapping[tuple[str, int], float],
     notes: Mapping[tuple[str, int], str],
 ) -> list[dict[str, Any]]:
-    """Every behavior with its versions (TRAINER_API.md, "Library index")."""
+    """Every behavior with its versions (docs/protocol.md, "Host catalogue and library
+    operations": the library index)."""
     out = []
     lib = host.library
     for name in lib.names():

@@ -18,7 +18,8 @@ raises :class:`TrainerError` with the host's reason. Example (the ``small`` flee
         print(lesson.save())      # {"name", "version", "sha256"}: every robot gets it
         lesson.stop()             # the robot goes back to its controller
 
-The contract (names, shapes) is /work/coord/TRAINER_API.md and docs/protocol.md.
+The contract (names, shapes) is docs/protocol.md ("The training exchange", "Host catalogue and
+library operations").
 """
 
 from __future__ import annotations

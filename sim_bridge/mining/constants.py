@@ -2,7 +2,7 @@
 
 Values the paper gives (§5 "The Mining Scenario", §7 "Experiments") are marked "paper"; the
 paper leaves most numbers open, and those we chose are marked "ours" with the reason. The
-same table, in prose, is docs/_mining_world.md.
+same table, in prose, is docs/mining.md ("The simulated mining world").
 """
 
 from __future__ import annotations

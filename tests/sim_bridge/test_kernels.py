@@ -344,7 +344,7 @@ def random_state(seed: int) -> tuple[WorldState, np.ndarray, np.ndarray]:
 
 
 def reference_rules(s: WorldState, action: np.ndarray, target: np.ndarray) -> None:
-    """The rules of one tick, one agent at a time (docs/_mining_world.md, "Rules")."""
+    """The rules of one tick, one agent at a time (docs/mining.md, "Rules")."""
     tb, cfg, n, nm, n_dep = s.table, s.config, s.n, s.n_mining, len(s.dep_pos)
 
     def d2(a, b):
