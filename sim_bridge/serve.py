@@ -46,6 +46,7 @@ from sim_bridge.mining.world import MiningWorld, slice_actuators, slice_frame
 from sim_bridge.net_hardware import ACTION_CODES, decode_actuate, info_key
 from swarm_agent.domains.mining_types import ObjType, type_name
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
+from swarm_agent.rng import run_seeds
 from swarm_agent.wire import keys
 from swarm_agent.wire.codec import PROTOCOL_VERSION, RejectCounter, packb
 from swarm_agent.wire.messages import Clock, Sensors, Snapshot
@@ -63,7 +64,6 @@ __all__ = [
     "MAX_PERCEPTS",
     "ServeConfig",
     "SimServer",
-    "archer_seed",
     "build_world",
     "robot_attributes",
     "robot_wire_ids",
@@ -77,10 +77,6 @@ MAX_PERCEPTS = 512  # Sensors.perception cap of the wire contract
 STALE_TICKS = 3  # realtime: an actuation older than this many ticks is ignored
 RESEND_S = 0.5  # lockstep: re-send Sensors(t) to silent robots this often
 _TYPE_NAMES = [t.name.lower() for t in ObjType]
-
-def archer_seed(seed: int) -> int:
-    """The archers' policy seed for a world seed (as ``swarm sim run`` derives it)."""
-    return int(np.random.SeedSequence(seed).spawn(2)[1].generate_state(1)[0])
 
 
 def build_world(map_name: str, teams: int, allocation: str, seed: int) -> MiningWorld:
@@ -216,7 +212,7 @@ class SimServer:
         self.ids = robot_wire_ids(world.state.type[:m])
         self.row_of = {rid: i for i, rid in enumerate(self.ids)}
         self.wait_robots = m if wait_robots < 0 else min(wait_robots, m)
-        self.archers = AttackMined(world.config, archer_seed(seed))
+        self.archers = AttackMined(world.config, run_seeds(seed).archers)
         self.counter = RejectCounter()
         self.stats = {
             "ticks": 0,
