@@ -6,12 +6,12 @@ docs/protocol.md, "Security profile"). It prints one ready line::
 
     ROUTER_READY zid=<zid> endpoints=<comma-separated locators>
 
-then runs until SIGINT or SIGTERM, closes its session and exits 0.
+then runs until SIGINT or SIGTERM, closes its session and exits 0. The command line is
+:mod:`swarm_cli.router_cmd`.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import sys
@@ -21,71 +21,32 @@ import zenoh
 
 from swarm_agent.wire.session import ZenohOptions, install_signal_handlers, open_session
 
-__all__ = ["DEFAULT_LISTEN", "locators", "main", "register", "run"]
+__all__ = ["DEFAULT_LISTEN", "locators", "router_options", "run_router"]
 
 log = logging.getLogger(__name__)
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
-EPILOG = """\
-examples:
-  swarm router                                      # tcp/127.0.0.1:7447, no multicast
-  swarm router --listen tcp/0.0.0.0:7447 --adminspace
-  swarm router --config deploy/zenoh/router.json5
-  swarm router --config deploy/zenoh/router-tls-acl.json5   # TLS + mTLS + access control
-"""
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``router`` subcommand."""
-    p = subparsers.add_parser(
-        "router",
-        help="run a Zenoh router (Python session in router mode)",
-        description=__doc__.split("\n\n")[0],
-        epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    p.add_argument(
-        "--listen",
-        action="append",
-        default=[],
-        metavar="ENDPOINT",
-        help=f"endpoint to listen on (repeatable; default {DEFAULT_LISTEN} "
-        "unless --config sets listen/endpoints)",
-    )
-    p.add_argument(
-        "--config",
-        default=None,
-        metavar="FILE",
-        help="zenoh JSON5 config (passed through untouched; --listen overrides)",
-    )
-    p.add_argument(
-        "--adminspace",
-        action="store_true",
-        help="serve the read-only admin space @/<zid>/** (also settable in the file)",
-    )
-    p.add_argument(
-        "--multicast-scouting",
-        action="store_true",
-        default=None,
-        help="enable UDP multicast scouting (off by default)",
-    )
-    p.set_defaults(func=run)
-
-
-def _options(args: argparse.Namespace) -> ZenohOptions:
-    listen = tuple(args.listen)
-    if not listen and args.config is None:
+def router_options(
+    listen: tuple[str, ...] = (),
+    *,
+    config_file: str | None = None,
+    adminspace: bool = False,
+    scouting_multicast: bool | None = None,
+) -> ZenohOptions:
+    """The router's session options: ``listen`` (default :data:`DEFAULT_LISTEN` unless the
+    config file sets the endpoints), the read-only admin space if asked."""
+    if not listen and config_file is None:
         listen = (DEFAULT_LISTEN,)
     overrides: tuple[tuple[str, str], ...] = ()
-    if args.adminspace:
+    if adminspace:
         admin = '{"enabled": true, "permissions": {"read": true, "write": false}}'
         overrides = (("adminspace", admin),)
     return ZenohOptions(
         mode="router",
-        listen=listen,
-        config_file=args.config,
-        scouting_multicast=args.multicast_scouting,
+        listen=tuple(listen),
+        config_file=config_file,
+        scouting_multicast=scouting_multicast,
         overrides=overrides,
     )
 
@@ -112,16 +73,19 @@ def locators(session: zenoh.Session, conf: zenoh.Config) -> list[str]:
     return [str(x) for x in configured or []]
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the router until SIGINT/SIGTERM; returns 0 after a clean close."""
-    opts = _options(args)
+def run_router(opts: ZenohOptions, stop: threading.Event | None = None) -> int:
+    """Run the router until ``stop`` (default: SIGINT/SIGTERM); 0 after a clean close, 1 if
+    the session cannot open, 2 for a bad config."""
     try:
         conf = opts.to_config()
     except Exception as exc:  # zenoh raises ZError on a bad file
         print(f"swarm router: bad config: {exc}", file=sys.stderr)
         return 2
-    stop = threading.Event()
-    restore = install_signal_handlers(stop)
+    if stop is None:
+        stop = threading.Event()
+        restore = install_signal_handlers(stop)
+    else:
+        restore = lambda: None  # noqa: E731
     try:
         with open_session(conf) as session:
             endpoints = locators(session, conf)
@@ -135,17 +99,3 @@ def run(args: argparse.Namespace) -> int:
     finally:
         restore()
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Standalone entry (``python -m controller_host.router``), same flags as ``swarm router``."""
-    parser = argparse.ArgumentParser(prog="swarm")
-    register(parser.add_subparsers(dest="command", required=True))
-    argv = sys.argv[1:] if argv is None else argv
-    args = parser.parse_args(argv if argv[:1] == ["router"] else ["router", *argv])
-    logging.basicConfig(level=logging.WARNING)
-    return int(args.func(args))
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

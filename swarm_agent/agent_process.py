@@ -52,7 +52,7 @@ from swarm_agent.library import LibraryEntry as StoredEntry
 from swarm_agent.plugins import DEFAULT_DOMAIN, Domain, PluginError, load_domain
 from swarm_agent.robot_runtime import RobotRuntime
 from swarm_agent.wire import keys
-from swarm_agent.wire.codec import PROTOCOL_VERSION, RejectCounter, packb
+from swarm_agent.wire.codec import RejectCounter
 from swarm_agent.wire.messages import (
     AgentState,
     Command,
@@ -631,33 +631,28 @@ class AgentProcess:
         feats = self.features()
         pos, head = frame.pos.tolist(), frame.heading.tolist()
         done, failed = self.runner.done.tolist(), self.runner.failed.tolist()
-        rejects = self.counter.total
+        extra = {"x_rejects": self.counter.total}
         safe = self.safe_rows.tolist()
         out = []
         for i in range(self.n):
             stack = [s[:_MAX_NAME] for s in self.runner.stack(i) if s][:_MAX_STACK]
             pose = [_finite(pos[i][0]), _finite(pos[i][1]), _finite(head[i])]
-            out.append(
-                packb(
-                    {
-                        "v": PROTOCOL_VERSION,
-                        "t": AgentState.TAG,
-                        "id": self.ids[i],
-                        "type": self.types[i],
-                        "tick": max(0, int(frame.tick)),
-                        "ts": ts,
-                        "stack": stack,
-                        "flags": {"done": done[i], "failed": failed[i], "safe": safe[i]},
-                        "features": feats[i],
-                        "pose": pose,
-                        "cmd_seq": int(self.applied_seq[i]),
-                        "status": self.status(i),
-                        "version": self.version(i),
-                        "commander": self.commander[i],
-                        "x_rejects": rejects,
-                    }
-                )
+            state = AgentState(
+                id=self.ids[i],
+                type=self.types[i],
+                tick=max(0, int(frame.tick)),
+                ts=ts,
+                stack=tuple(stack),
+                flags={"done": done[i], "failed": failed[i], "safe": safe[i]},
+                features=feats[i],
+                pose=(pose[0], pose[1], pose[2]),
+                cmd_seq=int(self.applied_seq[i]),
+                status=self.status(i),
+                version=self.version(i),
+                commander=self.commander[i],
             )
+            # values valid by construction (names capped, poses finite): the size cap still holds
+            out.append(state.to_wire(check=False, extra=extra))
         return out
 
     # -- the loop -----------------------------------------------------------------------------

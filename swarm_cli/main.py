@@ -16,8 +16,8 @@ import sys
 # simulator, the statistics or the plotting stack.
 SUBCOMMANDS: dict[str, str] = {
     "demo": "swarm_cli.demo_cli",
-    "router": "controller_host.router",
-    "scale": "controller_host.scale_cli",
+    "router": "swarm_cli.router_cmd",
+    "scale": "swarm_cli.scale_cmd",
     "sim": "swarm_cli.sim_cmd",
     "agent": "swarm_cli.agent_cmd",
     "host": "swarm_cli.host_cmd",

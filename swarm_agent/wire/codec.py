@@ -364,11 +364,12 @@ class Message:
     def _check(cls, m: Mapping[str, Any], p: str) -> dict[str, Any]:
         raise NotImplementedError
 
-    def to_wire(self, *, check: bool = True) -> bytes:
+    def to_wire(self, *, check: bool = True, extra: Mapping[str, Any] | None = None) -> bytes:
         """Encode as msgpack after applying the receiver's checks; raises EncodeError.
 
         ``check=False`` skips the field checks (not the size cap) for a hot sender whose
-        values are valid by construction; receivers still check everything.
+        values are valid by construction; receivers still check everything. ``extra``:
+        extension fields appended after the message's own (names must start with ``x_``).
         """
         m = self.to_map()
         if check:
@@ -376,6 +377,11 @@ class Message:
                 type(self).from_map(m)
             except DecodeError as exc:
                 raise EncodeError(f"cannot send {type(self).__name__}: {exc}") from None
+        if extra:
+            bad = [k for k in extra if not (isinstance(k, str) and k.startswith("x_"))]
+            if bad:
+                raise EncodeError(f"extension field names must start with 'x_', got {bad}")
+            m.update(extra)
         data = packb({"v": PROTOCOL_VERSION, "t": self.TAG, **m})
         if len(data) > self.LIMITS.max_bytes:
             raise EncodeError(
