@@ -50,7 +50,6 @@ import numpy as np
 import zenoh
 
 from swarm_agent.context import BatchContext
-from swarm_agent.domains.mining import MINING
 from swarm_agent.engine import Runner
 from swarm_agent.episodes import EpisodeError, EpisodeRecorder
 from swarm_agent.errors import EngineError
@@ -75,13 +74,9 @@ from swarm_agent.wire.session import QOS_BULK
 if TYPE_CHECKING:
     from controller_host.host import HostProcess
 
-__all__ = ["AGENT_REGISTRY", "AgentSession", "TrainOpError", "TrainingService", "check_draft"]
+__all__ = ["AgentSession", "TrainOpError", "TrainingService", "check_draft"]
 
 log = logging.getLogger(__name__)
-
-#: The default domain's vocabulary (mining), for code that has no host at hand; a host checks
-#: drafts against its own domain's (``HostProcess.agent_registry``, ``swarm host --domain``).
-AGENT_REGISTRY: Registry = MINING
 
 
 class TrainOpError(ValueError):

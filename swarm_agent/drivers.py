@@ -159,7 +159,7 @@ def load_driver(spec: str, options: DriverOptions) -> Hardware:
             known = ", ".join(domain.agent_types)
             raise DriverError(f"--hardware {spec!r}: robot type(s) {stray} are not robot types "
                               f"of domain {domain.name!r} ({known})")  # fmt: skip
-    return hw  # type: ignore[no-any-return]
+    return hw
 
 
 def _arg(args: Mapping[str, str], key: str, default: float) -> float:

@@ -69,7 +69,7 @@ class RobotRuntime:
             world_size=world_size,
             hier_resolver=hier_resolver,
             lookup=lookup,
-            **attrs,  # type: ignore[arg-type]
+            **attrs,
         )
         self.runner = Runner(self.ctx, registry or domain.registry, library)
         self.act = ActuatorFrame.zeros(len(uid))
