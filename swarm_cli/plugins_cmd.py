@@ -51,7 +51,8 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "plugins",
         help="list the installed domains and drivers (entry-point plugins)",
-        description=__doc__.split("\n\n")[0],
+        description="swarm plugins: the installed domains and drivers (entry points of the "
+        "hitab_swarm.domains and hitab_swarm.drivers groups).",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="examples:\n  swarm plugins\n  swarm plugins --json",
     )
