@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 import zenoh
 
 from controller_host.controllers import AGGREGATORS, CONTROLLER_BASE, JointBehavior
-from controller_host.training_service import AGENT_REGISTRY, TrainOpError, check_draft
+from controller_host.training_service import TrainOpError, check_draft
 from swarm_agent.errors import EngineError
 from swarm_agent.hfa import BUILTIN_FEATURES
 from swarm_agent.registry import Registry
@@ -71,8 +71,8 @@ def _features(reg: Registry, scope: str) -> list[dict[str, Any]]:
 
 
 def vocabulary(host: HostProcess) -> dict[str, Any]:
-    """The vocabulary document (TRAINER_API.md, "Vocabulary")."""
-    reg = AGENT_REGISTRY
+    """The vocabulary document (docs/protocol.md, "Host catalogue and library operations")."""
+    reg = host.agent_registry
     behaviors = []
     for name in sorted(reg.behavior_names()):
         b = reg.get_behavior(name)
@@ -161,7 +161,8 @@ def library_index(
     saved_at: Mapping[tuple[str, int], float],
     notes: Mapping[tuple[str, int], str],
 ) -> list[dict[str, Any]]:
-    """Every behavior with its versions (TRAINER_API.md, "Library index")."""
+    """Every behavior with its versions (docs/protocol.md, "Host catalogue and library
+    operations": the library index)."""
     out = []
     lib = host.library
     for name in lib.names():
@@ -336,7 +337,8 @@ class HostOps:
             gs = c.groups[g.group]
             if gs.kind == "agent":
                 known = (
-                    AGENT_REGISTRY.has_behavior(g.behavior) or lib.get_hfa(g.behavior) is not None
+                    self.host.agent_registry.has_behavior(g.behavior)
+                    or lib.get_hfa(g.behavior) is not None
                 )
             else:
                 e = lib.entry(g.behavior)
@@ -346,7 +348,7 @@ class HostOps:
             unknown = [
                 t.name
                 for _, t in g.bind
-                if t.kind == "ground" and t.name not in AGENT_REGISTRY.target_names()
+                if t.kind == "ground" and t.name not in self.host.agent_registry.target_names()
             ]
             if gs.kind == "agent" and unknown:
                 raise TrainOpError(f"group {g.group}: unknown ground target(s) {unknown}")

@@ -50,7 +50,6 @@ import numpy as np
 import zenoh
 
 from swarm_agent.context import BatchContext
-from swarm_agent.domains.mining import MINING
 from swarm_agent.engine import Runner
 from swarm_agent.episodes import EpisodeError, EpisodeRecorder
 from swarm_agent.errors import EngineError
@@ -75,12 +74,9 @@ from swarm_agent.wire.session import QOS_BULK
 if TYPE_CHECKING:
     from controller_host.host import HostProcess
 
-__all__ = ["AGENT_REGISTRY", "AgentSession", "TrainOpError", "TrainingService", "check_draft"]
+__all__ = ["AgentSession", "TrainOpError", "TrainingService", "check_draft"]
 
 log = logging.getLogger(__name__)
-
-#: The robots' domain (what ``swarm agent`` runs): drafts for robots are checked against it.
-AGENT_REGISTRY: Registry = MINING
 
 
 class TrainOpError(ValueError):
@@ -603,7 +599,7 @@ class TrainingService:
                 check_draft(
                     h,
                     {p: TargetRef("param", name=p) for p in h.params},
-                    AGENT_REGISTRY,
+                    self.host.agent_registry,
                     self.host.library,
                 )
             entry = self.host.library.put(h)
@@ -711,7 +707,7 @@ class TrainingService:
                     f"{hfa.name} is for {hfa.agent_type}, {target} is a "
                     f"{self.host.roster.live[target]}"
                 )
-            check_draft(hfa, binds, AGENT_REGISTRY, self.host.library)
+            check_draft(hfa, binds, self.host.agent_registry, self.host.library)
             s = AgentSession(self, sid, target, hfa, binds, journal)
             self.sessions[sid] = s  # owned before the first command, so the controller is held
             s.begin()  # its features arrive with its next states; switch reads them
