@@ -19,6 +19,8 @@ What a test can use:
   ``start`` a lesson, ``switch``, ``save``, ``rollback``, ``set_behavior``, ``put_joint``);
 - ``fleet.session``: its open zenoh session (declare your own subscribers, queries);
 - ``wait_formed(timeout)``: every robot live, publishing states and placed in the hierarchy;
+- ``switch_when_ready(lesson, state)``: a lesson's ``switch`` once the robot publishes the
+  draft's features;
 - observers: ``states()`` (newest ``AgentState`` per robot), ``roles()``,
   ``controller_states()``, ``events()`` (training events), ``hierarchy()``, ``host_stats()``,
   ``sim_info()``, ``live()``; ``wait_until(pred, timeout, what)`` polls one;
@@ -52,7 +54,7 @@ import msgpack
 import zenoh
 
 from controller_host.host import host_stats_key
-from controller_host.trainer_client import TrainerClient
+from controller_host.trainer_client import Lesson, TrainerClient, TrainerError
 from swarm_agent.wire import (
     AgentState,
     ControllerState,
@@ -346,6 +348,25 @@ class Fleet:
             if time.monotonic() >= deadline:
                 raise FleetError(f"fleet {self.name}: no {what or pred} after {timeout} s")
             time.sleep(interval)
+
+    def switch_when_ready(self, lesson: Lesson, state: str, timeout: float = 15.0
+                          ) -> dict[str, Any]:  # fmt: skip
+        """``lesson.switch(state)`` once the robot publishes the draft's features (a state or
+        two after the lesson started, or after a new feature was added); returns its reply.
+        Any other refusal raises TrainerError at once."""
+        reply: dict[str, Any] = {}
+
+        def ok() -> bool:
+            try:
+                reply.update(lesson.switch(state))
+                return True
+            except TrainerError as exc:
+                if "does not publish" in str(exc) or "no state" in str(exc):
+                    return False
+                raise
+
+        self.wait_until(ok, timeout, f"lesson {lesson.sid}: switch to {state!r}")
+        return reply
 
     def formed(self) -> str:
         """Why the fleet is not formed yet ('' once it is): see :meth:`wait_formed`."""

@@ -15,9 +15,9 @@ tests get it without configuration (``pytest -p no:hitab_swarm`` turns it off). 
 The :class:`~swarm_cli.testing.Fleet` handle: ``.client`` (TrainerClient: command, train,
 observe), ``.session``, ``.wait_formed(timeout)``, ``.states()``, ``.roles()``,
 ``.controller_states()``, ``.events()``, ``.hierarchy()``, ``.host_stats()``, ``.sim_info()``,
-``.live()``, ``.wait_until(pred, timeout, what)``, ``.logs``, ``.log(name)``, ``.options(id)``,
-``.stop()``. Fleets for a whole module come from :func:`swarm_cli.testing.start_fleet` in a
-module-scoped fixture that yields the Fleet.
+``.live()``, ``.wait_until(pred, timeout, what)``, ``.switch_when_ready(lesson, state)``,
+``.logs``, ``.log(name)``, ``.options(id)``, ``.stop()``. Fleets for a whole module come from
+:func:`swarm_cli.testing.start_fleet` in a module-scoped fixture that yields the Fleet.
 
 When a test fails (setup, call or teardown), the logs of every fleet it used -- made by
 ``swarm_fleet`` or handed to it by any fixture that returns a Fleet -- are attached to its report

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import pytest
 
-from controller_host.trainer_client import TrainerError
 from swarm_agent.hfa import HFA, FeatureSpec, StateSpec
 from swarm_agent.targets import ground
 from swarm_cli.testing import Fleet, FleetError, FleetFactory
@@ -44,23 +43,17 @@ def test_a_fleet_forms_and_is_commanded_trained_and_observed(swarm_fleet: FleetF
     )
     lesson = fleet.client.start(agent="infantry-1", behavior=draft)
 
-    def switched(state: str) -> bool:
-        try:
-            lesson.switch(state)
-            return True
-        except TrainerError as exc:  # the robot publishes the draft's features a tick later
-            assert "does not publish" in str(exc) or "no state" in str(exc), exc
-            return False
-
-    fleet.wait_until(lambda: switched("go"), 15, "switch to go")
+    assert fleet.switch_when_ready(lesson, "go")["state"] == "go"
     assert fleet.wait_until(lambda: fleet.states()["infantry-1"].stack[:1] == ("GoTo",), 10,
                             "infantry-1 running GoTo")  # fmt: skip
-    fleet.wait_until(lambda: switched("wait"), 15, "switch to wait")
+    fleet.switch_when_ready(lesson, "wait")
     assert lesson.fit()["samples"] == 4
     saved = lesson.save()
     assert saved["name"] == "Park" and (fleet.library / "Park.v1.json").exists()
     assert not (REPO / "runs/lib-small/Park.v1.json").exists()  # the spec's library untouched
-    lesson.stop()
+    lesson.stop()  # the robot goes back to its controller's command
+    fleet.wait_until(lambda: fleet.states()["infantry-1"].stack[:1] == ("Approach",), 10,
+                     "infantry-1 back under Squad@0")  # fmt: skip
     assert "HOST_READY" in "\n".join(fleet.log("host"))
     assert any(line.startswith("AGENT_READY") for line in fleet.log("agent infantry-1"))
 
@@ -103,3 +96,13 @@ def test_a_failing_test_gets_the_fleets_logs_in_its_report(pytester: pytest.Pyte
         assert line in log, log[-3000:]
     assert "fleet.log" in log.splitlines()[0]
     result.stdout.fnmatch_lines(["*this inner test fails on purpose*", "*- fleet small log -*"])
+
+
+def test_the_example_of_docs_testing_md_passes(pytester: pytest.Pytester) -> None:
+    text = (REPO / "docs/testing.md").read_text("utf-8")
+    example = text.split("```python\n", 1)[1].split("```", 1)[0]
+    assert "def test_" in example and "swarm_fleet(SPEC" in example
+    pytester.makepyfile(test_my_fleet=example)
+    result = pytester.runpytest_inprocess("-p", "no:hitab_swarm",
+                                          "-p", "swarm_cli.testing.pytest_plugin")  # fmt: skip
+    result.assert_outcomes(passed=1)
