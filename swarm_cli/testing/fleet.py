@@ -99,7 +99,7 @@ def load_spec(spec: FleetSpec | str | os.PathLike[str]) -> FleetSpec:
         return spec
     if isinstance(spec, str) and "\n" in spec:
         return parse_fleet(spec, source="<fleet spec text>")
-    return load_fleet(spec)
+    return load_fleet(Path(spec))
 
 
 def _for_test(spec: FleetSpec, *, world: str | None, seed: int | None, library: Path,

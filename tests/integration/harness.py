@@ -1,12 +1,18 @@
-"""Helpers for integration tests that run real processes over loopback Zenoh.
+"""Helpers for integration tests that run real processes over loopback Zenoh, one at a time.
+
+A whole fleet (router, host, sim, agents) for a test comes from the pytest plugin,
+:mod:`swarm_cli.testing` (the ``swarm_fleet`` fixture, ``start_fleet``; docs/testing.md), which
+starts it with ``swarm up``'s own code. What is here is for tests that start processes by hand:
 
 - :func:`loopback_options` builds client/peer options that connect only to one local port,
   with multicast scouting off (tests never see each other or the LAN);
 - :class:`Procs` spawns subprocesses with output captured to log files and stops them all
-  (SIGTERM, then SIGKILL after a timeout); the module-level :func:`spawn` / :func:`stop_all`
-  use one shared instance;
+  (SIGTERM, then SIGKILL after a timeout); the ``procs`` fixture gives a test its own;
 - :func:`wait_until` polls a predicate;
-- :func:`start_router` / the ``router`` fixture run ``swarm router`` on a free port.
+- :func:`start_router` / the ``router`` fixture run ``swarm router`` on a free port;
+- :func:`secure_profile` renders a fleet's certificates and configs (``swarm certs``'s code);
+- :func:`start_squad_fleet` starts the demo Squad fleet one process at a time, for the fault
+  suite (tests/faults), which kills, hangs and restarts single processes by their commands.
 
 Import the fixture into a test module (or a conftest) with
 ``from tests.integration.harness import router  # noqa: F401``.
@@ -38,9 +44,7 @@ __all__ = [
     "free_tcp_port",
     "loopback_options",
     "router",
-    "spawn",
     "start_router",
-    "stop_all",
     "wait_until",
 ]
 
@@ -171,19 +175,6 @@ class Procs:
         codes = {p.name: int(p.popen.returncode) for p in self.procs}
         self.procs.clear()
         return codes
-
-
-_DEFAULT = Procs()
-
-
-def spawn(cmd: Sequence[str], name: str, env: Mapping[str, str] | None = None) -> Proc:
-    """Spawn with the shared :class:`Procs` (stop them with :func:`stop_all`)."""
-    return _DEFAULT.spawn(cmd, name, env)
-
-
-def stop_all(timeout: float = 5.0) -> dict[str, int]:
-    """Stop everything started with :func:`spawn`."""
-    return _DEFAULT.stop_all(timeout)
 
 
 @dataclass(frozen=True)

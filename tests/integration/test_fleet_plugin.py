@@ -25,7 +25,8 @@ def test_a_fleet_forms_and_is_commanded_trained_and_observed(swarm_fleet: FleetF
     assert sum(snap.allocated.values()) == 4
     assert fleet.live() == ROBOTS and set(fleet.states()) == ROBOTS
     assert fleet.sim_info()["tick"] > 0
-    roles = fleet.wait_until(lambda: len(fleet.roles()) == 4 and fleet.roles(), 10, "roles")
+    fleet.wait_until(lambda: len(fleet.roles()) == 4, 10, "every robot's role")
+    roles = fleet.roles()
     assert {r.controller for r in roles.values()} == {"Squad@0"}
     assert fleet.wait_until(lambda: fleet.controller_states().get("Squad@0"), 10, "Squad state")
     # train a robot through the client: the lesson's samples are the robot's measured features
@@ -88,7 +89,8 @@ def test_a_failing_test_gets_the_fleets_logs_in_its_report(pytester: pytest.Pyte
     result = pytester.runpytest_inprocess("-p", "no:hitab_swarm",
                                           "-p", "swarm_cli.testing.pytest_plugin")  # fmt: skip
     result.assert_outcomes(failed=1)
-    (rep,) = [r for r in result.reprec.getreports("pytest_runtest_logreport") if r.failed]
+    reprec = result.reprec  # type: ignore[attr-defined]  # set by runpytest_inprocess
+    (rep,) = [r for r in reprec.getreports("pytest_runtest_logreport") if r.failed]
     sections = dict(rep.sections)
     log = sections["fleet small log"]
     for line in ("[router] ROUTER_READY", "[host] HOST_READY", "[sim] SIM_READY",
