@@ -61,11 +61,12 @@ def rss_mib(pid: int) -> float:
 
 def rss(ff: sc.FaultFleet) -> dict[str, float]:
     """RSS of the host, the sim, the router and each agent process, by role."""
-    out = {"host": rss_mib(ff.sq.host.popen.pid), "router": rss_mib(ff.sq.router.proc.popen.pid)}
-    if ff.sq.sim is not None:
-        out["sim"] = rss_mib(ff.sq.sim.popen.pid)
-    for aid, p in ff.sq.agents.items():
-        out[aid] = rss_mib(p.popen.pid)
+    fl = ff.fleet
+    out = {"host": rss_mib(fl.process("host").pid), "router": rss_mib(fl.process("router").pid)}
+    if "sim" in fl.processes():
+        out["sim"] = rss_mib(fl.process("sim").pid)
+    for aid in ff.robots:
+        out[aid] = rss_mib(fl.process(f"agent {aid}").pid)
     return out
 
 

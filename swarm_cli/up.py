@@ -469,6 +469,28 @@ class FleetLaunch:
         self.say(f"{n} agent processes started, {'all' if self.all_live else 'not all'} "
                  "robots live")  # fmt: skip
 
+    def child(self, name: str) -> _Child:
+        """The running (or last) process named ``name`` (``router``, ``host``, ``agent x-0``)."""
+        for c in self.children:
+            if c.plan.name == name:
+                return c
+        known = ", ".join(c.plan.name for c in self.children)
+        raise KeyError(f"no process {name!r} in the fleet (processes: {known})")
+
+    def restart(self, name: str) -> _Child:
+        """Start the exited process ``name`` again with its own command line (a router on its
+        port); it takes the old one's place in the stop order. Raises RuntimeError if the old
+        one still runs."""
+        old = self.child(name)
+        if old.alive():
+            raise RuntimeError(f"{name} is still running (pid {old.popen.pid})")
+        old.thread.join(2.0)
+        if old.popen.stdout is not None and not old.thread.is_alive():
+            old.popen.stdout.close()
+        new = _Child(old.plan, self.out, self.lock, self.env, self.cwd)
+        self.children[self.children.index(old)] = new
+        return new
+
     def stop(self, timeout: float = 8.0) -> dict[str, int]:
         """Stop every process (agents first, router last); returns each one's exit code."""
         _stop(self.children, timeout)

@@ -28,6 +28,8 @@ What a test can use:
   ``log_path``;
 - ``options(identity)``: options for another session of the fleet (``trainer``, ``console``,
   ``record``, ``up``: with ``secure=True`` the identity's certificate);
+- fault injection: ``processes()``, ``process(name)`` (the Popen), ``kill(name, sig)``
+  (SIGKILL by default; SIGSTOP / SIGCONT hang and resume), ``restart(name)``;
 - ``stop()``: agents first, router last; returns the exit codes (also ``exit_codes``).
 
 The spec's own paths (hierarchy file) are taken from ``cwd`` (default: the current directory);
@@ -43,6 +45,8 @@ import contextlib
 import dataclasses
 import os
 import shutil
+import signal
+import subprocess
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -82,6 +86,9 @@ __all__ = ["Fleet", "FleetError", "FleetFactory", "load_spec", "prepare_fleet", 
 T = TypeVar("T")
 
 FleetFactory = Callable[..., "Fleet"]
+
+_READY = {"router": "ROUTER_READY", "host": "HOST_READY", "sim": "SIM_READY",
+          "agent": "AGENT_READY", "record": "RECORD_READY", "console": "CONSOLE_READY"}  # fmt: skip
 """The type of the ``swarm_fleet`` fixture: ``swarm_fleet(spec, **options) -> Fleet``."""
 
 
@@ -134,6 +141,7 @@ class Fleet:
         self.endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
         self.robots: tuple[str, ...] = tuple(i for g in spec.agents for i in g.ids())
         self.exit_codes: dict[str, int] | None = None
+        self.killed: set[str] = set()  # processes the test stopped or killed (kill())
         self.rejects = 0  # messages on the fleet's keys this handle could not decode
         self._env, self._cwd, self._ready_timeout = env, cwd, ready_timeout
         self._log: TextIO | None = None
@@ -201,8 +209,54 @@ class Fleet:
         return Path(self.spec.host.library)
 
     def unclean_exits(self) -> dict[str, int]:
-        """Processes that did not exit with status 0 when stopped (empty while running)."""
-        return {k: v for k, v in (self.exit_codes or {}).items() if v != 0}
+        """Processes that did not exit with status 0 when the fleet stopped, except those the
+        test killed itself (empty while running)."""
+        codes = (self.exit_codes or {}).items()
+        return {k: v for k, v in codes if v != 0 and k not in self.killed}
+
+    # -- processes (fault tests) ---------------------------------------------------------------
+    def processes(self) -> list[str]:
+        """The fleet's process names in start order: ``router``, ``host``, ``sim``, then
+        ``agent <first id>`` (``agent <first>..<last>`` for several robots in one process)."""
+        return [c.plan.name for c in self._running().children]
+
+    def process(self, name: str) -> subprocess.Popen[str]:
+        """The process ``name`` (its pid, ``poll()``, ``send_signal``); after a restart, the new
+        one. Raises KeyError naming the fleet's processes."""
+        return self._running().child(name).popen
+
+    def kill(self, name: str, sig: int = signal.SIGKILL, timeout: float = 10.0) -> int | None:
+        """Send ``sig`` to process ``name``; for SIGKILL and SIGTERM wait until it exited and
+        return its exit status (it is then left out of the clean-exit check), else None (e.g.
+        SIGSTOP / SIGCONT to hang and resume it)."""
+        popen = self.process(name)
+        popen.send_signal(sig)
+        if sig not in (signal.SIGKILL, signal.SIGTERM):
+            return None
+        self.killed.add(name)
+        return int(popen.wait(timeout))
+
+    def restart(self, name: str, *, wait: bool = True) -> None:
+        """Start the exited process ``name`` again, same command line (a router on its port);
+        with ``wait``, until it printed its ready line (FleetError if it does not)."""
+        launch = self._running()
+        try:
+            child = launch.restart(name)
+        except RuntimeError as exc:
+            raise FleetError(f"fleet {self.name}: cannot restart: {exc}") from None
+        self.killed.discard(name)
+        if wait:
+            word = _READY[child.plan.role]
+            self.wait_until(lambda: child.seen(word) or not child.alive(), self._ready_timeout,
+                            f"{name}'s {word}")  # fmt: skip
+            if not child.alive():
+                raise FleetError(f"fleet {self.name}: {name} exited at restart "
+                                 f"({child.popen.returncode})")  # fmt: skip
+
+    def _running(self) -> FleetLaunch:
+        if self._launch is None or self.exit_codes is not None:
+            raise FleetError(f"fleet {self.name} is not running")
+        return self._launch
 
     def __enter__(self) -> Fleet:
         return self

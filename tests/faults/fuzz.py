@@ -147,7 +147,7 @@ def flood(ff: Any, n: int, seed: int, *, max_pending: int, batch: int = 400) -> 
     )
 
     rng = np.random.default_rng(seed)
-    s, fleet, world = ff.session, ff.sq.fleet, ff.sq.world
+    s, fleet, world = ff.session, ff.fleet.name, ff.fleet.world
     block = {"congestion_control": zenoh.CongestionControl.BLOCK}
     robots = sorted(ff.robots)
     sent: dict[str, int] = {}

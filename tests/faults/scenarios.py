@@ -1,10 +1,11 @@
 """Faults done to a running fleet, each timed: the fault suite asserts on what they return and
 ``benchmarks/bench_faults.py`` repeats them longer for figures.
 
-A :class:`FaultFleet` is the demo Squad fleet (router, host, sim, one ``swarm agent`` process per
-robot, :func:`tests.integration.harness.start_squad_fleet`) plus an observer session
-(:class:`FleetWatch`) that stamps every hierarchy snapshot and agent state on arrival. Each
-scenario returns seconds measured from the fault (or from the repair) to what the observer saw:
+A :class:`FaultFleet` is the demo Squad fleet (router, host, sim, one ``swarm agent`` process
+per robot, started by the pytest plugin's :func:`swarm_cli.testing.start_fleet`) plus an
+observer session (:class:`FleetWatch`) that stamps every hierarchy snapshot and agent state on
+arrival. Each scenario returns seconds measured from the fault (or from the repair) to what
+the observer saw:
 
 * :func:`kill_agents` -- SIGKILL some agents: dropped from the hierarchy, restarted, back in
   their slots;
@@ -26,7 +27,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -36,8 +37,8 @@ import zenoh
 from controller_host.host import host_stats_key
 from swarm_agent.wire import AgentState, DecodeError, HierarchySnapshot, TrainReply, TrainRequest
 from swarm_agent.wire.keys import agent_key_selector, hierarchy_key, train_op_key
-from swarm_agent.wire.session import open_session
-from tests.integration.harness import Procs, SquadFleet, start_router, start_squad_fleet, wait_until
+from swarm_cli.testing import Fleet, start_fleet
+from tests.integration.harness import REPO, wait_until
 
 __all__ = [
     "ROBOTS",
@@ -188,12 +189,10 @@ class FleetWatch:
 class FaultFleet:
     """A running Squad fleet, its observer, and what was done to it."""
 
-    procs: Procs
-    sq: SquadFleet
+    fleet: Fleet  # its processes: "router", "host", "sim", "agent <id>"
     robots: dict[str, str]  # id -> type
     session: zenoh.Session
     watch: FleetWatch
-    killed: set[str] = field(default_factory=set)  # process names we SIGKILLed
     restarts: int = 0
 
     def formed(self, snap: HierarchySnapshot) -> bool:
@@ -201,17 +200,13 @@ class FaultFleet:
         return members(snap) == set(self.robots)
 
     def spawn_agent(self, aid: str) -> None:
-        """Start robot ``aid``'s process again."""
+        """Start robot ``aid``'s process again (not waiting for it: the caller times it)."""
         self.restarts += 1
-        self.sq.agents[aid] = self.procs.spawn(
-            self.sq.agent_cmd(self.robots[aid], aid), f"{aid}-r{self.restarts}"
-        )
+        self.fleet.restart(f"agent {aid}", wait=False)
 
-    def kill(self, name: str, popen: Any) -> None:
-        """SIGKILL one process and wait for it."""
-        self.killed.add(name)
-        popen.send_signal(signal.SIGKILL)
-        popen.wait(10)
+    def kill(self, name: str) -> None:
+        """SIGKILL one process (``host``, ``router``, ``agent <id>``) and wait for it."""
+        self.fleet.kill(name, signal.SIGKILL)
 
     def wait_healthy(self, timeout: float = 30.0) -> None:
         """Until the newest hierarchy places every robot and each robot's newest state (after
@@ -235,7 +230,7 @@ class FaultFleet:
 
     def stats(self) -> dict[str, Any]:
         """The host's statistics."""
-        for r in self.session.get(host_stats_key(self.sq.fleet), timeout=10.0):
+        for r in self.session.get(host_stats_key(self.fleet.name), timeout=10.0):
             if r.ok is not None:
                 return dict(msgpack.unpackb(r.ok.payload.to_bytes(), raw=False))
         raise AssertionError("the host did not answer its stats query")
@@ -243,11 +238,42 @@ class FaultFleet:
     def train(self, sid: str, op: str, **args: Any) -> TrainReply:
         """One training op (the reply, or raise when none came)."""
         req = TrainRequest(sid, op, args)
-        key = train_op_key(self.sq.fleet, sid)
+        key = train_op_key(self.fleet.name, sid)
         for r in self.session.get(key, payload=req.to_wire(), timeout=5.0):
             if r.ok is not None:
                 return TrainReply.from_wire(r.ok.payload.to_bytes())
         raise AssertionError(f"no reply to {op}")
+
+
+SQUAD_FLEET = """
+fleet = "{fleet}"
+world = "{world}"
+[host]
+seed_library = "demo"
+debounce = 0.3
+[hierarchy]
+root = "Squad"
+[hierarchy.controllers.Squad]
+groups = [
+    {{ of = "excavator", min = 1, pref = 1, max = 1 }},
+    {{ of = "infantry", min = 1, pref = 2, max = 4 }},
+    {{ of = "spotter", min = 1, pref = 1, max = 3 }},
+]
+[sim]
+map = "small"
+seed = 1
+"""
+
+
+def squad_spec(fleet: str, world: str, robots: Sequence[tuple[str, str]]) -> str:
+    """The demo Squad fleet's spec (controller_host/demo_library.py's SQUAD_SPEC) with one agent
+    process per robot of ``robots`` (ids ``<type>-0``, ``<type>-1``, ... of each type)."""
+    counts: dict[str, int] = {}
+    for atype, aid in robots:
+        assert aid == f"{atype}-{counts.get(atype, 0)}", f"robot ids run <type>-0, -1...: {aid}"
+        counts[atype] = counts.get(atype, 0) + 1
+    groups = "".join(f'[[agents]]\ntype = "{t}"\ncount = {n}\n' for t, n in counts.items())
+    return SQUAD_FLEET.format(fleet=fleet, world=world) + groups
 
 
 @contextmanager
@@ -261,25 +287,18 @@ def fault_fleet(
 ) -> Iterator[FaultFleet]:
     """Start the fleet and its observer; on exit stop everything and check nobody died that we
     did not kill (every other process exits 0 on SIGTERM)."""
-    procs = Procs(log_dir=tmp / "logs")
-    codes: dict[str, int] = {}
-    try:
-        sq = start_squad_fleet(procs, tmp, fleet, world, robots, host_args=host_args)
-        with open_session(sq.router.options()) as s:
-            watch = FleetWatch(s, fleet)
-            ff = FaultFleet(procs, sq, {aid: t for t, aid in robots}, s, watch)
-            try:
-                ff.wait_healthy(60)
-                yield ff
-            finally:
-                watch.close()
-    finally:
-        logs = {p.name: p for p in procs.procs}
-        codes = procs.stop_all(timeout=10)
-    killed = ff.killed if "ff" in locals() else set()
-    bad = {n: c for n, c in codes.items() if c != 0 and n not in killed}
+    spec = squad_spec(fleet, world, robots)
+    with start_fleet(spec, run_dir=tmp, host_args=host_args, cwd=REPO) as f:
+        watch = FleetWatch(f.session, fleet)
+        ff = FaultFleet(f, {aid: t for t, aid in robots}, f.session, watch)
+        try:
+            ff.wait_healthy(60)
+            yield ff
+        finally:
+            watch.close()
+    bad = f.unclean_exits()
     assert not bad, "processes died or exited badly: " + ", ".join(
-        f"{n} ({c}): {logs[n].log()[-2000:]}" for n, c in bad.items()
+        f"{n} ({c}): {chr(10).join(f.log(n))[-2000:]}" for n, c in bad.items()
     )
 
 
@@ -290,7 +309,7 @@ def kill_agents(ff: FaultFleet, victims: Sequence[str], timeout: float = 20.0) -
     before = slots(ff.watch.latest())
     t0 = time.monotonic()
     for aid in victims:
-        ff.kill(ff.sq.agents[aid].name, ff.sq.agents[aid].popen)
+        ff.kill(f"agent {aid}")
     drop = ff.watch.wait_snap(t0, lambda s: not members(s) & set(victims), timeout, "drop")
     t1 = time.monotonic()
     for aid in victims:
@@ -308,7 +327,7 @@ def stop_agent(ff: FaultFleet, victim: str, timeout: float = 8.0) -> dict[str, f
     ``stale_drops`` (how many drops the host put down to state age meanwhile)."""
     ff.wait_healthy()
     n0 = ff.stats()["stale_drops"]
-    popen = ff.sq.agents[victim].popen
+    popen = ff.fleet.process(f"agent {victim}")
     t0 = time.monotonic()
     popen.send_signal(signal.SIGSTOP)
     try:
@@ -342,7 +361,7 @@ def lose_excavator(ff: FaultFleet, timeout: float = 10.0) -> dict[str, float]:
     victim = "excavator-0"
     others = [a for a in ff.robots if a != victim]
     t0 = time.monotonic()
-    ff.kill(ff.sq.agents[victim].name, ff.sq.agents[victim].popen)
+    ff.kill(f"agent {victim}")
     dissolve = ff.watch.wait_snap(t0, lambda s: s.root is None, timeout, "dissolve")
     safe = _all_safe_after(ff, others, t0, timeout, "hierarchy dissolved")
     t1 = time.monotonic()
@@ -364,15 +383,15 @@ def kill_host(ff: FaultFleet, sid: str, timeout: float = 10.0) -> dict[str, floa
     rep = ff.train(sid, "keep")
     assert rep.ok, rep.error
     samples = int(rep.data["samples"])
-    journal = ff.sq.lib / ".training" / f"{sid}.json"
+    journal = ff.fleet.library / ".training" / f"{sid}.json"
     ff.watch.reset_status()
     t0 = time.monotonic()
-    ff.kill(ff.sq.host.name, ff.sq.host.popen)
+    ff.kill("host")
     safe = _all_safe_after(ff, list(ff.robots), t0, timeout, "host killed")
     on_disk = len(json.loads(journal.read_text("utf-8"))["samples"])
     ff.restarts += 1
     t1 = time.monotonic()
-    ff.sq.host = ff.procs.spawn(ff.sq.host_cmd, f"host-r{ff.restarts}")
+    ff.fleet.restart("host", wait=False)
     back = ff.watch.wait_snap(t1, ff.formed, 40.0, "hierarchy after host restart")
     resumed = ff.train(sid, "start", controller="Squad@0")  # no behavior: resume the journal
     assert resumed.ok, resumed.error
@@ -386,11 +405,10 @@ def restart_router(ff: FaultFleet, timeout: float = 40.0) -> dict[str, float]:
     """SIGKILL the router and start it again on the same port: ``back`` (restart -> hierarchy
     with every robot and a fresh state from each)."""
     ff.wait_healthy()
-    old = ff.sq.router
-    ff.kill(old.proc.name, old.proc.popen)
+    ff.kill("router")
     ff.restarts += 1
     t1 = time.monotonic()
-    ff.sq.router = start_router(ff.procs, name=f"router-r{ff.restarts}", port=old.port)
+    ff.fleet.restart("router")  # on its port, until ROUTER_READY
     back = ff.watch.wait_snap(t1, ff.formed, timeout, "hierarchy after router restart")
 
     def states() -> bool:

@@ -11,6 +11,7 @@ reject counters rise by exactly what it was sent.
 
 from __future__ import annotations
 
+import signal
 import threading
 from pathlib import Path
 from typing import Any
@@ -87,14 +88,14 @@ def test_hostile_messages_on_every_key_kill_nothing_and_every_reject_is_counted(
         sub.undeclare()
         ff.wait_healthy(60)  # the fleet still works, every real agent back in it
         assert ff.stats()["roster"] == len(ROBOTS)
-        procs = [ff.sq.host, ff.sq.router.proc, *ff.sq.agents.values()]
-        assert ff.sq.sim is not None
-        procs.append(ff.sq.sim)
-        assert all(p.popen.poll() is None for p in procs), "a process died"
-        for aid, p in ff.sq.agents.items():
-            assert ff.procs.stop(p, timeout=10) == 0, p.log()[-3000:]
-            kinds = rejects_line(p.log())["rejects"]
+        fl = ff.fleet
+        assert all(fl.process(n).poll() is None for n in fl.processes()), "a process died"
+        assert "sim" in fl.processes()
+        for aid in ff.robots:
+            log = "\n".join(fl.log(f"agent {aid}"))
+            assert fl.kill(f"agent {aid}", signal.SIGTERM) == 0, log[-3000:]
+            kinds = rejects_line("\n".join(fl.log(f"agent {aid}")))["rejects"]
             assert {k: kinds.get(k, 0) for k in out["agents"][aid]} == out["agents"][aid], aid
-        assert ff.procs.stop(ff.sq.sim, timeout=10) == 0
-        sim_kinds = rejects_line(ff.sq.sim.log())["rejects"]
+        assert fl.kill("sim", signal.SIGTERM) == 0
+        sim_kinds = rejects_line("\n".join(fl.log("sim")))["rejects"]
         assert {k: sim_kinds.get(k, 0) for k in out["sim"]} == out["sim"]

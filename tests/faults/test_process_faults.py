@@ -14,7 +14,6 @@ from __future__ import annotations
 import signal
 import time
 from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 
@@ -69,7 +68,7 @@ def test_an_agent_whose_token_was_forgotten_in_a_token_flood_is_taken_back_by_it
     ff.wait_healthy()
     victim, n = "spotter-0", 1100
     evicted0 = ff.stats()["roster_evicted"]
-    popen = ff.sq.agents[victim].popen
+    popen = ff.fleet.process(f"agent {victim}")
     live = ff.session.liveliness()
     ghosts: list[object] = []
     t0 = time.monotonic()
@@ -97,6 +96,6 @@ def test_router_restart_the_fleet_forms_again(ff: sc.FaultFleet) -> None:
 
 
 def test_nothing_else_died(ff: sc.FaultFleet) -> None:
-    alive = {p.name for p in ff.procs.procs if p.popen.poll() is None}
-    expected = {ff.sq.host.name, ff.sq.router.proc.name} | {p.name for p in ff.sq.agents.values()}
-    assert expected <= alive, (expected - alive, Path(ff.procs.log_dir or "."))
+    alive = {n for n in ff.fleet.processes() if ff.fleet.process(n).poll() is None}
+    expected = {"router", "host", "sim"} | {f"agent {aid}" for aid in ff.robots}
+    assert expected == alive, (expected - alive, ff.fleet.log_path)

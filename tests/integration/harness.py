@@ -11,8 +11,8 @@ starts it with ``swarm up``'s own code. What is here is for tests that start pro
 - :func:`wait_until` polls a predicate;
 - :func:`start_router` / the ``router`` fixture run ``swarm router`` on a free port;
 - :func:`secure_profile` renders a fleet's certificates and configs (``swarm certs``'s code);
-- :func:`start_squad_fleet` starts the demo Squad fleet one process at a time, for the fault
-  suite (tests/faults), which kills, hangs and restarts single processes by their commands.
+- :func:`start_sim_and_wanderers`: a sim and one agent process of wandering robots, the target
+  of the hostile-message tests.
 
 Import the fixture into a test module (or a conftest) with
 ``from tests.integration.harness import router  # noqa: F401``.
@@ -316,61 +316,3 @@ def secure_profile(
         load_fleet(spec_path), tmp / "pki", [RouterSite("router", "127.0.0.1", port)]
     )
     return SecureProfile(port, pki.root, pki.routers["router"], dict(pki.configs))
-
-
-@dataclass
-class SquadFleet:
-    """A running small fleet: router, host (the demo Squad), sim and one agent per robot."""
-
-    router: RouterHandle
-    host: Proc
-    agents: dict[str, Proc]
-    lib: Path
-    host_cmd: list[str] = field(default_factory=list)  # to start the host again
-    sim: Proc | None = None
-    fleet: str = ""
-    world: str = ""
-
-    def agent_cmd(self, atype: str, aid: str) -> list[str]:
-        """The command line that started (and restarts) robot ``aid``."""
-        return [*SWARM, "agent", "--fleet", self.fleet, "--type", atype, "--id", aid,
-                "--hardware", f"sim:{self.world}", "--mode", "client",
-                "--connect", self.router.endpoint]  # fmt: skip
-
-
-def start_squad_fleet(
-    procs: Procs,
-    tmp: Path,
-    fleet: str,
-    world: str,
-    robots: Sequence[tuple[str, str]],
-    *,
-    host_args: Sequence[str] = (),
-) -> SquadFleet:
-    """Router, host with the demo library and its Squad hierarchy, a small-map sim and one
-    ``swarm agent`` per ``(type, id)`` in ``robots``, each waited for by its ready line."""
-    import tomllib
-
-    from controller_host.demo_library import SQUAD_SPEC
-    from swarm_agent.wire.session import open_session
-
-    hier = tmp / "squad.json"
-    hier.write_text(json.dumps(tomllib.loads(SQUAD_SPEC)))
-    router = start_router(procs)
-    client = ["--mode", "client", "--connect", router.endpoint]
-    host_cmd = [*SWARM, "host", "--fleet", fleet, "--hierarchy", str(hier),
-                "--library", str(tmp / "lib"), "--seed-library", "demo",
-                "--debounce", "0.3", *host_args, *client]  # fmt: skip
-    host = procs.spawn(host_cmd, "host")
-    sim = procs.spawn([*SWARM, "sim", "serve", "--world", world, "--map", "small",
-                       "--seed", "1", *client], "sim")  # fmt: skip
-    host.wait_for_line("HOST_READY", 30)
-    sim.wait_for_line("SIM_READY", 30)
-    with open_session(router.options()) as s:  # agents ask the sim first: make sure it answers
-        assert wait_until(lambda: any(r.ok for r in s.get(f"sim/{world}/info", timeout=2)), 30)
-    sq = SquadFleet(router, host, {}, tmp / "lib", host_cmd, sim, fleet, world)
-    for atype, aid in robots:
-        sq.agents[aid] = procs.spawn(sq.agent_cmd(atype, aid), aid)
-    for p in sq.agents.values():
-        p.wait_for_line("AGENT_READY", 30)
-    return sq

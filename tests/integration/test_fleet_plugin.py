@@ -100,11 +100,13 @@ def test_a_failing_test_gets_the_fleets_logs_in_its_report(pytester: pytest.Pyte
     result.stdout.fnmatch_lines(["*this inner test fails on purpose*", "*- fleet small log -*"])
 
 
-def test_the_example_of_docs_testing_md_passes(pytester: pytest.Pytester) -> None:
+def test_the_examples_of_docs_testing_md_pass(pytester: pytest.Pytester) -> None:
     text = (REPO / "docs/testing.md").read_text("utf-8")
-    example = text.split("```python\n", 1)[1].split("```", 1)[0]
-    assert "def test_" in example and "swarm_fleet(SPEC" in example
-    pytester.makepyfile(test_my_fleet=example)
+    blocks = [b.split("```", 1)[0] for b in text.split("```python\n")[1:]]
+    # the first example test and the fault example (which uses the first one's SPEC)
+    tests = [b for b in blocks if "swarm_fleet(SPEC" in b]
+    assert len(tests) == 2 and "fleet.kill(" in tests[1]
+    pytester.makepyfile(test_my_fleet="\n\n".join(tests))
     result = pytester.runpytest_inprocess("-p", "no:hitab_swarm",
                                           "-p", "swarm_cli.testing.pytest_plugin")  # fmt: skip
-    result.assert_outcomes(passed=1)
+    result.assert_outcomes(passed=2)
