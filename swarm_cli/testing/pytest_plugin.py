@@ -36,18 +36,20 @@ Example::
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pytest
 
-from swarm_cli.fleet import FleetSpec
-from swarm_cli.testing.fleet import Fleet, FleetError, FleetFactory, prepare_fleet
+if TYPE_CHECKING:  # the fleet code (zenoh, the host, the sim) loads when a test asks for a fleet
+    from swarm_cli.fleet import FleetSpec
+    from swarm_cli.testing.fleet import Fleet, FleetFactory
 
 __all__ = ["pytest_addoption", "pytest_runtest_makereport", "swarm_fleet"]
 
-_FLEETS = pytest.StashKey[list[Fleet]]()
+_FLEETS = pytest.StashKey[list["Fleet"]]()
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -70,6 +72,8 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 @pytest.fixture
 def swarm_fleet(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[FleetFactory]:
     """Start fleets for this test: ``swarm_fleet(spec, **options) -> Fleet`` (module docstring)."""
+    from swarm_cli.testing.fleet import FleetError, prepare_fleet
+
     fleets = request.node.stash.setdefault(_FLEETS, [])
     checks: list[tuple[Fleet, bool]] = []
     default_secure = bool(request.config.getoption("swarm_secure", False))
@@ -106,9 +110,11 @@ def swarm_fleet(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Flee
 
 def _fleets_of(item: pytest.Item) -> list[Fleet]:
     out = list(item.stash.get(_FLEETS, []))
-    for value in getattr(item, "funcargs", {}).values():
-        if isinstance(value, Fleet) and value not in out:
-            out.append(value)
+    mod = sys.modules.get("swarm_cli.testing.fleet")  # not imported: no fleet was made
+    if mod is not None:
+        for value in getattr(item, "funcargs", {}).values():
+            if isinstance(value, mod.Fleet) and value not in out:
+                out.append(value)
     return out
 
 
