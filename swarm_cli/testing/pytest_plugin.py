@@ -99,11 +99,10 @@ def swarm_fleet(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Flee
     try:
         yield start
     finally:
-        bad = []
-        for fleet, check in reversed(checks):
+        for fleet in reversed(fleets):  # also one interrupted while it started
             fleet.stop()
-            if check and fleet.unclean_exits():
-                bad.append(f"fleet {fleet.name}: {fleet.unclean_exits()}")
+        bad = [f"fleet {f.name}: {f.unclean_exits()}" for f, check in checks
+               if check and f.unclean_exits()]  # fmt: skip
     if bad:
         raise FleetError("processes did not exit cleanly: " + "; ".join(bad))
 
