@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from swarm_agent import libm
 from swarm_agent.hardware import ActuatorFrame, Hardware, HardwareBase, Robot, SensorFrame
 from swarm_agent.plugins import DRIVER_GROUP, Domain, PluginError, installed, load_domain
 from swarm_agent.plugins import load_driver_factory as _plugin_factory
@@ -223,7 +224,7 @@ class LoopbackDriver(HardwareBase):
         vel = vel * np.where(sp > self.speed, self.speed / np.maximum(sp, 1e-300), 1.0)[:, None]
         moving = sp > 1e-9
         face = np.asarray(act.face, dtype=np.float64)
-        heading = np.where(np.isfinite(face), face, np.arctan2(vel[:, 1], vel[:, 0]))
+        heading = np.where(np.isfinite(face), face, libm.arctan2(vel[:, 1], vel[:, 0]))
         f = self.frame
         f.heading = np.where(moving | np.isfinite(face), heading, f.heading)
         f.pos = f.pos + vel

@@ -17,6 +17,7 @@ from sim_bridge.mining import policies_kernels as PoK
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.draws import WanderDraws
 from sim_bridge.mining.world import MiningWorld, slice_actuators, slice_frame
+from swarm_agent import libm
 from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
 
@@ -114,7 +115,7 @@ class _Wander:
         if kd or kn:
             if kn:  # arctan2 over the same (k, 2) layout as ever: strided columns
                 inward = self._inward[:kn]
-                ang = np.arctan2(inward[:, 1], inward[:, 0])
+                ang = libm.arctan2(inward[:, 1], inward[:, 0])
             else:
                 ang = _NO_F
             k = PoK.wander_turn(

@@ -24,6 +24,7 @@ from sim_bridge.mining.codes import T_ARCHER
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.perception import HeadingTrig, PairRoom, cos_half_fov, expand_runs
 from sim_bridge.mining.rules import STATE_ARRAYS, WorldState, resolve_actions
+from swarm_agent import libm
 from swarm_agent.domains.mining_types import ObjType, type_code, type_name
 from swarm_agent.hardware import ActuatorFrame, Robot, SensorFrame
 
@@ -446,7 +447,7 @@ class MiningWorld:
             # Headings along the clamped velocities that changed: numpy's arctan2 (libm's differs
             # in the last bit), on strided columns of a (k, 2) array as it always ran on (n, 2).
             t = self._turned[:k]
-            WK.set_along(self._along, self._turn_rows, np.arctan2(t[:, 1], t[:, 0]))
+            WK.set_along(self._along, self._turn_rows, libm.arctan2(t[:, 1], t[:, 0]))
         self._physics.freeze(s.disabled)
         pos, vel = self._physics.step(s.pos, vel)
         # Disabled agents stay in place (paper §5) even when pushed by others.

@@ -26,7 +26,7 @@ from typing import Any, Self
 
 import numpy as np
 
-from swarm_agent import accel
+from swarm_agent import accel, libm
 from swarm_agent.learning.model import (
     MAX_CLASSES,
     MAX_FEATURES,
@@ -204,7 +204,7 @@ def _depth(left: np.ndarray, right: np.ndarray) -> int:
 def _xlogx(c: np.ndarray | float) -> np.ndarray:
     # Counts are 0 or >= 1, so log2(max(c, 1)) gives 0*log 0 = 0 without a warning.
     c = np.asarray(c, dtype=np.float64)
-    return c * np.log2(np.maximum(c, 1.0))
+    return c * libm.log2(np.maximum(c, 1.0))
 
 
 @dataclass(frozen=True, slots=True)
