@@ -24,7 +24,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from swarm_agent import accel, rng
+from swarm_agent import accel, rng, tables
 from swarm_agent.context import BatchContext
 from swarm_agent.errors import HFAError, RegistryError, TargetError
 from swarm_agent.hfa import BUILTIN_FEATURES, DONE, FAILED, HFA, FeatureSpec, StateSpec
@@ -44,6 +44,7 @@ WHOLE_BATCH = 2048
 
 _K = accel.KernelSet("swarm_agent.engine_kernels")
 _T = accel.KernelSet("swarm_agent.learning.tree_kernels")
+_TK = accel.KernelSet("swarm_agent.tables_kernels")
 
 
 _EVERYONE: dict[int, np.ndarray] = {}
@@ -197,6 +198,26 @@ class _FeatureMemo:
         self.have = np.zeros(n, dtype=bool)
 
 
+class _TopState:
+    """Per-agent state of a runner's top-level nodes (shared by all of them)."""
+
+    __slots__ = ("done", "entered", "failed", "state")
+
+    def __init__(self, n: int) -> None:
+        self.state = np.zeros(n, dtype=np.int64)
+        self.entered = np.zeros(n, dtype=np.int64)
+        self.done = np.zeros(n, dtype=bool)
+        self.failed = np.zeros(n, dtype=bool)
+
+    def install(self, node: Node) -> Node:
+        """Make top-level node ``node`` use these arrays."""
+        node.state = self.state
+        node.entered = self.entered
+        node.done = self.done
+        node.failed = self.failed
+        return node
+
+
 class Node:
     """One bound use of an HFA, with per-agent arrays over the runner's agents."""
 
@@ -295,6 +316,19 @@ class Runner:
         self._moves = np.empty(0, dtype=np.int64)
         #: rng.tick_key(seed, tick) as uint64, set by step (once a tick, not per transition)
         self._tkey = np.uint64(0)
+        #: the per-agent arrays every top-level node shares (an agent runs one root at a time;
+        #: rows of agents that do not run a root are never read through it)
+        self._top = _TopState(n)
+        #: step with the table tick (swarm_agent.tables): True, False, or None (the default:
+        #: when the kernels are compiled, i.e. in a batch runner, not in a robot process)
+        self.use_tables: bool | None = None
+        self._tables: Any = None
+        self._rows: Any = False  # the domain's row vocabulary (False: not looked up yet)
+        self._hooks = np.empty(0, dtype=np.int64)
+        self._py = np.empty(0, dtype=np.int64)
+        self._used = np.zeros(0, dtype=bool)
+        self._X = np.zeros((n, 0))
+        self._tstack: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     # -- compiling ----------------------------------------------------------------------------
     def _resolve_hfa(self, name: str) -> HFA | None:
@@ -475,7 +509,7 @@ class Runner:
             hfa = self.behavior_hfa(behavior)
             # The path keys the random streams: it names what runs, never the compile order.
             path = f"{behavior}({', '.join(f'{k}={t}' for k, t in key[1])})"
-            node = self.compile(hfa, dict(bindings or {}), path=path)
+            node = self._top.install(self.compile(hfa, dict(bindings or {}), path=path))
             free = self._free_root() if len(self.roots) >= MAX_IDLE_ROOTS + self.ctx.n else -1
             if free < 0:
                 self.roots.append(node)
@@ -542,7 +576,7 @@ class Runner:
         for r in stale:
             name, binds = self._key_of_root[r]
             top = hfa if name == hfa.name else self.behavior_hfa(name)
-            fresh[r] = self.compile(top, dict(binds), path=self.roots[r].path)
+            fresh[r] = self._top.install(self.compile(top, dict(binds), path=self.roots[r].path))
         for r, root in enumerate(self.roots):
             if r not in fresh:
                 for node in root.walk():
@@ -561,14 +595,89 @@ class Runner:
     # -- stepping -----------------------------------------------------------------------------
     def step(self, idx: np.ndarray | None = None) -> None:
         """One tick for agents ``idx`` (default: all): behaviors, then transitions."""
-        idx = everyone(self.ctx.n) if idx is None else np.asarray(idx, dtype=np.int64)
         manual = bool(self.manual.any())  # any agent under manual control?
         if self._fused_draws:  # the compiled transitions' draws add each node's stream to it
             self._tkey = np.uint64(rng.tick_key(self.ctx.seed, self.ctx.tick))
+        if idx is None and not manual and self._tables_on():
+            tables.tick(self, self._current_tables())
+            return
+        idx = everyone(self.ctx.n) if idx is None else np.asarray(idx, dtype=np.int64)
         for r, sub in groups_at(self.root_of, idx):
             if r >= 0:
                 # agents under manual control hold still at the top level (only)
                 self._step_node(self.roots[r], sub, skip_manual=manual)
+
+    def _tables_on(self) -> bool:
+        """Whether this tick runs on the table tick (see :attr:`use_tables`)."""
+        use = self.use_tables
+        if use is False or not self._fused_draws:
+            return False
+        if self._rows is False:
+            self._rows = tables.rows_for(self.registry)
+        if self._rows is None:
+            return False
+        return True if use else _TK.is_compiled
+
+    def _current_tables(self) -> tables.Tables:
+        """The tables of the current roots and models (rebuilt when either changed)."""
+        t = self._tables
+        roots = self.roots
+        if (
+            t is None
+            or len(t.built_from) != len(roots)
+            or any(a is not n or b is not n.models for (a, b), n in zip(t.built_from, roots))
+        ):
+            t = self._tables = tables.Tables(self, self._rows)
+            t.built_from = [(n, n.models) for n in roots]
+        return t
+
+    def _target_arrays(
+        self, need: Mapping[int, TargetRef]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stacked (slots, n, ...) positions, ids and validity of the targets in ``need`` (slot
+        -> target) for every agent, through the per-tick memos; other slots' rows are stale."""
+        n = self.ctx.n
+        k = len(self._target_memos)
+        st = self._tstack
+        if st is None or st[1].shape[0] < k:
+            k2 = max(k, 4)
+            st = self._tstack = (
+                np.zeros((k2, n, 2)),
+                np.zeros((k2, n), dtype=np.int64),
+                np.zeros((k2, n), dtype=bool),
+            )
+        ev = everyone(n)
+        for slot, t in need.items():
+            self._resolve_at(slot, t, ev)
+            m = self._target_memos[slot]
+            st[0][slot] = m.pos
+            st[1][slot] = m.ident
+            st[2][slot] = m.valid
+        return st
+
+    def _hook_buffer(self, size: int) -> np.ndarray:
+        """The table tick's buffer of start hooks to run (reused from tick to tick)."""
+        if len(self._hooks) < size:
+            self._hooks = np.empty(max(size, 16), dtype=np.int64)
+        return self._hooks
+
+    def _py_buffer(self, size: int) -> np.ndarray:
+        """The table tick's buffer of agents whose behavior the registry steps."""
+        if len(self._py) < size:
+            self._py = np.empty(max(size, 16), dtype=np.int64)
+        return self._py
+
+    def _used_buffer(self, size: int) -> np.ndarray:
+        """The table tick's "slot used this tick" flags."""
+        if len(self._used) != size:
+            self._used = np.zeros(size, dtype=bool)
+        return self._used
+
+    def _feature_buffer(self, width: int) -> np.ndarray:
+        """The table tick's (n, width) feature matrix (row per agent)."""
+        if self._X.shape[1] != width:
+            self._X = np.zeros((self.ctx.n, width))
+        return self._X
 
     def _step_node(self, node: Node, idx: np.ndarray, *, skip_manual: bool = False) -> None:
         if len(node.states) == 1 and len(idx):  # (one state: everyone is in state 0)

@@ -28,15 +28,6 @@ def csr_gather(off, idx):
 
 
 @kernel
-def _run_end(seg, a):
-    """End (exclusive) of the run of equal values of ``seg`` that starts at ``a``."""
-    b = a + 1
-    while b < len(seg) and seg[b] == seg[a]:
-        b += 1
-    return b
-
-
-@kernel
 def seg_argmin(seg, key, tie, k):
     """``robot.seg_argmin``: per segment the first entry with the smallest key, then the
     smallest tie; -1 for empty segments and for segments holding a NaN key."""
@@ -45,7 +36,9 @@ def seg_argmin(seg, key, tie, k):
     a = 0
     while a < n:
         s = seg[a]
-        b = _run_end(seg, a)
+        b = a + 1  # the end of the run of equal segments (inline: a numba call passing an
+        while b < n and seg[b] == s:  # array costs ~80 ns, its reference counts)
+            b += 1
         best = -1
         nan = False
         for i in range(a, b):

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 # Each module registers its parts into MINING on import; none imports this package's own
 # namespace, so there is no cycle (common <- targets <- features, common <- behaviors).
-from swarm_agent.domains.mining import behaviors, features, targets
+from swarm_agent.domains.mining import behaviors, features, rows, targets
 from swarm_agent.domains.mining.common import (
     MINING,
     NO_TARGET_BEARING,
@@ -38,5 +38,6 @@ __all__ = [
     "behaviors",
     "count_seen",
     "features",
+    "rows",
     "targets",
 ]

@@ -16,15 +16,17 @@ _FMAX = np.finfo(np.float64).max
 _ARCHER = 5  # ObjType.ARCHER (tests/swarm_agent/test_engine_kernels.py checks it)
 
 
+# Helpers take and return scalars: a numba call passing arrays costs ~80 ns (the arrays'
+# reference counts), more than the arithmetic of a row.
 @kernel
-def _rel_row(tpos, valid, pos, idx, i):
-    """One row of :func:`rel`: (x, y, length)."""
+def _rel_xy(ok, tx, ty, px, py):
+    """One row of :func:`rel` (target ``(tx, ty)`` valid when ``ok``, agent at ``(px, py)``):
+    (x, y, length)."""
     x = 0.0
     y = 0.0
-    if valid[i]:
-        r = idx[i]
-        x = tpos[i, 0] - pos[r, 0]
-        y = tpos[i, 1] - pos[r, 1]
+    if ok:
+        x = tx - px
+        y = ty - py
         if x - x != 0.0:  # NaN or infinite
             x = 0.0
         if y - y != 0.0:
@@ -33,13 +35,11 @@ def _rel_row(tpos, valid, pos, idx, i):
 
 
 @kernel
-def _move_row(vel, r, dx, dy, speed):
-    """One row of :func:`move`."""
+def _scaled(dx, dy, sp):
+    """One row of :func:`move`: displacement ``(dx, dy)`` shortened to speed ``sp``."""
     dd = np.hypot(dx, dy)
-    sp = speed[r]
     scale = sp / max(dd, 1e-12) if dd > sp else 1.0
-    vel[r, 0] = dx * scale
-    vel[r, 1] = dy * scale
+    return dx * scale, dy * scale
 
 
 @kernel
@@ -59,7 +59,8 @@ def rel(tpos, valid, pos, idx, v, d):
     """Vectors from agents ``idx`` to their targets into ``v`` (k, 2) (zero where invalid or
     non-finite) and their lengths into ``d`` (k,)."""
     for i in range(len(idx)):
-        v[i, 0], v[i, 1], d[i] = _rel_row(tpos, valid, pos, idx, i)
+        r = idx[i]
+        v[i, 0], v[i, 1], d[i] = _rel_xy(valid[i], tpos[i, 0], tpos[i, 1], pos[r, 0], pos[r, 1])
 
 
 @kernel
@@ -70,7 +71,8 @@ def target_distance(tpos, valid, pos, idx, radius, use_radius, none_value, out):
         if not valid[i]:
             out[i] = none_value
             continue
-        d = _rel_row(tpos, valid, pos, idx, i)[2]
+        r = idx[i]
+        d = _rel_xy(True, tpos[i, 0], tpos[i, 1], pos[r, 0], pos[r, 1])[2]
         out[i] = abs(d - radius) if use_radius else d
 
 
@@ -106,7 +108,8 @@ def unit(v, d, fallback, has_fallback, u):
 def move(vel, idx, disp, speed):
     """``vel[idx] = disp``, each row shortened to the agent's speed."""
     for i in range(len(idx)):
-        _move_row(vel, idx[i], disp[i, 0], disp[i, 1], speed)
+        r = idx[i]
+        vel[r, 0], vel[r, 1] = _scaled(disp[i, 0], disp[i, 1], speed[r])
 
 
 @kernel
@@ -154,7 +157,7 @@ def approach(
     """
     for i in range(len(idx)):
         r = idx[i]
-        x, y, d = _rel_row(tpos, valid, pos, idx, i)
+        x, y, d = _rel_xy(valid[i], tpos[i, 0], tpos[i, 1], pos[r, 0], pos[r, 1])
         v[i, 0] = x
         v[i, 1] = y
         if inside < 0.0:
@@ -180,7 +183,7 @@ def approach(
         else:
             ux = 1.0
             uy = 0.0
-        _move_row(vel, r, ux * g, uy * g, speed)
+        vel[r, 0], vel[r, 1] = _scaled(ux * g, uy * g, speed[r])
 
 
 @kernel
@@ -190,7 +193,7 @@ def guard(tpos, tvalid, hpos, hvalid, pos, idx, dist, sign, vel, speed, v, d):
     (``sign`` +1) or away from (-1) its threat, or on its own side without a threat."""
     for i in range(len(idx)):
         r = idx[i]
-        x, y, dd = _rel_row(tpos, tvalid, pos, idx, i)
+        x, y, dd = _rel_xy(tvalid[i], tpos[i, 0], tpos[i, 1], pos[r, 0], pos[r, 1])
         v[i, 0] = x
         v[i, 1] = y
         d[i] = dd
@@ -207,17 +210,12 @@ def guard(tpos, tvalid, hpos, hvalid, pos, idx, dist, sign, vel, speed, v, d):
             sx = -1.0
             sy = -0.0
         on = 1.0 if tvalid[i] else 0.0
-        _move_row(vel, r, (x + sx * dist) * on, (y + sy * dist) * on, speed)
+        vel[r, 0], vel[r, 1] = _scaled((x + sx * dist) * on, (y + sy * dist) * on, speed[r])
 
 
 @kernel
-def _seen(t, fl, obs, tab_other, tab_archer, must_set, must_clear):
-    """Whether a percept of type ``t`` and flags ``fl`` passes a filter for an observer of
-    type ``obs``; a type table's last entry answers for codes beyond the table."""
-    tab = tab_archer if obs == _ARCHER else tab_other
-    last = len(tab) - 1
-    if not tab[t if 0 <= t < last else last]:
-        return False
+def _flags_pass(fl, must_set, must_clear):
+    """Whether percept flags ``fl`` pass a filter's flag bits."""
     return (fl & must_set) == must_set and (fl & must_clear) == 0
 
 
@@ -252,12 +250,16 @@ def closest_seen(
         valid[i] = False
     for i in range(k):
         r = idx[i]
-        obs = obs_type[r]
+        tab = tab_archer if obs_type[r] == _ARCHER else tab_other  # a type table's last entry
+        last = len(tab) - 1  # answers for the codes beyond it
         best = -1
         bv = 0.0
         nan = False
         for p in range(off[r], off[r + 1]):
-            if not _seen(p_type[p], p_flags[p], obs, tab_other, tab_archer, must_set, must_clear):
+            t = p_type[p]
+            if not tab[t if 0 <= t < last else last]:
+                continue
+            if not _flags_pass(p_flags[p], must_set, must_clear):
                 continue
             v = p_dist[p]
             if v != v:
@@ -283,10 +285,14 @@ def count_seen(off, idx, obs_type, p_type, p_flags, p_dist, filt, must_set, must
     use_d = within == within
     for i in range(len(idx)):
         r = idx[i]
-        obs = obs_type[r]
+        tab = tab_archer if obs_type[r] == _ARCHER else tab_other
+        last = len(tab) - 1
         c = 0
         for p in range(off[r], off[r + 1]):
-            if not _seen(p_type[p], p_flags[p], obs, tab_other, tab_archer, must_set, must_clear):
+            t = p_type[p]
+            if not tab[t if 0 <= t < last else last]:
+                continue
+            if not _flags_pass(p_flags[p], must_set, must_clear):
                 continue
             if use_d and not p_dist[p] <= within:
                 continue
@@ -335,3 +341,288 @@ def wander_walls(c, s, pos, idx, walls, margin, width, height, speed, vel):
         vel[r, 0] = u[i, 0] * speed[r]
         vel[r, 1] = u[i, 1] * speed[r]
     return u, flipped
+
+
+# -- the table tick's rows (swarm_agent.tables; registered by name in .rows) ------------------
+# Behavior and feature op codes, in the order rows.py registers them.
+(
+    B_STOP,
+    B_GOTO,
+    B_FOLLOW,
+    B_ATTACK,
+    B_ATTACH,
+    B_MINE,
+    B_DETACH,
+    B_SHIELD,
+    B_KEEP_BEHIND,
+    B_KEEP_BETWEEN,
+    B_MOVE_AWAY,
+    B_INCREMENT,
+    B_RESET,
+) = range(13)
+(
+    F_DISTANCE,
+    F_VISIBLE,
+    F_WITHIN,
+    F_ATTACHED,
+    F_MINED_ORE_WITHIN,
+    F_DISABLED,
+    F_MINING,
+    F_CARRYING,
+) = range(8)
+# Action codes (swarm_agent.hardware.Action; tests/swarm_agent/test_tables.py checks them)
+_A_ATTACK, _A_SHIELD, _A_ATTACH, _A_MINE, _A_DETACH = 1, 2, 3, 4, 5
+
+
+@kernel
+def _guard_xy(x, y, dd, tok, hok, tx, ty, hx, hy, dist, sign, sp):
+    """One row of :func:`guard` from the agent's :func:`_rel_xy` ``(x, y, dd)``, the target's
+    and threat's validity and positions: the agent's velocity."""
+    gx = _finite(hx - tx) * sign
+    gy = _finite(hy - ty) * sign
+    td = np.hypot(gx, gy)
+    if tok and hok and td > 1e-12:
+        sx = gx / td
+        sy = gy / td
+    elif dd > 1e-12:
+        sx = -(x / dd)
+        sy = -(y / dd)
+    else:
+        sx = -1.0
+        sy = -0.0
+    on = 1.0 if tok else 0.0
+    return _scaled((x + sx * dist) * on, (y + sy * dist) * on, sp)
+
+
+@kernel
+def step_rows(
+    root_of,
+    root_ok,
+    root_base,
+    state,
+    bop,
+    st_t,
+    st_arg,
+    tp,
+    ti,
+    tv,
+    pos,
+    vel,
+    face,
+    action,
+    target,
+    speed,
+    ranges,
+    reach,
+    shield_radius,
+    attached,
+    counter,
+    face_rows,
+    face_v,
+    face_ok,
+):
+    """One tick of the row behaviors of every agent on the tables (global state
+    ``root_base[root_of[r]] + state[r]`` of a root with ``root_ok``): each does what its
+    registered function does for it (GoTo, Follow, Attack, ...). Targets are stacked by slot
+    (``tp[slot, r]``...). The agents that face along a vector are written to ``face_rows`` /
+    ``face_v`` / ``face_ok``; the caller turns the vectors into angles with numpy. Returns how
+    many."""
+    nf = 0
+    for r in range(len(root_of)):
+        q = root_of[r]
+        if q < 0 or not root_ok[q]:
+            continue
+        g = root_base[q] + state[r]
+        op = bop[g]
+        if op < 0:
+            continue
+        s = st_t[g, 0]
+        h = st_t[g, 1]
+        a = st_arg[g]
+        px = pos[r, 0]
+        py = pos[r, 1]
+        sp = speed[r]
+        ok = False
+        facing = False
+        x = 0.0
+        y = 0.0
+        d = 0.0
+        if s >= 0:
+            x, y, d = _rel_xy(tv[s, r], tp[s, r, 0], tp[s, r, 1], px, py)
+        if op == B_STOP:
+            vel[r, 0] = 0.0
+            vel[r, 1] = 0.0
+            face[r] = np.nan
+            action[r] = 0
+            target[r] = -1
+        elif op == B_GOTO:
+            vel[r, 0], vel[r, 1] = _scaled(x, y, sp)
+        elif op == B_FOLLOW or op == B_ATTACK:
+            if op == B_FOLLOW:
+                gap = d - a
+                if not (gap >= 0.0 or gap != gap):
+                    gap = 0.0
+                ok = tv[s, r] and gap == 0.0 and d > 0
+            else:
+                rng = ranges[r]
+                inr = tv[s, r] and d <= rng
+                if inr:
+                    gap = 0.0
+                else:
+                    gap = d - 0.8 * rng
+                    if not (gap >= 0.0 or gap != gap):
+                        gap = 0.0
+                ok = inr and d > 0
+                action[r] = _A_ATTACK if inr else 0
+                target[r] = ti[s, r] if inr else -1
+            if d > 1e-12:
+                ux = x / d
+                uy = y / d
+            else:
+                ux = 1.0
+                uy = 0.0
+            vel[r, 0], vel[r, 1] = _scaled(ux * gap, uy * gap, sp)
+            facing = True
+        elif op == B_ATTACH:
+            near = tv[s, r] and d <= reach[r]
+            action[r] = _A_ATTACH if near else 0
+            target[r] = ti[s, r] if near else -1
+            m = 0.0 if near else 1.0
+            vel[r, 0], vel[r, 1] = _scaled(x * m, y * m, sp)
+        elif op == B_MINE or op == B_DETACH:
+            vel[r, 0] = 0.0
+            vel[r, 1] = 0.0
+            action[r] = _A_MINE if op == B_MINE else _A_DETACH
+            target[r] = attached[r]
+        elif op == B_SHIELD or op == B_KEEP_BEHIND or op == B_KEEP_BETWEEN:
+            sign = -1.0 if op == B_KEEP_BEHIND else 1.0
+            vel[r, 0], vel[r, 1] = _guard_xy(
+                x,
+                y,
+                d,
+                tv[s, r],
+                tv[h, r],
+                tp[s, r, 0],
+                tp[s, r, 1],
+                tp[h, r, 0],
+                tp[h, r, 1],
+                a,
+                sign,
+                sp,
+            )
+            if op == B_SHIELD:
+                on = tv[s, r] and d <= shield_radius[r]
+                action[r] = _A_SHIELD if on else 0
+                target[r] = ti[s, r] if on else -1
+            elif op == B_KEEP_BEHIND:
+                ok = tv[s, r]
+                facing = True
+            else:
+                x = _finite(tp[h, r, 0] - px)
+                y = _finite(tp[h, r, 1] - py)
+                ok = tv[h, r]
+                facing = True
+        elif op == B_MOVE_AWAY:
+            if d > 1e-12:
+                ux = x / d
+                uy = y / d
+            else:
+                ux = 1.0
+                uy = 0.0
+            on = 1.0 if tv[s, r] else 0.0
+            vel[r, 0] = (-ux * on) * sp
+            vel[r, 1] = (-uy * on) * sp
+        elif op == B_INCREMENT or op == B_RESET:
+            vel[r, 0] = 0.0
+            vel[r, 1] = 0.0
+            if op == B_INCREMENT:
+                counter[r] += 1.0
+            else:
+                counter[r] = 0.0
+        if facing:
+            face_rows[nf] = r
+            face_v[nf, 0] = x
+            face_v[nf, 1] = y
+            face_ok[nf] = ok
+            nf += 1
+    return nf
+
+
+@kernel
+def feature_rows(
+    root_of,
+    root_ok,
+    root_base,
+    state,
+    st_model,
+    f_base,
+    f_count,
+    f_op,
+    f_slot,
+    f_arg,
+    tp,
+    tv,
+    pos,
+    attached,
+    disabled,
+    mining,
+    ore,
+    off,
+    obs_type,
+    p_type,
+    p_flags,
+    p_dist,
+    mined_filt,
+    mined_set,
+    mined_clear,
+    none_value,
+    X,
+):
+    """The row features' columns of X (row ``r``: agent ``r``) for every agent on the tables
+    whose state has a model, each as its registered function computes it; built-in columns
+    (op < 0) are left to the engine."""
+    for r in range(len(root_of)):
+        q = root_of[r]
+        if q < 0 or not root_ok[q]:
+            continue
+        if st_model[root_base[q] + state[r]] < 0:
+            continue
+        fb = f_base[q]
+        for j in range(f_count[q]):
+            op = f_op[fb + j]
+            s = f_slot[fb + j]
+            if op < 0:
+                continue
+            if op == F_DISTANCE or op == F_WITHIN:
+                d = none_value
+                if tv[s, r]:
+                    d = _rel_xy(True, tp[s, r, 0], tp[s, r, 1], pos[r, 0], pos[r, 1])[2]
+                if op == F_DISTANCE:
+                    X[r, j] = d
+                else:
+                    X[r, j] = 1.0 if tv[s, r] and d <= f_arg[fb + j] else 0.0
+            elif op == F_VISIBLE:
+                X[r, j] = 1.0 if tv[s, r] else 0.0
+            elif op == F_ATTACHED:
+                X[r, j] = 1.0 if attached[r] >= 0 else 0.0
+            elif op == F_MINED_ORE_WITHIN:  # count_seen(..., within) > 0
+                w = f_arg[fb + j]
+                tab = mined_filt[1] if obs_type[r] == _ARCHER else mined_filt[0]
+                last = len(tab) - 1
+                hit = False
+                for p in range(off[r], off[r + 1]):
+                    t = p_type[p]
+                    if not tab[t if 0 <= t < last else last]:
+                        continue
+                    if not _flags_pass(p_flags[p], mined_set, mined_clear):
+                        continue
+                    if w != w or p_dist[p] <= w:  # (NaN: count_seen's no distance test)
+                        hit = True
+                        break
+                X[r, j] = 1.0 if hit else 0.0
+            elif op == F_DISABLED:
+                X[r, j] = 1.0 if disabled[r] else 0.0
+            elif op == F_MINING:
+                X[r, j] = 1.0 if mining[r] else 0.0
+            elif op == F_CARRYING:
+                X[r, j] = 1.0 if ore[r] > 0 else 0.0

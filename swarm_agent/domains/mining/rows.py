@@ -1,0 +1,169 @@
+"""The mining vocabulary as row ops for the table tick (:mod:`swarm_agent.tables`).
+
+Each entry names a registered behavior or feature and the op code of the branch of
+``kernels.step_rows`` / ``kernels.feature_rows`` that does, for one agent, exactly what the
+registered function does for a batch (tests/swarm_agent/test_tables.py runs both and compares
+the results bit for bit). The ops are keyed by the registered functions themselves, so a layered
+registry that replaces one of these names runs its own function through the interpreter.
+
+Not here, so run by the registry (the open path): ``Wander`` (its headings are numpy's ``cos`` /
+``sin`` / ``arctan2``), ``Face``, ``FaceAway``, the circle behaviors, and features whose values
+are angles or need a percept lookup (``BearingTo``, ``TargetDisabled``, ...); a root using one
+of these features runs through the interpreter entirely.
+"""
+
+from __future__ import annotations
+
+import inspect
+
+import numpy as np
+
+from swarm_agent import accel, tables
+from swarm_agent.domains.mining import kernels as mk
+from swarm_agent.domains.mining.common import MINING, NO_TARGET_DISTANCE, _angle
+from swarm_agent.domains.mining.features import _MINED_ORE
+from swarm_agent.domains.robot import RobotContext
+from swarm_agent.registry import FunctionBehavior
+from swarm_agent.targets import TargetRef
+
+__all__ = ["ROWS"]
+
+_K = accel.KernelSet("swarm_agent.domains.mining.kernels")
+
+
+def _step(
+    ctx: RobotContext,
+    agents: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    t: tables.Tables,
+    tp: np.ndarray,
+    ti: np.ndarray,
+    tv: np.ndarray,
+) -> None:
+    f, a = ctx.frame, ctx.act
+    k = ctx.n
+    face_rows = np.empty(k, dtype=np.int64)
+    face_v = np.empty((k, 2))
+    face_ok = np.empty(k, dtype=bool)
+    nf = _K.step_rows(
+        *agents,
+        t.st_bop,
+        t.st_t,
+        t.st_arg,
+        tp,
+        ti,
+        tv,
+        f.pos,
+        a.vel,
+        a.face,
+        a.action,
+        a.target,
+        ctx.speed,
+        ctx.attack_range,
+        ctx.reach,
+        ctx.shield_radius,
+        f.attached,
+        ctx.counter,
+        face_rows,
+        face_v,
+        face_ok,
+    )
+    if nf:  # common._face, for every facing agent at once (numpy's arctan2)
+        a.face[face_rows[:nf]] = np.where(face_ok[:nf], _angle(face_v[:nf]), np.nan)
+
+
+def _features(
+    ctx: RobotContext,
+    agents: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    t: tables.Tables,
+    tp: np.ndarray,
+    ti: np.ndarray,
+    tv: np.ndarray,
+    X: np.ndarray,
+) -> None:
+    f = ctx.frame
+    _K.feature_rows(
+        *agents,
+        t.st_model,
+        t.f_base,
+        t.f_count,
+        t.f_op,
+        t.f_slot,
+        t.f_arg,
+        tp,
+        tv,
+        f.pos,
+        f.attached,
+        f.disabled,
+        f.mining,
+        f.ore,
+        ctx.percept_offsets,
+        f.type,
+        f.p_type,
+        f.p_flags,
+        f.p_dist,
+        _MINED_ORE.table,
+        _MINED_ORE.must_set,
+        _MINED_ORE.must_clear,
+        NO_TARGET_DISTANCE,
+        X,
+    )
+
+
+_H_WANDER = 0
+
+
+def _hooks(ctx: RobotContext, agents: np.ndarray, ops: np.ndarray) -> None:
+    w = agents[ops == _H_WANDER]
+    if len(w):
+        ctx.wander_next[w] = ctx.tick  # behaviors._wander_start
+
+
+ROWS = tables.register(tables.Rows("mining", _step, _features, _hooks))
+
+
+def _behavior(name: str, op: int, arg: str | None = None) -> None:
+    b = MINING.get_behavior(name)
+    assert isinstance(b, FunctionBehavior)
+    spec = None
+    if arg is not None:
+        spec = (arg, float(inspect.signature(b._step).parameters[arg].default))
+    ROWS.behavior(b._step, op, spec)
+
+
+def _feature(name: str, op: int, arg: str | None = None, implicit: str | None = None) -> None:
+    fdef = MINING.get_feature(name)
+    spec = None
+    if arg is not None:
+        spec = (arg, float(inspect.signature(fdef.fn).parameters[arg].default))
+    imp = None
+    if implicit is not None:
+        imp = (TargetRef("ground", name=implicit), MINING.get_target(implicit).fn)
+    ROWS.feature(fdef.fn, op, spec, imp)
+
+
+_behavior("Stop", mk.B_STOP)
+_behavior("GoTo", mk.B_GOTO)
+_behavior("Follow", mk.B_FOLLOW, "distance")
+_behavior("Attack", mk.B_ATTACK)
+_behavior("Attach", mk.B_ATTACH)
+_behavior("Mine", mk.B_MINE)
+_behavior("Detach", mk.B_DETACH)
+_behavior("Shield", mk.B_SHIELD, "distance")
+_behavior("KeepBehind", mk.B_KEEP_BEHIND, "distance")
+_behavior("KeepBetween", mk.B_KEEP_BETWEEN, "distance")
+_behavior("MoveAway", mk.B_MOVE_AWAY)
+_behavior("IncrementCounter", mk.B_INCREMENT)
+_behavior("ResetCounter", mk.B_RESET)
+_wander = MINING.get_behavior("Wander")
+assert isinstance(_wander, FunctionBehavior) and _wander._start is not None
+ROWS.hook(_wander._start, _H_WANDER)
+
+_feature("DistanceTo", mk.F_DISTANCE)
+_feature("Visible", mk.F_VISIBLE)
+_feature("WithinDistance", mk.F_WITHIN, "distance")
+_feature("Attached", mk.F_ATTACHED)
+_feature("ThreatDistance", mk.F_DISTANCE, implicit="ClosestThreat")
+_feature("MinedOreWithin", mk.F_MINED_ORE_WITHIN, "distance")
+_feature("Disabled", mk.F_DISABLED)
+_feature("Mining", mk.F_MINING)
+_feature("CarryingOre", mk.F_CARRYING)

@@ -1,0 +1,172 @@
+"""Kernels of the table tick (:mod:`swarm_agent.tables`): the transition of every agent of a
+runner in one call. Plain Python, compiled in batch runners (see :mod:`swarm_agent.accel`)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from swarm_agent.accel import kernel
+from swarm_agent.rng_kernels import _MASK32, _mix
+
+# FeatureKind codes and state kinds (plain ints: numba freezes module globals at compile time).
+_CAT, _CONT, _TOR = 0, 1, 2
+_ATOMIC, _CHILD, _IDLE, _DONE, _FAILED = 0, 1, 2, 3, 4
+# built-in feature op codes (registry features have op >= 0, filled by the domain's rows)
+B_DONE, B_FAILED, B_COUNTER, B_TIME = -1, -2, -3, -4
+_S11 = np.uint64(11)
+_INV53 = 1.0 / 9007199254740992.0
+
+
+@kernel
+def plan(root_of, root_ok, root_base, state, st_bop, st_model, st_slots, root_fslots, used, py):
+    """The tick's plan: ``used[slot]`` for every target slot a current state's row behavior
+    or (with a model) its node's features read, and the agents whose state's behavior the
+    registry steps (op ``PY_STEP``) as (agent, global state) pairs into ``py``. Returns how
+    many such agents."""
+    used[:] = False
+    j = 0
+    for a in range(len(root_of)):
+        r = root_of[a]
+        if r < 0 or not root_ok[r]:
+            continue
+        g = root_base[r] + state[a]
+        if st_bop[g] == -2:
+            py[2 * j] = a
+            py[2 * j + 1] = g
+            j += 1
+        for q in range(st_slots.shape[1]):
+            if st_slots[g, q] >= 0:
+                used[st_slots[g, q]] = True
+        if st_model[g] >= 0:
+            for q in range(root_fslots.shape[1]):
+                if root_fslots[r, q] >= 0:
+                    used[root_fslots[r, q]] = True
+    return j
+
+
+@kernel
+def transitions(
+    root_ok,
+    X,
+    f_base,
+    f_count,
+    f_op,
+    st_model,
+    st_kind,
+    st_hook,
+    root_base,
+    root_stream,
+    root_of,
+    t_kinds,
+    t_kbase,
+    t_feature,
+    t_thr,
+    t_thr2,
+    t_left,
+    t_right,
+    t_nbase,
+    t_cdf,
+    t_cbase,
+    t_k,
+    uid,
+    tick_key,
+    tick,
+    counter,
+    state,
+    entered,
+    done,
+    failed,
+    top_done,
+    top_failed,
+    hooks,
+):
+    """Every transition of the tick for the agents on the tables whose state has a tree model
+    (row ``a`` of X holds agent ``a``'s features), as :meth:`Runner._step_node` does them for
+    a top-level node without children.
+
+    Per agent: the built-in feature columns (``@done``, ``@failed``, ``@counter``, ``@time``;
+    the domain's rows filled the others), ``finite_matrix`` on its row, the tree leaf, the
+    counter-based draw (``uniform(uid, draw_base(seed, tick, stream + state))``), inverse-CDF
+    sampling, and if the agent moves: flags cleared, the new state and entry tick, ``@done`` /
+    ``@failed`` raised in the runner's flags (the HFA returns to Start), and the start hooks
+    to run (agent, global state) into ``hooks`` (2 per entry). Returns how many hooks."""
+    nh = 0
+    for a in range(len(root_of)):
+        r = root_of[a]
+        if r < 0 or not root_ok[r]:
+            continue
+        g = root_base[r] + state[a]
+        if st_model[g] < 0:
+            continue
+        i = a
+        fb = f_base[r]
+        for j in range(f_count[r]):
+            op = f_op[fb + j]
+            if op == B_DONE:
+                X[i, j] = 1.0 if done[a] else 0.0
+            elif op == B_FAILED:
+                X[i, j] = 1.0 if failed[a] else 0.0
+            elif op == B_COUNTER:
+                X[i, j] = counter[a]
+            elif op == B_TIME:
+                X[i, j] = float(tick - entered[a])
+            v = X[i, j]
+            if v != v:
+                X[i, j] = 0.0
+            elif v == np.inf:
+                X[i, j] = 1e6
+            elif v == -np.inf:
+                X[i, j] = -1e6
+        m = st_model[g]
+        base = root_base[r]
+        s = g - base
+        # the leaf (as tree_leaves; helpers taking arrays would cost more than the walk)
+        kb = t_kbase[m]
+        nb = t_nbase[m]
+        nd = 0
+        while t_feature[nb + nd] >= 0:
+            f = t_feature[nb + nd]
+            x = X[i, f]
+            t = t_thr[nb + nd]
+            kd = t_kinds[kb + f]
+            if kd == _CONT:
+                passed = x <= t
+            elif kd == _CAT:
+                passed = x == t
+            else:
+                t2 = t_thr2[nb + nd]
+                if t <= t2:
+                    passed = (x >= t) and (x < t2)
+                else:
+                    passed = (x >= t) or (x < t2)
+            nd = t_left[nb + nd] if passed else t_right[nb + nd]
+        leaf = nd
+        k = t_k[m]
+        cb = t_cbase[m] + leaf * k
+        key = _mix(tick_key ^ (np.uint64(root_stream[r] + s) & _MASK32))
+        u = float(_mix(uid[a] ^ key) >> _S11) * _INV53
+        target = u * t_cdf[cb + k - 1]
+        c = 0
+        for q in range(k):
+            if t_cdf[cb + q] <= target:
+                c += 1
+        c = min(c, k - 1)
+        if c == s:
+            continue
+        done[a] = False
+        failed[a] = False
+        state[a] = c
+        entered[a] = tick
+        kind = st_kind[base + c]
+        if kind == _DONE or kind == _FAILED:
+            if kind == _DONE:
+                top_done[a] = True
+            else:
+                top_failed[a] = True
+            state[a] = 0
+            c = 0
+        if st_hook[base + c] >= 0:
+            hooks[nh] = a
+            hooks[nh + 1] = base + c
+            nh += 2
+    return nh
