@@ -327,6 +327,7 @@ class Runner:
         self._hooks = np.empty(0, dtype=np.int64)
         self._py = np.empty(0, dtype=np.int64)
         self._used = np.zeros(0, dtype=bool)
+        self._remap = np.zeros(0, dtype=np.int64)
         self._X = np.zeros((n, 0))
         self._tstack: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
@@ -632,12 +633,12 @@ class Runner:
         return t
 
     def _target_arrays(
-        self, need: Mapping[int, TargetRef]
+        self, need: list[tuple[int, TargetRef]]
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Stacked (slots, n, ...) positions, ids and validity of the targets in ``need`` (slot
-        -> target) for every agent, through the per-tick memos; other slots' rows are stale."""
+        """Positions, ids and validity of the targets in ``need`` ((slot, target) pairs) for
+        every agent, through the per-tick memos, stacked in that order: (len(need), n, ...)."""
         n = self.ctx.n
-        k = len(self._target_memos)
+        k = len(need)
         st = self._tstack
         if st is None or st[1].shape[0] < k:
             k2 = max(k, 4)
@@ -647,13 +648,21 @@ class Runner:
                 np.zeros((k2, n), dtype=bool),
             )
         ev = everyone(n)
-        for slot, t in need.items():
+        for j, (slot, t) in enumerate(need):
             self._resolve_at(slot, t, ev)
             m = self._target_memos[slot]
-            st[0][slot] = m.pos
-            st[1][slot] = m.ident
-            st[2][slot] = m.valid
+            st[0][j] = m.pos
+            st[1][j] = m.ident
+            st[2][j] = m.valid
         return st
+
+    def _remap_buffer(self, size: int) -> np.ndarray:
+        """The table tick's slot -> stacked-target row map (-1: not resolved this tick)."""
+        if len(self._remap) != size:
+            self._remap = np.full(size, -1, dtype=np.int64)
+        else:
+            self._remap[:] = -1
+        return self._remap
 
     def _hook_buffer(self, size: int) -> np.ndarray:
         """The table tick's buffer of start hooks to run (reused from tick to tick)."""

@@ -74,10 +74,13 @@ class Rows:
         behaviors: step function -> (op, how its scalar argument is read: (arg name, default)).
         hooks: start function -> op.
         features: feature function -> (op, (arg name, default) or None, implicit target or None).
-        step: ``step(ctx, rows, gstate, tables, tp, ti, tv)`` runs the row behaviors (agents
-            ``rows`` in global states ``gstate``), and their facing.
-        features_fn: ``features_fn(ctx, rows, roots, tables, tp, ti, tv, X)`` fills the row
-            features' columns of X (one row per agent of ``rows``).
+        step: ``step(ctx, agents, tables, tp, ti, tv)`` runs the row behaviors of every agent
+            on the tables, and their facing; ``agents`` is (root_of, root_ok, root_base, state,
+            remap): agent ``a`` is in global state ``root_base[root_of[a]] + state[a]`` when
+            ``root_ok[root_of[a]]``, and target slot ``s`` is row ``remap[s]`` of the stacked
+            targets ``tp`` / ``ti`` / ``tv`` ((rows, n, 2), (rows, n), (rows, n)).
+        features_fn: ``features_fn(ctx, agents, tables, tp, ti, tv, X)`` fills the row
+            features' columns of X (n, width) for the agents whose state has a model.
         hooks_fn: ``hooks_fn(ctx, agents, ops)`` runs start hooks.
     """
 
@@ -377,8 +380,11 @@ def tick(runner: Runner, tables: Tables) -> None:
     plan = (tables.st_bop, tables.st_model, tables.st_t, tables.root_fslots_arr, used, py)
     npy = _TK.plan(*agents, *plan)
     # the targets the current states' steps and features use, once for every agent
-    slots = np.flatnonzero(used).tolist()
-    tp, ti, tv = runner._target_arrays({s: tables.slot_ref[s] for s in slots})
+    slots = np.flatnonzero(used)
+    tp, ti, tv = runner._target_arrays([(int(s), tables.slot_ref[int(s)]) for s in slots])
+    remap = runner._remap_buffer(len(used))  # slot -> its row of the stacked targets
+    remap[slots] = np.arange(len(slots))
+    agents = (*agents, remap)
     rows.step(ctx, agents, tables, tp, ti, tv)
     if npy:  # behaviors without a row op: the registry's own step, per state group
         from swarm_agent.engine import groups

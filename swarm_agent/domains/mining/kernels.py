@@ -400,6 +400,7 @@ def step_rows(
     root_ok,
     root_base,
     state,
+    remap,
     bop,
     st_t,
     st_arg,
@@ -423,10 +424,10 @@ def step_rows(
 ):
     """One tick of the row behaviors of every agent on the tables (global state
     ``root_base[root_of[r]] + state[r]`` of a root with ``root_ok``): each does what its
-    registered function does for it (GoTo, Follow, Attack, ...). Targets are stacked by slot
-    (``tp[slot, r]``...). The agents that face along a vector are written to ``face_rows`` /
-    ``face_v`` / ``face_ok``; the caller turns the vectors into angles with numpy. Returns how
-    many."""
+    registered function does for it (GoTo, Follow, Attack, ...). Targets are stacked in rows
+    ``remap[slot]`` (``tp[remap[slot], r]``...). The agents that face along a vector are
+    written to ``face_rows`` / ``face_v`` / ``face_ok``; the caller turns the vectors into
+    angles with numpy. Returns how many."""
     nf = 0
     for r in range(len(root_of)):
         q = root_of[r]
@@ -438,6 +439,10 @@ def step_rows(
             continue
         s = st_t[g, 0]
         h = st_t[g, 1]
+        if s >= 0:
+            s = remap[s]
+        if h >= 0:
+            h = remap[h]
         a = st_arg[g]
         px = pos[r, 0]
         py = pos[r, 1]
@@ -554,6 +559,7 @@ def feature_rows(
     root_ok,
     root_base,
     state,
+    remap,
     st_model,
     f_base,
     f_count,
@@ -590,9 +596,11 @@ def feature_rows(
         fb = f_base[q]
         for j in range(f_count[q]):
             op = f_op[fb + j]
-            s = f_slot[fb + j]
             if op < 0:
                 continue
+            s = f_slot[fb + j]
+            if s >= 0:
+                s = remap[s]
             if op == F_DISTANCE or op == F_WITHIN:
                 d = none_value
                 if tv[s, r]:

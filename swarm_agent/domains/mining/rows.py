@@ -33,7 +33,7 @@ _K = accel.KernelSet("swarm_agent.domains.mining.kernels")
 
 def _step(
     ctx: RobotContext,
-    agents: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    agents: tuple[np.ndarray, ...],
     t: tables.Tables,
     tp: np.ndarray,
     ti: np.ndarray,
@@ -73,7 +73,7 @@ def _step(
 
 def _features(
     ctx: RobotContext,
-    agents: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    agents: tuple[np.ndarray, ...],
     t: tables.Tables,
     tp: np.ndarray,
     ti: np.ndarray,
