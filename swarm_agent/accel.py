@@ -20,7 +20,9 @@ and no numpy twin kept in step by hand. Which path runs:
 
 Both paths give bit-identical results: the kernels use comparisons, integer arithmetic, + - * /,
 ``np.hypot`` and ``np.fmod`` (libm's, in numpy and in numba alike; CPython's ``math.hypot`` is
-its own algorithm and differs in the last bit, so kernels never call it). tests run every kernel
+its own algorithm and differs in the last bit, so kernels never call it). Transcendental
+functions numpy may run as SVML (``arctan2``, ``log2``) come from :mod:`swarm_agent.libm`, the
+C library's on both paths. tests run every kernel
 on both paths and compare bytes (tests/swarm_agent/test_engine_kernels.py).
 """
 

@@ -20,8 +20,8 @@ table tick does the same tick for every agent of the runner at once:
 A tick is then: the targets the current states use resolved once (the runner's memos, every
 agent at once), the domain's step kernel, the registry's own step for states whose behavior has
 no row op (the open path: a user's Python behavior, or one that needs numpy's transcendental
-functions, e.g. ``Wander``), the domain's facing pass (numpy's ``arctan2``, as the registry
-functions use it: numba's libm call differs in the last bit on SIMD CPUs), the feature kernel,
+functions, e.g. ``Wander``), the domain's facing pass (:func:`swarm_agent.libm.arctan2`, as the
+registry functions use it), the feature kernel,
 the transition kernel and the start hooks.
 
 Which roots qualify: top-level HFAs without child HFAs, whose features are built-in or have row

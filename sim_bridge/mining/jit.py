@@ -16,8 +16,9 @@ arrays (each returned array is boxed into a new numpy object).
 Bit-identity, compiled or not, and with the numpy code the kernels once replaced: kernels use
 only comparisons, integer arithmetic, +, -, *, /, ``math.sqrt``, ``np.hypot`` and float ``%``
 (IEEE-exact or libm's in numpy and numba alike; CPython's own ``math.hypot`` differs from libm
-in the last bit, so kernels never call it). ``cos``, ``sin`` and ``arctan2`` stay in numpy in
-the callers, since numpy's SIMD versions may differ from libm in the last bit. Random numbers
+in the last bit, so kernels never call it). ``cos`` and ``sin`` stay in numpy in the callers
+(numpy's agree with libm); ``arctan2`` is :func:`swarm_agent.libm.arctan2`, the C library's,
+since numpy's SVML loop on AVX-512 CPUs differs from it in the last bit. Random numbers
 are drawn with numpy between kernel calls, in the same order and counts as ever. Loops visit
 rows in ascending order, the order numpy's ``add.at`` accumulated in.
 """

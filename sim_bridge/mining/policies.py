@@ -94,8 +94,8 @@ class _Wander:
             self._due, self._near = np.empty(n, np.int64), np.empty(n, np.int64)
             self._inward = np.empty((n, 2))
             self._rows, self._h = np.empty(2 * n, np.int64), np.empty(2 * n)
-        # Index work in kernels; the draws (numpy's streams) and cos / sin / arctan2 stay
-        # numpy, in the same order, so the values are those of the plain numpy rule.
+        # Index work in kernels; the draws (numpy's streams) and cos / sin stay numpy and
+        # arctan2 is libm's (swarm_agent.libm), in the same order as the plain numpy rule.
         margin = 20.0
         kd, kn = PoK.wander_plan(
             self.next_change,

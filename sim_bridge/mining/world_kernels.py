@@ -127,7 +127,7 @@ def move_pre(vel, vmax, disabled, asked, out, speed, rows, turned):
 
 @kernel
 def set_along(along, rows, angle):
-    """``along[rows[j]]``: the heading along a velocity of angle ``angle[j]`` (numpy's arctan2,
+    """``along[rows[j]]``: the heading along a velocity of angle ``angle[j]`` (``libm.arctan2``,
     computed by the caller), wrapped to [-pi, pi) as :func:`move_post` turns headings."""
     for j in range(len(angle)):
         along[rows[j]] = (angle[j] + math.pi) % (2 * math.pi) - math.pi

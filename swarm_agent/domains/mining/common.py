@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from swarm_agent import accel
+from swarm_agent import accel, libm
 from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.domains.robot import (
     RobotContext,
@@ -92,7 +92,7 @@ def _finite_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _angle(v: np.ndarray) -> np.ndarray:
-    return _wrap(np.arctan2(v[:, 1], v[:, 0]))
+    return _wrap(libm.arctan2(v[:, 1], v[:, 0]))
 
 
 def _face(ctx: RobotContext, idx: np.ndarray, ok: np.ndarray, v: np.ndarray) -> None:

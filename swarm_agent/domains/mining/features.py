@@ -10,7 +10,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from swarm_agent import accel
+from swarm_agent import accel, libm
 from swarm_agent.domains.mining.common import (
     _ORE,
     _TWO_PI,
@@ -287,8 +287,9 @@ def angular_gap_imbalance(
     if ids.size == 0:
         return out
     c = tv.pos[seg]
-    me = np.arctan2(*(ctx.frame.pos[idx][seg] - c)[:, ::-1].T)
-    them = np.arctan2(*(pos - c)[:, ::-1].T)
+    d_me, d_them = ctx.frame.pos[idx][seg] - c, pos - c
+    me = libm.arctan2(d_me[:, 1], d_me[:, 0])
+    them = libm.arctan2(d_them[:, 1], d_them[:, 0])
     ccw = np.mod(them - me, _TWO_PI)  # counter-clockwise angle from me to each peer
     lo, hi = seg_argmin(seg, ccw, ids, k), seg_argmin(seg, -ccw, ids, k)
     has = lo >= 0

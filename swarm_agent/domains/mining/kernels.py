@@ -146,8 +146,7 @@ def approach(
 
     Writes :func:`rel`'s vectors into ``v``, moves each agent by ``unit(v) * gap`` (as
     :func:`unit` then :func:`move`) and sets ``face_ok`` where the agent is to face its target;
-    the caller turns ``v`` into angles with numpy's ``arctan2`` (numpy's may be SIMD code that
-    numba's libm call would not match bit for bit).
+    the caller turns ``v`` into angles with :func:`swarm_agent.libm.arctan2`.
 
     Follow: ``gap = max(d - distance, 0)``, face where ``gap == 0 and d > 0`` (``ranges``,
     ``action`` and ``target`` unused). Attack (``inside`` >= 0): in range ``d <= ranges[r]``,

@@ -67,7 +67,7 @@ def _step(
         face_v,
         face_ok,
     )
-    if nf:  # common._face, for every facing agent at once (numpy's arctan2)
+    if nf:  # common._face, for every facing agent at once (libm.arctan2)
         a.face[face_rows[:nf]] = np.where(face_ok[:nf], _angle(face_v[:nf]), np.nan)
 
 
