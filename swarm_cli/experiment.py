@@ -615,11 +615,12 @@ def _key(r: dict[str, Any]) -> tuple[str, int, str]:
 
 
 #: (role, behavior) pairs whose share `occupancy.md` puts in its first table: did the
-#: formation form (leaders in DefendPost, Mining in AlignDefensive), did the baseline infantry
-#: leave their wandering.
+#: formation form (leaders in DefendPost, Mining in AlignDefensive), did the gate open (Mining
+#: in M_Mine: the excavator told to mine), did the baseline infantry leave their wandering.
 _OCCUPANCY_HEADLINE = (
     ("infantry (formation leader)", "DefendPost"),
     ("Mining", "AlignDefensive"),
+    ("Mining", "M_Mine"),
     ("excavator", "Mine"),
     ("infantry", "Wander"),
     ("infantry", "Attack"),

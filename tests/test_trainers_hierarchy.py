@@ -48,7 +48,9 @@ def test_the_defense_formation_completes(seed: int) -> None:
     res = run_configuration(map_name="small", teams=1, behavior="hierarchy", steps=2500, seed=seed)
     occ = res["occupancy"]
     assert share_of(occ, LEADER_ROLE, "DefendPost") > 0.05  # the leaders reach their posts
-    assert share_of(occ, "Mining", "AlignDefensive") > 0.05
+    # AlignDefensive (the turn outward) completes the formation: the gate opens within ticks
+    assert share_of(occ, "Mining", "AlignDefensive") > 0
+    assert share_of(occ, "Mining", "M_Mine") > 0.05  # the gate opened: the excavator mines
     assert share_of(occ, "excavator", "Mine") > 0.1
 
 

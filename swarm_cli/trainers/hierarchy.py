@@ -6,8 +6,12 @@ here, because the atomic behaviors they are built on already carry the paper's n
 Individual behaviors first (formation leaders, support agents, excavator, spotters), each taught
 on one robot of a one-team scene and copied to its type; then the joint behaviors (data); then
 the controllers, one level at a time: Support, Defense, Mining (InitILeaders, AlignILeaders,
-SurroundExcavators, MineOre), Locating and MultiMine, each taught by switching joint behaviors
-while watching group features.
+SurroundExcavators, Excavate, MineOre), Locating and MultiMine, each taught by switching joint
+behaviors while watching group features.
+
+The gate (paper section 6): the excavator attaches and holds (Prospect) while the team forms up
+around it (SupportForm, SurroundExcavators); Excavate starts the mining (Dig, DefGuard) when the
+Mining composite DefenseAligned says the formation is complete, or after FORM_TIMEOUT ticks.
 
 Targets with hierarchy context (paper §3, HITAB.md): the Excavator is ``level=1, subpath=1[*]``
 from a formation leader; the peer leaders are ``level=1, subpath=0[*:1[*]]``; the formation
@@ -31,7 +35,7 @@ from swarm_agent.hfa import DONE, HFA, FeatureSpec, StateSpec
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.library import Library
 from swarm_agent.targets import TargetRef, ground, hier, param
-from swarm_cli.trainers.harness import Lesson, LessonReport, Scene, teach
+from swarm_cli.trainers.harness import KEEP, Lesson, LessonReport, Scene, teach
 
 __all__ = ["JOINTS", "hierarchy_lessons", "train_hierarchy"]
 
@@ -236,10 +240,17 @@ def _excavator_hfa(name: str, work: StateSpec, doc: str, seek: bool) -> HFA:
 
 PROSPECT = _excavator_hfa(
     "Prospect",
-    _s("mine", "Mine"),
-    "Follow the team's spotters until free ore is near, go onto it, attach and mine it; "
-    "when knocked off it, go back onto it.",
+    _s("hold", "Stop"),
+    "Follow the team's spotters until free ore is near, go onto it, attach and hold it (the "
+    "Mining controller starts the mining once the formation is in place); when knocked off "
+    "it, go back onto it.",
     seek=True,
+)
+DIG = _excavator_hfa(
+    "Dig",
+    _s("mine", "Mine"),
+    "Mine the deposit held; when knocked off it, go back onto it and attach again.",
+    seek=False,
 )
 
 
@@ -316,6 +327,52 @@ class _KnockOff:
             self.times -= 1
 
 
+class _HoldAway:
+    """Once, the ``nth`` time the Mining controller starts surrounding its excavator (in any
+    episode of the lesson), the trainer keeps one of its shields away (wandering) until the
+    controller stops surrounding: the formation cannot complete, and the trainer shows that
+    mining starts anyway after FORM_TIMEOUT ticks."""
+
+    def __init__(self, nth: int = 2) -> None:
+        self.nth = nth
+        self.entries = 0
+        self.prev = ""
+        self.active = False
+
+    def __call__(self, scene: Scene, s: object) -> None:
+        state = getattr(s, "state", "")
+        if state == "start":
+            self.prev = ""
+        if state == "surround" and self.prev != "surround":
+            self.entries += 1
+            self.active = self.entries == self.nth
+        elif state != "surround":
+            self.active = False
+        self.prev = state
+        if not self.active:
+            return
+        shield = _Team(scene).support_agents[1][0]
+        row = scene.row_of(shield)
+        if scene.robots.current_behavior(np.array([row]))[0] != "Wander":
+            scene.command([shield], "Wander")
+
+
+def _open_ground(scene: Scene, margin: float = 75.0) -> None:
+    """The trainer moves every deposit lying within ``margin`` of a wall to open ground (as a
+    mined-out deposit moves), so a formation of radius RADIUS fits round any of them: the
+    practice ground for formations that complete. Deposits mined out later reappear anywhere."""
+    from sim_bridge.mining.rules import _relocate
+
+    st = scene.world.state
+    size = scene.world.config.map_size
+    for k in range(len(st.dep_pos)):
+        for _ in range(50):
+            x, y = st.dep_pos[k]
+            if min(x, y, size - x, size - y) >= margin:
+                break
+            _relocate(st, k)
+
+
 def _events(*events: Callable[[Scene, object], None]) -> Callable[[Scene, object], None]:
     def run(scene: Scene, s: object) -> None:
         for e in events:
@@ -351,7 +408,8 @@ def _excavator(work: str, seek: bool) -> Callable[[str, np.ndarray], str | None]
     return decide
 
 
-_prospect = _excavator("mine", seek=True)
+_prospect = _excavator("hold", seek=True)
+_dig = _excavator("mine", seek=False)
 
 
 SEEK_ORE = HFA(
@@ -393,36 +451,90 @@ JOINTS = (
         (2, "KeepBehind", {"target": LEADER, "threat": THREAT}),
         doc="Infantry escort the formation leader, shields cover the excavator, spotters spot.",
     ),
-    _j("D_Position", "Defense", (1, "RealignLeader", {"T": EXCAVATOR}), (0, "SupportLeader", {})),
-    _j("D_FindPeer", "Defense", (1, "FindPeer", {}), (0, "SupportLeader", {})),
-    _j("D_Spread", "Defense", (1, "SpreadEvenly", {}), (0, "SupportLeader", {})),
-    _j("D_Align", "Defense", (1, "DefendPost", {}), (0, "SupportLeader", {})),
+    _j(
+        "S_Form",
+        "Support",
+        (0, "Follow", {"target": LEADER}),
+        (1, "Follow", {"target": EXCAVATOR_FROM_SUPPORT}),
+        (2, "Follow", {"target": LEADER}),
+        doc="Forming up: infantry and spotters keep within 20 of the formation leader, shields "
+        "within 20 of the excavator; nobody chases (archers come only once ore is mined).",
+    ),
+    _j("D_Position", "Defense", (1, "RealignLeader", {"T": EXCAVATOR}), (0, "SupportForm", {})),
+    _j("D_FindPeer", "Defense", (1, "FindPeer", {}), (0, "SupportForm", {})),
+    _j("D_Spread", "Defense", (1, "SpreadEvenly", {}), (0, "SupportForm", {})),
+    _j(
+        "D_Align",
+        "Defense",
+        (1, "FaceAway", {"target": EXCAVATOR}),
+        (0, "SupportForm", {}),
+        doc="The paper's AlignDefensive: the leader turns outward from the excavator.",
+    ),
+    _j("D_Guard", "Defense", (1, "DefendPost", {}), (0, "SupportLeader", {})),
     _j("D_Travel", "Defense", (1, "Follow", {"target": EXCAVATOR}), (0, "SupportLeader", {})),
     _j("PositionILeader", "Mining", (0, "DefPosition", {})),
     _j("FindPeerILeader", "Mining", (0, "DefFindPeer", {})),
     _j("SpreadILeader", "Mining", (0, "DefSpread", {})),
     _j("AlignDefensive", "Mining", (0, "DefAlign", {})),
     _j("M_Travel", "Mining", (1, "Prospect", {}), (0, "DefTravel", {})),
+    _j(
+        "M_Mine",
+        "Mining",
+        (1, "Dig", {}),
+        (0, "DefGuard", {}),
+        doc="The formation is in place: the excavator mines, leaders and support defend.",
+    ),
     _j("L_Search", "Locating", (1, "SeekOre", {}), (0, "MineOre", {})),
     _j("MM_All", "MultiMine", (0, "Locate", {})),
 )
 
 
 # -- controller behaviors --------------------------------------------------------------------
-SUPPORT_LEADER = HFA(
-    name="SupportLeader",
-    agent_type="Support",
-    states=(_s("start"), _s("protect", "S_Protect")),
-    features=(
-        group_feature("inf_err", 0, "RadiusError", "max", bind={"target": LEADER}, radius=15.0),
-        # shields cover the excavator (see docs/mining.md), so their circle is around it
+#: While forming up every support agent keeps within this of whom it follows (the atomic
+#: Follow's default: a joint behavior's groups take no arguments).
+FORM_FOLLOW = 20.0
+
+
+def _support_features(err: str, radii: tuple[float, float, float]) -> tuple[FeatureSpec, ...]:
+    """The three groups' worst errors (``err``: RadiusError or BeyondDistance) from their posts
+    (infantry and spotters by the leader, shields by the excavator they cover), then the
+    paper's composite DefenseAligned = Max of the three."""
+    inf, sh, sp = radii
+    arg = "radius" if err == "RadiusError" else "distance"
+    return (
+        group_feature("inf_err", 0, err, "max", bind={"target": LEADER}, **{arg: inf}),
         group_feature(
-            "sh_err", 1, "RadiusError", "max", bind={"target": EXCAVATOR_FROM_SUPPORT}, radius=COVER
+            "sh_err", 1, err, "max", bind={"target": EXCAVATOR_FROM_SUPPORT}, **{arg: sh}
         ),
-        group_feature("sp_err", 2, "RadiusError", "max", bind={"target": LEADER}, radius=30.0),
+        group_feature("sp_err", 2, err, "max", bind={"target": LEADER}, **{arg: sp}),
         composite_feature("DefenseAligned", ["inf_err", "sh_err", "sp_err"], "max"),
-    ),
-    doc="Protect the formation leader; DefenseAligned = Max of the three groups' errors.",
+    )
+
+
+def _support(name: str, state: str, joint: str, features: tuple[FeatureSpec, ...], doc: str):
+    return HFA(
+        name=name,
+        agent_type="Support",
+        states=(_s("start"), _s(state, joint)),
+        features=features,
+        doc=doc,
+    )
+
+
+SUPPORT_LEADER = _support(
+    "SupportLeader",
+    "protect",
+    "S_Protect",
+    _support_features("RadiusError", (15.0, COVER, 30.0)),
+    "Protect the formation leader; DefenseAligned = Max of the three groups' errors.",
+)
+SUPPORT_FORM = _support(
+    "SupportForm",
+    "form",
+    "S_Form",
+    _support_features("BeyondDistance", (FORM_FOLLOW,) * 3),
+    "Form up by the formation leader and the excavator; DefenseAligned = Max of the three "
+    "groups' distances beyond their posts' reach (the paper's Support composite).",
 )
 
 
@@ -464,6 +576,7 @@ DEFENSE_HFAS = tuple(
         ("DefFindPeer", "D_FindPeer"),
         ("DefSpread", "D_Spread"),
         ("DefAlign", "D_Align"),
+        ("DefGuard", "D_Guard"),
         ("DefTravel", "D_Travel"),
     )
 )
@@ -514,18 +627,38 @@ SURROUND = HFA(
     features=(_f("done", "@done", CAT),),
     doc="InitILeaders until Done, then AlignILeaders (paper Figure 3).",
 )
-MINE_ORE = HFA(
-    name="MineOre",
+#: Excavate's trainer calls the formation complete when the Mining composite DefenseAligned
+#: (the worst distance of any support agent beyond its post's reach, of any leader's heading
+#: from outward as an arc at the radius) is below this, world units.
+ALIGNED = 8.0
+#: ... and starts mining anyway after this many ticks of surrounding (a formation that cannot
+#: finish, e.g. an agent held away or a leader pinned at a wall, must not stall the team).
+FORM_TIMEOUT = 600.0
+EXCAVATE = HFA(
+    name="Excavate",
     agent_type="Mining",
-    states=(_s("start"), _s("travel", "M_Travel"), _s("surround", "SurroundExcavators")),
+    states=(_s("start"), _s("surround", "SurroundExcavators"), _s("mine", "M_Mine")),
     features=(
-        group_feature("mining", 1, "Attached", "any", kind=CAT),
         group_feature("SupAligned", 0, "SupAligned", "max"),
         group_feature("AlignedRear", 0, "AlignedRear", "max"),
         # the paper's Mining composite: Max of SupAligned and Max(AlignedRear), world units
         composite_feature("DefenseAligned", ["SupAligned", "AlignedRear"], "max"),
+        _f("time", "@time", CONT),
     ),
-    doc="Travel with the spotters to ore; surround the excavator while it mines.",
+    doc="At the ore the excavator holds: surround it, and mine once the defensive formation "
+    "is complete (DefenseAligned), or after FORM_TIMEOUT ticks.",
+)
+MINE_ORE = HFA(
+    name="MineOre",
+    agent_type="Mining",
+    states=(_s("start"), _s("travel", "M_Travel"), _s("work", "Excavate")),
+    features=(
+        group_feature("held", 1, "Attached", "any", kind=CAT),
+        # how far the excavator is from free ore: knocked off its deposit, a few units
+        group_feature("ore", 1, "DistanceTo", "min", bind={"target": FREE_ORE}),
+    ),
+    doc="Travel with the spotters to ore; at the ore the excavator holds, Excavate; travel on "
+    "when the deposit is gone (not when the excavator is only knocked off it).",
 )
 LOCATE = HFA(
     name="Locate",
@@ -566,14 +699,29 @@ def _start_only(target: str) -> Callable[[str, np.ndarray], str | None]:
     return decide
 
 
+#: An excavator this close to free ore has been knocked off its deposit (it goes back onto
+#: it); farther, the deposit is gone (mined out) and the team travels on.
+KNOCKED = 15.0
+
+
 def _mine_ore(state: str, f: np.ndarray) -> str | None:
-    mining = f[0]
+    held, ore = f
     if state == "start":
         return "travel"
-    if state == "travel" and mining:
+    if state == "travel" and held:
+        return "work"
+    if state == "work" and not held:
+        # knocked off: the excavator steps back onto its ore, the formation stays
+        return "travel" if ore > KNOCKED else KEEP
+    return None
+
+
+def _excavate(state: str, f: np.ndarray) -> str | None:
+    _, _, aligned, time = f
+    if state == "start":
         return "surround"
-    if state == "surround" and not mining:
-        return "travel"
+    if state == "surround" and (aligned < ALIGNED or time > FORM_TIMEOUT):
+        return "mine"
     return None
 
 
@@ -611,10 +759,9 @@ def _scene(
 
 def _mining_scene(lib: Library, seed: int, archers: int) -> tuple[Scene, _Team]:
     """A team whose excavator is mining (the trainer parked it on ore), archers about."""
-    sc, t = _scene(lib, seed, archers)
-    sc.command([t.excavator], "Prospect")
-    sc.command(t.scouts, "SeekOre")
-    for _ in range(3000):
+    sc, t = _holding_scene(lib, seed, archers)
+    sc.command([t.excavator], "Dig")
+    for _ in range(100):
         sc.step()
         if sc.world.sense().mining[t.row(t.excavator)]:
             break
@@ -668,6 +815,10 @@ def hierarchy_lessons(lib: Library) -> list[Lesson]:
         sc.command(t.scouts, "SeekOre")
         return sc, sc.robots, t.row(t.excavator)
 
+    def dig_scene(seed: int) -> tuple[Scene, object, int]:
+        sc, t = _holding_scene(lib, seed)
+        return sc, sc.robots, t.row(t.excavator)
+
     def shield_scene(seed: int) -> tuple[Scene, object, int]:
         sc, t = _holding_scene(lib, seed)
         return sc, sc.robots, t.row(t.support_agents[1][0])
@@ -688,6 +839,17 @@ def hierarchy_lessons(lib: Library) -> list[Lesson]:
 
     def travel_prep(sc: Scene, t: _Team) -> None:
         sc.command(t.scouts, "SeekOre")
+
+    def holding_prep(sc: Scene, t: _Team) -> None:
+        # on open ground, the excavator holding ore (Prospect), the team still where it started
+        _open_ground(sc)
+        sc.command([t.excavator], "Prospect")
+        sc.command(t.scouts, "SeekOre")
+        sc.controllers("Defense").command(np.arange(len(t.defense)), "DefTravel")
+        for _ in range(3000):
+            sc.step()
+            if sc.world.sense().attached[t.row(t.excavator)] >= 0:
+                break
 
     def ring_prep(sc: Scene, t: _Team) -> None:
         sc.controllers("Mining").command([0], "InitILeaders")
@@ -739,7 +901,17 @@ def hierarchy_lessons(lib: Library) -> list[Lesson]:
             2500,
             correct_ticks=1000,
             correct_rounds=2,
-            event=_events(_TakeOreAway(), _KnockOff("mine", 40, 2)),
+            event=_events(_TakeOreAway(), _KnockOff("hold", 40, 2)),
+        ),
+        L(
+            DIG,
+            _dig,
+            dig_scene,
+            2,
+            600,
+            correct_ticks=600,
+            correct_rounds=2,
+            event=_KnockOff("mine", 40, 2),
         ),
         L(DEFEND_POST, _guard, guard_scene("leader"), 1, 800, correct_ticks=400, correct_rounds=2),
         L(ESCORT, _guard, guard_scene("support"), 1, 800, correct_ticks=400, correct_rounds=4),
@@ -753,6 +925,7 @@ def hierarchy_lessons(lib: Library) -> list[Lesson]:
         ),
         # controllers, bottom-up
         L(SUPPORT_LEADER, _start_only("protect"), ctl_scene("Support"), 1, 5),
+        L(SUPPORT_FORM, _start_only("form"), ctl_scene("Support"), 1, 5),
         *(L(h, _start_only("run"), ctl_scene("Defense"), 1, 5) for h in DEFENSE_HFAS),
         L(
             INIT_ILEADERS,
@@ -775,7 +948,26 @@ def hierarchy_lessons(lib: Library) -> list[Lesson]:
             correct_rounds=2,
         ),
         L(SURROUND, _first_then("init", "align", None), ctl_scene("Mining"), 1, 900),
-        L(MINE_ORE, _mine_ore, ctl_scene("Mining", travel_prep, archers=40), 1, 3000),
+        L(
+            EXCAVATE,
+            _excavate,
+            ctl_scene("Mining", holding_prep, archers=40),
+            6,
+            900,
+            stop_on="mine",
+            keep_every=25,
+            event=_HoldAway(),
+        ),
+        L(
+            MINE_ORE,
+            _mine_ore,
+            ctl_scene("Mining", travel_prep, archers=40),
+            2,
+            3000,
+            correct_ticks=1500,
+            correct_rounds=1,
+            keep_every=50,
+        ),
         L(LOCATE, _start_only("search"), ctl_scene("Locating"), 1, 5),
         L(MULTI_MINE, _start_only("all"), ctl_scene("MultiMine"), 1, 5),
     ]

@@ -126,6 +126,18 @@ def radius_error(
     return _target_distance(ctx, idx, _tv(targets, "target", len(idx)), float(radius))
 
 
+@MINING.feature("BeyondDistance", params=("target",), args=("distance",))
+def beyond_distance(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], distance: Scalar = 20.0
+):
+    """How far the agent is beyond `distance` from the target, 0 within it (1e6 when there is
+    no target): the error a trainer judges Follow(target, distance) by, which closes in to
+    `distance` and then holds wherever it is inside it."""
+    tv = _tv(targets, "target", len(idx))
+    d = _target_distance(ctx, idx, tv, None)
+    return np.where(tv.valid, np.maximum(d - float(distance), 0.0), NO_TARGET_DISTANCE)
+
+
 @MINING.feature("FacingAwayError", params=("target",), args=("scale",))
 def facing_away_error(
     ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], scale: Scalar = 1.0
@@ -133,10 +145,13 @@ def facing_away_error(
     """scale x (pi - |bearing to target|): 0 when facing straight away from it (AlignDefensive's
     pose), pi x scale facing it; 1e6 when there is no target. With ``scale`` = the formation
     radius it is the arc, in world units, by which the heading misses, comparable with
-    RadiusError in a Max composite (the paper's AlignedRear)."""
+    RadiusError in a Max composite (the paper's AlignedRear). Below 1e-9 it reads 0."""
     tv, v, d = _dist(ctx, idx, targets)
     rel = _wrap(_angle(v) - ctx.frame.heading[idx])
     err = float(scale) * (math.pi - np.abs(np.where(d > 0, rel, math.pi)))
+    # the exact pose reads 0, not the 1e-14 that rounding in wrap(angle + pi) leaves: a trainer
+    # cannot tell those apart, and a learner would cut between them
+    err = np.where(err < 1e-9, 0.0, err)
     return np.where(tv.valid, err, NO_TARGET_DISTANCE)
 
 
