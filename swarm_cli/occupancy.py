@@ -3,12 +3,12 @@
 A *role* is a robot type (formation leaders, the infantry of Defense group 1, apart from the
 other infantry) or a controller type. A *path* names the running behavior from the top of the
 agent's own runner down to the atomic behavior, alternating state and behavior:
-``DefendPost/post/FaceAway`` for a leader guarding its post, ``MineOre/surround/
+``DefendPost/post/FaceAway`` for a leader guarding its post, ``MineOre/work/Excavate/surround/
 SurroundExcavators/align/AlignILeaders/spread/SpreadILeader`` for the Mining controller. An
 agent that runs nothing is ``(idle)``.
 
-It answers "did the formation ever form?" without a viewer: the leaders' share in
-``DefendPost`` and the Mining controller's in ``AlignDefensive``.
+It answers "did the formation ever form, did the gate open?" without a viewer: the Mining
+controller's share in ``AlignDefensive`` and in ``M_Mine``, the leaders' in ``DefendPost``.
 """
 
 from __future__ import annotations
