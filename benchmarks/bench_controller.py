@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from controller_host.controllers import composite_feature, controller_library, group_feature
-from controller_host.runtime import HierarchyRuntime
+from controller_host.hierarchy_runtime import HierarchyRuntime
 from sim_bridge.forage import FORAGE, ForageWorld
 from swarm_agent.engine import Runner
 from swarm_agent.hfa import HFA, StateSpec

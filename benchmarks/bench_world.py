@@ -23,7 +23,7 @@ from sim_bridge.mining import jit
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.policies import AttackMined, BatchRunner, RandomPolicy
 from sim_bridge.mining.world import MiningWorld, slice_frame
-from sim_bridge.sim_cli import ALLOCATIONS
+from sim_bridge.simulate import ALLOCATIONS
 
 FIELDS = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
 

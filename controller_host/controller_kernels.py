@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from swarm_agent.accel import kernel
-from swarm_agent.domains.robot_kernels import csr_gather
+from swarm_agent.domains.robot_context_kernels import csr_gather
 
 # aggregator codes, in controllers.AGGREGATORS order
 _ANY, _ALL, _COUNT, _FRACTION, _MIN, _MAX, _MEAN, _SUM = range(8)

@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from controller_host.hierarchy_runtime import HierarchyRuntime
 from controller_host.roster import RosterChange
-from controller_host.runtime import HierarchyRuntime
 from controller_host.scaler import (
     ControllerNode,
     GroupNode,
@@ -34,9 +34,9 @@ from swarm_agent.engine import group_by
 from swarm_agent.errors import EngineError
 from swarm_agent.exports import feature_key
 from swarm_agent.hfa import FeatureSpec
-from swarm_agent.hierarchy_path import HierarchyView
 from swarm_agent.library import Library
 from swarm_agent.targets import TargetRef
+from swarm_agent.targets.hierarchy import HierarchyView
 from swarm_agent.wire import (
     AgentState,
     Command,

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from controller_host.spec import GroupKind, HierarchySpec, Mode
-from swarm_agent.hierarchy_path import (
+from swarm_agent.targets.hierarchy import (
     HierarchyError,
     child_path,
     controller_id,

@@ -15,12 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarm_agent.context import BatchContext
-from swarm_agent.domains.robot import select_among
-from swarm_agent.hier_targets import IdHierResolver
+from swarm_agent.domains.robot_context import select_among
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.plugins import Domain
 from swarm_agent.registry import Registry
 from swarm_agent.targets import TargetValues
+from swarm_agent.targets.hierarchy_ids import IdHierResolver
 
 __all__ = ["DOMAIN", "FORAGE", "ForageConfig", "ForageWorld"]
 

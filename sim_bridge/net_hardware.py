@@ -31,7 +31,7 @@ import msgpack
 import numpy as np
 import zenoh
 
-from swarm_agent.agent_io import PER_KEY_MAX
+from swarm_agent.agent_link import PER_KEY_MAX
 from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
 from swarm_agent.wire import keys

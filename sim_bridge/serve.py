@@ -81,7 +81,7 @@ _TYPE_NAMES = [t.name.lower() for t in ObjType]
 
 def build_world(map_name: str, teams: int, allocation: str, seed: int) -> MiningWorld:
     """The world ``swarm sim serve`` runs for these options."""
-    from sim_bridge.sim_cli import ALLOCATIONS, MAPS
+    from sim_bridge.simulate import ALLOCATIONS, MAPS
 
     if map_name not in MAPS:
         raise ValueError(f"unknown map {map_name!r} (known: {', '.join(sorted(MAPS))})")

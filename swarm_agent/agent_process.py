@@ -40,17 +40,17 @@ from typing import Any
 
 import numpy as np
 
-from swarm_agent.agent_io import AgentLink, bindings_from_wire
+from swarm_agent.agent_link import AgentLink, bindings_from_wire
 from swarm_agent.drivers import DriverError, DriverOptions, load_driver
 from swarm_agent.errors import EngineError, RegistryError
 from swarm_agent.exports import exports_for, feature_key
 from swarm_agent.hardware import Hardware, SensorFrame
 from swarm_agent.hfa import FeatureSpec
-from swarm_agent.hierarchy_path import HierarchyError, HierarchyView, resolve_all
 from swarm_agent.library import Library, LibraryError
 from swarm_agent.library import LibraryEntry as StoredEntry
 from swarm_agent.plugins import DEFAULT_DOMAIN, Domain, PluginError, load_domain
 from swarm_agent.robot_runtime import RobotRuntime
+from swarm_agent.targets.hierarchy import HierarchyError, HierarchyView, resolve_all
 from swarm_agent.wire import keys
 from swarm_agent.wire.codec import RejectCounter
 from swarm_agent.wire.messages import (

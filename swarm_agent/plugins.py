@@ -64,7 +64,7 @@ class Domain:
         agent_types: the robot types (each one of ``percepts``); the first is the default of
             drivers that create robots.
         context: ``"robot"`` when the behaviors run on a
-            :class:`~swarm_agent.domains.robot.RobotContext` (``swarm agent`` can host it);
+            :class:`~swarm_agent.domains.robot_context.RobotContext` (``swarm agent`` can host it);
             ``"world"`` when they run inside the domain's own batch world (forage).
         attributes: defaults of per-robot RobotContext attributes
             (``robot_runtime.ROBOT_ATTRIBUTES``) for drivers that give none.

@@ -11,7 +11,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from swarm_agent.domains.robot import HierResolver, Lookup, RobotContext
+from swarm_agent.domains.robot_context import HierResolver, Lookup, RobotContext
 from swarm_agent.engine import BehaviorSource, Runner
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
 from swarm_agent.plugins import Domain, load_domain

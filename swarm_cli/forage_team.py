@@ -29,17 +29,17 @@ from controller_host.controllers import (
     controller_library,
     group_feature,
 )
-from controller_host.runtime import HierarchyRuntime
+from controller_host.hierarchy_runtime import HierarchyRuntime
 from controller_host.scaler import assign, scale
 from controller_host.spec import HierarchySpec, parse_spec
 from sim_bridge.forage import FORAGE, ForageConfig, ForageWorld
 from sim_bridge.forage_demo import KEEP, demonstrate, drive
 from swarm_agent.engine import Runner
 from swarm_agent.hfa import DONE, HFA, FeatureSpec, StateSpec
-from swarm_agent.hier_targets import IdHierResolver
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.library import Library
 from swarm_agent.targets import ground, hier
+from swarm_agent.targets.hierarchy_ids import IdHierResolver
 from swarm_agent.training import TrainingSession, drive_by_hand, samples_per_state
 
 __all__ = ["TeamReport", "run_team_demo"]

@@ -19,21 +19,21 @@ from typing import Any
 import numpy as np
 
 from controller_host.controllers import controller_library
-from controller_host.runtime import HierarchyRuntime
+from controller_host.hierarchy_runtime import HierarchyRuntime
 from controller_host.scaler import assign, scale
 from controller_host.spec import HierarchySpec, load_spec
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.policies import POLICIES, AttackMined, Policy
 from sim_bridge.mining.robots import robot_attributes, robot_ids
 from sim_bridge.mining.world import MiningWorld, slice_actuators, slice_frame
-from sim_bridge.sim_cli import ALLOCATIONS, MAPS
+from sim_bridge.simulate import ALLOCATIONS, MAPS
 from swarm_agent.domains.mining_types import type_name
 from swarm_agent.engine import BehaviorSource
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
-from swarm_agent.hier_targets import IdHierResolver
 from swarm_agent.library import Library
 from swarm_agent.rng import run_seeds
 from swarm_agent.robot_runtime import RobotRuntime
+from swarm_agent.targets.hierarchy_ids import IdHierResolver
 
 __all__ = [
     "BASELINE_BEHAVIORS",

@@ -1,6 +1,6 @@
 """``swarm sim``: the simulator's command line (run, render, serve), learned behaviors wired in.
 
-The library functions are :func:`sim_bridge.sim_cli.simulate` (scripted batch runs),
+The library functions are :func:`sim_bridge.simulate.simulate` (scripted batch runs),
 :func:`sim_bridge.serve.serve` (the networked world) and the recorders / renderers of
 ``sim_bridge.mining``; this module parses the flags and calls them. Running library behaviors
 (``hierarchy``, ``baseline`` or any library HFA) needs the controller hierarchy, so that runner
@@ -15,7 +15,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from sim_bridge import sim_cli
+from sim_bridge import simulate
 from sim_bridge.mining.policies import POLICIES, UnknownPolicyError, resolve_policy
 from swarm_cli.zenoh_args import add_zenoh_args, options_from_args
 
@@ -84,7 +84,7 @@ def library_run(
         batch.step()
         occ.tick()
 
-    res = sim_cli.run_world(
+    res = simulate.run_world(
         batch.world,
         step,
         steps=steps,
@@ -130,11 +130,11 @@ def register(subparsers: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog=_RUN_EPILOG,
     )
-    p.add_argument("--map", choices=sorted(sim_cli.MAPS), default="small", help="580 or 1080 map")
+    p.add_argument("--map", choices=sorted(simulate.MAPS), default="small", help="580 or 1080 map")
     p.add_argument("--teams", type=int, choices=(1, 2, 4), default=1, help="mining teams")
     p.add_argument(
         "--allocation",
-        choices=sorted(sim_cli.ALLOCATIONS),
+        choices=sorted(simulate.ALLOCATIONS),
         default="hierarchy",
         help="Table 1 agents per team (default hierarchy)",
     )
@@ -209,7 +209,7 @@ def run(args: argparse.Namespace) -> int:
     if args.steps < 0 or args.record_every < 1:
         print("error: --steps must be >= 0 and --record-every >= 1", file=sys.stderr)
         return 2
-    runner: Callable[..., dict[str, Any]] = sim_cli.simulate
+    runner: Callable[..., dict[str, Any]] = simulate.simulate
     try:
         resolve_policy(args.behavior)
     except UnknownPolicyError:
@@ -246,7 +246,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _present(res: dict[str, Any]) -> set[str]:
-    return {k for k, v in sim_cli.ALLOCATIONS[res["allocation"]].items() if v}
+    return {k for k, v in simulate.ALLOCATIONS[res["allocation"]].items() if v}
 
 
 def run_render(args: argparse.Namespace) -> int:

@@ -1,6 +1,6 @@
 """``swarm experiment fig5``: protocol, resumable parallel execution, statistics and outputs.
 
-The runner is injected: ``standin_runner`` wraps ``sim_bridge.sim_cli.simulate`` with the
+The runner is injected: ``standin_runner`` wraps ``sim_bridge.simulate.simulate`` with the
 scripted random behavior (what the trained behaviors will replace) and adds the ore series from
 a recording; ``fake_runner`` is a pure function of its arguments for the bookkeeping tests.
 """
@@ -37,7 +37,7 @@ def standin_runner(
 ) -> dict[str, Any]:
     """The real world with the random behavior, under the Table 1 allocation of ``behavior``."""
     from sim_bridge.mining.record import load_recording
-    from sim_bridge.sim_cli import simulate
+    from sim_bridge.simulate import simulate
 
     with tempfile.TemporaryDirectory() as d:
         path = str(Path(d) / "run.npz")

@@ -20,7 +20,7 @@ from controller_host.controllers import (
     controller_library,
     group_feature,
 )
-from controller_host.runtime import HierarchyRuntime
+from controller_host.hierarchy_runtime import HierarchyRuntime
 from sim_bridge.forage import FORAGE, ForageWorld
 from swarm_agent.engine import Runner
 from swarm_agent.errors import HFAError
@@ -249,7 +249,7 @@ def test_controller_trained_by_demonstration_on_group_features() -> None:
 
 
 def test_a_controller_under_training_holds_its_parents_commands() -> None:
-    from controller_host.runtime import ControllerRunnerSource
+    from controller_host.hierarchy_runtime import ControllerRunnerSource
 
     _world, _agents, rt = _team()
     parent_side = ControllerRunnerSource(rt, "T")  # how a parent's joint behavior commands T

@@ -20,7 +20,7 @@ from controller_host.scaler import (
     scale,
 )
 from controller_host.spec import HierarchySpec, Mode, load_spec, parse_spec, spec_from_mapping
-from swarm_agent.hierarchy_path import HierarchyError
+from swarm_agent.targets.hierarchy import HierarchyError
 
 MINING = Path(__file__).resolve().parents[2] / "deploy" / "hierarchies" / "mining.toml"
 TEAM = {"infantry": 8, "shield": 5, "excavator": 1, "spotter": 7}  # Table 1, one team

@@ -24,7 +24,7 @@ import zenoh
 from sim_bridge.mining.policies import AttackMined
 from sim_bridge.mining.world import MiningWorld, slice_actuators, slice_frame
 from sim_bridge.serve import build_world, robot_attributes, robot_wire_ids
-from swarm_agent.agent_io import bindings_to_wire
+from swarm_agent.agent_link import bindings_to_wire
 from swarm_agent.hardware import ActuatorFrame
 from swarm_agent.library import Library
 from swarm_agent.rng import run_seeds
@@ -260,7 +260,7 @@ def _team_library(root: Path) -> Library:
 
 
 def test_stage2_with_controllers(tmp_path: Path, router: RouterHandle) -> None:  # noqa: F811
-    from controller_host.runtime import HierarchyRuntime
+    from controller_host.hierarchy_runtime import HierarchyRuntime
     from swarm_agent.wire.messages import HierarchySnapshot
 
     host_seed = 11

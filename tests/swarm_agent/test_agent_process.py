@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarm_agent.agent_io import bindings_from_wire, bindings_to_wire
+from swarm_agent.agent_link import bindings_from_wire, bindings_to_wire
 from swarm_agent.agent_process import AgentProcess
 from swarm_agent.drivers import DriverError, DriverOptions, LoopbackDriver, load_driver
 from swarm_agent.errors import TargetError

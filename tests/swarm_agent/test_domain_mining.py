@@ -10,7 +10,7 @@ import pytest
 from swarm_agent.domains.conformance import ConformanceError, check_domain
 from swarm_agent.domains.mining import MINING, NO_TARGET_BEARING, NO_TARGET_DISTANCE
 from swarm_agent.domains.mining_types import ObjType
-from swarm_agent.domains.robot import RobotContext, make_frame
+from swarm_agent.domains.robot_context import RobotContext, make_frame
 from swarm_agent.errors import TargetError
 from swarm_agent.hardware import Action, ActuatorFrame, PerceptFlag, SensorFrame
 from swarm_agent.learning.model import FeatureKind

@@ -25,7 +25,7 @@ from swarm_agent.context import BatchContext
 from swarm_agent.domains.mining import MINING, Seen, count_seen
 from swarm_agent.domains.mining.common import _closest
 from swarm_agent.domains.mining_types import ObjType
-from swarm_agent.domains.robot import Percepts, closest_percept, seg_argmin, select_among
+from swarm_agent.domains.robot_context import Percepts, closest_percept, seg_argmin, select_among
 from swarm_agent.engine import Runner, finite_features, group_by, groups, groups_at
 from swarm_agent.hardware import ActuatorFrame
 from swarm_agent.hfa import HFA, FeatureSpec, StateSpec

@@ -18,7 +18,7 @@ from test_domain_mining import EXAMPLES, random_mining_context
 from swarm_agent import accel
 from swarm_agent.domains.conformance import check_domain
 from swarm_agent.domains.mining import MINING
-from swarm_agent.domains.robot import RobotContext
+from swarm_agent.domains.robot_context import RobotContext
 from swarm_agent.engine import Runner
 from swarm_agent.hardware import ActuatorFrame
 from swarm_agent.hfa import HFA, FeatureSpec, Sample, StateSpec

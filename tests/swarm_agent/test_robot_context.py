@@ -7,7 +7,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarm_agent.domains.robot import RobotContext, closest_percept, count_percepts, make_frame
+from swarm_agent.domains.robot_context import (
+    RobotContext,
+    closest_percept,
+    count_percepts,
+    make_frame,
+)
 from swarm_agent.errors import TargetError
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
 

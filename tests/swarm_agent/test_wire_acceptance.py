@@ -10,7 +10,7 @@ from typing import Any
 
 import zenoh
 
-from swarm_agent.agent_io import MAX_PEER_STATES, AgentLink
+from swarm_agent.agent_link import MAX_PEER_STATES, AgentLink
 from swarm_agent.agent_process import AgentProcess
 from swarm_agent.drivers import DriverOptions, LoopbackDriver
 from swarm_agent.wire import keys

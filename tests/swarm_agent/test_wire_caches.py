@@ -10,9 +10,9 @@ from swarm_agent.agent_process import LIBRARY_KEEP, MAX_LIBRARY_NAMES, AgentProc
 from swarm_agent.drivers import DriverOptions, LoopbackDriver
 from swarm_agent.engine import MAX_IDLE_ROOTS
 from swarm_agent.hfa import HFA, FeatureSpec, Sample, StateSpec
-from swarm_agent.hierarchy_path import HierarchyView, resolve_all
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.targets import hier
+from swarm_agent.targets.hierarchy import HierarchyView, resolve_all
 from swarm_agent.training import fit_hfa
 from swarm_agent.wire.messages import Command, LibraryEntry
 

@@ -2,7 +2,7 @@
 
 Everything is vectorized over ``idx`` (the rows of the robots asked about, see
 :mod:`swarm_agent.registry`); the context is hitab-swarm's
-:class:`~swarm_agent.domains.robot.RobotContext`, which holds the newest sensor frame
+:class:`~swarm_agent.domains.robot_context.RobotContext`, which holds the newest sensor frame
 (``ctx.frame``) and the actuator frame to fill (``ctx.act``).
 """
 
@@ -12,7 +12,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from swarm_agent.domains.robot import RobotContext, closest_percept
+from swarm_agent.domains.robot_context import RobotContext, closest_percept
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.plugins import Domain
 from swarm_agent.registry import Registry

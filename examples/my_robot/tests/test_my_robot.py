@@ -14,7 +14,7 @@ from my_robot.driver import BEACON_WID, PointRobotDriver
 from my_robot.lesson import deploy, teach
 
 from swarm_agent.domains.conformance import check_domain
-from swarm_agent.domains.robot import RobotContext, make_frame
+from swarm_agent.domains.robot_context import RobotContext, make_frame
 from swarm_agent.drivers import DriverOptions
 from swarm_agent.hardware_conformance import check_driver
 from swarm_agent.plugins import load_domain

@@ -1,6 +1,7 @@
 """The mining agents' vocabulary: atomic behaviors, features and ground targets (paper §6-7).
 
-Everything here is an atomic primitive over a :class:`~swarm_agent.domains.robot.RobotContext`;
+Everything here is an atomic primitive over a
+:class:`~swarm_agent.domains.robot_context.RobotContext`;
 sequences such as "wander until within 150 of mined ore, then go there and attack" are what a
 trainer teaches as HFAs from these parts (see docs/mining.md for the vocabulary table).
 

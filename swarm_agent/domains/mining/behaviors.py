@@ -22,7 +22,7 @@ from swarm_agent.domains.mining.common import (
     _unit,
     _wrap,
 )
-from swarm_agent.domains.robot import RobotContext
+from swarm_agent.domains.robot_context import RobotContext
 from swarm_agent.hardware import Action
 from swarm_agent.targets import Scalar, TargetValues
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from swarm_agent import accel, libm
 from swarm_agent.domains.mining_types import ObjType
-from swarm_agent.domains.robot import (
+from swarm_agent.domains.robot_context import (
     RobotContext,
 )
 from swarm_agent.errors import TargetError

@@ -29,7 +29,7 @@ from swarm_agent.domains.mining.common import (
     count_seen,
 )
 from swarm_agent.domains.mining.targets import attached_ore, closest_threat
-from swarm_agent.domains.robot import (
+from swarm_agent.domains.robot_context import (
     RobotContext,
     closest_percept,
     seg_argmin,

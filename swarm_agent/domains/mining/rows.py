@@ -22,7 +22,7 @@ from swarm_agent import accel, tables
 from swarm_agent.domains.mining import kernels as mk
 from swarm_agent.domains.mining.common import MINING, NO_TARGET_DISTANCE, _angle
 from swarm_agent.domains.mining.features import _MINED_ORE
-from swarm_agent.domains.robot import RobotContext
+from swarm_agent.domains.robot_context import RobotContext
 from swarm_agent.registry import FunctionBehavior
 from swarm_agent.targets import TargetRef
 

@@ -18,7 +18,7 @@ from swarm_agent.domains.mining.common import (
     _seen,
     _type_rule,
 )
-from swarm_agent.domains.robot import RobotContext, closest_percept
+from swarm_agent.domains.robot_context import RobotContext, closest_percept
 from swarm_agent.hardware import PerceptFlag
 from swarm_agent.targets import Scalar, TargetValues
 

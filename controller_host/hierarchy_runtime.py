@@ -18,10 +18,10 @@ from controller_host.controllers import ControllerContext, ControllerRegistry, S
 from swarm_agent.engine import Node, Runner, groups
 from swarm_agent.errors import HFAError
 from swarm_agent.hfa import FeatureSpec
-from swarm_agent.hierarchy_path import HierarchyView, controller_id, iter_nodes
 from swarm_agent.library import Library
 from swarm_agent.registry import Registry
 from swarm_agent.targets import TargetRef
+from swarm_agent.targets.hierarchy import HierarchyView, controller_id, iter_nodes
 
 __all__ = ["AgentRunnerSource", "ControllerRunnerSource", "HierarchyRuntime"]
 

@@ -1,9 +1,9 @@
 """Resolving targets with hierarchy context for a batch of agents.
 
-:func:`~swarm_agent.hierarchy_path.resolve_all` says *which* members a ``(level, subpath)``
+:func:`~swarm_agent.targets.hierarchy.resolve_all` says *which* members a ``(level, subpath)``
 names for each member; :class:`IdHierResolver` turns that into world ids per row of a context
 (cached per target and hierarchy); the context then picks the one a behavior uses
-(:func:`swarm_agent.domains.robot.select_among`).
+(:func:`swarm_agent.domains.robot_context.select_among`).
 """
 
 from __future__ import annotations
@@ -12,13 +12,14 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from swarm_agent.hierarchy_path import HierarchyView, resolve_all
+from swarm_agent.targets.hierarchy import HierarchyView, resolve_all
 
 __all__ = ["IdHierResolver"]
 
 
 class IdHierResolver:
-    """A :class:`~swarm_agent.domains.robot.RobotContext` ``hier_resolver`` over a hierarchy.
+    """A :class:`~swarm_agent.domains.robot_context.RobotContext` ``hier_resolver`` over a
+    hierarchy.
 
     Maps each context row to its member id, resolves ``(level, subpath)`` with
     :func:`resolve_all` (cached per target), and returns world ids per row.

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller_host.runtime import ControllerRunnerSource, _fixed
+from controller_host.hierarchy_runtime import ControllerRunnerSource, _fixed
 from swarm_agent.hfa import FeatureSpec
 
 

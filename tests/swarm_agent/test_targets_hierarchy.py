@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarm_agent.hierarchy_path import (
+from swarm_agent.targets.hierarchy import (
     HierarchyError,
     HierarchyView,
     Item,
@@ -243,7 +243,7 @@ def test_view_rejects_malformed(node: dict[str, Any], how: str) -> None:
 
 def test_agent_side_does_not_import_the_host() -> None:
     code = (
-        "import sys, swarm_agent.hierarchy_path; "
+        "import sys, swarm_agent.targets.hierarchy; "
         "sys.exit(any(m.split('.')[0] in ('controller_host', 'sim_bridge') for m in sys.modules))"
     )
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

@@ -34,7 +34,7 @@ from swarm_agent.errors import TargetError
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
 from swarm_agent.targets import SELECT_MODES, TargetValues
 
-_K = accel.KernelSet("swarm_agent.domains.robot_kernels")
+_K = accel.KernelSet("swarm_agent.domains.robot_context_kernels")
 
 __all__ = [
     "HierResolver",

@@ -1,4 +1,4 @@
-"""Kernels of :mod:`swarm_agent.domains.robot`: percept gathering and selection, hierarchy
+"""Kernels of :mod:`swarm_agent.domains.robot_context`: percept gathering and selection, hierarchy
 members. Plain Python, compiled in batch runners (see :mod:`swarm_agent.accel`)."""
 
 from __future__ import annotations
