@@ -1,6 +1,6 @@
 """Kernels written once, run either as plain Python or compiled with numba.
 
-A *kernel module* (``swarm_agent/engine_kernels.py``,
+A *kernel module* (``swarm_agent/engine/grouping_kernels.py``,
 ``swarm_agent/domains/robot_context_kernels.py``, ``swarm_agent/domains/mining/kernels.py``...)
 holds scalar loops over arrays, each marked :func:`kernel`, and never imports numba. Its users
 never call it directly; they read the functions off a :class:`KernelSet`::

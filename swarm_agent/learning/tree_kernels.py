@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from swarm_agent.accel import kernel
-from swarm_agent.engine_kernels import finite_matrix
+from swarm_agent.engine.features_kernels import finite_matrix
 from swarm_agent.rng_kernels import _MASK32, _mix, uniform
 
 # FeatureKind codes (plain ints: numba freezes module globals at compile time).

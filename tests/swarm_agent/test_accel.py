@@ -46,13 +46,13 @@ def test_a_robot_process_runs_the_python_path_without_loading_numba() -> None:
 
 
 def test_unknown_kernel_is_a_clear_error() -> None:
-    k = accel.KernelSet("swarm_agent.engine_kernels")
-    with pytest.raises(AttributeError, match="engine_kernels has no kernel 'nope'"):
+    k = accel.KernelSet("swarm_agent.engine.grouping_kernels")
+    with pytest.raises(AttributeError, match="grouping_kernels has no kernel 'nope'"):
         _ = k.nope
 
 
 def test_force_switches_every_set(kernel_path: str) -> None:
-    k = accel.KernelSet("swarm_agent.engine_kernels")
+    k = accel.KernelSet("swarm_agent.engine.grouping_kernels")
     assert k.is_compiled == (kernel_path == "compiled")
     accel.force(kernel_path != "compiled")
     assert k.is_compiled == (kernel_path != "compiled")

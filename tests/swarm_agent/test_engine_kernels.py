@@ -37,7 +37,7 @@ from swarm_agent.targets import TargetValues
 SEEDS = st.integers(0, 2**32 - 1)
 
 
-_ENGINE = accel.KernelSet("swarm_agent.engine_kernels")
+_ENGINE = accel.KernelSet("swarm_agent.engine.grouping_kernels")
 
 
 def both(fn: Callable[[], Any]) -> tuple[Any, Any]:
@@ -305,7 +305,7 @@ def test_member_rows(seed, n, groups):
 @settings(max_examples=40, deadline=None)
 @given(SEEDS, st.integers(1, 40))
 def test_take_target(seed, n):
-    from swarm_agent.engine import _take_target
+    from swarm_agent.engine.memos import _take_target
 
     g = np.random.default_rng(seed)
     pos = np.where(g.random((n, 2)) < 0.2, np.nan, g.normal(0, 100, (n, 2)))

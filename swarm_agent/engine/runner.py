@@ -1,69 +1,48 @@
-"""The batched HFA engine: steps N agents per call.
-
-Each library behavior, once bound (a command names a behavior and its target bindings), is
-compiled into a tree of :class:`Node` s: one node per *use* of an HFA (the same child HFA bound
-two ways at two parent states is two nodes). A node keeps, for every agent of the runner, its
-current state, when it entered it, and the Done/Failed flags its children raised. A tick groups
-the agents inside a node by current state, so the number of behavior and classifier calls is
-bounded by the size of the HFA, not by N.
-
-Tick order (HiTAB): step the current state's behavior (recursing into a child HFA), then evaluate
-the current state's transition model on the node's features and move. Entering a child HFA
-resets it to Start; entering ``@done``/``@failed`` raises that flag in the parent and returns the
-HFA to Start; a node's flags clear whenever it changes state.
-
-Randomness (next-state sampling) comes from :func:`swarm_agent.rng.uniform`, keyed by agent,
-tick and node, so stepping agents together or one by one gives the same result.
-"""
+"""The runner: compiles commanded behaviors into :class:`~swarm_agent.engine.nodes.Node` trees
+and steps them for its N agents each tick (the engine's overview: :mod:`swarm_agent.engine`)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping
 from typing import Any, Protocol
 
 import numpy as np
 
 from swarm_agent import accel, rng, tables
 from swarm_agent.context import BatchContext
+from swarm_agent.engine.features import finite_features
+from swarm_agent.engine.grouping import _EVERYONE, everyone, groups, groups_at
+from swarm_agent.engine.memos import _FeatureMemo, _take_target, _TargetMemo
+from swarm_agent.engine.nodes import (
+    _ATOMIC,
+    _CHILD,
+    _DONE,
+    _FAILED,
+    _IDLE,
+    Node,
+    _Bound,
+    _Feature,
+    _same_shape,
+    _State,
+    _TopState,
+)
 from swarm_agent.errors import HFAError, RegistryError, TargetError
 from swarm_agent.hfa import BUILTIN_FEATURES, DONE, FAILED, HFA, FeatureSpec, StateSpec
-from swarm_agent.learning.model import Model, model_from_arrays, next_states
+from swarm_agent.learning.model import next_states
 from swarm_agent.learning.tree import TreeModel
-from swarm_agent.registry import AtomicBehavior, FeatureDef, Registry
+from swarm_agent.registry import Registry
 from swarm_agent.targets import TargetRef, TargetValues
 
-__all__ = ["BehaviorSource", "Node", "Runner", "everyone", "group_by", "groups"]
+__all__ = ["MAX_IDLE_ROOTS", "BehaviorSource", "Runner"]
 
-_ATOMIC, _CHILD, _IDLE, _DONE, _FAILED = range(5)
 MAX_DEPTH = 16
 #: Up to this many agents, a per-tick memo miss computes a target or feature for every agent at
 #: once, so one resolver call serves every state group of the tick. Results are the same
 #: (resolvers and features are per-agent functions).
 WHOLE_BATCH = 2048
 
-_K = accel.KernelSet("swarm_agent.engine_kernels")
 _T = accel.KernelSet("swarm_agent.learning.tree_kernels")
 _TK = accel.KernelSet("swarm_agent.tables_kernels")
-
-
-_EVERYONE: dict[int, np.ndarray] = {}
-
-
-def everyone(n: int) -> np.ndarray:
-    """The shared, read-only ``np.arange(n)`` the engine passes for "every agent".
-
-    Being one object per size lets per-tick memos recognise it by identity (``idx is
-    everyone(n)``) and serve a whole-batch result without comparing or gathering rows.
-    """
-    a = _EVERYONE.get(n)
-    if a is None:
-        if len(_EVERYONE) > 256:
-            _EVERYONE.clear()
-        a = np.arange(n, dtype=np.int64)
-        a.flags.writeable = False
-        _EVERYONE[n] = a
-    return a
 
 
 class BehaviorSource(Protocol):
@@ -72,191 +51,6 @@ class BehaviorSource(Protocol):
     def get_hfa(self, name: str) -> HFA | None:
         """The newest HFA called ``name``, or None."""
         ...
-
-
-def group_by(values: np.ndarray, idx: np.ndarray) -> Iterator[tuple[int, np.ndarray]]:
-    """Yield ``(value, idx[values == value])`` for each distinct value, in ascending order."""
-    yield from groups(values, idx)
-
-
-def groups(values: np.ndarray, idx: np.ndarray) -> list[tuple[int, np.ndarray]]:
-    """:func:`group_by` as a list (what the engine's loops use)."""
-    if len(idx) == 0:
-        return []
-    if len(idx) == 1:
-        return [(int(values[0]), idx)]
-    values = np.asarray(values, dtype=np.int64)
-    idx = np.asarray(idx, dtype=np.int64)
-    packed = np.empty(2 + 3 * len(idx), dtype=np.int64)  # [g, keys, bounds, members]
-    return _unpack(_K.group_by(values, idx, packed), packed, idx)
-
-
-def _unpack(g: int, packed: np.ndarray, idx: np.ndarray) -> list[tuple[int, np.ndarray]]:
-    """The groups of a ``group_by`` / ``group_rows`` result packed into ``packed``."""
-    if g == 1:
-        return [(int(packed[1]), idx)]
-    head = packed[1 : 2 * g + 2].tolist()
-    members = packed[2 * g + 2 : 2 * g + 2 + len(idx)]
-    out = []
-    for j in range(g):
-        out.append((head[j], members[head[g + j] : head[g + j + 1]]))
-    return out
-
-
-def groups_at(full: np.ndarray, idx: np.ndarray) -> list[tuple[int, np.ndarray]]:
-    """:func:`groups` of ``(full[idx], idx)``: the engine groups agents by per-agent arrays
-    (states, roots); the kernel reads ``full`` at the rows itself."""
-    if len(idx) == 0:
-        return []
-    if len(idx) == 1:
-        return [(int(full[idx[0]]), idx)]
-    full = np.asarray(full, dtype=np.int64)
-    idx = np.asarray(idx, dtype=np.int64)
-    packed = np.empty(2 + 3 * len(idx), dtype=np.int64)  # as in groups
-    return _unpack(_K.group_rows(full, idx, packed), packed, idx)
-
-
-def _take_target(
-    pos: np.ndarray, ident: np.ndarray, valid: np.ndarray, idx: np.ndarray
-) -> TargetValues:
-    """Rows ``idx`` of a cached target (fresh arrays: callers may keep or change them)."""
-    idx = np.asarray(idx, dtype=np.int64).reshape(-1)
-    m = len(idx)
-    tv = TargetValues(np.empty((m, 2)), np.empty(m, dtype=np.int64), np.empty(m, dtype=bool))
-    _K.take_target(pos, ident, valid, idx, tv.pos, tv.ident, tv.valid)
-    return tv
-
-
-def finite_features(x: np.ndarray) -> None:
-    """Make a float64 feature matrix finite in place, as ``np.nan_to_num(x, nan=0.0,
-    posinf=1e6, neginf=-1e6)``: models need finite inputs, and training sees exactly what
-    running sees."""
-    if x.size:
-        _K.finite_matrix(x)
-
-
-#: A bound target parameter: (parameter name, target, the target's memo slot in its runner).
-_Bound = tuple[str, TargetRef, int]
-
-
-@dataclass(frozen=True, slots=True)
-class _Feature:
-    label: str
-    builtin: str  # "" for registry features
-    fdef: FeatureDef | None
-    targets: tuple[_Bound, ...]
-    args: dict[str, Any]
-    spec: FeatureSpec
-    slot: int = -1  # the feature's memo slot in its runner (registry features)
-
-
-class _State:
-    __slots__ = ("args", "behavior", "child", "kind", "name", "targets")
-
-    def __init__(self, name: str, kind: int) -> None:
-        self.name = name
-        self.kind = kind
-        self.behavior: AtomicBehavior | None = None
-        self.child: Node | None = None
-        self.targets: tuple[_Bound, ...] = ()
-        self.args: dict[str, Any] = {}
-
-
-def _only_stays(model: Model, state: int) -> bool:
-    """Whether every leaf of ``model`` puts all its probability on ``state``."""
-    proba = getattr(model, "proba", None)
-    feature = getattr(model, "feature", None)
-    if proba is None or feature is None:
-        return False
-    leaves = proba[np.asarray(feature) < 0]
-    return bool(np.all(leaves[:, state] == 1.0))
-
-
-class _TargetMemo:
-    """One target's values this tick, per agent of the runner (see :meth:`Runner.resolve`)."""
-
-    __slots__ = ("every", "have", "ident", "pos", "tick", "valid")
-
-    def __init__(self, n: int) -> None:
-        self.tick = -1  # the tick the values are for
-        self.every = False  # resolved for every agent at once
-        self.pos = np.full((n, 2), np.nan)
-        self.ident = np.full(n, -1, dtype=np.int64)
-        self.valid = np.zeros(n, dtype=bool)
-        self.have = np.zeros(n, dtype=bool)  # which agents have a value (when not ``every``)
-
-
-class _FeatureMemo:
-    """One registry feature's values this tick, per agent (runners with ``cache_features``)."""
-
-    __slots__ = ("every", "have", "tick", "vals")
-
-    def __init__(self, n: int) -> None:
-        self.tick = -1
-        self.every = False
-        self.vals = np.zeros(n)
-        self.have = np.zeros(n, dtype=bool)
-
-
-class _TopState:
-    """Per-agent state of a runner's top-level nodes (shared by all of them)."""
-
-    __slots__ = ("done", "entered", "failed", "state")
-
-    def __init__(self, n: int) -> None:
-        self.state = np.zeros(n, dtype=np.int64)
-        self.entered = np.zeros(n, dtype=np.int64)
-        self.done = np.zeros(n, dtype=bool)
-        self.failed = np.zeros(n, dtype=bool)
-
-    def install(self, node: Node) -> Node:
-        """Make top-level node ``node`` use these arrays."""
-        node.state = self.state
-        node.entered = self.entered
-        node.done = self.done
-        node.failed = self.failed
-        return node
-
-
-class Node:
-    """One bound use of an HFA, with per-agent arrays over the runner's agents."""
-
-    def __init__(self, hfa: HFA, path: str, parent: Node | None, n: int) -> None:
-        self.hfa = hfa
-        self.path = path
-        self.parent = parent
-        self.stream = rng.stream_id(path)
-        self.states: list[_State] = []
-        self.features: list[_Feature] = []
-        self.models: list[Model | None] = [None] * len(hfa.states)
-        self.state = np.zeros(n, dtype=np.int64)
-        self.entered = np.zeros(n, dtype=np.int64)
-        self.done = np.zeros(n, dtype=bool)
-        self.failed = np.zeros(n, dtype=bool)
-        self.set_models(hfa)
-
-    def set_models(self, hfa: HFA) -> None:
-        """Install (new) fitted models; states without one, or whose model can only answer
-        "stay", never evaluate features (the common case for a controller's joint states)."""
-        self.hfa = hfa
-        models: list[Model | None] = []
-        for i in range(len(hfa.states)):
-            md = hfa.models[i] if i < len(hfa.models) else None
-            m = None if md is None else model_from_arrays(md)
-            models.append(None if m is None or _only_stays(m, i) else m)
-        self.models = models
-
-    def walk(self) -> Iterator[Node]:
-        """This node and every node below it."""
-        yield self
-        for st in self.states:
-            if st.child is not None:
-                yield from st.child.walk()
-
-
-def _same_shape(a: HFA, b: HFA) -> bool:
-    """Whether ``b`` compiles to the same nodes as ``a`` (only models or samples differ)."""
-    return a.states == b.states and a.features == b.features and a.params == b.params
 
 
 MAX_IDLE_ROOTS = 64

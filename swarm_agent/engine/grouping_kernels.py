@@ -1,5 +1,5 @@
-"""Kernels of the engine (:mod:`swarm_agent.engine`): grouping agents, sanitising features,
-gathering cached targets. Plain Python, compiled in batch runners (see :mod:`swarm_agent.accel`)."""
+"""Kernels of :mod:`swarm_agent.engine.grouping`: grouping agents by a per-agent value. Plain
+Python, compiled in batch runners (see :mod:`swarm_agent.accel`)."""
 
 from __future__ import annotations
 
@@ -85,26 +85,3 @@ def group_rows(full, idx, out):
     out[0] = 1
     out[1] = lo
     return 1
-
-
-@kernel
-def finite_matrix(x):
-    """In place, ``np.nan_to_num(x, nan=0.0, posinf=1e6, neginf=-1e6)`` of a 2-D array."""
-    for i in range(x.shape[0]):
-        for j in range(x.shape[1]):
-            v = x[i, j]
-            if v != v:
-                x[i, j] = 0.0
-            elif v == np.inf:
-                x[i, j] = 1e6
-            elif v == -np.inf:
-                x[i, j] = -1e6
-
-
-@kernel
-def take_target(pos, ident, valid, idx, out_pos, out_ident, out_valid):
-    """``pos[idx], ident[idx], valid[idx]`` into the ``out_`` arrays: a cached target's rows
-    for a group."""
-    out_pos[:] = pos[idx]
-    out_ident[:] = ident[idx]
-    out_valid[:] = valid[idx]
