@@ -19,11 +19,11 @@ import numpy as np
 import pymunk
 import pymunk.batch as pb
 
-from sim_bridge.mining import jit
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.policies import AttackMined, BatchRunner, RandomPolicy
 from sim_bridge.mining.world import MiningWorld, slice_frame
 from sim_bridge.simulate import ALLOCATIONS
+from swarm_agent import accel
 
 FIELDS = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
 
@@ -119,7 +119,7 @@ def large_ratio(warmup: int, steps: int, seed: int) -> None:
 def jit_cache_counts() -> tuple[int, int]:
     """(cache hits, cache misses) over the numba kernels used so far."""
     hits = misses = 0
-    for disp in jit.dispatchers():
+    for disp in accel.dispatchers():
         stats = disp.stats
         hits += sum(stats.cache_hits.values())
         misses += sum(stats.cache_misses.values())

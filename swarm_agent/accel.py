@@ -13,9 +13,10 @@ A set's attributes are the module's own functions on the *python* path, and numb
 copies of the same code on the *compiled* path, so there is one implementation of every kernel
 and no numpy twin kept in step by hand. Which path runs:
 
-* compiled in a process that has loaded numba anyway (a batch runner, whose world compiled its
-  own kernels), python elsewhere: a robot process does not pay numba's ~65 MiB
-  (docs/decisions.md). That is the default, decided on first use;
+* compiled in a process that has loaded numba anyway (a batch runner, whose world's kernel
+  sets, made with ``prefer_compiled=True``, load it and run compiled), python elsewhere: a
+  robot process does not pay numba's ~65 MiB (docs/decisions.md). That is the default, decided
+  on first use;
 * :func:`force` picks one explicitly (tests run both; a runner may pin one).
 
 Both paths give bit-identical results: the kernels use comparisons, integer arithmetic, + - * /,
@@ -36,7 +37,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-__all__ = ["KernelSet", "compiled", "force", "kernel"]
+__all__ = ["KernelSet", "compiled", "dispatchers", "force", "kernel"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -70,6 +71,11 @@ def force(on: bool | None) -> None:
     _chosen = None
     for s in _SETS:
         s._reset()
+
+
+def dispatchers() -> list[Any]:
+    """The numba dispatcher of every kernel compiled so far (for JIT cache statistics)."""
+    return [f for fns in _COMPILED.values() for f in fns.values()]
 
 
 def _python_version(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -126,16 +132,22 @@ class KernelSet:
     plain attribute read.
     """
 
-    def __init__(self, module: str) -> None:
+    def __init__(self, module: str, *, prefer_compiled: bool = False) -> None:
         self._module = module
+        #: compiled unless :func:`force` says otherwise (the simulated world: it runs where
+        #: numba is loaded anyway, and loading it here makes the process's other sets choose
+        #: compiled too, as they did when the world compiled its kernels at import)
+        self._prefer = prefer_compiled
+        if prefer_compiled:
+            import numba  # noqa: F401
         _SETS.append(self)
 
     def _reset(self) -> None:
-        for k in [k for k in vars(self) if k != "_module"]:
+        for k in [k for k in vars(self) if k not in ("_module", "_prefer")]:
             delattr(self, k)
 
     def _install(self) -> None:
-        on = compiled()
+        on = True if self._prefer and _forced is None else compiled()
         if on:
             fns = _compile_module(self._module)
         else:

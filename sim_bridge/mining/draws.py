@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_bridge.mining import draws_kernels as DK
+from swarm_agent import accel
+
+DK = accel.KernelSet("sim_bridge.mining.draws_kernels", prefer_compiled=True)
 
 __all__ = ["WanderDraws"]
 

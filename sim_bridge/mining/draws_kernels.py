@@ -1,12 +1,12 @@
 """Kernels of the wander's draws (draws.py): numpy's unit floats and bounded 32-bit integers
-from PCG64's raw 64-bit outputs. See :mod:`sim_bridge.mining.jit`.
+from PCG64's raw 64-bit outputs. See :mod:`sim_bridge.mining`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from sim_bridge.mining.jit import kernel
+from swarm_agent.accel import kernel
 
 __all__ = [
     "bounded_u32",

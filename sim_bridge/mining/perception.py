@@ -2,7 +2,7 @@
 
 Mining agents observe every agent and deposit; archers observe only mining agents and
 deposits. The pair search is the sweep in :func:`sim_bridge.mining.perception_kernels.perceive`
-(compiled, see :mod:`sim_bridge.mining.jit`): objects are bucketed in 40-unit columns and sorted
+(compiled, see :mod:`sim_bridge.mining`): objects are bucketed in 40-unit columns and sorted
 by (column, y), and each observer scans, in every column its vision circle touches, the y-run
 inside the circle's chord there, so the cost follows the observations, not n². Within one
 observer, a mining agent's observations come in (column, y) order and an archer's in ascending
@@ -15,7 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_bridge.mining import perception_kernels as PK
+from swarm_agent import accel
+
+PK = accel.KernelSet("sim_bridge.mining.perception_kernels", prefer_compiled=True)
 
 __all__ = ["HeadingTrig", "PairRoom", "Percepts", "cos_half_fov", "expand_runs", "perceive"]
 

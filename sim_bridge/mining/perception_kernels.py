@@ -1,5 +1,5 @@
 """Kernels of perception (perception.py, and the world's sense): the pair sweep and the
-cached heading trigonometry's index work. See :mod:`sim_bridge.mining.jit`.
+cached heading trigonometry's index work. See :mod:`sim_bridge.mining`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from sim_bridge.mining.codes import (
     T_ORE,
     T_SPOTTER,
 )
-from sim_bridge.mining.jit import kernel
+from swarm_agent.accel import kernel
 
 __all__ = [
     "changed_values",
@@ -228,7 +228,7 @@ def perceive(
     passes ``dot >= cos_half * dist``). Fills the first m entries of ``owner``, ``obj``,
     ``rel``, ``dist``, ``flags`` and ``ptype`` and all of ``spotted`` (n_teams, n_archers),
     and returns m; when the buffers hold fewer than m pairs, fills nothing and returns -m
-    (the caller retries with room). Buffers, not new arrays: see :mod:`sim_bridge.mining.jit`.
+    (the caller retries with room). Buffers, not new arrays: see :mod:`sim_bridge.mining`.
     Within one mining observer, objects come in (40-unit column, y) order; within one archer,
     in ascending world id.
     """

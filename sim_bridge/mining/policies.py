@@ -12,14 +12,15 @@ from typing import Protocol
 
 import numpy as np
 
-from sim_bridge.mining import perception_kernels as PK
-from sim_bridge.mining import policies_kernels as PoK
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.draws import WanderDraws
 from sim_bridge.mining.world import MiningWorld, slice_actuators, slice_frame
-from swarm_agent import libm
+from swarm_agent import accel, libm
 from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
+
+PK = accel.KernelSet("sim_bridge.mining.perception_kernels", prefer_compiled=True)
+PoK = accel.KernelSet("sim_bridge.mining.policies_kernels", prefer_compiled=True)
 
 __all__ = [
     "ARCHER_POLICIES",
@@ -90,7 +91,7 @@ class _Wander:
             self.heading = draws.uniform(-np.pi, np.pi, n)
             self.next_change = frame.tick + draws.integers(30, 71, n)
             self.dir_x, self.dir_y = np.cos(self.heading), np.sin(self.heading)
-            # Kernel outputs go to buffers made once (see sim_bridge.mining.jit).
+            # Kernel outputs go to buffers made once (see sim_bridge.mining).
             self._due, self._near = np.empty(n, np.int64), np.empty(n, np.int64)
             self._inward = np.empty((n, 2))
             self._rows, self._h = np.empty(2 * n, np.int64), np.empty(2 * n)

@@ -1,5 +1,5 @@
 """Kernels of the scripted policies (policies.py): RandomPolicy, AttackMined and the wander's
-index work. See :mod:`sim_bridge.mining.jit`.
+index work. See :mod:`sim_bridge.mining`.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from sim_bridge.mining.codes import (
     T_SEEKER,
     T_SHIELD,
 )
-from sim_bridge.mining.jit import kernel
+from swarm_agent.accel import kernel
 
 __all__ = [
     "attack_mined",

@@ -13,8 +13,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_bridge.mining import rules_kernels as RK
 from sim_bridge.mining.constants import MiningConfig
+from swarm_agent import accel
+
+RK = accel.KernelSet("sim_bridge.mining.rules_kernels", prefer_compiled=True)
 
 __all__ = [
     "STATE_ARRAYS",
@@ -80,7 +82,7 @@ class TypeTable:
 class _Scratch:
     """What the rule kernels take besides the tick's state arrays, fixed for a WorldState's
     life: buffers they fill each tick (kernels return no arrays: see
-    :mod:`sim_bridge.mining.jit`) and, per kernel, its fixed arguments in one tuple.
+    :mod:`sim_bridge.mining`) and, per kernel, its fixed arguments in one tuple.
 
     Only arrays outside STATE_ARRAYS go in the tuples: a restore replaces those.
     """

@@ -1,5 +1,5 @@
 """Kernels of the world's rules (rules.py): recover, attach, shield, attack, damage, respawn,
-mine. See :mod:`sim_bridge.mining.jit`.
+mine. See :mod:`sim_bridge.mining`.
 
 Each kernel takes the state arrays of the tick first, then what is fixed for a WorldState's
 life (types, teams, the type table, constants, scratch buffers), which rules.py passes as one
@@ -22,7 +22,7 @@ from sim_bridge.mining.codes import (
     T_SHIELD,
     T_SPOTTER,
 )
-from sim_bridge.mining.jit import kernel
+from swarm_agent.accel import kernel
 
 __all__ = [
     "rules_damage",

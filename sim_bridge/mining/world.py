@@ -19,14 +19,15 @@ import numpy as np
 import pymunk
 import pymunk.batch as pb
 
-from sim_bridge.mining import world_kernels as WK
 from sim_bridge.mining.codes import T_ARCHER
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.perception import HeadingTrig, PairRoom, cos_half_fov, expand_runs
 from sim_bridge.mining.rules import STATE_ARRAYS, WorldState, resolve_actions
-from swarm_agent import libm
+from swarm_agent import accel, libm
 from swarm_agent.domains.mining_types import ObjType, type_code, type_name
 from swarm_agent.hardware import ActuatorFrame, Robot, SensorFrame
+
+WK = accel.KernelSet("sim_bridge.mining.world_kernels", prefer_compiled=True)
 
 __all__ = [
     "SNAPSHOT_FORMAT",

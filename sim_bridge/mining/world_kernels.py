@@ -1,5 +1,5 @@
 """Kernels of the world's step (world.py): staging commands, the physics' batch records,
-movement before and after the physics step. See :mod:`sim_bridge.mining.jit`.
+movement before and after the physics step. See :mod:`sim_bridge.mining`.
 """
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ import math
 
 import numpy as np
 
-from sim_bridge.mining.jit import kernel
 from sim_bridge.mining.rules_kernels import _sq
+from swarm_agent.accel import kernel
 
 __all__ = [
     "changed_rows",
@@ -51,7 +51,7 @@ def sanitize(vel):
 def stage_actuation(vel, face, action, target, v, f, a, a8, t):
     """One tick's commands, copied into ``v`` (velocities with NaN and infinities replaced by
     0), ``f`` (faces), ``a`` (actions), ``a8`` (actions as int8, for the replay log) and ``t``
-    (targets). Outputs come from the caller (see :mod:`sim_bridge.mining.jit`)."""
+    (targets). Outputs come from the caller (see :mod:`sim_bridge.mining`)."""
     n = len(action)
     for i in range(n):
         for c in range(2):

@@ -17,27 +17,30 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim_bridge.mining import codes, jit
-from sim_bridge.mining import world_kernels as WK
+from sim_bridge.mining import codes
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.perception import HeadingTrig, PairRoom, cos_half_fov, perceive
 from sim_bridge.mining.policies import AttackMined, RandomPolicy
 from sim_bridge.mining.rules import STATE_ARRAYS, WorldState, resolve_actions
 from sim_bridge.mining.world import MiningWorld, slice_frame
+from swarm_agent import accel, libm
 from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.hardware import Action, ActuatorFrame, PerceptFlag
 
 F = PerceptFlag
 SEEDS = st.integers(0, 2**32 - 1)
 pytestmark = pytest.mark.usefixtures("kernel_path")  # every test on both paths (conftest)
+WK = accel.KernelSet("sim_bridge.mining.world_kernels", prefer_compiled=True)
 
 
 def test_the_path_is_the_one_asked_for(kernel_path):
-    from sim_bridge.mining import perception_kernels as PK
+    from sim_bridge.mining.perception import PK
 
-    assert jit.compiled() is kernel_path
+    assert PK.is_compiled is kernel_path
     assert hasattr(PK.perceive, "py_func") is kernel_path
-    assert hasattr(WK._sq, "py_func") is kernel_path  # imported from rules_kernels: switched too
+    fn = WK.move_post.py_func if kernel_path else WK.move_post.__wrapped__
+    sq = fn.__globals__["_sq"]  # imported from rules_kernels: on the same path
+    assert hasattr(sq, "py_func") is kernel_path
 
 
 def test_kernel_codes_mirror_the_enums():
@@ -512,9 +515,9 @@ def test_move_kernels_match_numpy(seed):
             (out.view(np.int64) != before.view(np.int64)).any(axis=1)  # bitwise
         )
         assert np.array_equal(rows[:k], changed) and np.array_equal(turned[:k], out[changed])
-        WK.set_along(along, rows, np.arctan2(turned[:k, 1], turned[:k, 0]))
+        WK.set_along(along, rows, libm.arctan2(turned[:k, 1], turned[:k, 0]))
         face = np.where(rng.random(n) < 0.5, np.nan, rng.uniform(-9.0, 9.0, n))
-        turn_to = np.where(np.isfinite(face), face, np.arctan2(out[:, 1], out[:, 0]))
+        turn_to = np.where(np.isfinite(face), face, libm.arctan2(out[:, 1], out[:, 0]))
         turn = ~disabled & (np.isfinite(face) | (want_speed > 1e-9))
         want_heading = np.where(turn, (turn_to + np.pi) % (2 * np.pi) - np.pi, heading)
         pos, frozen = rng.uniform(0.0, 50.0, (n, 2)), rng.uniform(0.0, 50.0, (n, 2))
@@ -645,7 +648,7 @@ class _NumpyWander:
         near = np.flatnonzero(((pos < 20.0) | (pos > self.size - 20.0)).any(axis=1))
         if len(near):
             inward = self.size / 2.0 - pos[near]
-            self.heading[near] = np.arctan2(inward[:, 1], inward[:, 0])
+            self.heading[near] = libm.arctan2(inward[:, 1], inward[:, 0])
             self._turned(near)
 
     def _turned(self, rows: np.ndarray) -> None:

@@ -7,12 +7,12 @@ import json
 
 import numpy as np
 
-from sim_bridge.mining import jit
 from sim_bridge.mining import world as world_mod
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.policies import AttackMined, BatchRunner, RandomPolicy
 from sim_bridge.mining.rules import STATE_ARRAYS
 from sim_bridge.mining.world import MiningWorld
+from swarm_agent import accel
 from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.hardware import Action, ActuatorFrame
 
@@ -183,10 +183,13 @@ def _scripted_run(steps: int) -> tuple[list[bytes], dict]:
 def test_python_path_runs_the_world_bit_for_bit_as_compiled():
     """The kernels' own code run by the interpreter moves, senses, fights and mines exactly as
     their compiled versions: one source, two ways to run it."""
-    with jit.path(True):
-        fast, fast_score = _scripted_run(60)
-    with jit.path(False):
+    accel.force(True)
+    fast, fast_score = _scripted_run(60)
+    accel.force(False)
+    try:
         slow, slow_score = _scripted_run(60)
+    finally:
+        accel.force(True)
     assert fast_score == slow_score
     for t, (a, b) in enumerate(zip(fast, slow, strict=True)):
         assert a == b, f"tick {t}"
