@@ -33,7 +33,7 @@ from swarm_agent.hfa import FeatureSpec
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.library import Library
 from swarm_agent.registry import AtomicBehavior, Registry
-from swarm_agent.targets import TargetRef, TargetValues
+from swarm_agent.targets import Scalar, TargetRef, TargetValues
 
 __all__ = [
     "AGGREGATORS",
@@ -240,7 +240,7 @@ class JointBehavior:
         return cls(name, ctype, tuple(groups), doc)  # type: ignore[arg-type]
 
 
-class _JointAtomic(AtomicBehavior):
+class _JointAtomic(AtomicBehavior[ControllerContext]):
     steps = False  # (step does nothing: the subordinates run what they were sent)
 
     def __init__(self, joint: JointBehavior) -> None:
@@ -248,13 +248,25 @@ class _JointAtomic(AtomicBehavior):
         self.joint = joint
         self.doc = joint.doc
 
-    def start(self, ctx: Any, idx: np.ndarray, targets: Any, args: Any) -> None:
+    def start(
+        self,
+        ctx: ControllerContext,
+        idx: np.ndarray,
+        targets: Mapping[str, TargetValues],
+        args: Mapping[str, Scalar],
+    ) -> None:
         for g in self.joint.groups:
             rows, _ = ctx.member_rows(idx, g.group)
             if len(rows):
                 ctx.sources[g.group].command(rows, g.behavior, dict(g.bind))
 
-    def step(self, ctx: Any, idx: np.ndarray, targets: Any, args: Any) -> None:
+    def step(
+        self,
+        ctx: ControllerContext,
+        idx: np.ndarray,
+        targets: Mapping[str, TargetValues],
+        args: Mapping[str, Scalar],
+    ) -> None:
         """Nothing: the subordinates run what they were sent."""
 
 

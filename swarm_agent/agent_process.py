@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from swarm_agent.agent_io import AgentLink, bindings_from_wire
+from swarm_agent.context import BatchContext
 from swarm_agent.drivers import DriverError, DriverOptions, load_driver
 from swarm_agent.errors import EngineError, RegistryError
 from swarm_agent.exports import exports_for, feature_key
@@ -432,10 +433,11 @@ class AgentProcess:
             if newest is not None and (newest.version, newest.sha256) == (wv, ws):
                 continue
             if newest is not None and newest.version >= wv:
-                gone = self.library.discard(
-                    name, lambda e, wv=wv, ws=ws: e.version > wv or (
-                        e.version == wv and e.sha256 != ws)
-                )  # fmt: skip
+
+                def issued_not(e: StoredEntry, wv: int = wv, ws: str = ws) -> bool:
+                    return e.version > wv or (e.version == wv and e.sha256 != ws)
+
+                gone = self.library.discard(name, issued_not)
                 self.stats["library_rolled_back"] += 1
                 dropped = [e.version for e in gone]
                 self._refuse("library", "not_issued",
@@ -544,7 +546,9 @@ class AgentProcess:
         got = (role.controller, role.path, role.group, role.index)
         return None if got == want else f"{got} is not its place {want}"
 
-    def _hier_resolver(self, ctx: Any, idx: np.ndarray, level: int, subpath: str) -> list[Any]:
+    def _hier_resolver(
+        self, ctx: BatchContext, idx: np.ndarray, level: int, subpath: str
+    ) -> list[np.ndarray]:
         view = self._hierarchy()
         empty = np.zeros(0, dtype=np.int64)
         if view is None:

@@ -126,7 +126,7 @@ def load_driver(spec: str, options: DriverOptions) -> Hardware:
     if target:
         options = replace(options, target=target)
     try:
-        hw: Any = cls(options)
+        hw: Hardware = cls(options)
     except TypeError as exc:
         raise DriverError(
             f"--hardware {spec!r}: cannot build it from DriverOptions ({exc})"

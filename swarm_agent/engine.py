@@ -156,7 +156,7 @@ class _State:
     def __init__(self, name: str, kind: int) -> None:
         self.name = name
         self.kind = kind
-        self.behavior: AtomicBehavior | None = None
+        self.behavior: AtomicBehavior[Any] | None = None
         self.child: Node | None = None
         self.targets: tuple[_Bound, ...] = ()
         self.args: dict[str, Any] = {}
@@ -322,7 +322,7 @@ class Runner:
         #: step with the table tick (swarm_agent.tables): True, False, or None (the default:
         #: when the kernels are compiled, i.e. in a batch runner, not in a robot process)
         self.use_tables: bool | None = None
-        self._tables: Any = None
+        self._tables: tables.Tables | None = None
         self._rows: Any = False  # the domain's row vocabulary (False: not looked up yet)
         self._hooks = np.empty(0, dtype=np.int64)
         self._py = np.empty(0, dtype=np.int64)
@@ -875,16 +875,16 @@ class Runner:
         if f.builtin:
             if f.builtin == "@done":
                 src = self.done if node is None else node.done
-                return src[idx].astype(np.float64)
+                return np.asarray(src[idx].astype(np.float64))
             if f.builtin == "@failed":
                 src = self.failed if node is None else node.failed
-                return src[idx].astype(np.float64)
+                return np.asarray(src[idx].astype(np.float64))
             if f.builtin == "@counter":
-                return self.ctx.counter[idx].astype(np.float64)
+                return np.asarray(self.ctx.counter[idx].astype(np.float64))
             if f.builtin == "@time":
                 if node is None:
                     return np.zeros(len(idx))
-                return (self.ctx.tick - node.entered[idx]).astype(np.float64)
+                return np.asarray((self.ctx.tick - node.entered[idx]).astype(np.float64))
         assert f.fdef is not None
         # a feature computed from this node's other columns depends on the node: never shared
         if not self.cache_features or f.fdef.columns is not None:

@@ -467,7 +467,8 @@ class HFA:
 
     def to_msgpack(self) -> bytes:
         """msgpack bytes of :meth:`to_dict`."""
-        return msgpack.packb(self.to_dict(), use_bin_type=True)
+        packed: bytes = msgpack.packb(self.to_dict(), use_bin_type=True)
+        return packed
 
     @classmethod
     def from_msgpack(cls, data: bytes) -> HFA:

@@ -12,6 +12,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from swarm_agent.context import BatchContext
 from swarm_agent.hierarchy_path import HierarchyView, resolve_all
 
 __all__ = ["IdHierResolver"]
@@ -51,7 +52,9 @@ class IdHierResolver:
             self._cache[key] = per_row
         return per_row
 
-    def __call__(self, ctx: object, idx: np.ndarray, level: int, subpath: str) -> list[np.ndarray]:
+    def __call__(
+        self, ctx: BatchContext, idx: np.ndarray, level: int, subpath: str
+    ) -> list[np.ndarray]:
         per_row = self._per_row(level, subpath)
         return [per_row[i] for i in idx]
 

@@ -212,4 +212,5 @@ def load_driver_factory(name: str) -> Callable[..., Any]:
     obj = _load(DRIVER_GROUP, name)
     if not callable(obj):
         raise PluginError(f"driver {name!r}: its entry point names no class or factory")
-    return obj
+    factory: Callable[..., Any] = obj
+    return factory

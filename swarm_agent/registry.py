@@ -5,21 +5,24 @@ A domain creates one :class:`Registry` and registers its parts with decorators::
     FORAGE = Registry("forage")
 
     @FORAGE.behavior("GoTo", params=("target",))
-    def go_to(ctx, idx, targets):            # step: write actuation for agents idx
+    def go_to(ctx: ForageWorld, idx: np.ndarray, targets: Targets) -> None:  # write actuation
         ...
 
     @FORAGE.feature("DistanceTo", kind=FeatureKind.CONTINUOUS, params=("target",))
-    def distance_to(ctx, idx, targets):      # -> (len(idx),) float64
-        ...
+    def distance_to(ctx: ForageWorld, idx: np.ndarray, targets: Targets) -> np.ndarray:
+        ...                                  # -> (len(idx),) float64
 
     @FORAGE.target("ClosestFood")
-    def closest_food(ctx, idx, **args):      # -> TargetValues for agents idx
+    def closest_food(ctx: ForageWorld, idx: np.ndarray) -> TargetValues:  # for agents idx
         ...
 
 Everything is vectorized: one call handles every agent of ``idx`` (an int array into the
-context). Behaviors with per-agent state keep it in arrays on the context. A behavior that needs
-entry or exit hooks subclasses :class:`AtomicBehavior` (start / step / stop, py_trees style).
-Registries can be layered: ``Registry("mining", parent=BASE)`` sees ``BASE``'s entries.
+context). ``ctx`` is the domain's context, a :class:`swarm_agent.context.BatchContext` subclass
+(``ForageWorld``, ``RobotContext``, ``ControllerContext``); a part names its domain's class, and
+the decorators return the function unchanged, its signature kept for its callers. Behaviors with
+per-agent state keep it in arrays on the context. A behavior that needs entry or exit hooks
+subclasses :class:`AtomicBehavior` (start / step / stop, py_trees style). Registries can be
+layered: ``Registry("mining", parent=BASE)`` sees ``BASE``'s entries.
 
 Extensions. A registered part is ordinary Python: the engine calls it once per state group with
 numpy arrays, in a robot process and in a batch runner alike, so a user's behavior or feature
@@ -37,13 +40,17 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 import numpy as np
 
+from swarm_agent.context import BatchContext
 from swarm_agent.errors import RegistryError
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.targets import Scalar, TargetValues
+
+if TYPE_CHECKING:
+    from swarm_agent.hfa import FeatureSpec
 
 __all__ = [
     "AtomicBehavior",
@@ -54,18 +61,30 @@ __all__ = [
 ]
 
 Targets = Mapping[str, TargetValues]
-StepFn = Callable[[Any, np.ndarray, Targets], None]
+#: ``fn(ctx, idx, targets, **args)``: one tick of a behavior for agents ``idx`` (and its start
+#: hook; a stop hook is ``fn(ctx, idx)``). ``ctx`` is the domain's BatchContext subclass.
+StepFn = Callable[..., None]
+#: ``fn(ctx, idx, targets, **args) -> (len(idx),) float64``
 FeatureFn = Callable[..., np.ndarray]
+#: ``fn(ctx, idx, **args) -> TargetValues``
 TargetFn = Callable[..., TargetValues]
 
+#: The context type a behavior class is written for (its domain's BatchContext subclass).
+C = TypeVar("C", bound=BatchContext, contravariant=True)
+_Step = TypeVar("_Step", bound=StepFn)
+_Feature = TypeVar("_Feature", bound=FeatureFn)
+_Target = TypeVar("_Target", bound=TargetFn)
 
-class AtomicBehavior:
+
+class AtomicBehavior(Generic[C]):
     """A hand-coded behavior over a batch of agents.
 
     Lifecycle (all vectorized over ``idx``):
         ``start``: the agents just entered this behavior's state.
         ``step``: one tick of the behavior; write actuation into the context.
         ``stop``: the agents are leaving the state.
+
+    ``C`` is the domain's context class (``class Count(AtomicBehavior[LineWorld])``).
 
     Attributes:
         name: registry name.
@@ -82,29 +101,29 @@ class AtomicBehavior:
     steps: bool = True
 
     def start(
-        self, ctx: Any, idx: np.ndarray, targets: Targets, args: Mapping[str, Scalar]
+        self, ctx: C, idx: np.ndarray, targets: Targets, args: Mapping[str, Scalar]
     ) -> None:
         """Agents ``idx`` entered the state. Default: nothing."""
 
-    def step(self, ctx: Any, idx: np.ndarray, targets: Targets, args: Mapping[str, Scalar]) -> None:
+    def step(self, ctx: C, idx: np.ndarray, targets: Targets, args: Mapping[str, Scalar]) -> None:
         """One tick for agents ``idx``."""
         raise NotImplementedError
 
-    def stop(self, ctx: Any, idx: np.ndarray) -> None:
+    def stop(self, ctx: C, idx: np.ndarray) -> None:
         """Agents ``idx`` leave the state. Default: nothing."""
 
 
-class FunctionBehavior(AtomicBehavior):
+class FunctionBehavior(AtomicBehavior[BatchContext]):
     """An atomic behavior made of a step function (and optional start/stop functions)."""
 
     def __init__(
         self,
         name: str,
-        step: Callable[..., None],
+        step: StepFn,
         *,
         params: tuple[str, ...] = (),
         args: tuple[str, ...] = (),
-        start: Callable[..., None] | None = None,
+        start: StepFn | None = None,
         stop: Callable[..., None] | None = None,
         doc: str = "",
     ) -> None:
@@ -117,18 +136,20 @@ class FunctionBehavior(AtomicBehavior):
         self.doc = doc or (step.__doc__ or "").strip().split("\n")[0]
 
     def start(
-        self, ctx: Any, idx: np.ndarray, targets: Targets, args: Mapping[str, Scalar]
+        self, ctx: BatchContext, idx: np.ndarray, targets: Targets, args: Mapping[str, Scalar]
     ) -> None:
         if self._start is not None:
             self._start(ctx, idx, targets, **args) if self.args else self._start(ctx, idx, targets)
 
-    def step(self, ctx: Any, idx: np.ndarray, targets: Targets, args: Mapping[str, Scalar]) -> None:
+    def step(
+        self, ctx: BatchContext, idx: np.ndarray, targets: Targets, args: Mapping[str, Scalar]
+    ) -> None:
         if self.args:
             self._step(ctx, idx, targets, **args)
         else:
             self._step(ctx, idx, targets)
 
-    def stop(self, ctx: Any, idx: np.ndarray) -> None:
+    def stop(self, ctx: BatchContext, idx: np.ndarray) -> None:
         if self._stop is not None:
             self._stop(ctx, idx)
 
@@ -160,7 +181,7 @@ class FeatureDef:
     #: composite of its own features): ``columns(spec)`` names them. Such a value depends on
     #: the node, not only on the tick's inputs, so the engine never shares it between nodes
     #: through its per-tick memo. None: the feature reads no column.
-    columns: Callable[[Any], tuple[str, ...]] | None = None
+    columns: Callable[[FeatureSpec], tuple[str, ...]] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -179,12 +200,12 @@ class Registry:
 
     name: str
     parent: Registry | None = None
-    behaviors: dict[str, AtomicBehavior] = field(default_factory=dict)
+    behaviors: dict[str, AtomicBehavior[Any]] = field(default_factory=dict)
     features: dict[str, FeatureDef] = field(default_factory=dict)
     targets: dict[str, TargetDef] = field(default_factory=dict)
 
     # -- registration -------------------------------------------------------------------------
-    def add_behavior(self, b: AtomicBehavior) -> AtomicBehavior:
+    def add_behavior(self, b: AtomicBehavior[Any]) -> AtomicBehavior[Any]:
         """Register an :class:`AtomicBehavior` instance."""
         if not b.name:
             raise RegistryError("behavior has no name")
@@ -199,12 +220,12 @@ class Registry:
         *,
         params: tuple[str, ...] = (),
         args: tuple[str, ...] = (),
-        start: Callable[..., None] | None = None,
+        start: StepFn | None = None,
         stop: Callable[..., None] | None = None,
-    ) -> Callable[[Callable[..., None]], Callable[..., None]]:
+    ) -> Callable[[_Step], _Step]:
         """Decorator registering a step function as an atomic behavior."""
 
-        def deco(fn: Callable[..., None]) -> Callable[..., None]:
+        def deco(fn: _Step) -> _Step:
             self.add_behavior(
                 FunctionBehavior(name, fn, params=params, args=args, start=start, stop=stop)
             )
@@ -220,12 +241,12 @@ class Registry:
         params: tuple[str, ...] = (),
         args: tuple[str, ...] = (),
         passthrough: bool = False,
-        columns: Callable[[Any], tuple[str, ...]] | None = None,
-    ) -> Callable[[FeatureFn], FeatureFn]:
+        columns: Callable[[FeatureSpec], tuple[str, ...]] | None = None,
+    ) -> Callable[[_Feature], _Feature]:
         """Decorator registering a feature function (``columns`` implies ``passthrough``; see
         :class:`FeatureDef`)."""
 
-        def deco(fn: FeatureFn) -> FeatureFn:
+        def deco(fn: _Feature) -> _Feature:
             if name in self.features:
                 raise RegistryError(f"{self.name}: feature {name!r} registered twice")
             doc = (fn.__doc__ or "").strip().split("\n")[0]
@@ -243,10 +264,10 @@ class Registry:
 
         return deco
 
-    def target(self, name: str, *, args: tuple[str, ...] = ()) -> Callable[[TargetFn], TargetFn]:
+    def target(self, name: str, *, args: tuple[str, ...] = ()) -> Callable[[_Target], _Target]:
         """Decorator registering a ground target resolver."""
 
-        def deco(fn: TargetFn) -> TargetFn:
+        def deco(fn: _Target) -> _Target:
             if name in self.targets:
                 raise RegistryError(f"{self.name}: target {name!r} registered twice")
             doc = (fn.__doc__ or "").strip().split("\n")[0]
@@ -275,17 +296,20 @@ class Registry:
     def _names(self, table: str) -> set[str]:
         return {n for r in self._chain() for n in getattr(r, table)}
 
-    def get_behavior(self, name: str) -> AtomicBehavior:
+    def get_behavior(self, name: str) -> AtomicBehavior[Any]:
         """The atomic behavior called ``name``; :class:`RegistryError` if unknown."""
-        return self._get("behaviors", "behavior", name)  # type: ignore[no-any-return]
+        b: AtomicBehavior[Any] = self._get("behaviors", "behavior", name)
+        return b
 
     def get_feature(self, name: str) -> FeatureDef:
         """The feature called ``name``; :class:`RegistryError` if unknown."""
-        return self._get("features", "feature", name)  # type: ignore[no-any-return]
+        f: FeatureDef = self._get("features", "feature", name)
+        return f
 
     def get_target(self, name: str) -> TargetDef:
         """The ground target called ``name``; :class:`RegistryError` if unknown."""
-        return self._get("targets", "target", name)  # type: ignore[no-any-return]
+        t: TargetDef = self._get("targets", "target", name)
+        return t
 
     def has_behavior(self, name: str) -> bool:
         """Whether an atomic behavior ``name`` exists in this registry chain."""

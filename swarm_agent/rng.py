@@ -51,7 +51,7 @@ def splitmix64(x: np.ndarray) -> np.ndarray:
         z = x + _GOLD
         z = (z ^ (z >> np.uint64(30))) * _M1
         z = (z ^ (z >> np.uint64(27))) * _M2
-        return z ^ (z >> np.uint64(31))
+        return np.asarray(z ^ (z >> np.uint64(31)))
 
 
 def stream_id(label: str) -> int:
@@ -85,4 +85,4 @@ def draw_base(seed: int, tick: int, stream: int) -> int:
 def uniform(seed: int, uid: np.ndarray, tick: int, stream: int) -> np.ndarray:
     """Uniform floats in [0, 1), one per entry of ``uid``, reproducible from the coordinates."""
     base = draw_base(seed, tick, stream)
-    return _K.uniform(np.asarray(uid, dtype=np.uint64).reshape(-1), np.uint64(base))
+    return np.asarray(_K.uniform(np.asarray(uid, dtype=np.uint64).reshape(-1), np.uint64(base)))

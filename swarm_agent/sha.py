@@ -8,10 +8,15 @@ from __future__ import annotations
 
 __all__ = ["sha256"]
 
-try:  # CPython 3.11
-    from _sha256 import sha256
-except ImportError:  # pragma: no cover - CPython 3.12+ / other interpreters
-    try:
-        from _sha2 import sha256  # type: ignore[no-redef, unused-ignore]
-    except ImportError:
-        from hashlib import sha256  # type: ignore[no-redef, unused-ignore]
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the private modules have no stubs; they make the same objects as hashlib's
+    from hashlib import sha256
+else:
+    try:  # CPython 3.11
+        from _sha256 import sha256
+    except ImportError:  # pragma: no cover - CPython 3.12+ / other interpreters
+        try:
+            from _sha2 import sha256
+        except ImportError:
+            from hashlib import sha256

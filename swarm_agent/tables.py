@@ -47,6 +47,7 @@ from swarm_agent.targets import TargetRef
 
 if TYPE_CHECKING:
     from swarm_agent.engine import Node, Runner
+    from swarm_agent.learning.model import Model
 
 __all__ = ["Rows", "Tables", "rows_for"]
 
@@ -147,11 +148,11 @@ def rows_for(registry: Any) -> Rows | None:
     return None
 
 
-def _step_fn(b: AtomicBehavior) -> Callable[..., Any] | None:
+def _step_fn(b: AtomicBehavior[Any]) -> Callable[..., Any] | None:
     return b._step if type(b) is FunctionBehavior else None
 
 
-def _has_exit(b: AtomicBehavior) -> bool:
+def _has_exit(b: AtomicBehavior[Any]) -> bool:
     if type(b) is FunctionBehavior:
         return b._stop is not None
     return type(b).stop is not AtomicBehavior.stop
@@ -163,6 +164,10 @@ class Tables:
     Built from the runner's roots; ``root_ok[r]`` says whether root ``r`` runs on the tables.
     Global state ``g = root_base[r] + s`` indexes the state arrays.
     """
+
+    #: (root, its models list) of each root the tables were built from (set by the runner,
+    #: which rebuilds them when a root or its models list is replaced)
+    built_from: list[tuple[Node, list[Model | None]]]
 
     def __init__(self, runner: Runner, rows: Rows) -> None:
         self.rows = rows
@@ -345,11 +350,11 @@ class Tables:
             op, arg, _ = got
             names = [k for k, _, _ in st.targets]
             order = {k: s for k, _, s in st.targets}
-            t = [order[p] for p in b.params] + [-1, -1]
+            tslots = [order[p] for p in b.params] + [-1, -1]
             a = 0.0 if arg is None else _scalar(st.args.get(arg[0], arg[1]))
             if a is None or len(names) > 2:
                 return None
-            states.append((_ATOMIC, op, hook, (t[0], t[1]), a, mi))
+            states.append((_ATOMIC, op, hook, (tslots[0], tslots[1]), a, mi))
         return states, feats, tuple(fslots), models
 
 
@@ -384,8 +389,7 @@ def tick(runner: Runner, tables: Tables) -> None:
     tp, ti, tv = runner._target_arrays([(int(s), tables.slot_ref[int(s)]) for s in slots])
     remap = runner._remap_buffer(len(used))  # slot -> its row of the stacked targets
     remap[slots] = np.arange(len(slots))
-    agents = (*agents, remap)
-    rows.step(ctx, agents, tables, tp, ti, tv)
+    rows.step(ctx, (*agents, remap), tables, tp, ti, tv)
     if npy:  # behaviors without a row op: the registry's own step, per state group
         from swarm_agent.engine import groups
 

@@ -151,7 +151,7 @@ class TargetRef:
             if isinstance(kind, str)
             else None
         )
-        if allowed is None:
+        if allowed is None or not isinstance(kind, str):
             raise TargetError(f"{where}.kind: {kind!r} is not one of {', '.join(_KINDS)}")
         extra = set(d) - allowed
         if extra:

@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -64,7 +65,7 @@ def fit_hfa(hfa: HFA) -> HFA:
     """
     n = len(hfa.states)
     kinds = [FeatureKind(f.kind) for f in hfa.features]
-    models: list[dict | None] = []
+    models: list[dict[str, Any] | None] = []
     by_state: dict[int, list[Sample]] = {}
     for s in hfa.samples:
         by_state.setdefault(s.state, []).append(s)
@@ -172,7 +173,7 @@ class TrainingSession:
     def features(self) -> np.ndarray:
         """The HFA's feature vector for the agent, measured now."""
         idx = np.array([self.agent])
-        return self.runner.features(self.node, idx)[0]
+        return np.asarray(self.runner.features(self.node, idx)[0])
 
     def _save_journal(self) -> None:
         if self.journal is not None:

@@ -318,7 +318,11 @@ def load_run(task: Task, out_dir: str | Path) -> dict[str, Any] | None:
         return None  # rerun it; the new result replaces the file atomically
     if not isinstance(rec, dict) or rec.get("format") != RUN_FORMAT:
         return None
-    want = {"seed": task.seed, "steps": task.steps, "sample_every": task.sample_every}
+    want: dict[str, object] = {
+        "seed": task.seed,
+        "steps": task.steps,
+        "sample_every": task.sample_every,
+    }
     if task.library is not None and rec.get("library") is not None:
         want["library"] = task.library  # runs from before libraries were recorded pass
     got = {k: rec.get(k) for k in want}

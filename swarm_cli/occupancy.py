@@ -108,12 +108,12 @@ def share_of(occ: Mapping[str, Mapping[str, float]], role: str, behavior: str) -
 def aggregate(runs: Iterable[Mapping[str, Mapping[str, float]]]) -> dict[str, dict[str, float]]:
     """Mean occupancy over runs (a path missing from a run counts 0 there)."""
     runs = list(runs)
-    total: dict[str, Counter[str]] = {}
+    total: dict[str, dict[str, float]] = {}
     for occ in runs:
         for role, paths in occ.items():
-            c = total.setdefault(role, Counter())
+            c = total.setdefault(role, {})
             for p, v in paths.items():
-                c[p] += v
+                c[p] = c.get(p, 0) + v
     return {
         role: {p: round(v / len(runs), 6) for p, v in sorted(c.items(), key=lambda kv: -kv[1])}
         for role, c in sorted(total.items())

@@ -43,6 +43,13 @@ def expand_runs(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return run, elem
 
 
+#: The perception kernel's first 13 arguments, in its order (see :meth:`PairRoom.perceive`).
+PerceiveInputs = tuple[
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+    int, np.ndarray, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+]
+
+
 def perceive(
     *,
     pos: np.ndarray,
@@ -76,8 +83,10 @@ def perceive(
             for every observer of their team.
     """
     spotted = np.empty((n_teams, len(pos) - n_mining), dtype=bool)
-    inputs = (pos, dep_pos, heading_cos, heading_sin, vrange, cos_half_fov, n_mining, team)
-    inputs += (n_teams, type, disabled, dep_mined, attached)
+    inputs: PerceiveInputs = (
+        pos, dep_pos, heading_cos, heading_sin, vrange, cos_half_fov, n_mining, team, n_teams,
+        type, disabled, dep_mined, attached,
+    )
     owner, obj, rel, dist, flags, ptype = PairRoom().perceive(inputs, spotted)
     return Percepts(owner, obj, ptype, rel, dist, flags, spotted)
 
@@ -94,7 +103,7 @@ class PairRoom:
     def __init__(self, room: int = 256) -> None:
         self.room = room
 
-    def perceive(self, inputs: tuple, spotted: np.ndarray) -> tuple[np.ndarray, ...]:
+    def perceive(self, inputs: PerceiveInputs, spotted: np.ndarray) -> tuple[np.ndarray, ...]:
         """(owner, obj, rel, dist, flags, type) of every pair, sorted by owner; fills
         ``spotted`` (n_teams, n_archers). ``inputs``: the kernel's first 13 arguments, in its
         order (those of :func:`perceive`: pos, dep_pos, heading cos, heading sin, vision

@@ -10,6 +10,7 @@ attach, shield, attack, zero health, mine, deposits.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -128,6 +129,7 @@ class _Scratch:
             cfg.splash_fraction,
             archers,
         )
+        self.mine: tuple[Any, ...]
         self.mine = (archers, s.grid, tb.max_health, tb.can_mine, s.team, cfg.mine_rate)
         self.mine += (self.depleted,)
 

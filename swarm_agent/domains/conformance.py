@@ -30,14 +30,18 @@ from typing import Any, NoReturn
 
 import numpy as np
 
+from swarm_agent.context import BatchContext
 from swarm_agent.learning.model import FeatureKind
-from swarm_agent.registry import Registry
+from swarm_agent.registry import AtomicBehavior, Registry, Targets
 from swarm_agent.targets import Scalar, TargetValues
 
 __all__ = ["ConformanceError", "ConformanceReport", "check_domain", "default_snapshot"]
 
 ArgSets = Mapping[str, Sequence[Mapping[str, Scalar]]]
 Snapshot = dict[str, np.ndarray]
+Args = dict[str, Scalar]
+#: ``bind(ctx, idx)``: the target values a behavior or feature is called with
+Bind = Callable[[BatchContext, np.ndarray], Targets]
 _MAX_CATEGORIES = 64
 
 
@@ -55,7 +59,7 @@ class ConformanceReport:
     runs: int
 
 
-def default_snapshot(ctx: Any) -> Snapshot:
+def default_snapshot(ctx: BatchContext) -> Snapshot:
     """Copies of every per-agent array of ``ctx`` (first dimension ``ctx.n``), one level deep."""
     n = ctx.n
     out: Snapshot = {}
@@ -107,7 +111,7 @@ def _required(fn: Callable[..., Any], skip: int) -> list[str]:
     return [p.name for p in ps if p.kind in named and p.default is inspect.Parameter.empty]
 
 
-def _arg_sets(name: str, fn: Callable[..., Any], skip: int, args: ArgSets) -> list[dict]:
+def _arg_sets(name: str, fn: Callable[..., Any], skip: int, args: ArgSets) -> list[Args]:
     sets = [dict(a) for a in args.get(name, ())] or [{}]
     missing = [p for p in _required(fn, skip) if not all(p in s for s in sets)]
     if missing:
@@ -146,14 +150,14 @@ def _check_feature_values(part: str, kind: FeatureKind, x: Any, k: int, nan_ok: 
 
 def check_domain(
     registry: Registry,
-    make_context: Callable[[int, int], Any],
+    make_context: Callable[[int, int], BatchContext],
     n: int = 12,
     *,
     seeds: Sequence[int] = (0, 1),
     ticks: int = 3,
     args: ArgSets | None = None,
     allow_nan: Collection[str] = (),
-    snapshot: Callable[[Any], Snapshot] = default_snapshot,
+    snapshot: Callable[[BatchContext], Snapshot] = default_snapshot,
 ) -> ConformanceReport:
     """Run the conformance rules over every part of ``registry``; raise on the first violation.
 
@@ -271,28 +275,32 @@ class _Binder:
 
     registry: Registry
     tnames: Sequence[str]
-    targ_args: Mapping[str, Sequence[dict]]
+    targ_args: Mapping[str, Sequence[Args]]
     synth: TargetValues
 
-    def source(self, j: int, ctx: Any, idx: np.ndarray) -> TargetValues:
+    def source(self, j: int, ctx: BatchContext, idx: np.ndarray) -> TargetValues:
         if j == 0:
             return self.synth.take(idx)
         name = self.tnames[j - 1]
         return self.registry.get_target(name).fn(ctx, idx, **self.targ_args[name][0])
 
-    def bind(self, params: Sequence[str], j: int, ctx: Any, idx: np.ndarray) -> dict:
+    def bind(
+        self, params: Sequence[str], j: int, ctx: BatchContext, idx: np.ndarray
+    ) -> dict[str, TargetValues]:
         # parameter i of binding j reads source j + i, so "target" and "threat" differ
         n_src = 1 + len(self.tnames)
         return {p: self.source((j + i) % n_src, ctx, idx) for i, p in enumerate(params)}
 
 
 def _bound(
-    bind: Callable[[Sequence[str], int, Any, np.ndarray], dict], params: Sequence[str], j: int
-) -> Callable[[Any, np.ndarray], dict]:
+    bind: Callable[[Sequence[str], int, BatchContext, np.ndarray], Targets],
+    params: Sequence[str],
+    j: int,
+) -> Bind:
     return lambda ctx, idx: bind(params, j, ctx, idx)
 
 
-def _synthetic_targets(ctx: Any, pick: np.random.Generator) -> TargetValues:
+def _synthetic_targets(ctx: BatchContext, pick: np.random.Generator) -> TargetValues:
     """Random targets near the agents: some missing, some exactly on the agent."""
     n = ctx.n
     base = np.asarray(ctx.positions(np.arange(n, dtype=np.int64)), dtype=np.float64)
@@ -306,13 +314,13 @@ def _synthetic_targets(ctx: Any, pick: np.random.Generator) -> TargetValues:
 
 
 def _run(
-    beh: Any,
-    ctx: Any,
+    beh: AtomicBehavior[Any],
+    ctx: BatchContext,
     groups: Sequence[np.ndarray],
-    a: dict,
-    bind: Callable,
+    a: Args,
+    bind: Bind,
     ticks: int,
-    snapshot: Callable[[Any], Snapshot],
+    snapshot: Callable[[BatchContext], Snapshot],
 ) -> list[Snapshot]:
     """Start, step ``ticks`` times and stop the behavior on each index group; snapshot per tick."""
     snaps = []
@@ -332,15 +340,15 @@ def _run(
 
 def _check_behavior(
     part: str,
-    beh: Any,
-    a: dict,
-    bind: Callable[[Any, np.ndarray], dict],
-    make_context: Callable[[int, int], Any],
+    beh: AtomicBehavior[Any],
+    a: Args,
+    bind: Bind,
+    make_context: Callable[[int, int], BatchContext],
     n: int,
     seed: int,
     ticks: int,
     subset: np.ndarray,
-    snapshot: Callable[[Any], Snapshot],
+    snapshot: Callable[[BatchContext], Snapshot],
 ) -> int:
     everyone = np.arange(n, dtype=np.int64)
     ctx = make_context(n, seed)

@@ -48,7 +48,9 @@ __all__ = [
     "select_among",
 ]
 
-HierResolver = Callable[[Any, np.ndarray, int, str], Sequence[np.ndarray]]
+HierResolver = Callable[[BatchContext, np.ndarray, int, str], Sequence[np.ndarray]]
+#: (positions, ids, valid) of the agents a hierarchy-context target names, per asker
+Kept = tuple[np.ndarray, np.ndarray, np.ndarray]
 Lookup = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 #: Mining type names by code; the default table because mining is the first robot domain.
@@ -115,12 +117,12 @@ def seg_argmin(seg: np.ndarray, key: np.ndarray, tie: np.ndarray, k: int) -> np.
     ``seg`` must be ascending (entries of one agent contiguous); -1 for segments with no entry
     and for segments holding a NaN key. Linear time, no sort.
     """
-    return _K.seg_argmin(
+    return np.asarray(_K.seg_argmin(
         np.asarray(seg, dtype=np.int64),
         np.asarray(key, dtype=np.float64),
         np.asarray(tie, dtype=np.int64),
         int(k),
-    )
+    ))
 
 
 def select_among(
@@ -307,7 +309,7 @@ class RobotContext(BatchContext):
 
     def positions(self, idx: np.ndarray) -> np.ndarray:
         """(k, 2) positions of agents ``idx`` from the frame."""
-        return self.frame.pos[idx]
+        return np.asarray(self.frame.pos[idx])
 
     def percepts(self, idx: np.ndarray) -> Percepts:
         """The observations of agents ``idx`` as flat percept indices with batch segments."""
@@ -342,7 +344,8 @@ class RobotContext(BatchContext):
                 flat = np.asarray(flat, dtype=np.int64)
                 order, sorted_ids = self._ids_sorted()
                 f = self.frame
-                return _K.hier_keep_csr(off, flat, idx, f.ids, sorted_ids, order, f.pos)
+                kept: Kept = _K.hier_keep_csr(off, flat, idx, f.ids, sorted_ids, order, f.pos)
+                return kept
             starts = off[idx]
             lens = off[idx + 1] - starts
             total = int(lens.sum())
@@ -363,7 +366,8 @@ class RobotContext(BatchContext):
         if self.lookup is None and len(ids) == lens.sum():  # batch mode: the frame's own rows
             order, sorted_ids = self._ids_sorted()
             f = self.frame
-            return _K.hier_keep(ids, lens, idx, f.ids, sorted_ids, order, f.pos)
+            rows_kept: Kept = _K.hier_keep(ids, lens, idx, f.ids, sorted_ids, order, f.pos)
+            return rows_kept
         # a lookup (distributed: the states other agents publish)
         seg = np.repeat(np.arange(len(idx), dtype=np.int64), lens)
         pos, valid = (self.lookup or self.frame_lookup)(ids)

@@ -116,7 +116,7 @@ def sample_classes(proba: np.ndarray, u: np.ndarray) -> np.ndarray:
     if uu.shape != (p.shape[0],):
         raise ModelError(f"u: expected shape ({p.shape[0]},), got {uu.shape}")
     # (the count is capped at k - 1: u >= 1 or an all-zero row stays on a valid index)
-    return _T.sample_classes(np.ascontiguousarray(p), np.ascontiguousarray(uu))
+    return np.asarray(_T.sample_classes(np.ascontiguousarray(p), np.ascontiguousarray(uu)))
 
 
 def next_states(model: Model, X: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -124,7 +124,7 @@ def next_states(model: Model, X: np.ndarray, u: np.ndarray) -> np.ndarray:
     ``sample_next`` when it has one (trees: no (m, k) distribution is gathered)."""
     fused = getattr(model, "sample_next", None)
     if fused is not None:
-        return fused(X, u)
+        return np.asarray(fused(X, u))
     return sample_classes(model.predict_proba(X), u)
 
 

@@ -99,7 +99,7 @@ class TreeModel:
 
     def predict_proba(self, X: np.ndarray) -> np.ndarray:
         """Leaf distributions (m, n_classes) for the rows of X (m, n_features); NaN goes right."""
-        return self.proba[self.leaves(X)]
+        return np.asarray(self.proba[self.leaves(X)])
 
     def sample_next(self, X: np.ndarray, u: np.ndarray) -> np.ndarray:
         """``sample_classes(self.predict_proba(X), u)``, bit for bit, without the gather."""
@@ -107,7 +107,7 @@ class TreeModel:
         uu = np.asarray(u, dtype=np.float64)
         if uu.shape != leaves.shape:
             raise ModelError(f"u: expected shape ({leaves.shape[0]},), got {uu.shape}")
-        return _T.sample_leaves(leaves, self.cdf, uu)
+        return np.asarray(_T.sample_leaves(leaves, self.cdf, uu))
 
     def leaves(self, X: np.ndarray) -> np.ndarray:
         """(m,) index of the leaf each row of X (m, n_features) reaches; NaN goes right."""
@@ -117,11 +117,11 @@ class TreeModel:
         args = (self.kinds, self.feature, self.threshold, self.threshold2, self.left)
         leaves, ok = _T.tree_leaves(Xa, *args, self.right)
         if ok:
-            return leaves
+            return np.asarray(leaves)
         Xa = Xa.copy()
         tor = np.flatnonzero(self.kinds == _TOR)
         Xa[:, tor] = wrap_angle(Xa[:, tor])
-        return _T.tree_leaves(Xa, *args, self.right)[0]
+        return np.asarray(_T.tree_leaves(Xa, *args, self.right)[0])
 
     def to_arrays(self) -> dict[str, Any]:
         """Plain msgpack/JSON-able dict; `from_arrays` rebuilds an identical model."""
@@ -204,7 +204,7 @@ def _depth(left: np.ndarray, right: np.ndarray) -> int:
 def _xlogx(c: np.ndarray | float) -> np.ndarray:
     # Counts are 0 or >= 1, so log2(max(c, 1)) gives 0*log 0 = 0 without a warning.
     c = np.asarray(c, dtype=np.float64)
-    return c * libm.log2(np.maximum(c, 1.0))
+    return np.asarray(c * libm.log2(np.maximum(c, 1.0)))
 
 
 @dataclass(frozen=True, slots=True)

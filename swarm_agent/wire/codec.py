@@ -100,7 +100,8 @@ class Limits:
 
 def packb(obj: Any) -> bytes:
     """Encode a plain value as msgpack (bin type for bytes, float64 for floats)."""
-    return msgpack.packb(obj, use_bin_type=True, use_single_float=False)
+    packed: bytes = msgpack.packb(obj, use_bin_type=True, use_single_float=False)
+    return packed
 
 
 def _sorted(obj: Any) -> Any:
@@ -201,7 +202,7 @@ def as_float(v: Any, path: str, lo: float = -math.inf, hi: float = math.inf) -> 
         raise DecodeError(path, f"not a finite number ({type(v).__name__})")
     if not lo <= v <= hi:
         raise DecodeError(path, f"{v} out of range [{lo}, {hi}]")
-    return v
+    return float(v)
 
 
 def as_opt_float(v: Any, path: str, lo: float = -math.inf, hi: float = math.inf) -> float | None:

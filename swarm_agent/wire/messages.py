@@ -153,7 +153,8 @@ def _flags(v: Any, p: str) -> dict[str, bool]:
 def _doc(v: Any, p: str, depth: int) -> dict[str, Any]:
     if not isinstance(v, Mapping):
         raise DecodeError(p, f"not a map ({type(v).__name__})")
-    return as_value(v, p, depth)
+    doc: dict[str, Any] = as_value(v, p, depth)
+    return doc
 
 
 def _tick(v: Any, p: str) -> int:

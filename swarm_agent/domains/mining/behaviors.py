@@ -62,7 +62,7 @@ def wander(
         ctx.wander_next[d_idx] = ctx.tick + per
     h = ctx.wander_heading[idx]
     walls = ctx.world_size is not None
-    w, ht = ctx.world_size if walls else (0.0, 0.0)
+    w, ht = ctx.world_size if ctx.world_size is not None else (0.0, 0.0)
     u, flipped = _K.wander_walls(
         np.cos(h),
         np.sin(h),
@@ -138,7 +138,7 @@ def follow(
 
 def _circle_point(v: np.ndarray, d: np.ndarray, radius: float) -> np.ndarray:
     """Displacement from the agent to the nearest point of the circle around its target."""
-    return v + (-_unit(v, d)) * radius  # target + r * unit(self - target) - self
+    return np.asarray(v + (-_unit(v, d)) * radius)  # target + r * unit(self - target) - self
 
 
 @MINING.behavior("Realign", params=("target",), args=("radius",))

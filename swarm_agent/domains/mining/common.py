@@ -88,7 +88,8 @@ def _move(ctx: RobotContext, idx: np.ndarray, disp: np.ndarray) -> None:
 
 def _finite_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.nan_to_num(a - b)`` of (k, 2) arrays."""
-    return _K.finite_diff(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    return np.asarray(_K.finite_diff(a, b))
 
 
 def _angle(v: np.ndarray) -> np.ndarray:
@@ -131,7 +132,7 @@ def _opt_bool(v: Scalar | None, name: str) -> bool | None:
 
 
 def _has(flags: np.ndarray, bit: PerceptFlag) -> np.ndarray:
-    return (flags & int(bit)) != 0
+    return np.asarray((flags & int(bit)) != 0)
 
 
 def _flag_bits(want: bool | None, bit: PerceptFlag) -> tuple[int, int]:
@@ -215,7 +216,7 @@ def count_seen(
     f = ctx.frame
     w = math.nan if within is None else float(within)
     args = (f.type, f.p_type, f.p_flags, f.p_dist, seen.table, seen.must_set, seen.must_clear, w)
-    return _K.count_seen(ctx.percept_offsets, idx, *args)
+    return np.asarray(_K.count_seen(ctx.percept_offsets, idx, *args))
 
 
 def _type_rule(ctx: RobotContext, type_: Scalar | None) -> TypeRule:

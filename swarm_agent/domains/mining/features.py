@@ -80,13 +80,17 @@ def _target_distance(
 
 
 @MINING.feature("DistanceTo", params=("target",))
-def distance_to(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+def distance_to(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]
+) -> np.ndarray:
     """Distance to the target (1e6 when there is none)."""
     return _target_distance(ctx, idx, _tv(targets, "target", len(idx)), None)
 
 
 @MINING.feature("BearingTo", kind=FeatureKind.TOROIDAL, params=("target",))
-def bearing_to(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+def bearing_to(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]
+) -> np.ndarray:
     """Angle of the target relative to the heading, [-pi, pi), + = left (-pi when none)."""
     tv, v, d = _dist(ctx, idx, targets)
     rel = _wrap(_angle(v) - ctx.frame.heading[idx])
@@ -94,7 +98,9 @@ def bearing_to(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetV
 
 
 @MINING.feature("OrientationError", kind=FeatureKind.TOROIDAL, params=("target",))
-def orientation_error(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+def orientation_error(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]
+) -> np.ndarray:
     """Angle from the agent's right side to the target, [-pi, pi) (0 = Realign's pose)."""
     tv, v, d = _dist(ctx, idx, targets)
     rel = _wrap(_angle(v) - (ctx.frame.heading[idx] - math.pi / 2))
@@ -102,7 +108,7 @@ def orientation_error(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, 
 
 
 @MINING.feature("Visible", kind=FeatureKind.CATEGORICAL, params=("target",))
-def visible(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+def visible(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> np.ndarray:
     """1 if the target exists for the agent now (a ground target: it is perceived)."""
     return _b(_tv(targets, "target", len(idx)).valid)
 
@@ -112,7 +118,7 @@ def visible(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValu
 )
 def within_distance(
     ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], distance: Scalar = 10.0
-):
+) -> np.ndarray:
     """1 if the target exists and is within `distance`."""
     tv, _, d = _dist(ctx, idx, targets)
     return _b(tv.valid & (d <= float(distance)))
@@ -121,7 +127,7 @@ def within_distance(
 @MINING.feature("RadiusError", params=("target",), args=("radius",))
 def radius_error(
     ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], radius: Scalar = 50.0
-):
+) -> np.ndarray:
     """|distance to target - radius| (1e6 when there is no target)."""
     return _target_distance(ctx, idx, _tv(targets, "target", len(idx)), float(radius))
 
@@ -129,7 +135,7 @@ def radius_error(
 @MINING.feature("FacingAwayError", params=("target",), args=("scale",))
 def facing_away_error(
     ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues], scale: Scalar = 1.0
-):
+) -> np.ndarray:
     """scale x (pi - |bearing to target|): 0 when facing straight away from it (AlignDefensive's
     pose), pi x scale facing it; 1e6 when there is no target. With ``scale`` = the formation
     radius it is the arc, in world units, by which the heading misses, comparable with
@@ -141,7 +147,9 @@ def facing_away_error(
 
 
 @MINING.feature("Perceives", kind=FeatureKind.CATEGORICAL, params=("target",))
-def perceives(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+def perceives(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]
+) -> np.ndarray:
     """1 if the agent's own sensors see the target object (e.g. a hierarchy target)."""
     return _b(_percept_of(ctx, idx, _tv(targets, "target", len(idx))) >= 0)
 
@@ -149,14 +157,16 @@ def perceives(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetVa
 @MINING.feature("ClosestVisibleIsClosest", kind=FeatureKind.CATEGORICAL, params=("target",))
 def closest_visible_is_closest(
     ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]
-):
+) -> np.ndarray:
     """SpreadEvenly's stop rule; bind target = closest peer (Hier select=closest): 1 if seen."""
     # the closest visible peer is the closest peer exactly when the closest peer is visible
     return perceives(ctx, idx, targets)
 
 
 @MINING.feature("TargetDisabled", kind=FeatureKind.CATEGORICAL, params=("target",))
-def target_disabled(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+def target_disabled(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]
+) -> np.ndarray:
     """1 if the agent sees the target and it is disabled."""
     best = _percept_of(ctx, idx, _tv(targets, "target", len(idx)))
     fl = np.where(best >= 0, ctx.frame.p_flags[np.maximum(best, 0)] if len(best) else 0, 0)
@@ -164,7 +174,7 @@ def target_disabled(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, Ta
 
 
 @MINING.feature("Health")
-def health(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+def health(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> np.ndarray:
     """Health as a fraction of maximum health."""
     f = ctx.frame
     mh = f.max_health[idx]
@@ -172,25 +182,27 @@ def health(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValue
 
 
 @MINING.feature("Disabled", kind=FeatureKind.CATEGORICAL)
-def disabled(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+def disabled(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> np.ndarray:
     """1 while the agent is at zero health."""
     return _b(ctx.frame.disabled[idx])
 
 
 @MINING.feature("Mining", kind=FeatureKind.CATEGORICAL)
-def mining(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+def mining(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> np.ndarray:
     """1 if the agent mined ore this tick."""
     return _b(ctx.frame.mining[idx])
 
 
 @MINING.feature("Attached", kind=FeatureKind.CATEGORICAL)
-def attached(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+def attached(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> np.ndarray:
     """1 if the agent is attached to a deposit."""
     return _b(ctx.frame.attached[idx] >= 0)
 
 
 @MINING.feature("AttachedOreMined", kind=FeatureKind.CATEGORICAL)
-def attached_ore_mined(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+def attached_ore_mined(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]
+) -> np.ndarray:
     """1 if the deposit the agent is attached to is seen being mined (Seeker's 'mining began')."""
     tv = attached_ore(ctx, idx)
     best = _percept_of(ctx, idx, tv)
@@ -199,15 +211,17 @@ def attached_ore_mined(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str,
 
 
 @MINING.feature("CarryingOre", kind=FeatureKind.CATEGORICAL)
-def carrying_ore(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+def carrying_ore(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]
+) -> np.ndarray:
     """1 once the agent has mined any ore."""
     return _b(ctx.frame.ore[idx] > 0)
 
 
 @MINING.feature("Counter")
-def counter(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+def counter(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> np.ndarray:
     """The agent's counter (IncrementCounter / ResetCounter)."""
-    return ctx.counter[idx].astype(np.float64)
+    return np.asarray(ctx.counter[idx].astype(np.float64))
 
 
 @MINING.feature("NumVisible", args=("type", "friend"))
@@ -217,7 +231,7 @@ def num_visible(
     targets: Mapping[str, TargetValues],
     type: Scalar = "object",
     friend: Scalar | None = None,
-):
+) -> np.ndarray:
     """How many objects of a type (name, 'any' agent, 'object') the agent perceives."""
     ms, mc = _flag_bits(_opt_bool(friend, "friend"), PerceptFlag.FRIEND)
     return count_seen(ctx, idx, _seen(_type_rule(ctx, type), None, ms, mc))
@@ -229,13 +243,15 @@ def mined_ore_within(
     idx: np.ndarray,
     targets: Mapping[str, TargetValues],
     distance: Scalar = 150.0,
-):
+) -> np.ndarray:
     """1 if a deposit being mined is perceived within `distance` (the paper's 150-unit rules)."""
     return _b(count_seen(ctx, idx, _MINED_ORE, float(distance)) > 0)
 
 
 @MINING.feature("ThreatDistance")
-def threat_distance(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]):
+def threat_distance(
+    ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]
+) -> np.ndarray:
     """Distance to the closest enabled threat (see ClosestThreat; 1e6 when none is seen)."""
     return _dist(ctx, idx, {"target": closest_threat(ctx, idx)})[2]
 
@@ -247,7 +263,7 @@ def peer_distance_balance(
     targets: Mapping[str, TargetValues],
     level: Scalar = 1,
     subpath: Scalar = "0[*:1[*]]",
-):
+) -> np.ndarray:
     """|d1 - d2| / (d1 + d2) over the two closest peers named by level/subpath (0 if < 2)."""
     idx = np.asarray(idx, dtype=np.int64)
     k = len(idx)
@@ -275,7 +291,7 @@ def angular_gap_imbalance(
     targets: Mapping[str, TargetValues],
     level: Scalar = 1,
     subpath: Scalar = "0[*:1[*]]",
-):
+) -> np.ndarray:
     """Around the target, |gap ahead - gap behind| / (sum) to the neighbouring peers (0 = even)."""
     idx = np.asarray(idx, dtype=np.int64)
     k = len(idx)
