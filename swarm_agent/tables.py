@@ -379,7 +379,7 @@ def tick(runner: Runner, tables: Tables) -> None:
         rest = np.flatnonzero(on & ~tables.root_ok[np.where(on, root_of, 0)])
         for r, sub in groups_at(root_of, rest):
             runner._step_node(runner.roots[r], sub)
-    agents = (root_of, tables.root_ok, tables.root_base, top.state)
+    agents: tuple[np.ndarray, ...] = (root_of, tables.root_ok, tables.root_base, top.state)
     used = runner._used_buffer(len(runner._target_memos))
     py = runner._py_buffer(2 * ctx.n)
     plan = (tables.st_bop, tables.st_model, tables.st_t, tables.root_fslots_arr, used, py)
@@ -389,7 +389,8 @@ def tick(runner: Runner, tables: Tables) -> None:
     tp, ti, tv = runner._target_arrays([(int(s), tables.slot_ref[int(s)]) for s in slots])
     remap = runner._remap_buffer(len(used))  # slot -> its row of the stacked targets
     remap[slots] = np.arange(len(slots))
-    rows.step(ctx, (*agents, remap), tables, tp, ti, tv)
+    agents = (*agents, remap)
+    rows.step(ctx, agents, tables, tp, ti, tv)
     if npy:  # behaviors without a row op: the registry's own step, per state group
         from swarm_agent.engine import groups
 
