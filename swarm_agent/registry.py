@@ -58,6 +58,7 @@ __all__ = [
     "FunctionBehavior",
     "Registry",
     "TargetDef",
+    "Targets",
 ]
 
 Targets = Mapping[str, TargetValues]
