@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from test_domain_mining import EXAMPLES, random_mining_context
 
 from controller_host.controllers import AGGREGATORS, ControllerContext, aggregate
-from swarm_agent import accel, rng
+from swarm_agent import accel, libm, rng
 from swarm_agent.context import BatchContext
 from swarm_agent.domains.mining import MINING, Seen, count_seen
 from swarm_agent.domains.mining.common import _closest
@@ -353,7 +353,8 @@ def test_finite_diff(seed, k):
 @settings(max_examples=40, deadline=None)
 @given(SEEDS, st.integers(0, 12))
 def test_face_angles(seed, k):
-    """Facing is numpy's arctan2 wrapped by numpy's float remainder (edge values too)."""
+    """Facing is the C library's arctan2 (swarm_agent.libm) wrapped by numpy's float remainder
+    (edge values too)."""
     from swarm_agent.domains.mining.common import _face
 
     g = np.random.default_rng(seed)
@@ -371,7 +372,7 @@ def test_face_angles(seed, k):
     with np.errstate(all="ignore"):
         x, y = both(run)
         want = np.where(
-            ok, np.mod(np.arctan2(v[:, 1], v[:, 0]) + math.pi, 2 * math.pi) - math.pi, 0
+            ok, np.mod(libm.arctan2(v[:, 1], v[:, 0]) + math.pi, 2 * math.pi) - math.pi, 0
         )
     assert_same(x, y)
     assert_same(x[idx][ok], want[ok])
