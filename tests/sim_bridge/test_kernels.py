@@ -24,6 +24,7 @@ from sim_bridge.mining.perception import HeadingTrig, PairRoom, cos_half_fov, pe
 from sim_bridge.mining.policies import AttackMined, RandomPolicy
 from sim_bridge.mining.rules import STATE_ARRAYS, WorldState, resolve_actions
 from sim_bridge.mining.world import MiningWorld, slice_frame
+from swarm_agent import libm
 from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.hardware import Action, ActuatorFrame, PerceptFlag
 
@@ -645,7 +646,7 @@ class _NumpyWander:
         near = np.flatnonzero(((pos < 20.0) | (pos > self.size - 20.0)).any(axis=1))
         if len(near):
             inward = self.size / 2.0 - pos[near]
-            self.heading[near] = np.arctan2(inward[:, 1], inward[:, 0])
+            self.heading[near] = libm.arctan2(inward[:, 1], inward[:, 0])
             self._turned(near)
 
     def _turned(self, rows: np.ndarray) -> None:
