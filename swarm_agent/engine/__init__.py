@@ -34,7 +34,14 @@ from swarm_agent.engine.grouping import everyone, group_by, groups, groups_at
 from swarm_agent.engine.nodes import Node
 from swarm_agent.engine.runner import MAX_IDLE_ROOTS, BehaviorSource, Runner
 
-__all__ = ["BehaviorSource", "Node", "Runner", "everyone", "group_by", "groups"]
-
-# also importable from here, as before the split (trainers, tools and tests use them)
-_ = (MAX_IDLE_ROOTS, finite_features, groups_at)
+__all__ = [
+    "MAX_IDLE_ROOTS",
+    "BehaviorSource",
+    "Node",
+    "Runner",
+    "everyone",
+    "finite_features",
+    "group_by",
+    "groups",
+    "groups_at",
+]

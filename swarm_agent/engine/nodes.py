@@ -39,7 +39,7 @@ class _State:
     def __init__(self, name: str, kind: int) -> None:
         self.name = name
         self.kind = kind
-        self.behavior: AtomicBehavior | None = None
+        self.behavior: AtomicBehavior[Any] | None = None
         self.child: Node | None = None
         self.targets: tuple[_Bound, ...] = ()
         self.args: dict[str, Any] = {}

@@ -22,6 +22,7 @@ leader is ``level=1, subpath=1[*]`` from a support agent; the Locating team's sp
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -31,6 +32,7 @@ from controller_host.controllers import (
     composite_feature,
     group_feature,
 )
+from swarm_agent.engine import Runner
 from swarm_agent.hfa import DONE, HFA, FeatureSpec, StateSpec
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.library import Library
@@ -501,12 +503,14 @@ def _support_features(err: str, radii: tuple[float, float, float]) -> tuple[Feat
     paper's composite DefenseAligned = Max of the three."""
     inf, sh, sp = radii
     arg = "radius" if err == "RadiusError" else "distance"
+
+    def at(v: float) -> dict[str, Any]:  # the error feature's own argument
+        return {arg: v}
+
     return (
-        group_feature("inf_err", 0, err, "max", bind={"target": LEADER}, **{arg: inf}),
-        group_feature(
-            "sh_err", 1, err, "max", bind={"target": EXCAVATOR_FROM_SUPPORT}, **{arg: sh}
-        ),
-        group_feature("sp_err", 2, err, "max", bind={"target": LEADER}, **{arg: sp}),
+        group_feature("inf_err", 0, err, "max", bind={"target": LEADER}, **at(inf)),
+        group_feature("sh_err", 1, err, "max", bind={"target": EXCAVATOR_FROM_SUPPORT}, **at(sh)),
+        group_feature("sp_err", 2, err, "max", bind={"target": LEADER}, **at(sp)),
         composite_feature("DefenseAligned", ["inf_err", "sh_err", "sp_err"], "max"),
     )
 
@@ -783,23 +787,23 @@ def _holding_scene(lib: Library, seed: int, archers: int = 0) -> tuple[Scene, _T
 def hierarchy_lessons(lib: Library) -> list[Lesson]:
     """Every lesson of the hierarchy, in the order they must be taught."""
 
-    def leader_scene(seed: int) -> tuple[Scene, object, int]:
+    def leader_scene(seed: int) -> tuple[Scene, Runner, int]:
         sc, t = _scene(lib, seed)
         return sc, sc.robots, t.row(t.leaders[0])
 
-    def ring_scene(seed: int) -> tuple[Scene, object, int]:
+    def ring_scene(seed: int) -> tuple[Scene, Runner, int]:
         sc, t = _scene(lib, seed)
         sc.command(t.leaders, "RealignLeader", {"T": EXCAVATOR})
         t.settle(150)
         return sc, sc.robots, t.row(t.leaders[0])
 
-    def drifting_scene(seed: int) -> tuple[Scene, object, int]:
+    def drifting_scene(seed: int) -> tuple[Scene, Runner, int]:
         sc, t = _scene(lib, seed)
         sc.command([t.excavator], "Wander", {})  # the excavator moves off: the circle drifts
         return sc, sc.robots, t.row(t.leaders[0])
 
-    def guard_scene(trainee: str) -> Callable[[int], tuple[Scene, object, int]]:
-        def setup(seed: int) -> tuple[Scene, object, int]:
+    def guard_scene(trainee: str) -> Callable[[int], tuple[Scene, Runner, int]]:
+        def setup(seed: int) -> tuple[Scene, Runner, int]:
             sc, t = _mining_scene(lib, seed, archers=80)
             sc.command(t.leaders, "RealignLeader", {"T": EXCAVATOR})
             t.settle(100)
@@ -810,26 +814,26 @@ def hierarchy_lessons(lib: Library) -> list[Lesson]:
 
         return setup
 
-    def excavator_scene(seed: int) -> tuple[Scene, object, int]:
+    def excavator_scene(seed: int) -> tuple[Scene, Runner, int]:
         sc, t = _scene(lib, seed)
         sc.command(t.scouts, "SeekOre")
         return sc, sc.robots, t.row(t.excavator)
 
-    def dig_scene(seed: int) -> tuple[Scene, object, int]:
+    def dig_scene(seed: int) -> tuple[Scene, Runner, int]:
         sc, t = _holding_scene(lib, seed)
         return sc, sc.robots, t.row(t.excavator)
 
-    def shield_scene(seed: int) -> tuple[Scene, object, int]:
+    def shield_scene(seed: int) -> tuple[Scene, Runner, int]:
         sc, t = _holding_scene(lib, seed)
         return sc, sc.robots, t.row(t.support_agents[1][0])
 
-    def scout_scene(seed: int) -> tuple[Scene, object, int]:
+    def scout_scene(seed: int) -> tuple[Scene, Runner, int]:
         # odd seeds on the large map, where a spotter often starts with no free ore in sight
         sc, t = _scene(lib, seed, map_size=1080.0 if seed % 2 else 580.0)
         return sc, sc.robots, t.row(t.scouts[0])
 
     def ctl_scene(ctype: str, prep: Callable[[Scene, _Team], None] | None = None, archers: int = 0):
-        def setup(seed: int) -> tuple[Scene, object, int]:
+        def setup(seed: int) -> tuple[Scene, Runner, int]:
             sc, t = _scene(lib, seed, archers)
             if prep is not None:
                 prep(sc, t)
