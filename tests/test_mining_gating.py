@@ -16,7 +16,7 @@ import pytest
 
 from controller_host.controllers import controller_library
 from swarm_agent.domains.mining import MINING, NO_TARGET_DISTANCE
-from swarm_agent.domains.robot import RobotContext, make_frame
+from swarm_agent.domains.robot_context import RobotContext, make_frame
 from swarm_agent.engine import Runner
 from swarm_agent.hardware import ActuatorFrame
 from swarm_agent.library import Library
