@@ -10,6 +10,7 @@ dependency.
 
 from __future__ import annotations
 
+import importlib
 import importlib.metadata as md
 import json
 import os
@@ -47,7 +48,21 @@ def my_robot_installed() -> Path:
         if r.returncode != 0:
             raise RuntimeError(f"{' '.join(cmd)} failed ({r.returncode}):\n{r.stdout}{r.stderr}")
         assert _installed_here(), "pip installed my-robot, but not from examples/my_robot"
+        _see_the_install()
     return EXAMPLE
+
+
+def _see_the_install() -> None:
+    """Make this already-running interpreter import what pip just installed, as a new one
+    would: its entry points are visible at once (importlib.metadata reads the files), so
+    in-process commands such as ``swarm plugins`` load my_robot, which must be importable
+    from this checkout, not from a copy an earlier install left on ``sys.path``."""
+    for name in [m for m in sys.modules if m == "my_robot" or m.startswith("my_robot.")]:
+        del sys.modules[name]
+    if str(EXAMPLE) in sys.path:
+        sys.path.remove(str(EXAMPLE))
+    sys.path.insert(0, str(EXAMPLE))
+    importlib.invalidate_caches()
 
 
 def test_swarm_plugins_lists_the_examples_domain_and_driver(my_robot_installed: Path) -> None:
