@@ -196,20 +196,10 @@ def guard(tpos, tvalid, hpos, hvalid, pos, idx, dist, sign, vel, speed, v, d):
         v[i, 0] = x
         v[i, 1] = y
         d[i] = dd
-        tx = _finite(hpos[i, 0] - tpos[i, 0]) * sign
-        ty = _finite(hpos[i, 1] - tpos[i, 1]) * sign
-        td = np.hypot(tx, ty)
-        if tvalid[i] and hvalid[i] and td > 1e-12:
-            sx = tx / td
-            sy = ty / td
-        elif dd > 1e-12:
-            sx = -(x / dd)
-            sy = -(y / dd)
-        else:
-            sx = -1.0
-            sy = -0.0
-        on = 1.0 if tvalid[i] else 0.0
-        vel[r, 0], vel[r, 1] = _scaled((x + sx * dist) * on, (y + sy * dist) * on, speed[r])
+        vel[r, 0], vel[r, 1] = _guard_xy(
+            x, y, dd, tvalid[i], hvalid[i], tpos[i, 0], tpos[i, 1], hpos[i, 0], hpos[i, 1],
+            dist, sign, speed[r],
+        )  # fmt: skip
 
 
 @kernel
