@@ -111,6 +111,7 @@ class HostConfig:
     clock: str = "realtime"  # "realtime" | "lockstep" (tick on the agents' states)
     debounce: float = 0.5  # seconds of roster quiet before rescaling
     lockstep_timeout: float = 1.0  # lockstep: step anyway after this long without everyone
+    wait_agents: int = 0  # lockstep: hold the first tick until the roster holds this many
     heartbeat: float = 1.0  # seconds between role re-publications (feeds agent watchdogs)
     seed: int = 0  # controllers' random streams
     command_ttl: float | None = None  # Command.ttl (None: agents' own watchdog)
@@ -137,6 +138,8 @@ class HostConfig:
             raise ValueError(f"max_training_sessions must be >= 1, got {n}")
         if self.world is not None:
             snapshot_key(self.world)  # a name that is not a key chunk: KeyFormatError (ValueError)
+        if self.wait_agents < 0:
+            raise ValueError(f"wait_agents must be >= 0, got {self.wait_agents}")
         if self.stale_after < 0 or self.max_pending < 1:
             raise ValueError(f"stale_after must be >= 0 s and max_pending >= 1, got "
                              f"{self.stale_after} and {self.max_pending}")  # fmt: skip
@@ -168,6 +171,7 @@ class HostProcess:
             seed=config.seed,
             ttl=config.command_ttl,
             lockstep_timeout=config.lockstep_timeout,
+            wait_agents=config.wait_agents,
             formation_grace=config.formation_grace,
         )
         #: newest state per roster agent: a state whose id holds no live token is dropped (and

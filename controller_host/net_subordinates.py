@@ -231,6 +231,9 @@ class NetHierarchy:
         seed: controllers' random streams.
         ttl: ``Command.ttl`` for controller commands.
         lockstep_timeout: seconds to wait for every agent's state of a tick.
+        wait_agents: lockstep: hold the first tick until the roster holds this many agents
+            (0: start with whoever is there). A fleet started process by process settles its
+            roster in parts; a run that must equal the batch run starts with all of it.
         formation_grace: seconds after start during which an unformable hierarchy is normal
             (agents are still connecting): logged once at info instead of a warning.
         clock: monotonic time source (tests pass a fake).
@@ -245,6 +248,7 @@ class NetHierarchy:
         seed: int = 0,
         ttl: float | None = None,
         lockstep_timeout: float = 1.0,
+        wait_agents: int = 0,
         formation_grace: float = 0.0,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
@@ -261,6 +265,9 @@ class NetHierarchy:
         self.seed = seed
         self.ttl = ttl
         self.lockstep_timeout = lockstep_timeout
+        if wait_agents < 0:
+            raise ValueError(f"wait_agents must be >= 0, got {wait_agents}")
+        self.wait_agents = int(wait_agents)
         self.seqs = SeqCounter()
         self.version = 0
         self.tick = -1  # no tick stepped yet: lockstep must step tick 0 too
@@ -420,6 +427,8 @@ class NetHierarchy:
         tk = self.table.tick
         if len(tk) == 0:
             return None
+        if self.tick < 0 and len(self.members) < self.wait_agents:
+            return None  # the first tick waits for the whole fleet (``wait_agents``)
         newest = int(tk.max())
         if newest <= self.tick:
             return None

@@ -53,6 +53,11 @@ def add_host_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--debounce", type=float, default=0.5, metavar="SEC", help="roster quiet time")
     p.add_argument("--lockstep-timeout", type=float, default=1.0, metavar="SEC")
     p.add_argument(
+        "--wait-agents", type=int, default=0, metavar="N",
+        help="lockstep: hold the first tick until the roster holds N agents (0: do not wait; "
+        "swarm up passes the fleet's robot count)",
+    )  # fmt: skip
+    p.add_argument(
         "--heartbeat", type=float, default=1.0, metavar="SEC", help="role re-publication period"
     )
     p.add_argument("--command-ttl", type=float, default=None, metavar="SEC", help="Command.ttl")
@@ -100,6 +105,7 @@ def config_from_args(args: argparse.Namespace) -> Any:
         clock=args.clock,
         debounce=args.debounce,
         lockstep_timeout=args.lockstep_timeout,
+        wait_agents=args.wait_agents,
         heartbeat=args.heartbeat,
         seed=args.seed,
         command_ttl=args.command_ttl,

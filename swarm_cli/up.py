@@ -158,6 +158,9 @@ def plan(
             "--clock", h.clock, "--debounce", str(h.debounce)]  # fmt: skip
     if h.root_behavior is not None:
         host += ["--root-behavior", h.root_behavior]
+    if h.clock == "lockstep" and "--wait-agents" not in h.args:
+        # a lockstep run starts once the whole fleet is in the roster, not with its first part
+        host += ["--wait-agents", str(sum(g.count for g in spec.agents))]
     if spec.domain is not None:
         host += ["--domain", spec.domain]
     if spec.sim is not None and "--world" not in h.args:

@@ -57,6 +57,20 @@ def test_small_fleet_inline_hierarchy_is_written_for_the_host(
     assert int(sim.cmd[sim.cmd.index("--snapshot-every") + 1]) >= 1
 
 
+def test_a_lockstep_host_waits_for_the_whole_fleet(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """Lockstep: the host holds its first tick until every robot of the spec is in its roster
+    (a roster that settled on the first agent processes would start a different run)."""
+    monkeypatch.chdir(REPO)
+    text = MINI.replace("[host]", "[host]\nclock = 'lockstep'")
+    text += "[[agents]]\ntype = 'spotter'\ncount = 3\n"
+    host = plan(parse_fleet(text), "tcp/127.0.0.1:1", tmp_path)[1]
+    assert host.cmd[host.cmd.index("--wait-agents") + 1] == "5"
+    realtime = plan(parse_fleet(MINI), "tcp/127.0.0.1:1", tmp_path)[1]
+    assert "--wait-agents" not in realtime.cmd
+
+
 @pytest.mark.parametrize(
     ("edit", "needle"),
     [

@@ -275,6 +275,30 @@ def test_lockstep_gate_waits_for_every_agent_or_times_out() -> None:
     assert nh.lockstep_ready(21.5) == 2 and nh.lockstep_timeouts == 1
 
 
+def test_lockstep_first_tick_waits_for_the_whole_fleet() -> None:
+    """A roster that settled on part of the fleet (one agent process was late) does not step
+    tick 0 while ``wait_agents`` are not in it; once they are, it does, and later ticks never
+    wait on the count (an agent that leaves mid-run does not stop the fleet)."""
+    spec = squad_spec()
+    nh = NetHierarchy(spec, build_demo_library(spec), lockstep_timeout=1.0, wait_agents=4)
+    nh.rescale(_squad(1), {})  # 3 of the 4
+    for a in nh.table.ids:
+        nh.update_states([AgentState(a, "infantry", 0, 0.0)])
+    assert nh.lockstep_ready(10.0) is None
+    assert nh.lockstep_ready(30.0) is None  # not the lockstep timeout: the fleet is not there
+    nh.rescale(_squad(2), {})
+    for a in nh.table.ids:
+        nh.update_states([AgentState(a, "infantry", 0, 0.0)])
+    assert nh.lockstep_ready(31.0) == 0
+    nh.step(0)
+    nh.rescale(_squad(1), {})  # one left
+    for a in nh.table.ids:
+        nh.update_states([AgentState(a, "infantry", 1, 0.0)])
+    assert nh.lockstep_ready(32.0) == 1
+    with pytest.raises(ValueError, match="wait_agents"):
+        NetHierarchy(spec, build_demo_library(spec), wait_agents=-1)
+
+
 @pytest.mark.parametrize("bad", [0.0, -1.0])
 def test_host_config_rejects_bad_rate(bad: float) -> None:
     from controller_host.host import HostConfig

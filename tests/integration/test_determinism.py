@@ -275,12 +275,14 @@ def test_stage2_with_controllers(tmp_path: Path, router: RouterHandle) -> None: 
     z = ["--mode", "client", "--connect", router.endpoint]
     snapshot: list[HierarchySnapshot] = []
     try:
-        # agents first, so that the host's first roster already holds every robot
+        # agents first; the host's roster may still settle on one process's robots first (a
+        # late state under load), so its first tick waits for all of them (--wait-agents)
         _spawn_world(procs, router, trace, [["--count", "11"], ["--skip", "11", "--count", "10"]])
         host = procs.spawn(
             [*SWARM, "host", "--fleet", FLEET, "--hierarchy", str(spec), "--library",
              str(tmp_path / "lib"), "--root-behavior", "Blink", "--clock", "lockstep",
-             "--lockstep-timeout", "20", "--debounce", "0.5", "--seed", str(host_seed), *z],
+             "--lockstep-timeout", "20", "--debounce", "0.5", "--seed", str(host_seed),
+             "--wait-agents", str(m), *z],
             "host",
         )  # fmt: skip
         sim = procs.procs[0]
