@@ -613,6 +613,16 @@ def collect(protocol: Protocol, out_dir: str | Path) -> list[dict[str, Any]]:
     return [r for r in runs if r is not None]
 
 
+def figure_title(protocol: Protocol, finished: int) -> str:
+    """fig5.png's title: the protocol, and how many of its runs the lines hold when a
+    resumable profile is part-way (its legend gives n per line)."""
+    label = f"{protocol.profile}: {protocol.runs} runs x {protocol.steps} steps"
+    total = len(protocol.tasks())
+    if finished < total:
+        label += f" ({finished} of {total} runs finished)"
+    return label
+
+
 def write_outputs(
     protocol: Protocol, runs: Sequence[dict[str, Any]], out_dir: str | Path
 ) -> list[Path]:
@@ -645,8 +655,8 @@ def write_outputs(
         print(f"warning: no fig5.png ({e}); pip install 'hitab-swarm[experiments]'")
         return written
     maps = list(dict.fromkeys(c.map_name for c in p.configs))
-    label = f"{p.profile}: {p.runs} runs x {p.steps} steps"
-    written.append(plot_fig5(summaries, out / "fig5.png", maps=maps, title=label))
+    written.append(plot_fig5(summaries, out / "fig5.png", maps=maps,
+                             title=figure_title(p, len(ordered))))  # fmt: skip
     return written
 
 

@@ -152,6 +152,8 @@ def test_smoke_on_two_configurations_writes_every_output(tmp_path: Path) -> None
     written = ex.write_outputs(protocol, runs, tmp_path)
     names = {p.name for p in written}
     assert names == {"results.json", "results.csv", "series.csv", "table.md", "fig5.png"}
+    assert ex.figure_title(protocol, 4) == "smoke: 2 runs x 200 steps"
+    assert ex.figure_title(protocol, 3) == "smoke: 2 runs x 200 steps (3 of 4 runs finished)"
     assert not list(tmp_path.rglob("*.tmp"))  # atomic writes leave nothing behind
 
     results = json.loads((tmp_path / "results.json").read_text())
