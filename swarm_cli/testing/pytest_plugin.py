@@ -36,7 +36,9 @@ Example::
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -47,7 +49,7 @@ if TYPE_CHECKING:  # the fleet code (zenoh, the host, the sim) loads when a test
     from swarm_cli.fleet import FleetSpec
     from swarm_cli.testing.fleet import Fleet, FleetFactory
 
-__all__ = ["pytest_addoption", "pytest_runtest_makereport", "swarm_fleet"]
+__all__ = ["pytest_addoption", "pytest_configure", "pytest_runtest_makereport", "swarm_fleet"]
 
 _FLEETS = pytest.StashKey[list["Fleet"]]()
 
@@ -67,6 +69,20 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         metavar="N",
         help="lines of each fleet's log attached to a failing test (default 400)",
     )
+
+
+def _terminated(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(f"pytest got signal {signum} (SIGTERM): stopping, fleets torn down")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """A pytest stopped by SIGTERM (``timeout``, a CI runner's cancel, ``kill``) tears its
+    fleets down as Ctrl-C does, instead of dying with their processes still running: the
+    fleets' processes are in sessions of their own, so nothing else would stop them. Only when
+    nobody else handles SIGTERM (``-p no:hitab_swarm`` turns it off with the plugin)."""
+    in_main = threading.current_thread() is threading.main_thread()
+    if in_main and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _terminated)
 
 
 @pytest.fixture
