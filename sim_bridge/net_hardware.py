@@ -10,7 +10,9 @@ floats travel as float64), which is what makes a lockstep distributed run equal 
 Encoding choices inside the wire contract (docs/protocol.md, docs/drivers.md):
 
 * percept ids and action targets are decimal world ids (``"417"``);
-* ``Sensors.extra`` carries ``team``, ``attached`` (world id or -1), ``mining`` (0/1), ``ore``;
+* ``Sensors.extra`` carries ``team`` and the domain's per-robot columns (``Domain.columns``;
+  mining's: ``attached`` (world id or -1), ``mining`` (0/1), ``ore``), and nothing else: a
+  reading the domain does not declare, or one not of its column's kind, is a counted reject;
 * two extension fields (``x_`` fields are legal and ignored by readers that do not know them):
   ``Sensors.x_pflags`` (one PerceptFlag int per percept) and ``Actuate.x_face`` (desired heading
   in rad, or null: face along the velocity).
@@ -33,7 +35,8 @@ import zenoh
 
 from swarm_agent.agent_link import PER_KEY_MAX
 from swarm_agent.domains.mining_types import ObjType
-from swarm_agent.hardware import ActuatorFrame, SensorFrame
+from swarm_agent.hardware import ActuatorFrame, FrameColumn, SensorFrame
+from swarm_agent.plugins import Domain, load_domain
 from swarm_agent.wire import keys
 from swarm_agent.wire.codec import (
     PROTOCOL_VERSION,
@@ -118,15 +121,46 @@ def _decode_ext(cls: type[M], payload: Any, expect_id: str | None) -> tuple[M, d
     return msg, {k: v for k, v in m.items() if k.startswith("x_")}
 
 
-_INT_EXTRAS = {"team": (-1, 1 << 16), "attached": (-1, 1 << 31)}
-"""``Sensors.extra`` readings the frame turns into int64 (team index, world id or -1): range
-checked here so a forged ``team = 1e300`` is a counted reject, not an OverflowError."""
+TEAM_RANGE = (-1, 1 << 16)
+"""``Sensors.extra["team"]``: the generic frame's ``team`` (an index, -1 for none), range checked
+so a forged ``team = 1e300`` is a counted reject, not an OverflowError."""
+
+
+def check_extra(extra: Mapping[str, float], columns: Sequence[FrameColumn] | None) -> None:
+    """DecodeError unless ``extra`` holds only ``team`` and ``columns`` (None: any name), each
+    value of its column's kind and range."""
+    team = extra.get("team")
+    lo, hi = TEAM_RANGE
+    if team is not None and not (lo <= team <= hi and float(team).is_integer()):
+        raise DecodeError("sensors.extra.team", f"{team!r} is not an integer in [{lo}, {hi}]")
+    if columns is None:
+        return
+    by_name = {c.name: c for c in columns}
+    for name, v in extra.items():
+        if name == "team":
+            continue
+        col = by_name.get(name)
+        if col is None:
+            declared = ", ".join(by_name) or "none"
+            raise DecodeError(f"sensors.extra.{name}", "not a column of the robots' domain "
+                              f"(declared: {declared}; and team)")  # fmt: skip
+        why = col.problem(v)
+        if why is not None:
+            raise DecodeError(f"sensors.extra.{name}", why)
 
 
 def decode_sensors(
-    payload: Any, counter: RejectCounter, key: str, expect_id: str | None = None
+    payload: Any,
+    counter: RejectCounter,
+    key: str,
+    expect_id: str | None = None,
+    columns: Sequence[FrameColumn] | None = None,
 ) -> tuple[Sensors, np.ndarray] | None:
-    """A Sensors message and its percept flags (zeros without ``x_pflags``); None if rejected."""
+    """A Sensors message and its percept flags (zeros without ``x_pflags``); None if rejected.
+
+    ``columns``: the domain's per-robot columns, the only ``extra`` readings accepted besides
+    ``team`` (None: any reading; ``team`` is range checked either way).
+    """
     try:
         msg, ext = _decode_ext(Sensors, payload, expect_id)
         raw = ext.get("x_pflags")
@@ -137,12 +171,7 @@ def decode_sensors(
             if len(vals) != len(msg.perception):
                 raise DecodeError("sensors.x_pflags", "one flag per percept expected")
             flags = np.asarray(vals, dtype=np.int64)
-        for name, (lo, hi) in _INT_EXTRAS.items():
-            v = msg.extra.get(name)
-            if v is not None and not (lo <= v <= hi and float(v).is_integer()):
-                raise DecodeError(
-                    f"sensors.extra.{name}", f"{v!r} is not an integer in [{lo}, {hi}]"
-                )
+        check_extra(msg.extra, columns)
         return msg, flags
     except DecodeError as exc:
         count_reject(counter, key, exc, "sensors")
@@ -193,23 +222,36 @@ def encode_actuate(
 
 
 class RobotInfo:
-    """One robot the sim exposes: wire id, world id, type, team and attributes."""
+    """One robot the sim exposes: wire id, world id, type, team and per-robot attributes
+    (``speed`` and whatever else the sim advertises, e.g. mining's ``attack_range``)."""
 
-    __slots__ = ("attack_range", "id", "reach", "shield_radius", "speed", "team", "type", "wid")
+    __slots__ = ("attributes", "id", "team", "type", "wid")
 
     def __init__(self, d: Mapping[str, Any]) -> None:
         self.id = keys.validate_id(d.get("id"), "robot id")
         self.type = keys.validate_type(d.get("type"), "robot type")
         self.wid = as_int(d.get("wid"), "info.robots.wid", 0, 1 << 31)
         self.team = as_int(d.get("team"), "info.robots.team", -1, 1 << 16)
-        self.speed = as_float(d.get("speed"), "info.robots.speed", 0.0, MAX_COORD)
-        self.attack_range = as_float(
-            d.get("attack_range"), "info.robots.attack_range", 0.0, MAX_COORD
-        )
-        self.reach = as_float(d.get("reach"), "info.robots.reach", 0.0, MAX_COORD)
-        self.shield_radius = as_float(
-            d.get("shield_radius"), "info.robots.shield_radius", 0.0, MAX_COORD
-        )
+        attrs = {k: v for k, v in d.items() if k not in _INFO_FIXED}
+        if len(attrs) > INFO_MAX_ATTRIBUTES:
+            raise DecodeError("info.robots", f"more than {INFO_MAX_ATTRIBUTES} attributes")
+        self.attributes: dict[str, float] = {
+            "speed": as_float(d.get("speed"), "info.robots.speed", 0.0, MAX_COORD)
+        }
+        for k, v in attrs.items():
+            if not (isinstance(k, str) and k.isidentifier() and len(k) <= 64):
+                raise DecodeError("info.robots", f"attribute name {k!r} is not an identifier")
+            self.attributes[k] = as_float(v, f"info.robots.{k}", 0.0, MAX_COORD)
+
+    @property
+    def speed(self) -> float:
+        """Cruise speed, units per tick."""
+        return self.attributes["speed"]
+
+
+_INFO_FIXED = frozenset({"id", "type", "wid", "team", "speed"})
+INFO_MAX_ATTRIBUTES = 16
+"""Most per-robot attributes an info reply may advertise for one robot."""
 
 
 def decode_info(payload: Any) -> dict[str, Any]:
@@ -306,6 +348,9 @@ class SimNetHardware:
         self.session: zenoh.Session = options.session
         self.world = keys.validate_name(options.target, "world name")
         self.counter: RejectCounter = options.counter
+        self.domain: Domain = options.domain or load_domain()
+        self.columns = self.domain.columns
+        self._type_codes = {name: i for i, name in enumerate(self.domain.percepts)}
         info = fetch_info(self.session, self.world, float(options.args.get("info_timeout", 30)))
         self.map_size = float(info["map_size"])
         self.catalogue: list[RobotInfo] = info["robots"]
@@ -345,7 +390,9 @@ class SimNetHardware:
         def cb(sample: zenoh.Sample) -> None:
             if sample.kind != zenoh.SampleKind.PUT:
                 return
-            got = decode_sensors(sample.payload, self.counter, str(sample.key_expr), rid)
+            got = decode_sensors(
+                sample.payload, self.counter, str(sample.key_expr), rid, self.columns
+            )
             if got is not None:
                 self.inbox.put((row, got[0], got[1]))
 
@@ -370,10 +417,14 @@ class SimNetHardware:
         return list(self.mine)
 
     def attributes(self) -> dict[str, np.ndarray]:
-        """Per-robot RobotContext attributes from the sim's catalogue."""
+        """Per-robot RobotContext attributes from the sim's catalogue: ``speed`` and the
+        domain's attributes that the sim advertises for every hosted robot (others: the
+        domain's defaults)."""
+        names = ("speed", *(a for a in self.domain.attributes if a != "speed"))
         return {
-            name: np.array([getattr(r, name) for r in self.mine], dtype=np.float64)
-            for name in ("speed", "attack_range", "reach", "shield_radius")
+            name: np.array([r.attributes[name] for r in self.mine], dtype=np.float64)
+            for name in names
+            if all(name in r.attributes for r in self.mine)
         }
 
     def world_size(self) -> tuple[float, float]:
@@ -410,7 +461,8 @@ class SimNetHardware:
                 got = self._pending[t]
                 self._pending = {k: v for k, v in self._pending.items() if k > t}
                 self.last_tick = t
-                return frame_from_sensors(t, self.wids, [got[i] for i in range(self.n)])
+                rows = [got[i] for i in range(self.n)]
+                return frame_from_sensors(t, self.wids, rows, self.columns, self._type_codes)
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 return None
@@ -445,9 +497,19 @@ class SimNetHardware:
 
 
 def frame_from_sensors(
-    tick: int, wids: np.ndarray, rows: Sequence[tuple[Sensors, np.ndarray]]
+    tick: int,
+    wids: np.ndarray,
+    rows: Sequence[tuple[Sensors, np.ndarray]],
+    columns: Sequence[FrameColumn] = (),
+    type_codes: Mapping[str, int] | None = None,
 ) -> SensorFrame:
-    """The SensorFrame of robots ``wids`` from their decoded Sensors (and percept flags)."""
+    """The SensorFrame of robots ``wids`` from their decoded Sensors (and percept flags).
+
+    ``columns``: the domain's per-robot columns, read from each message's ``extra`` (a robot
+    that does not report one gets its default; values were checked by :func:`decode_sensors`);
+    ``type_codes``: type name -> code (the domain's percepts; default: mining's, the sim's).
+    """
+    codes = _TYPE_CODES if type_codes is None else type_codes
     n = len(rows)
     pose = np.array([m.pose for m, _ in rows], dtype=np.float64).reshape(n, 3)
     counts = [len(m.perception) for m, _ in rows]
@@ -457,7 +519,7 @@ def frame_from_sensors(
     frame = SensorFrame(
         tick=tick,
         ids=np.asarray(wids, dtype=np.int64).copy(),
-        type=np.array([_TYPE_CODES.get(m.type, -1) for m, _ in rows], dtype=np.int64),
+        type=np.array([codes.get(m.type, -1) for m, _ in rows], dtype=np.int64),
         team=np.array([int(e.get("team", -1)) for e in ex], dtype=np.int64),
         pos=pose[:, :2].copy(),
         heading=pose[:, 2].copy(),
@@ -465,13 +527,14 @@ def frame_from_sensors(
         health=np.array([m.health for m, _ in rows], dtype=np.float64),
         max_health=np.array([m.max_health for m, _ in rows], dtype=np.float64),
         disabled=np.array([m.disabled for m, _ in rows], dtype=bool),
-        attached=np.array([int(e.get("attached", -1)) for e in ex], dtype=np.int64),
-        mining=np.array([e.get("mining", 0.0) != 0.0 for e in ex], dtype=bool),
-        ore=np.array([e.get("ore", 0.0) for e in ex], dtype=np.float64),
+        extra={
+            c.name: np.array([c.value(e.get(c.name, c.default)) for e in ex], dtype=c.dtype)
+            for c in columns
+        },
     )
     if per:
         frame.p_owner = np.repeat(np.arange(n, dtype=np.int64), counts)
-        frame.p_type = np.array([_TYPE_CODES.get(p[0], -1) for p in per], dtype=np.int64)
+        frame.p_type = np.array([codes.get(p[0], -1) for p in per], dtype=np.int64)
         frame.p_id = np.array([_int_id(p[1]) for p in per], dtype=np.int64)
         frame.p_rel = np.array([(p[2], p[3]) for p in per], dtype=np.float64).reshape(-1, 2)
         frame.p_dist = np.array([p[4] for p in per], dtype=np.float64)

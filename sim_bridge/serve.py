@@ -131,7 +131,7 @@ def sensors_payloads(frame: SensorFrame, rows: np.ndarray, ids: list[str]) -> li
     pos, head, vel = frame.pos.tolist(), frame.heading.tolist(), frame.vel.tolist()
     health, maxh = frame.health.tolist(), frame.max_health.tolist()
     dis, team = frame.disabled.tolist(), frame.team.tolist()
-    att, mining, ore = frame.attached.tolist(), frame.mining.tolist(), frame.ore.tolist()
+    cols = [(name, [float(v) for v in col.tolist()]) for name, col in frame.extra.items()]
     types = frame.type.tolist()
     out = []
     for rid, r in zip(ids, rows.tolist()):
@@ -157,12 +157,7 @@ def sensors_payloads(frame: SensorFrame, rows: np.ndarray, ids: list[str]) -> li
                         [names[p_type[j]], str(p_id[j]), p_rel[j][0], p_rel[j][1], p_dist[j]]
                         for j in sel
                     ],
-                    "extra": {
-                        "team": float(team[r]),
-                        "attached": float(att[r]),
-                        "mining": 1.0 if mining[r] else 0.0,
-                        "ore": ore[r],
-                    },
+                    "extra": {"team": float(team[r]), **{name: v[r] for name, v in cols}},
                     "x_pflags": [p_flags[j] for j in sel],
                 }
             )

@@ -711,6 +711,7 @@ class AgentProcess:
 
     def step(self, frame: SensorFrame, stop: threading.Event) -> None:
         """One tick on ``frame``: observe, publish states, [wait for the host], command, act."""
+        frame.check_columns(self.domain.columns)  # FrameError (counted): not the domain's frame
         self.runtime.observe(frame)
         self.tick = int(frame.tick)
         self.service()

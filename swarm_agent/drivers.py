@@ -196,7 +196,7 @@ class LoopbackDriver(HardwareBase):
         self.speed = _arg(options.args, "speed", 1.0)
         x0, y0 = _arg(options.args, "x0", 50.0), _arg(options.args, "y0", 50.0)
         spacing = _arg(options.args, "spacing", 10.0)
-        self.frame = SensorFrame.empty(n)
+        self.frame = SensorFrame.empty(n, domain.columns)  # the domain's columns at defaults
         self.frame.ids = np.array([r.wid for r in self._robots], dtype=np.int64)
         self.frame.type[:] = code
         self.frame.pos = np.column_stack((x0 + spacing * np.arange(n), np.full(n, y0)))

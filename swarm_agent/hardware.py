@@ -9,19 +9,28 @@ Defined once and used in both run modes:
 
 Perception is variable-length per robot, so it is stored CSR-style: flat arrays of observations
 with ``p_owner`` telling which robot (row of the frame) made each observation, sorted by owner.
+
+A frame's fixed fields are what every robot has (ids, type, team, pose, velocity, health). What a
+domain's robots sense besides (a mining robot's deposit, a carried load) is a per-robot column
+the domain declares (:class:`FrameColumn`, ``Domain.columns``) and the frame carries in
+``extra``; this module names no domain.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 __all__ = [
+    "COLUMN_DTYPES",
     "NO_ACTION",
     "ActuatorFrame",
+    "FrameColumn",
+    "FrameError",
     "Hardware",
     "HardwareBase",
     "Robot",
@@ -31,6 +40,85 @@ __all__ = [
 
 NO_ACTION = 0
 """The action code every domain reserves for "do nothing besides moving"."""
+
+COLUMN_DTYPES = {
+    "int": np.dtype(np.int64),
+    "bool": np.dtype(np.bool_),
+    "float": np.dtype(np.float64),
+}
+"""The kinds of a per-robot frame column and the numpy dtype each is stored as."""
+
+_INT_BOUND = 1 << 53  # ints travel as float64 on the wire (Sensors.extra): exact up to 2**53
+
+
+class FrameError(ValueError):
+    """A sensor frame (or a reading for it) that does not match its domain's columns."""
+
+
+@dataclass(frozen=True, slots=True)
+class FrameColumn:
+    """One per-robot reading a domain adds to the generic :class:`SensorFrame` (``frame.extra``).
+
+    Attributes:
+        name: the column's key in ``SensorFrame.extra`` and in a ``Sensors`` message's ``extra``.
+        kind: ``"int"``, ``"bool"`` or ``"float"`` (stored as int64, bool, float64).
+        default: the value of a robot that does not report it (``SensorFrame.empty``, a
+            ``Sensors`` message without the key).
+        lo, hi: the accepted range (ints: inclusive bounds; floats: finite and within them).
+        doc: one line for the domain's documentation.
+    """
+
+    name: str
+    kind: str
+    default: float = 0.0
+    lo: float = -float(_INT_BOUND)
+    hi: float = float(_INT_BOUND)
+    doc: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name.isidentifier():
+            raise ValueError(f"frame column name {self.name!r} must be an identifier")
+        if self.name in _FIXED_NAMES:
+            raise ValueError(f"frame column {self.name!r} is a fixed SensorFrame field")
+        if self.kind not in COLUMN_DTYPES:
+            raise ValueError(f"frame column {self.name!r}: kind {self.kind!r} is not one of "
+                             f"{sorted(COLUMN_DTYPES)}")  # fmt: skip
+        if not self.lo <= self.hi:
+            raise ValueError(f"frame column {self.name!r}: lo {self.lo} > hi {self.hi}")
+        why = self.problem(self.default)
+        if why is not None:
+            raise ValueError(f"frame column {self.name!r}: default {why}")
+
+    @property
+    def dtype(self) -> np.dtype[Any]:
+        """The numpy dtype of the column."""
+        return COLUMN_DTYPES[self.kind]
+
+    def full(self, n: int) -> np.ndarray:
+        """(n,) of the default."""
+        return np.full(n, self.default, dtype=self.dtype)
+
+    def problem(self, v: object) -> str | None:
+        """Why ``v`` (a wire float) is not a reading of this column, or None if it is."""
+        if not isinstance(v, int | float) or not math.isfinite(v):
+            return f"{v!r} is not a finite number"
+        if self.kind == "bool":
+            return None if v in (0, 1) else f"{v!r} is not a boolean (0 or 1)"
+        if not self.lo <= v <= self.hi:
+            return f"{v!r} is outside [{self.lo:g}, {self.hi:g}]"
+        if self.kind == "int" and not float(v).is_integer():
+            return f"{v!r} is not an integer"
+        return None
+
+    def value(self, v: float) -> float | int | bool:
+        """One reading (a wire float) as the column's Python value; :class:`FrameError` naming
+        the column if it is not of the column's kind or outside its range."""
+        why = self.problem(v)
+        if why is not None:
+            raise FrameError(f"{self.name}: {why}")
+        if self.kind == "bool":
+            return bool(v)
+        return int(v) if self.kind == "int" else float(v)
 
 
 @dataclass(slots=True)
@@ -47,15 +135,14 @@ class SensorFrame:
         vel: (n, 2) velocity, units per tick.
         health, max_health: (n,) current and maximum health.
         disabled: (n,) True while at zero health (disabled / waiting to respawn).
-        attached: (n,) id of the deposit the robot is attached to, -1 if none.
-        mining: (n,) True if the robot mined ore this tick.
-        ore: (n,) ore this robot has mined in total.
         p_owner: (m,) row of the robot that made each observation (sorted ascending).
         p_type: (m,) type code of the observed object.
         p_id: (m,) world id of the observed object.
         p_rel: (m, 2) observed position relative to the observer, world axes.
         p_dist: (m,) distance to it.
-        p_flags: (m,) :class:`PerceptFlag` bits.
+        p_flags: (m,) the domain's percept flag bits.
+        extra: the domain's per-robot columns (:class:`FrameColumn`) by name, (n,) each; empty
+            for a domain that declares none.
     """
 
     tick: int
@@ -68,15 +155,13 @@ class SensorFrame:
     health: np.ndarray
     max_health: np.ndarray
     disabled: np.ndarray
-    attached: np.ndarray
-    mining: np.ndarray
-    ore: np.ndarray
     p_owner: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     p_type: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     p_id: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     p_rel: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     p_dist: np.ndarray = field(default_factory=lambda: np.zeros(0))
     p_flags: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def n(self) -> int:
@@ -84,8 +169,9 @@ class SensorFrame:
         return len(self.ids)
 
     @classmethod
-    def empty(cls, n: int) -> SensorFrame:
-        """A frame of n robots with zeroed readings and no perception."""
+    def empty(cls, n: int, columns: Sequence[FrameColumn] = ()) -> SensorFrame:
+        """A frame of n robots with zeroed readings, no perception, and the declared ``columns``
+        at their defaults."""
         return cls(
             tick=0,
             ids=np.arange(n, dtype=np.int64),
@@ -97,14 +183,36 @@ class SensorFrame:
             health=np.ones(n),
             max_health=np.ones(n),
             disabled=np.zeros(n, dtype=bool),
-            attached=np.full(n, -1, dtype=np.int64),
-            mining=np.zeros(n, dtype=bool),
-            ore=np.zeros(n),
+            extra={c.name: c.full(n) for c in columns},
         )
 
     def percept_slices(self) -> np.ndarray:
         """(n + 1,) offsets: observations of robot i are ``[off[i], off[i+1])``."""
         return np.searchsorted(self.p_owner, np.arange(self.n + 1))
+
+    def check_columns(self, columns: Sequence[FrameColumn]) -> None:
+        """:class:`FrameError` unless ``extra`` holds exactly ``columns``, each (n,) of its
+        kind's dtype (what a driver's frame must satisfy before behaviors read it)."""
+        want = {c.name: c for c in columns}
+        stray = sorted(set(self.extra) - set(want))
+        if stray:
+            raise FrameError(f"sensor frame has undeclared column(s) {stray} (the domain "
+                             f"declares {sorted(want) or 'none'})")  # fmt: skip
+        for name, c in want.items():
+            col = self.extra.get(name)
+            if col is None:
+                raise FrameError(f"sensor frame lacks the domain's column {name!r}")
+            if not isinstance(col, np.ndarray) or col.shape != (self.n,):
+                shape = getattr(col, "shape", type(col).__name__)
+                raise FrameError(f"sensor frame column {name!r} has shape {shape}, "
+                                 f"expected ({self.n},)")  # fmt: skip
+            if col.dtype != c.dtype:
+                raise FrameError(f"sensor frame column {name!r} is {col.dtype}, expected "
+                                 f"{c.dtype} ({c.kind})")  # fmt: skip
+
+
+_FIXED_NAMES = frozenset(f.name for f in fields(SensorFrame))
+"""Names a domain's column cannot take (``team`` also travels in ``Sensors.extra``)."""
 
 
 @dataclass(slots=True)
@@ -114,7 +222,7 @@ class ActuatorFrame:
     Attributes:
         vel: (n, 2) desired velocity, world units per tick (the world clamps to the robot's max).
         face: (n,) desired heading in radians, NaN to face along the velocity.
-        action: (n,) :class:`Action` code.
+        action: (n,) action code (the domain's ``actions``; 0 is :data:`NO_ACTION`).
         target: (n,) world id the action applies to (-1 if none).
     """
 
@@ -218,14 +326,3 @@ class HardwareBase:
     def known_ids(self) -> Mapping[str, int]:
         """No robots besides the driver's own."""
         return {}
-
-
-def __getattr__(name: str) -> Any:
-    """``hardware.Action`` / ``hardware.PerceptFlag``: the mining domain's codes, which lived
-    here before domains were plugins; kept so existing imports work. New code imports them from
-    :mod:`swarm_agent.domains.mining_types` (or its own domain)."""
-    if name in ("Action", "PerceptFlag"):
-        from swarm_agent.domains import mining_types
-
-        return getattr(mining_types, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -12,16 +12,18 @@
   ``reads`` tries) with one row per robot, ``ids`` equal to ``robot_ids()``, every per-robot
   column of shape (n,) or (n, 2) and of its dtype, finite poses and velocities, headings in
   [-pi, pi]; perception CSR-consistent (all ``p_*`` of one length, ``p_owner`` sorted within
-  [0, n), finite relative positions, ``p_dist`` equal to their length);
+  [0, n), finite relative positions, ``p_dist`` equal to their length); every ``extra`` column
+  (n,) of an int, bool or float dtype;
 * domain (when given): the frames' type codes are the robots' types in ``domain.percepts``;
-  percept types are codes of the domain;
+  percept types are codes of the domain; ``extra`` holds exactly the domain's columns, each of
+  its kind;
 * ticks: after a ``write`` the next frame's tick is larger (for drivers that advance on a write,
   ``advances=True``) and never smaller;
 * robustness: a write for a stale tick, NaN headings (face along the velocity) and an
   all-zero frame are accepted without raising;
 * motion (``kinematic=True``): commanding a velocity moves every robot along it;
-* optional parts: ``attributes()`` is None or (n,) finite non-negative arrays of
-  ``robot_runtime.ROBOT_ATTRIBUTES``; ``world_size()`` None or two finite positive numbers;
+* optional parts: ``attributes()`` is None or (n,) finite non-negative arrays of ``speed`` and
+  (with a domain) the domain's ``attributes``; ``world_size()`` None or two finite positive numbers;
   ``known_ids()`` a map of valid ids to ints that agrees with ``robots()`` on the driver's own;
 * close: ``close()`` returns.
 
@@ -38,16 +40,16 @@ from typing import Any, NoReturn
 import numpy as np
 
 from swarm_agent.drivers import HARDWARE_MEMBERS
-from swarm_agent.hardware import ActuatorFrame, Hardware, SensorFrame
+from swarm_agent.hardware import COLUMN_DTYPES, ActuatorFrame, FrameError, Hardware, SensorFrame
 from swarm_agent.plugins import Domain
-from swarm_agent.robot_runtime import ROBOT_ATTRIBUTES
+from swarm_agent.robot_runtime import attribute_names
 from swarm_agent.wire.keys import KeyFormatError, validate_id, validate_type
 
 __all__ = ["DriverConformanceError", "DriverReport", "check_driver"]
 
 _ROW1 = {
     "type": "i", "team": "i", "heading": "f", "health": "f", "max_health": "f",
-    "disabled": "b", "attached": "i", "mining": "b", "ore": "f", "ids": "i",
+    "disabled": "b", "ids": "i",
 }  # fmt: skip
 _ROW2 = ("pos", "vel")
 _PERCEPT = {"p_owner": "i", "p_type": "i", "p_id": "i", "p_dist": "f", "p_flags": "i"}
@@ -97,6 +99,16 @@ def _check_frame(f: SensorFrame, n: int, wids: list[int], domain: Domain | None,
             _fail(part, f"{name} must be ({n}, 2) float")
         if not np.isfinite(a).all():
             _fail(part, f"{name} has non-finite values")
+    if not isinstance(f.extra, dict):
+        _fail(part, f"extra must be a dict of columns, got {type(f.extra).__name__}")
+    for name, a in f.extra.items():
+        if (
+            not isinstance(a, np.ndarray)
+            or a.shape != (n,)
+            or a.dtype not in COLUMN_DTYPES.values()
+        ):
+            desc = f"{a.shape} {a.dtype}" if isinstance(a, np.ndarray) else type(a).__name__
+            _fail(part, f"extra column {name!r} must be ({n},) int64, bool or float64, got {desc}")
     if f.ids.tolist() != wids:
         _fail(part, f"frame ids {f.ids.tolist()} differ from robot_ids() {wids}")
     if not np.isfinite(f.heading).all() or np.any(np.abs(f.heading) > math.pi + 1e-9):
@@ -122,10 +134,15 @@ def _check_frame(f: SensorFrame, n: int, wids: list[int], domain: Domain | None,
                   f"domain {domain.name!r} ({want})")  # fmt: skip
         if m and (f.p_type.min() < 0 or f.p_type.max() >= len(domain.percepts)):
             _fail(part, f"percept type codes outside domain {domain.name!r}'s percepts")
+        try:
+            f.check_columns(domain.columns)
+        except FrameError as exc:
+            _fail(part, f"domain {domain.name!r}: {exc}")
     return m
 
 
-def _check_optional(hw: Any, n: int, robots: list[Any]) -> None:
+def _check_optional(hw: Any, n: int, robots: list[Any], domain: Domain | None) -> None:
+    known = attribute_names(domain)
     attrs = hw.attributes()
     if attrs is not None:
         try:
@@ -133,8 +150,11 @@ def _check_optional(hw: Any, n: int, robots: list[Any]) -> None:
         except (TypeError, ValueError):
             _fail("attributes", "must return None or a mapping")
         for name, v in items:
-            if name not in ROBOT_ATTRIBUTES:
-                _fail("attributes", f"unknown attribute {name!r} (known: {ROBOT_ATTRIBUTES})")
+            if domain is None and not (isinstance(name, str) and name.isidentifier()):
+                _fail("attributes", f"attribute names must be identifiers, got {name!r}")
+            if domain is not None and name not in known:
+                _fail("attributes", f"unknown attribute {name!r} of domain {domain.name!r} "
+                      f"(known: {known})")  # fmt: skip
             a = np.asarray(v, dtype=np.float64)
             if a.shape != (n,) or not np.isfinite(a).all() or np.any(a < 0):
                 _fail("attributes", f"{name} must be ({n},) finite and >= 0")
@@ -217,7 +237,7 @@ def check_driver(
             if stray:
                 _fail("robots", f"types {stray} are not robot types of domain {domain.name!r}")
         types = [r.type for r in robots]
-        _check_optional(hw, n, robots)
+        _check_optional(hw, n, robots, domain)
         frames = percepts = writes = 0
         f = _read(hw, reads, read_timeout)
         percepts += _check_frame(f, n, wids, domain, types)

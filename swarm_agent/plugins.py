@@ -24,6 +24,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from swarm_agent.hardware import FrameColumn
 from swarm_agent.registry import Registry
 
 __all__ = [
@@ -66,8 +67,14 @@ class Domain:
         context: ``"robot"`` when the behaviors run on a
             :class:`~swarm_agent.domains.robot_context.RobotContext` (``swarm agent`` can host it);
             ``"world"`` when they run inside the domain's own batch world (forage).
-        attributes: defaults of per-robot RobotContext attributes
-            (``robot_runtime.ROBOT_ATTRIBUTES``) for drivers that give none.
+        columns: the per-robot readings the domain's robots report besides the generic frame's
+            (``SensorFrame.extra``; :class:`~swarm_agent.hardware.FrameColumn`). A driver's
+            frames carry exactly these; a ``Sensors`` message's ``extra`` may carry only these
+            (and ``team``).
+        attributes: the per-robot attributes the domain's behaviors read
+            (``RobotContext.attributes``: an action's range, say), with their defaults for
+            drivers that give none; ``speed`` (every robot's cruise speed,
+            ``RobotContext.speed``) may be given here too, to default it (else 1.0).
         safe_behavior: the atomic behavior a robot runs when its watchdog trips (stand still).
         doc: one line for ``swarm plugins``.
     """
@@ -78,6 +85,7 @@ class Domain:
     actions: tuple[str, ...] = ("none",)
     agent_types: tuple[str, ...] = ()
     context: str = "robot"
+    columns: tuple[FrameColumn, ...] = ()
     attributes: Mapping[str, float] = field(default_factory=dict)
     safe_behavior: str = "Stop"
     doc: str = ""
@@ -95,6 +103,14 @@ class Domain:
         if not self.registry.has_behavior(self.safe_behavior):
             raise PluginError(f"domain {self.name!r}: no safe behavior {self.safe_behavior!r} "
                               "(the watchdog's stand-still) in its registry")  # fmt: skip
+        cols = [c.name for c in self.columns if isinstance(c, FrameColumn)]
+        if len(cols) != len(self.columns) or len(set(cols)) != len(cols):
+            raise PluginError(f"domain {self.name!r}: columns must be FrameColumns with "
+                              "unique names")  # fmt: skip
+        bad = [a for a in self.attributes if not (isinstance(a, str) and a.isidentifier())]
+        if bad:
+            raise PluginError(f"domain {self.name!r}: attribute names must be identifiers, "
+                              f"got {bad}")  # fmt: skip
         stray = [t for t in self.agent_types if t not in self.percepts]
         if stray:
             raise PluginError(f"domain {self.name!r}: agent types {stray} are not percept types")
@@ -140,6 +156,11 @@ class Domain:
             "agent_types": list(self.agent_types),
             "percepts": list(self.percepts),
             "actions": list(self.actions),
+            "columns": [
+                {"name": c.name, "kind": c.kind, "default": c.default, "doc": c.doc}
+                for c in self.columns
+            ],
+            "attributes": dict(self.attributes),
             "behaviors": self.behaviors,
             "features": self.features,
             "targets": self.targets,

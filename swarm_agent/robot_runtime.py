@@ -17,10 +17,17 @@ from swarm_agent.hardware import ActuatorFrame, SensorFrame
 from swarm_agent.plugins import Domain, load_domain
 from swarm_agent.registry import Registry
 
-__all__ = ["ROBOT_ATTRIBUTES", "RobotRuntime"]
+__all__ = ["ROBOT_ATTRIBUTES", "RobotRuntime", "attribute_names"]
 
-#: Per-robot attributes a driver (or the simulator) may supply, by RobotContext keyword.
-ROBOT_ATTRIBUTES = ("speed", "attack_range", "reach", "shield_radius")
+#: The per-robot attribute every robot has (RobotContext keyword); a domain adds its own
+#: (``Domain.attributes``).
+ROBOT_ATTRIBUTES = ("speed",)
+
+
+def attribute_names(domain: Domain | None) -> tuple[str, ...]:
+    """The per-robot attributes a driver may supply for robots of ``domain``."""
+    own = () if domain is None else tuple(a for a in domain.attributes if a not in ROBOT_ATTRIBUTES)
+    return ROBOT_ATTRIBUTES + own
 
 
 class RobotRuntime:
@@ -31,9 +38,9 @@ class RobotRuntime:
         seed: run seed.
         library: where behaviors come from.
         domain: the robots' domain (:mod:`swarm_agent.plugins`; default: the installed
-            default domain, mining): its type names and attribute defaults.
+            default domain): its type names, frame columns and attribute defaults.
         registry: the vocabulary, if not the domain's own (e.g. a layered registry).
-        attributes: per-robot arrays of :data:`ROBOT_ATTRIBUTES` (defaults: the domain's).
+        attributes: per-robot arrays of :func:`attribute_names` (defaults: the domain's).
         world_size: (width, height), so random walks turn back at the walls.
         hier_resolver / lookup: hierarchy-context targets (see :class:`RobotContext`).
     """
@@ -58,18 +65,22 @@ class RobotRuntime:
                              "sensor frames")  # fmt: skip
         self.domain = domain
         attrs: dict[str, float | np.ndarray] = {**domain.attributes, **(attributes or {})}
-        unknown = set(attrs) - set(ROBOT_ATTRIBUTES)
+        unknown = set(attrs) - set(attribute_names(domain))
         if unknown:
-            raise ValueError(f"unknown robot attribute(s) {sorted(unknown)}")
+            raise ValueError(f"unknown robot attribute(s) {sorted(unknown)} of domain "
+                             f"{domain.name!r} (known: {attribute_names(domain)})")  # fmt: skip
+        speed = attrs.pop("speed", 1.0)
         self.ctx = RobotContext(
             len(uid),
             seed=seed,
             uid=uid.astype(np.uint64),
             type_names=domain.percepts,
+            columns=domain.columns,
+            speed=speed,
+            attributes=attrs,
             world_size=world_size,
             hier_resolver=hier_resolver,
             lookup=lookup,
-            **attrs,
         )
         self.runner = Runner(self.ctx, registry or domain.registry, library)
         self.act = ActuatorFrame.zeros(len(uid))

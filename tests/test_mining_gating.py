@@ -16,7 +16,9 @@ import pytest
 
 from controller_host.controllers import controller_library
 from swarm_agent.domains.mining import MINING, NO_TARGET_DISTANCE
-from swarm_agent.domains.robot_context import RobotContext, make_frame
+from swarm_agent.domains.mining.context import mining_context
+from swarm_agent.domains.mining.context import mining_frame as make_frame
+from swarm_agent.domains.robot_context import RobotContext
 from swarm_agent.engine import Runner
 from swarm_agent.hardware import ActuatorFrame
 from swarm_agent.library import Library
@@ -31,7 +33,7 @@ def lib() -> Library:
 
 
 def _ctx(frame) -> RobotContext:
-    ctx = RobotContext(frame.n, seed=3, uid=frame.ids.astype(np.uint64))
+    ctx = mining_context(frame.n, seed=3, uid=frame.ids.astype(np.uint64))
     ctx.set_frame(frame, ActuatorFrame.zeros(frame.n))
     return ctx
 
@@ -180,7 +182,7 @@ def test_the_excavator_mines_only_once_the_formation_is_complete(lib: Library, s
         sc.step()
         path = mining.stack(0)
         state = path[2] if len(path) > 2 and path[1] == "work" else ""
-        if not opened and sc.world.sense().mining[ex]:
+        if not opened and sc.world.sense().extra["mining"][ex]:
             mined_before = state != "mine"
         if state == "mine" and prev == "surround":
             opened.append((last_path, last))

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarm_agent.hardware import Action
+from swarm_agent.domains.mining_types import Action
 from swarm_agent.library import Library
 from swarm_cli.mining_batch import (
     ARCHER_BEHAVIOR,

@@ -165,7 +165,7 @@ class RandomPolicy:
             frame.p_dist,
             frame.p_flags,
             frame.type,
-            frame.attached,
+            frame.extra["attached"],
             dir_x,
             dir_y,
             self.vmax[frame.type],

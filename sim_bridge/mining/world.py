@@ -382,15 +382,13 @@ class MiningWorld:
             s.health.copy(),
             st["max_health"],
             s.disabled.copy(),
-            s.attached.copy(),
-            s.mining.copy(),
-            s.ore.copy(),
             owner,
             ptype,
             obj,
             rel,
             dist,
             flags,
+            {"attached": s.attached.copy(), "mining": s.mining.copy(), "ore": s.ore.copy()},
         )
         return self._frame
 
@@ -556,15 +554,13 @@ def subset_frame(frame: SensorFrame, rows: np.ndarray) -> SensorFrame:
         health=frame.health[rows],
         max_health=frame.max_health[rows],
         disabled=frame.disabled[rows],
-        attached=frame.attached[rows],
-        mining=frame.mining[rows],
-        ore=frame.ore[rows],
         p_owner=run.astype(np.int64),
         p_type=frame.p_type[elem],
         p_id=frame.p_id[elem],
         p_rel=frame.p_rel[elem],
         p_dist=frame.p_dist[elem],
         p_flags=frame.p_flags[elem],
+        extra={name: col[rows] for name, col in frame.extra.items()},
     )
 
 
@@ -587,15 +583,13 @@ def slice_frame(frame: SensorFrame, a: int, b: int) -> SensorFrame:
         frame.health[a:b],
         frame.max_health[a:b],
         frame.disabled[a:b],
-        frame.attached[a:b],
-        frame.mining[a:b],
-        frame.ore[a:b],
         po[lo:hi] - a if a else po[lo:hi],
         frame.p_type[lo:hi],
         frame.p_id[lo:hi],
         frame.p_rel[lo:hi],
         frame.p_dist[lo:hi],
         frame.p_flags[lo:hi],
+        {name: col[a:b] for name, col in frame.extra.items()},
     )
 
 

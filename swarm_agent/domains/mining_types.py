@@ -1,11 +1,21 @@
-"""Object types, actions and percept flags of the mining scenario, shared by the world and the
-agents' domain (the codes of its SensorFrame / ActuatorFrame columns)."""
+"""Object types, actions, percept flags and per-robot frame columns of the mining scenario, shared
+by the world and the agents' domain (the codes of its SensorFrame / ActuatorFrame columns)."""
 
 from __future__ import annotations
 
 import enum
 
-__all__ = ["MINING_AGENT_TYPES", "Action", "ObjType", "PerceptFlag", "type_code", "type_name"]
+from swarm_agent.hardware import FrameColumn
+
+__all__ = [
+    "MINING_AGENT_TYPES",
+    "MINING_COLUMNS",
+    "Action",
+    "ObjType",
+    "PerceptFlag",
+    "type_code",
+    "type_name",
+]
 
 
 class ObjType(enum.IntEnum):
@@ -75,3 +85,12 @@ class PerceptFlag(enum.IntFlag):
     """An adversary that a spotter of the observer's team currently spots."""
     FRIEND = 16
     """An agent of the observer's side (mining agents for mining agents, archers for archers)."""
+
+
+MINING_COLUMNS = (
+    FrameColumn("attached", "int", -1, lo=-1, hi=1 << 31,
+                doc="world id of the deposit the robot is attached to, -1 if none"),
+    FrameColumn("mining", "bool", False, doc="the robot mined ore this tick"),
+    FrameColumn("ore", "float", 0.0, lo=0.0, hi=1e15, doc="ore this robot has mined in total"),
+)  # fmt: skip
+"""The mining robots' readings besides the generic frame's (``SensorFrame.extra``)."""

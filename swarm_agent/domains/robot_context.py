@@ -21,7 +21,7 @@ runner knows the hierarchy and, in distributed mode, where other agents are:
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,9 +29,8 @@ import numpy as np
 
 from swarm_agent import accel
 from swarm_agent.context import BatchContext
-from swarm_agent.domains.mining_types import ObjType
 from swarm_agent.errors import TargetError
-from swarm_agent.hardware import ActuatorFrame, SensorFrame
+from swarm_agent.hardware import ActuatorFrame, FrameColumn, SensorFrame
 from swarm_agent.targets import SELECT_MODES, TargetValues
 
 _K = accel.KernelSet("swarm_agent.domains.robot_context_kernels")
@@ -53,10 +52,6 @@ HierResolver = Callable[[BatchContext, np.ndarray, int, str], Sequence[np.ndarra
 Kept = tuple[np.ndarray, np.ndarray, np.ndarray]
 Lookup = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
-#: Mining type names by code; the default table because mining is the first robot domain.
-_DEFAULT_TYPE_NAMES = tuple(t.name.lower() for t in ObjType)
-
-
 def _per_agent(value: float | np.ndarray, n: int, name: str) -> np.ndarray:
     a = np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)).copy()
     if not np.all(np.isfinite(a)) or np.any(a < 0):
@@ -69,19 +64,27 @@ def make_frame(
     *,
     percepts: Sequence[tuple[int, int, int, Sequence[float], int]] = (),
     tick: int = 0,
+    columns: Sequence[FrameColumn] = (),
     **fields: Any,
 ) -> SensorFrame:
     """A :class:`SensorFrame` from plain values, for drivers and hand-built tests.
 
     ``percepts`` are ``(observer_row, type, id, (dx, dy), flags)``; they are sorted by observer
-    and their distances computed. Other frame fields (``heading``, ``type``, ``ids``...) may be
-    given as keywords; the rest take :meth:`SensorFrame.empty` defaults.
+    and their distances computed. Other frame fields (``heading``, ``type``, ``ids``...) and the
+    domain's ``columns`` (``SensorFrame.extra``) may be given as keywords; the rest take
+    :meth:`SensorFrame.empty` defaults.
     """
     p = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
-    frame = SensorFrame.empty(len(p))
+    frame = SensorFrame.empty(len(p), columns)
     frame.tick = int(tick)
     frame.pos = p.copy()
     for name, val in fields.items():
+        if name in frame.extra:
+            cur = frame.extra[name]
+            frame.extra[name] = np.asarray(val, dtype=cur.dtype).reshape(cur.shape)
+            continue
+        if name == "extra":
+            raise AttributeError("give a domain's columns as keywords (with columns=)")
         cur = getattr(frame, name)  # AttributeError names an unknown field
         setattr(frame, name, np.asarray(val, dtype=cur.dtype).reshape(cur.shape))
     rows = sorted(percepts, key=lambda r: r[0])
@@ -195,11 +198,11 @@ class RobotContext(BatchContext):
     Attributes:
         frame: the current :class:`SensorFrame` (rows are the context's agents).
         act: the :class:`ActuatorFrame` behaviors write into (rows of ``idx`` only).
-        type_names: type name by type code (``type_names[code]``).
+        type_names: type name by type code (``type_names[code]``): the domain's percepts.
+        columns: the domain's per-robot frame columns (``SensorFrame.extra``).
         speed: (n,) cruise speed in units per tick; motion behaviors never ask for more.
-        attack_range: (n,) distance within which an attack lands.
-        reach: (n,) distance within which a robot can attach to a deposit.
-        shield_radius: (n,) distance within which a shield covers its protégé.
+        attributes: the domain's other per-robot attributes by name, (n,) float64 each (e.g.
+            an action's range); ``Domain.attributes`` names them and gives their defaults.
         world_size: (width, height) when known, so random walks turn back at the walls.
         home: (n, 2) each robot's position at the first frame it was seen in.
         wander_heading: (n,) current random-walk heading (NaN before the first draw).
@@ -207,8 +210,9 @@ class RobotContext(BatchContext):
         hier_resolver: callable naming the agents a hierarchy-context target refers to.
         lookup: callable giving positions of agents by world id.
 
-    The defaults of ``speed``, ``attack_range``, ``reach`` and ``shield_radius`` are the mining
-    world's (sim_bridge/mining/constants.py); a runner passes per-agent arrays by type.
+    The context names no domain: a domain's context (its type names, columns and attribute
+    defaults) is built by the runner from its ``Domain`` (mining's:
+    ``swarm_agent.domains.mining.context``). ``speed`` defaults to one unit per tick.
     """
 
     def __init__(
@@ -217,11 +221,10 @@ class RobotContext(BatchContext):
         *,
         seed: int,
         uid: np.ndarray | None = None,
-        type_names: Sequence[str] = _DEFAULT_TYPE_NAMES,
+        type_names: Sequence[str] = (),
+        columns: Sequence[FrameColumn] = (),
         speed: float | np.ndarray = 1.0,
-        attack_range: float | np.ndarray = 40.0,
-        reach: float | np.ndarray = 12.0,
-        shield_radius: float | np.ndarray = 15.0,
+        attributes: Mapping[str, float | np.ndarray] | None = None,
         world_size: tuple[float, float] | None = None,
         hier_resolver: HierResolver | None = None,
         lookup: Lookup | None = None,
@@ -229,16 +232,19 @@ class RobotContext(BatchContext):
         super().__init__(n, seed=seed, uid=uid)
         self.type_names = tuple(type_names)
         self._codes = {name: i for i, name in enumerate(self.type_names)}
+        self.columns = tuple(columns)
         self.speed = _per_agent(speed, self.n, "speed")
-        self.attack_range = _per_agent(attack_range, self.n, "attack_range")
-        self.reach = _per_agent(reach, self.n, "reach")
-        self.shield_radius = _per_agent(shield_radius, self.n, "shield_radius")
+        if attributes and "speed" in attributes:
+            raise ValueError("speed is its own keyword, not one of a domain's attributes")
+        self.attributes = {
+            str(name): _per_agent(v, self.n, str(name)) for name, v in (attributes or {}).items()
+        }
         self.world_size = (
             None if world_size is None else (float(world_size[0]), float(world_size[1]))
         )
         self.hier_resolver = hier_resolver
         self.lookup = lookup
-        self.frame = SensorFrame.empty(self.n)
+        self.frame = SensorFrame.empty(self.n, self.columns)
         self.act = ActuatorFrame.zeros(self.n)
         self.home = np.full((self.n, 2), np.nan)
         self.wander_heading = np.full(self.n, np.nan)

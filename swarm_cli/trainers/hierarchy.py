@@ -767,7 +767,7 @@ def _mining_scene(lib: Library, seed: int, archers: int) -> tuple[Scene, _Team]:
     sc.command([t.excavator], "Dig")
     for _ in range(100):
         sc.step()
-        if sc.world.sense().mining[t.row(t.excavator)]:
+        if sc.world.sense().extra["mining"][t.row(t.excavator)]:
             break
     return sc, t
 
@@ -779,7 +779,7 @@ def _holding_scene(lib: Library, seed: int, archers: int = 0) -> tuple[Scene, _T
     sc.command(t.scouts, "SeekOre")
     for _ in range(3000):
         sc.step()
-        if sc.world.sense().attached[t.row(t.excavator)] >= 0:
+        if sc.world.sense().extra["attached"][t.row(t.excavator)] >= 0:
             break
     return sc, t
 
@@ -852,7 +852,7 @@ def hierarchy_lessons(lib: Library) -> list[Lesson]:
         sc.controllers("Defense").command(np.arange(len(t.defense)), "DefTravel")
         for _ in range(3000):
             sc.step()
-            if sc.world.sense().attached[t.row(t.excavator)] >= 0:
+            if sc.world.sense().extra["attached"][t.row(t.excavator)] >= 0:
                 break
 
     def ring_prep(sc: Scene, t: _Team) -> None:

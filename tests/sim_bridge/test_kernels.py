@@ -24,8 +24,8 @@ from sim_bridge.mining.policies import AttackMined, RandomPolicy
 from sim_bridge.mining.rules import STATE_ARRAYS, WorldState, resolve_actions
 from sim_bridge.mining.world import MiningWorld, slice_frame
 from swarm_agent import accel, libm
-from swarm_agent.domains.mining_types import ObjType
-from swarm_agent.hardware import Action, ActuatorFrame, PerceptFlag
+from swarm_agent.domains.mining_types import Action, ObjType, PerceptFlag
+from swarm_agent.hardware import ActuatorFrame
 
 F = PerceptFlag
 SEEDS = st.integers(0, 2**32 - 1)
@@ -563,12 +563,13 @@ def reference_random_policy(cfg, frame, dx, dy) -> ActuatorFrame:
                 if frame.p_dist[g] <= 0.5 * cfg.attach_reach:
                     dep = frame.p_id[g]
                     out.vel[i] = 0.0
-                    out.action[i] = Action.MINE if frame.attached[i] == dep else Action.ATTACH
+                    mine = frame.extra["attached"][i] == dep
+                    out.action[i] = Action.MINE if mine else Action.ATTACH
                     out.target[i] = dep
-                    if ti == T.SEEKER and frame.attached[i] >= 0:
+                    if ti == T.SEEKER and frame.extra["attached"][i] >= 0:
                         out.action[i] = Action.NONE
-        if ti == T.EXCAVATOR and frame.attached[i] >= 0:
-            out.vel[i], out.action[i], out.target[i] = 0.0, Action.MINE, frame.attached[i]
+        if ti == T.EXCAVATOR and frame.extra["attached"][i] >= 0:
+            out.vel[i], out.action[i], out.target[i] = 0.0, Action.MINE, frame.extra["attached"][i]
         if ti == T.INFANTRY:
             foe = (frame.p_type == T.ARCHER) & ((fl & F.DISABLED) == 0)
             foe &= frame.p_dist <= cfg.specs[T.INFANTRY].attack_range

@@ -27,7 +27,8 @@ from sim_bridge.serve import (
     robot_wire_ids,
     sensors_payloads,
 )
-from swarm_agent.hardware import Action, ActuatorFrame
+from swarm_agent.domains.mining_types import MINING_COLUMNS, Action
+from swarm_agent.hardware import ActuatorFrame
 from swarm_agent.wire.codec import RejectCounter, packb
 from swarm_agent.wire.messages import Actuate, Sensors
 
@@ -47,21 +48,29 @@ def test_sensors_rebuild_the_batch_frame_exactly() -> None:
     m = w.n_mining
     frame = w.sense()
     rows = np.arange(3, m)  # a subset, as one agent process would host
+    # mining's columns set to values that are not their defaults (random walkers attach to none)
+    frame.extra["attached"][[3, 5]] = [417, (1 << 31)]
+    frame.extra["mining"][5] = True
+    frame.extra["ore"][[4, 5]] = [0.1, 2.5e3]
     ids = robot_wire_ids(w.state.type[:m])
     counter = RejectCounter()
     sub_ids = [ids[r] for r in rows]
     decoded = [
-        decode_sensors(p, counter, f"sim/w/robot/{rid}/sensors", rid)
+        decode_sensors(p, counter, f"sim/w/robot/{rid}/sensors", rid, MINING_COLUMNS)
         for rid, p in zip(sub_ids, sensors_payloads(frame, rows, sub_ids))
     ]
     assert counter.total == 0 and all(d is not None for d in decoded)
-    got = frame_from_sensors(frame.tick, rows, decoded)  # type: ignore[arg-type]
+    got = frame_from_sensors(frame.tick, rows, decoded, MINING_COLUMNS)  # type: ignore[arg-type]
     ref = subset_frame(frame, rows)
     assert len(ref.p_owner) > 50  # the robots do see things
     for f in dataclasses.fields(ref):
         a, b = getattr(ref, f.name), getattr(got, f.name)
         if f.name == "tick":
             assert a == b
+        elif f.name == "extra":  # the domain's columns round-trip bit for bit, dtype too
+            assert list(a) == list(b) == [c.name for c in MINING_COLUMNS]
+            for name in a:
+                assert a[name].dtype == b[name].dtype and np.array_equal(a[name], b[name]), name
         else:
             assert a.dtype == b.dtype and np.array_equal(a, b), f.name
 

@@ -13,8 +13,8 @@ from sim_bridge.mining.policies import AttackMined, BatchRunner, RandomPolicy
 from sim_bridge.mining.rules import STATE_ARRAYS
 from sim_bridge.mining.world import MiningWorld
 from swarm_agent import accel
-from swarm_agent.domains.mining_types import ObjType
-from swarm_agent.hardware import Action, ActuatorFrame
+from swarm_agent.domains.mining_types import Action, ObjType
+from swarm_agent.hardware import ActuatorFrame
 
 TEAM = {"infantry": 8, "shield": 5, "excavator": 1, "spotter": 7}
 

@@ -9,8 +9,8 @@ import pytest
 
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.world import MiningWorld, SimHardware, slice_frame, subset_frame
-from swarm_agent.domains.mining_types import ObjType
-from swarm_agent.hardware import Action, ActuatorFrame, Hardware, PerceptFlag
+from swarm_agent.domains.mining_types import Action, ObjType, PerceptFlag
+from swarm_agent.hardware import ActuatorFrame, Hardware
 
 
 def make_world(teams, n_archers=1, seed=0, **spec_changes) -> MiningWorld:
@@ -267,6 +267,12 @@ def test_slice_frame_equals_subset_frame_field_by_field():
     for a, b in ((0, w.n_mining), (w.n_mining, w.n), (2, 9), (0, w.n)):
         got, want = slice_frame(frame, a, b), subset_frame(frame, np.arange(a, b))
         for name in type(frame).__dataclass_fields__:
+            if name == "extra":  # the domain's columns: mining's three, each a view alike
+                assert list(got.extra) == list(want.extra) == ["attached", "mining", "ore"]
+                for col, x in got.extra.items():
+                    y = want.extra[col]
+                    assert np.array_equal(x, y) and x.dtype == y.dtype, col
+                continue
             x, y = getattr(got, name), getattr(want, name)
             assert np.array_equal(x, y) and np.asarray(x).dtype == np.asarray(y).dtype, name
         assert len(got.p_owner) > 0

@@ -20,7 +20,7 @@ ROBOT = textwrap.dedent(
     import sys
     import numpy as np
     from swarm_agent import accel
-    from swarm_agent.domains.robot_context import make_frame
+    from swarm_agent.domains.mining.context import mining_frame as make_frame
     from swarm_agent.robot_runtime import RobotRuntime
     from swarm_agent.targets import ground
 

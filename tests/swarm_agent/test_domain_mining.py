@@ -9,10 +9,12 @@ import pytest
 
 from swarm_agent.domains.conformance import ConformanceError, check_domain
 from swarm_agent.domains.mining import MINING, NO_TARGET_BEARING, NO_TARGET_DISTANCE
-from swarm_agent.domains.mining_types import ObjType
-from swarm_agent.domains.robot_context import RobotContext, make_frame
+from swarm_agent.domains.mining.context import mining_context
+from swarm_agent.domains.mining.context import mining_frame as make_frame
+from swarm_agent.domains.mining_types import MINING_COLUMNS, Action, ObjType, PerceptFlag
+from swarm_agent.domains.robot_context import RobotContext
 from swarm_agent.errors import TargetError
-from swarm_agent.hardware import Action, ActuatorFrame, PerceptFlag, SensorFrame
+from swarm_agent.hardware import ActuatorFrame, SensorFrame
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.registry import Registry
 from swarm_agent.targets import TargetValues
@@ -30,7 +32,7 @@ MINED, ATT, DIS, FRIEND = (
 
 
 def ctx_for(frame: SensorFrame, **kw) -> RobotContext:
-    ctx = RobotContext(frame.n, seed=kw.pop("seed", 7), uid=frame.ids.astype(np.uint64), **kw)
+    ctx = mining_context(frame.n, seed=kw.pop("seed", 7), uid=frame.ids.astype(np.uint64), **kw)
     ctx.set_frame(frame, ActuatorFrame.zeros(frame.n))
     return ctx
 
@@ -373,7 +375,7 @@ def random_mining_context(n: int, seed: int) -> RobotContext:
     flags |= np.where(is_agent & disabled[oa], DIS, 0)
     flags |= np.where(~is_agent, ore_flags[np.maximum(obj - n, 0)], 0)
     flags |= np.where(is_agent & archer[oa] & (g.random(len(owner)) < 0.5), 8, 0)
-    f = SensorFrame.empty(n)
+    f = SensorFrame.empty(n, MINING_COLUMNS)
     f.tick = 5
     f.ids, f.type, f.pos = ids, types, pos
     f.team = np.where(archer, -1, 0)
@@ -381,16 +383,16 @@ def random_mining_context(n: int, seed: int) -> RobotContext:
     f.health = g.uniform(0, 10, n) * ~disabled
     f.max_health = np.full(n, 10.0)
     f.disabled = disabled
-    f.attached = attached
-    f.mining = (attached >= 0) & (g.random(n) < 0.5)
-    f.ore = g.integers(0, 3, n).astype(float)
+    f.extra["attached"] = attached
+    f.extra["mining"] = (attached >= 0) & (g.random(n) < 0.5)
+    f.extra["ore"] = g.integers(0, 3, n).astype(float)
     f.p_owner, f.p_type, f.p_id = owner, obj_type[obj], obj_ids[obj]
     f.p_rel, f.p_dist, f.p_flags = rel[owner, obj], dist[owner, obj], flags
 
     def same_type(c, idx, level, subpath):
         return [ids[types == types[i]] for i in idx]
 
-    ctx = RobotContext(
+    ctx = mining_context(
         n,
         seed=seed,
         uid=ids.astype(np.uint64),

@@ -41,7 +41,7 @@ class _Good(HardwareBase):
     """Two kinematic robots, correct in every respect; subclasses break one rule each."""
 
     def __init__(self) -> None:
-        self.frame = SensorFrame.empty(2)
+        self.frame = SensorFrame.empty(2, MINING.columns)
         self.frame.ids[:] = [10, 11]
         self.frame.type[:] = MINING.type_code("infantry")
 

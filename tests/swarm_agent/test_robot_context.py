@@ -14,7 +14,7 @@ from swarm_agent.domains.robot_context import (
     make_frame,
 )
 from swarm_agent.errors import TargetError
-from swarm_agent.hardware import ActuatorFrame, SensorFrame
+from swarm_agent.hardware import ActuatorFrame, FrameColumn, SensorFrame
 
 # every test here on both kernel paths (tests/conftest.py)
 pytestmark = pytest.mark.usefixtures("kernel_path")
@@ -90,13 +90,32 @@ def test_set_frame_checks_rows_sets_tick_and_home_once():
 
 
 def test_type_code_and_parameters_are_validated():
-    ctx = RobotContext(2, seed=0)
-    assert ctx.type_code("Excavator") == 2 and ctx.type_code(6) == 6
+    ctx = RobotContext(2, seed=0, type_names=("rover", "beacon", "rock"))
+    assert ctx.type_code("Beacon") == 1 and ctx.type_code(2) == 2
     with pytest.raises(TargetError, match="unknown type 'tank'"):
         ctx.type_code("tank")
+    with pytest.raises(TargetError, match="unknown type 'rover' \\(known: \\)"):
+        RobotContext(1, seed=0).type_code("rover")  # the generic context names no domain
     with pytest.raises(ValueError, match="speed"):
         RobotContext(2, seed=0, speed=-1.0)
     assert RobotContext(3, seed=0, speed=[1, 2, 3]).speed.tolist() == [1, 2, 3]
+    with pytest.raises(ValueError, match="reach"):
+        RobotContext(2, seed=0, attributes={"reach": [1.0, -1.0]})
+    with pytest.raises(ValueError, match="speed is its own keyword"):
+        RobotContext(2, seed=0, attributes={"speed": 1.0})
+
+
+def test_the_generic_context_has_no_domain_columns_or_attributes():
+    ctx = RobotContext(3, seed=0)
+    assert ctx.type_names == () and ctx.columns == () and ctx.attributes == {}
+    assert ctx.frame.extra == {}
+    col = FrameColumn("load", "float", 0.5)
+    ctx = RobotContext(2, seed=0, columns=(col,), attributes={"grip": [1.0, 2.0]})
+    assert ctx.frame.extra["load"].tolist() == [0.5, 0.5]
+    assert ctx.attributes["grip"].tolist() == [1.0, 2.0]
+    f = make_frame([(0, 0), (1, 1)], columns=(col,), load=[1.0, 2.0])
+    ctx.set_frame(f)
+    assert ctx.frame.extra["load"].tolist() == [1.0, 2.0]
 
 
 def with_resolver(ctx: RobotContext, groups: dict[int, list[int]], **kw) -> RobotContext:

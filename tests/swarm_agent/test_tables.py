@@ -11,9 +11,9 @@ from test_extensions import EXT
 
 from swarm_agent.domains.mining import MINING
 from swarm_agent.domains.mining import kernels as mk
+from swarm_agent.domains.mining_types import Action
 from swarm_agent.domains.robot_context import RobotContext
 from swarm_agent.engine import Runner
-from swarm_agent.hardware import Action
 from swarm_agent.hfa import HFA, FeatureSpec, StateSpec
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.library import Library

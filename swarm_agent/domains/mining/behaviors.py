@@ -22,8 +22,8 @@ from swarm_agent.domains.mining.common import (
     _unit,
     _wrap,
 )
+from swarm_agent.domains.mining_types import Action
 from swarm_agent.domains.robot_context import RobotContext
-from swarm_agent.hardware import Action
 from swarm_agent.targets import Scalar, TargetValues
 
 
@@ -115,7 +115,7 @@ def _approach(
         ctx.frame.pos,
         rows,
         distance,
-        ctx.attack_range,
+        ctx.attributes["attack_range"],
         inside,
         a.vel,
         ctx.speed,
@@ -262,7 +262,7 @@ def shield(
     k = len(idx)
     tv, th = _tv(targets, "target", k), _tv(targets, "threat", k)
     _, d = _guard(ctx, idx, tv, th, float(distance), 1.0)
-    _claim(ctx, idx, tv, d, ctx.shield_radius, Action.SHIELD)
+    _claim(ctx, idx, tv, d, ctx.attributes["shield_radius"], Action.SHIELD)
 
 
 @MINING.behavior("Attack", params=("target",))
@@ -277,7 +277,7 @@ def attach(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValue
     """Go to the deposit and attach to it once within reach."""
     tv = _tv(targets, "target", len(idx))
     v, d = _rel(ctx, idx, tv)
-    near = _claim(ctx, idx, tv, d, ctx.reach, Action.ATTACH)
+    near = _claim(ctx, idx, tv, d, ctx.attributes["reach"], Action.ATTACH)
     _move(ctx, idx, v * (~near)[:, None])
 
 
@@ -286,7 +286,7 @@ def mine(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]
     """Stand and mine the attached deposit."""
     _stand(ctx, idx)
     ctx.act.action[idx] = Action.MINE
-    ctx.act.target[idx] = ctx.frame.attached[idx]
+    ctx.act.target[idx] = ctx.frame.extra["attached"][idx]
 
 
 @MINING.behavior("Detach")
@@ -294,7 +294,7 @@ def detach(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValue
     """Let go of the attached deposit."""
     _stand(ctx, idx)
     ctx.act.action[idx] = Action.DETACH
-    ctx.act.target[idx] = ctx.frame.attached[idx]
+    ctx.act.target[idx] = ctx.frame.extra["attached"][idx]
 
 
 @MINING.behavior("IncrementCounter")

@@ -11,12 +11,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarm_agent import accel, libm
-from swarm_agent.domains.mining_types import ObjType
+from swarm_agent.domains.mining_types import Action, ObjType, PerceptFlag
 from swarm_agent.domains.robot_context import (
     RobotContext,
 )
 from swarm_agent.errors import TargetError
-from swarm_agent.hardware import Action, PerceptFlag
 from swarm_agent.registry import Registry
 from swarm_agent.rng import stream_id
 from swarm_agent.targets import Scalar, TargetValues

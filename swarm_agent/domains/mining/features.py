@@ -29,12 +29,12 @@ from swarm_agent.domains.mining.common import (
     count_seen,
 )
 from swarm_agent.domains.mining.targets import attached_ore, closest_threat
+from swarm_agent.domains.mining_types import PerceptFlag
 from swarm_agent.domains.robot_context import (
     RobotContext,
     closest_percept,
     seg_argmin,
 )
-from swarm_agent.hardware import PerceptFlag
 from swarm_agent.learning.model import FeatureKind
 from swarm_agent.targets import Scalar, TargetValues
 
@@ -205,13 +205,13 @@ def disabled(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetVal
 @MINING.feature("Mining", kind=FeatureKind.CATEGORICAL)
 def mining(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> np.ndarray:
     """1 if the agent mined ore this tick."""
-    return _b(ctx.frame.mining[idx])
+    return _b(ctx.frame.extra["mining"][idx])
 
 
 @MINING.feature("Attached", kind=FeatureKind.CATEGORICAL)
 def attached(ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]) -> np.ndarray:
     """1 if the agent is attached to a deposit."""
-    return _b(ctx.frame.attached[idx] >= 0)
+    return _b(ctx.frame.extra["attached"][idx] >= 0)
 
 
 @MINING.feature("AttachedOreMined", kind=FeatureKind.CATEGORICAL)
@@ -230,7 +230,7 @@ def carrying_ore(
     ctx: RobotContext, idx: np.ndarray, targets: Mapping[str, TargetValues]
 ) -> np.ndarray:
     """1 once the agent has mined any ore."""
-    return _b(ctx.frame.ore[idx] > 0)
+    return _b(ctx.frame.extra["ore"][idx] > 0)
 
 
 @MINING.feature("Counter")

@@ -6,7 +6,8 @@ Registered in this project's pyproject.toml exactly as a third party registers i
 from __future__ import annotations
 
 from swarm_agent.domains.mining import MINING
-from swarm_agent.domains.mining_types import MINING_AGENT_TYPES, Action, ObjType
+from swarm_agent.domains.mining.context import MINING_ATTRIBUTES, MINING_TYPE_NAMES
+from swarm_agent.domains.mining_types import MINING_AGENT_TYPES, MINING_COLUMNS, Action
 from swarm_agent.plugins import Domain
 
 __all__ = ["DOMAIN"]
@@ -14,10 +15,12 @@ __all__ = ["DOMAIN"]
 DOMAIN = Domain(
     name="mining",
     registry=MINING,
-    percepts=tuple(t.name.lower() for t in ObjType),
+    percepts=MINING_TYPE_NAMES,
     actions=tuple(a.name.lower() for a in Action),
     agent_types=MINING_AGENT_TYPES,
     context="robot",
+    columns=MINING_COLUMNS,
+    attributes=MINING_ATTRIBUTES,
     doc="the paper's mining world: excavators mine ore, infantry and shields defend, spotters "
     "look ahead, archers attack",
 )

@@ -18,8 +18,8 @@ from swarm_agent.domains.mining.common import (
     _seen,
     _type_rule,
 )
+from swarm_agent.domains.mining_types import PerceptFlag
 from swarm_agent.domains.robot_context import RobotContext, closest_percept
-from swarm_agent.hardware import PerceptFlag
 from swarm_agent.targets import Scalar, TargetValues
 
 
@@ -133,7 +133,7 @@ def attached_ore(ctx: RobotContext, idx: np.ndarray) -> TargetValues:
     idx = np.asarray(idx, dtype=np.int64)
     pc = ctx.percepts(idx)
     f = ctx.frame
-    keep = f.p_id[pc.flat] == f.attached[idx][pc.seg]
+    keep = f.p_id[pc.flat] == f.extra["attached"][idx][pc.seg]
     return ctx.percept_targets(idx, closest_percept(f, pc, keep))
 
 
