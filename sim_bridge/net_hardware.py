@@ -74,7 +74,7 @@ __all__ = [
 log = logging.getLogger(__name__)
 M = TypeVar("M", bound=Message)
 
-#: ActuatorFrame action code -> wire action kind (hardware.Action order).
+#: ActuatorFrame action code -> wire action kind (the mining domain's actions, in code order).
 ACTION_NAMES = ("none", "attack", "shield", "attach", "mine", "detach")
 #: wire action kind -> code ("follow" has no world action: it is sent as none).
 ACTION_CODES = {name: i for i, name in enumerate(ACTION_NAMES)}
@@ -192,12 +192,22 @@ def decode_actuate(
 
 
 def encode_actuate(
-    rid: str, tick: int, vx: float, vy: float, code: int, target: int, face: float
+    rid: str,
+    tick: int,
+    vx: float,
+    vy: float,
+    code: int,
+    target: int,
+    face: float,
+    actions: Sequence[str] = ACTION_NAMES,
 ) -> bytes:
-    """One Actuate payload (valid by construction: non-finite values are sanitized)."""
+    """One Actuate payload (valid by construction: non-finite values are sanitized).
+
+    ``actions``: wire action kind by ActuatorFrame code (the domain's ``actions``; each one of
+    the wire's ``ACTION_KINDS``); an unknown code is sent as ``none``."""
     vx = vx if math.isfinite(vx) else 0.0
     vy = vy if math.isfinite(vy) else 0.0
-    kind = ACTION_NAMES[code] if 0 <= code < len(ACTION_NAMES) else "none"
+    kind = actions[code] if 0 <= code < len(actions) else "none"
     action: dict[str, Any] = {"kind": kind}
     if kind in _TARGETED:
         if target < 0:
@@ -351,6 +361,12 @@ class SimNetHardware:
         self.domain: Domain = options.domain or load_domain()
         self.columns = self.domain.columns
         self._type_codes = {name: i for i, name in enumerate(self.domain.percepts)}
+        stray = [a for a in self.domain.actions if a not in ACTION_KINDS]
+        if stray:
+            kinds = ", ".join(ACTION_KINDS)
+            raise ValueError(f"domain {self.domain.name!r}: actions {stray} are not wire "
+                             f"action kinds ({kinds}); the sim cannot carry them")  # fmt: skip
+        self.actions = self.domain.actions
         info = fetch_info(self.session, self.world, float(options.args.get("info_timeout", 30)))
         self.map_size = float(info["map_size"])
         self.catalogue: list[RobotInfo] = info["robots"]
@@ -478,7 +494,8 @@ class SimNetHardware:
         target = act.target.tolist()
         for i, r in enumerate(self.mine):
             data = encode_actuate(
-                r.id, tick, vel[i][0], vel[i][1], int(code[i]), int(target[i]), face[i]
+                r.id, tick, vel[i][0], vel[i][1], int(code[i]), int(target[i]), face[i],
+                self.actions,
             )
             self._last_payloads[i] = data
             self._pubs[i].put(data)

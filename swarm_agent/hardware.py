@@ -295,8 +295,8 @@ class Hardware(Protocol):
         ...
 
     def attributes(self) -> Mapping[str, np.ndarray] | None:
-        """Per-robot RobotContext attributes (``robot_runtime.ROBOT_ATTRIBUTES``), (n,) each;
-        None: the domain's defaults."""
+        """Per-robot RobotContext attributes, (n,) each: ``speed`` and the domain's own
+        (``robot_runtime.attribute_names(domain)``); None: the domain's defaults."""
         ...
 
     def world_size(self) -> tuple[float, float] | None:

@@ -78,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"      {d['doc']}")
         print(f"      robot types: {', '.join(d['agent_types']) or '-'}")
         print(f"      actions: {', '.join(d['actions'])}")
+        cols = ", ".join(f"{c['name']} ({c['kind']})" for c in d.get("columns", ()))
+        print(f"      frame columns: {cols or '-'}")
         print(f"      behaviors ({len(d['behaviors'])}): {', '.join(d['behaviors'])}")
         print(f"      features ({len(d['features'])}): {', '.join(d['features'])}")
         print(f"      targets ({len(d['targets'])}): {', '.join(d['targets'])}")
