@@ -544,8 +544,8 @@ def frame_from_sensors(
         health=np.array([m.health for m, _ in rows], dtype=np.float64),
         max_health=np.array([m.max_health for m, _ in rows], dtype=np.float64),
         disabled=np.array([m.disabled for m, _ in rows], dtype=bool),
-        extra={
-            c.name: np.array([c.value(e.get(c.name, c.default)) for e in ex], dtype=c.dtype)
+        extra={  # values checked by decode_sensors(columns): integral / 0-1 / in range
+            c.name: np.array([e.get(c.name, c.default) for e in ex], dtype=c.dtype)
             for c in columns
         },
     )
