@@ -75,7 +75,7 @@ class PointRobotDriver(HardwareBase):
             raise ValueError("--driver-arg speed and vision must be > 0")
         self._robots = [Robot(i, "rover", w) for i, w in zip(ids, wids)]
         n = len(ids)
-        self.frame = SensorFrame.empty(n)
+        self.frame = SensorFrame.empty(n, DOMAIN.columns)  # none: the generic readings only
         self.frame.ids = np.array(wids, dtype=np.int64)
         self.frame.type[:] = ROVER
         self.frame.pos = np.column_stack((x0 + spacing * self.frame.ids, np.full(n, y0)))
