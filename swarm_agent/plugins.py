@@ -85,10 +85,10 @@ class Domain:
     actions: tuple[str, ...] = ("none",)
     agent_types: tuple[str, ...] = ()
     context: str = "robot"
-    columns: tuple[FrameColumn, ...] = ()
     attributes: Mapping[str, float] = field(default_factory=dict)
     safe_behavior: str = "Stop"
     doc: str = ""
+    columns: tuple[FrameColumn, ...] = ()  # last: positional construction keeps working
 
     def __post_init__(self) -> None:
         if not isinstance(self.registry, Registry):
