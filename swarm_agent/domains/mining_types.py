@@ -9,7 +9,9 @@ from swarm_agent.hardware import FrameColumn
 
 __all__ = [
     "MINING_AGENT_TYPES",
+    "MINING_ATTRIBUTES",
     "MINING_COLUMNS",
+    "MINING_TYPE_NAMES",
     "Action",
     "ObjType",
     "PerceptFlag",
@@ -94,3 +96,14 @@ MINING_COLUMNS = (
     FrameColumn("ore", "float", 0.0, lo=0.0, hi=1e15, doc="ore this robot has mined in total"),
 )  # fmt: skip
 """The mining robots' readings besides the generic frame's (``SensorFrame.extra``)."""
+
+MINING_TYPE_NAMES = tuple(t.name.lower() for t in ObjType)
+"""Mining's type names by code (``SensorFrame.type`` / ``p_type``)."""
+
+MINING_ATTRIBUTES = {
+    "attack_range": 40.0,  # distance within which an attack lands (the infantry's)
+    "reach": 12.0,  # distance within which a robot can attach to a deposit
+    "shield_radius": 15.0,  # distance within which a shield covers its protégé
+}
+"""The per-robot attributes mining's behaviors read (``ctx.attributes``), with their defaults
+(the mining world's, sim_bridge/mining/constants.py; the sim's info reply gives them per robot)."""

@@ -6,34 +6,26 @@ The generic context names no domain; these are what the mining domain declares
 
 * frame columns (``ctx.frame.extra``): :data:`~swarm_agent.domains.mining_types.MINING_COLUMNS`
   (``attached``, ``mining``, ``ore``);
-* attributes (``ctx.attributes``): :data:`MINING_ATTRIBUTES` (``attack_range``, ``reach``,
-  ``shield_radius``), defaults from the mining world (sim_bridge/mining/constants.py: the
+* attributes (``ctx.attributes``): ``mining_types.MINING_ATTRIBUTES`` (``attack_range``,
+  ``reach``, ``shield_radius``), defaults from the mining world (sim_bridge/mining/constants.py: the
   infantry's attack range, the attach reach, the shield radius); a runner passes per-robot
   arrays by type (the simulator's info reply does).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from swarm_agent.domains.mining_types import MINING_COLUMNS, ObjType
+from swarm_agent.domains.mining_types import MINING_ATTRIBUTES, MINING_COLUMNS, MINING_TYPE_NAMES
 from swarm_agent.domains.robot_context import HierResolver, Lookup, RobotContext, make_frame
 from swarm_agent.hardware import SensorFrame
 
 __all__ = ["MINING_ATTRIBUTES", "MINING_TYPE_NAMES", "mining_context", "mining_frame"]
-
-MINING_TYPE_NAMES = tuple(t.name.lower() for t in ObjType)
-"""Mining's type names by code (``SensorFrame.type`` / ``p_type``)."""
-
-MINING_ATTRIBUTES: Mapping[str, float] = {
-    "attack_range": 40.0,  # distance within which an attack lands
-    "reach": 12.0,  # distance within which a robot can attach to a deposit
-    "shield_radius": 15.0,  # distance within which a shield covers its protégé
-}
-"""The per-robot attributes mining's behaviors read (``ctx.attributes``), with their defaults."""
+# (MINING_ATTRIBUTES and MINING_TYPE_NAMES live in mining_types, which the robot process loads
+# anyway; this module is for tests and tools that build mining contexts by hand)
 
 
 def mining_context(

@@ -6,8 +6,13 @@ Registered in this project's pyproject.toml exactly as a third party registers i
 from __future__ import annotations
 
 from swarm_agent.domains.mining import MINING
-from swarm_agent.domains.mining.context import MINING_ATTRIBUTES, MINING_TYPE_NAMES
-from swarm_agent.domains.mining_types import MINING_AGENT_TYPES, MINING_COLUMNS, Action
+from swarm_agent.domains.mining_types import (
+    MINING_AGENT_TYPES,
+    MINING_ATTRIBUTES,
+    MINING_COLUMNS,
+    MINING_TYPE_NAMES,
+    Action,
+)
 from swarm_agent.plugins import Domain
 
 __all__ = ["DOMAIN"]
