@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from controller_host import controller_tables
 from controller_host.controllers import ControllerContext, ControllerRegistry, Subordinates
 from swarm_agent.engine import Node, Runner, groups
 from swarm_agent.errors import HFAError
@@ -66,35 +67,53 @@ class ControllerRunnerSource:
             self._memo.clear()
             self._memo_tick = runner.ctx.tick
         out = np.zeros(len(rows))
+        t = self.runtime._controller_tables(self.ctype)
+        if t is not None:  # the table tick's kernel reads the columns (controller_tables)
+            for r, sel in controller_tables.root_groups(runner, rows):
+                if r < 0:
+                    continue
+                if t.root_ok[r]:
+                    col = t.labels[r].get(spec.name, -1)
+                    if col >= 0:
+                        out[sel] = controller_tables.column(runner, t, r, col, rows[sel])
+                else:
+                    self._root_column(runner, r, spec.name, rows, sel, out)
+            return out
         roots = runner.root_of[rows]
         for r, sel in groups(roots, np.arange(len(rows))):
-            if r < 0:
-                continue
-            node = runner.roots[r]
-            c = self._cols.get((id(node), spec.name))  # (_column's hit path, inline)
-            if c is None or c[0] is not node:
-                self._column(runner, node, spec.name)
-                c = self._cols[(id(node), spec.name)]
-            _, col, fixed = c
-            if col < 0:
-                continue
-            sub = rows if len(sel) == len(rows) else rows[sel]
-            if not fixed:
-                out[sel] = runner.features(node, sub)[:, col]
-                continue
-            # A column that only reads the runner's per-tick caches has one value per row and
-            # tick: compute it once for the rows asked, not the node's every feature per ask.
-            e = self._memo.get((id(node), col))
-            if e is None or e[0] is not node:
-                n = runner.ctx.n
-                e = self._memo[(id(node), col)] = (node, np.zeros(n), np.zeros(n, dtype=bool))
-            _, vals, have = e
-            missing = sub[~have[sub]]
-            if len(missing):
-                vals[missing] = runner.features(node, missing)[:, col]
-                have[missing] = True
-            out[sel] = vals[sub]
+            if r >= 0:
+                self._root_column(runner, r, spec.name, rows, sel, out)
         return out
+
+    def _root_column(
+        self, runner: Runner, r: int, label: str, rows: np.ndarray, sel: np.ndarray, out: np.ndarray
+    ) -> None:
+        """Column ``label`` of root ``r`` for ``rows[sel]`` (which run it) into ``out[sel]``,
+        through the interpreter."""
+        node = runner.roots[r]
+        c = self._cols.get((id(node), label))  # (_column's hit path, inline)
+        if c is None or c[0] is not node:
+            self._column(runner, node, label)
+            c = self._cols[(id(node), label)]
+        _, col, fixed = c
+        if col < 0:
+            return
+        sub = rows if len(sel) == len(rows) else rows[sel]
+        if not fixed:
+            out[sel] = runner.features(node, sub)[:, col]
+            return
+        # A column that only reads the runner's per-tick caches has one value per row and
+        # tick: compute it once for the rows asked, not the node's every feature per ask.
+        e = self._memo.get((id(node), col))
+        if e is None or e[0] is not node:
+            n = runner.ctx.n
+            e = self._memo[(id(node), col)] = (node, np.zeros(n), np.zeros(n, dtype=bool))
+        _, vals, have = e
+        missing = sub[~have[sub]]
+        if len(missing):
+            vals[missing] = runner.features(node, missing)[:, col]
+            have[missing] = True
+        out[sel] = vals[sub]
 
     def _column(self, runner: Runner, node: Node, label: str) -> tuple[int, bool]:
         e = self._cols.get((id(node), label))
@@ -197,6 +216,10 @@ class HierarchyRuntime:
             uid = np.array([hash_id(c) for c in self.ids[t]], dtype=np.uint64)
             ctx = ControllerContext(self.ids[t], t, sources, members, seed=seed, uid=uid)
             self.controller_runners[t] = Runner(ctx, self.registry, library, cache_features=True)
+        #: step the controllers with the table tick (controller_tables): True, False, or None
+        #: (the default: when its kernels are compiled, i.e. where numba is loaded anyway)
+        self.use_tables: bool | None = None
+        self._tables: dict[str, controller_tables.ControllerTables] = {}
         self.root_type = hierarchy["type"]
         #: (controller type, row) under a training session -> the command its parent sent
         #: meanwhile (behavior, bindings), or None; run when the session hands it back
@@ -214,7 +237,27 @@ class HierarchyRuntime:
         for t in self.order:
             r = self.controller_runners[t]
             r.ctx.tick = self.tick
-            r.step()
+            ct = self._controller_tables(t)
+            if ct is not None:
+                controller_tables.tick(r, ct)
+            else:
+                r.step()
+
+    def _controller_tables(self, ctype: str) -> controller_tables.ControllerTables | None:
+        """The table tick's tables of controller type ``ctype`` (rebuilt when its roots or
+        models changed), or None when this tick runs through the interpreter."""
+        use = self.use_tables
+        if use is False:
+            return None
+        r = self.controller_runners[ctype]
+        if not controller_tables.usable(r):
+            return None
+        if use is None and not controller_tables._K.is_compiled:
+            return None
+        t = self._tables.get(ctype)
+        if t is None or not t.current(r):
+            t = self._tables[ctype] = controller_tables.ControllerTables(r)
+        return t
 
     def step(self) -> None:
         """Controllers top-down, then the agents."""

@@ -49,7 +49,7 @@ if TYPE_CHECKING:
     from swarm_agent.engine import Node, Runner
     from swarm_agent.learning.model import Model
 
-__all__ = ["Rows", "Tables", "rows_for"]
+__all__ = ["Rows", "Tables", "TreePool", "pack_trees", "rows_for"]
 
 _TK = accel.KernelSet("swarm_agent.tables_kernels")
 
@@ -356,6 +356,44 @@ class Tables:
                 return None
             states.append((_ATOMIC, op, hook, (tslots[0], tslots[1]), a, mi))
         return states, feats, tuple(fslots), models
+
+
+@dataclass(frozen=True)
+class TreePool:
+    """Fitted trees packed into three arrays (what a kernel reads in three arguments rather
+    than eleven): ``ti`` (int64) holds each tree's kinds, feature, left and right arrays, ``tf``
+    (float64) its threshold, threshold2 and cumulative-probability rows, and ``th`` (m, 8) per
+    tree the offsets of those seven arrays and its class count (see
+    :func:`swarm_agent.tables_kernels.tree_next`)."""
+
+    ti: np.ndarray
+    tf: np.ndarray
+    th: np.ndarray
+
+
+def pack_trees(trees: list[TreeModel]) -> TreePool:
+    """The :class:`TreePool` of ``trees`` (tree ``i`` is row ``i`` of ``th``)."""
+    ti: list[np.ndarray] = []
+    tf: list[np.ndarray] = []
+    th = np.zeros((len(trees), 8), dtype=np.int64)
+    ni = nf = 0
+    for i, t in enumerate(trees):
+        for j, a in enumerate((t.kinds, t.feature, t.left, t.right)):
+            a = np.asarray(a, dtype=np.int64).reshape(-1)
+            th[i, j] = ni
+            ti.append(a)
+            ni += len(a)
+        for j, a in enumerate((t.threshold, t.threshold2, t.cdf)):
+            a = np.ascontiguousarray(a, dtype=np.float64).reshape(-1)
+            th[i, 4 + j] = nf
+            tf.append(a)
+            nf += len(a)
+        th[i, 7] = t.cdf.shape[1]
+    return TreePool(
+        np.concatenate(ti) if ti else np.zeros(1, dtype=np.int64),
+        np.concatenate(tf) if tf else np.zeros(1),
+        th,
+    )
 
 
 def _scalar(v: Any) -> float | None:

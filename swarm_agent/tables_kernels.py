@@ -170,3 +170,53 @@ def transitions(
             hooks[nh + 1] = base + c
             nh += 2
     return nh
+
+
+@kernel
+def tree_next(X, i, m, ti, tf, th, key, uid_a):
+    """The next state tree ``m`` of a packed pool (:func:`swarm_agent.tables.pack_trees`:
+    ``th[m]`` = offsets of its kinds, feature, left, right in ``ti``, of its threshold,
+    threshold2, cdf in ``tf``, and its class count) draws for row ``i`` of the finite feature
+    matrix X: the leaf (as ``tree_leaves``), then inverse-CDF sampling of the counter-based
+    draw ``uniform(uid_a, key)`` (``key``: the draw base of the tick and the node's stream +
+    state), exactly as :func:`transitions` does it."""
+    ko = th[m, 0]
+    fo = th[m, 1]
+    lo = th[m, 2]
+    ro = th[m, 3]
+    to = th[m, 4]
+    t2o = th[m, 5]
+    co = th[m, 6]
+    k = th[m, 7]
+    nd = 0
+    while ti[fo + nd] >= 0:
+        f = ti[fo + nd]
+        x = X[i, f]
+        t = tf[to + nd]
+        kd = ti[ko + f]
+        if kd == _CONT:
+            passed = x <= t
+        elif kd == _CAT:
+            passed = x == t
+        else:
+            t2 = tf[t2o + nd]
+            if t <= t2:
+                passed = (x >= t) and (x < t2)
+            else:
+                passed = (x >= t) or (x < t2)
+        nd = ti[lo + nd] if passed else ti[ro + nd]
+    cb = co + nd * k
+    u = float(_mix(uid_a ^ key) >> _S11) * _INV53
+    target = u * tf[cb + k - 1]
+    c = 0
+    for q in range(k):
+        if tf[cb + q] <= target:
+            c += 1
+    return min(c, k - 1)
+
+
+@kernel
+def draw_key(tick_key, stream):
+    """The draw base of a node's ``stream`` + state in a tick (``rng.draw_base`` from the
+    tick's key), as :func:`transitions` computes it."""
+    return _mix(tick_key ^ (np.uint64(stream) & _MASK32))

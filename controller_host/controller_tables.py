@@ -1,0 +1,287 @@
+"""The table tick of controllers: one controller type's roots as flat arrays, one kernel call
+per root and tick.
+
+A controller runner (:mod:`controller_host.controllers`) interprets its compiled roots like any
+:class:`~swarm_agent.engine.Runner`: per root and state group a feature matrix built feature by
+feature (a registry call per group feature, a composite through a dict of columns), a tree call,
+a transition. With ~40 controllers of 5 types that was ~1,700 Python-level calls a tick, the
+largest part of the decision layer. Here each root of the runner becomes rows of small arrays:
+
+* per root: its first global state, first feature row, feature count, random stream;
+* per state: its kind and model (the fitted trees pooled with :func:`swarm_agent.tables.
+  pack_trees`);
+* per feature: a built-in (``@done``, ``@failed``, ``@counter``, ``@time``, read from the
+  runner's state arrays), a *memoised* feature (a group feature, ``GroupSize``, or any registry
+  feature without columns: the runner's per-tick memo of it, which the interpreter fills for
+  every controller on first use in a tick) or a *composite* (an aggregator over earlier
+  columns by label, computed in the kernel from the raw columns).
+
+A tick of a controller type is then, per root that a controller runs in a state with a model:
+the root's memo slots filled where they are not yet this tick (the interpreter's own
+``_memo_feature``: one group-feature call per slot, the aggregate itself a kernel), one
+:func:`~controller_host.controller_tables_kernels.root_pass` (features, finite values, tree
+leaf, counter-based draw, transition for every controller of the root), and the start hooks of
+the controllers that moved (a joint behavior's commands to its subordinates: Python, rare), in
+the interpreter's order (old state, new state, row). A parent's group feature over these
+controllers' columns (``ControllerRunnerSource``) reads them through the same kernel
+(:func:`column`).
+
+Results are bit-identical to the interpreter's, including when each memo is filled: a slot is
+filled at the first use of any root containing it, before that root's transitions, as in
+``Runner._step_node``, and a parent's read fills the slots of the roots its members run.
+Roots the tables cannot express (a child HFA, a behavior that steps or has an exit hook, a
+feature with columns other than ``Composite`` or a passthrough feature other than ``Group``, a
+model that is not a tree of the node's width or has toroidal features) run through the
+interpreter in the same tick, in root order (the documented slower path): the compiled
+vocabulary is an acceleration, never a closed set. tests/controller_host/test_controller_tables.py
+compares both tick by tick.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from controller_host import controllers as cc
+from swarm_agent import accel, rng, tables
+from swarm_agent.engine import everyone, groups, groups_at
+from swarm_agent.learning.tree import TreeModel
+from swarm_agent.registry import AtomicBehavior
+
+if TYPE_CHECKING:
+    from swarm_agent.engine import Node, Runner
+    from swarm_agent.engine.nodes import _Feature
+    from swarm_agent.learning.model import Model
+
+__all__ = ["ControllerTables", "column", "tick", "usable"]
+
+_K = accel.KernelSet("controller_host.controller_tables_kernels")
+
+_ATOMIC, _CHILD, _IDLE, _DONE, _FAILED = range(5)
+_BUILTIN_OPS = {"@done": -1, "@failed": -2, "@counter": -3, "@time": -4}
+_TOR = 2
+F_MEMO, F_COMPOSITE = 0, 1
+#: beyond this many controllers of one type the interpreter resolves memos per asked row
+#: (``engine.runner.WHOLE_BATCH``); the tables assume every memo fill covers everyone
+_WHOLE_BATCH = 2048
+
+
+class ControllerTables:
+    """The compiled roots of one controller runner as flat arrays (see the module doc).
+
+    ``root_ok[r]``: root ``r`` runs on the tables; ``labels[r]``: its column of each label (the
+    first with that label, as a parent reads it).
+    """
+
+    def __init__(self, runner: Runner) -> None:
+        roots = runner.roots
+        nr = len(roots)
+        self.built_from: list[tuple[Node, list[Model | None]]] = [(n, n.models) for n in roots]
+        self.root_ok = np.zeros(nr, dtype=bool)
+        self.ri = np.zeros((max(nr, 1), 4), dtype=np.int64)
+        si: list[tuple[int, int]] = []
+        fi: list[tuple[int, int, int, int, int]] = []
+        fd: list[int] = []
+        trees: list[TreeModel] = []
+        #: per root, its memoised features in V-row order
+        self.memo: list[list[_Feature]] = []
+        self.labels: list[dict[str, int]] = []
+        for r, node in enumerate(roots):
+            plan = _plan(runner, node, len(fd))
+            self.ri[r] = (len(si), len(fi), 0, node.stream)
+            self.labels.append({})
+            self.memo.append([])
+            if plan is None:
+                continue
+            states, feats, deps, memo = plan
+            for kind, model in states:
+                si.append((kind, -1 if model is None else len(trees)))
+                if model is not None:
+                    trees.append(model)
+            fi.extend(feats)
+            fd.extend(deps)
+            self.ri[r, 2] = len(feats)
+            self.root_ok[r] = True
+            self.memo[r] = memo
+            for j, f in enumerate(node.features):
+                self.labels[r].setdefault(f.label, j)
+        self.si = np.array(si, dtype=np.int64).reshape(-1, 2)
+        self.fi = np.array(fi, dtype=np.int64).reshape(-1, 5)
+        self.fd = np.array([*fd, 0], dtype=np.int64)
+        self.pool = tables.pack_trees(trees)
+        n = runner.ctx.n
+        width = int(self.ri[:, 2].max()) if nr else 0
+        self.X = np.zeros((n, max(width, 1)))
+        self.mv = np.empty(3 * max(n, 1), dtype=np.int64)
+        self._v0 = np.zeros((1, n))
+
+    def current(self, runner: Runner) -> bool:
+        """Whether these tables were built from the runner's current roots and models."""
+        roots = runner.roots
+        b = self.built_from
+        return len(b) == len(roots) and all(
+            x is node and m is node.models for (x, m), node in zip(b, roots)
+        )
+
+
+def _plan(runner: Runner, node: Node, d0: int) -> Any:
+    """Root ``node``'s rows (states, features, composite dependencies, memoised features), or
+    None when it runs through the interpreter."""
+    if not runner._fused_draws or not runner.cache_features:
+        return None
+    states: list[tuple[int, TreeModel | None]] = []
+    for i, st in enumerate(node.states):
+        model = node.models[i]
+        if model is not None:
+            if type(model) is not TreeModel or model.n_features != len(node.features):
+                return None
+            if np.any(np.asarray(model.kinds) == _TOR):
+                return None
+        if st.kind == _CHILD:
+            return None
+        if st.kind == _ATOMIC:
+            b = st.behavior
+            assert b is not None
+            if b.steps or tables._has_exit(b):
+                return None
+        states.append((st.kind, model if isinstance(model, TreeModel) else None))
+    feats: list[tuple[int, int, int, int, int]] = []
+    deps: list[int] = []
+    memo: list[_Feature] = []
+    cols: dict[str, int] = {}  # label -> its latest column so far (the interpreter's cols)
+    for j, f in enumerate(node.features):
+        if f.builtin:
+            if f.builtin not in _BUILTIN_OPS:
+                return None
+            feats.append((_BUILTIN_OPS[f.builtin], 0, 0, 0, 0))
+        else:
+            fdef = f.fdef
+            assert fdef is not None
+            if fdef.fn is cc._composite_feature:
+                labels, agg = cc._composite_args(f.spec)
+                if not labels or agg not in cc._AGG_CODE or any(lb not in cols for lb in labels):
+                    return None  # (the interpreter raises the error)
+                feats.append((F_COMPOSITE, 0, cc._AGG_CODE[agg], d0 + len(deps), len(labels)))
+                deps.extend(cols[lb] for lb in labels)
+            elif fdef.columns is None and (not fdef.passthrough or fdef.fn is cc._group_feature):
+                feats.append((F_MEMO, len(memo), 0, 0, 0))
+                memo.append(f)
+            else:
+                return None
+        cols[f.label] = j
+    return states, feats, deps, memo
+
+
+def usable(runner: Runner) -> bool:
+    """Whether the runner's tick may run on the tables: draws the compiled transition can make,
+    nobody under manual control (training holds a controller), memos that cover everyone."""
+    return (
+        runner._fused_draws
+        and runner.cache_features
+        and runner.ctx.n <= _WHOLE_BATCH
+        and not runner.manual.any()
+    )
+
+
+def _fill(runner: Runner, t: ControllerTables, r: int) -> np.ndarray:
+    """Root ``r``'s memoised features, filled where they are not yet this tick (for every
+    controller, as the interpreter's first use fills them), stacked (k, n)."""
+    memo = t.memo[r]
+    if not memo:
+        return t._v0
+    memos = runner._feature_memos
+    now = runner.ctx.tick
+    ev = everyone(runner.ctx.n)
+    for f in memo:
+        if memos[f.slot].tick != now:
+            runner._memo_feature(f, ev, {})
+    return np.stack([memos[f.slot].vals for f in memo])
+
+
+def _pass(runner: Runner, t: ControllerTables, r: int, step: bool, V: np.ndarray) -> int:
+    top = runner._top
+    p = t.pool
+    return int(
+        _K.root_pass(
+            step,
+            r,
+            t.ri,
+            t.si,
+            t.fi,
+            t.fd,
+            V,
+            p.ti,
+            p.tf,
+            p.th,
+            runner.root_of,
+            top.state,
+            top.entered,
+            top.done,
+            top.failed,
+            runner.done,
+            runner.failed,
+            runner.ctx.counter,
+            runner.ctx.uid,
+            runner.ctx.tick,
+            runner._tkey,
+            t.X,
+            t.mv,
+        )
+    )
+
+
+def tick(runner: Runner, t: ControllerTables) -> None:
+    """One tick of every controller of ``runner`` (what ``runner.step()`` does; see the
+    module doc). The caller checked :func:`usable` and that ``t`` is current."""
+    ctx = runner.ctx
+    runner._tkey = np.uint64(rng.tick_key(ctx.seed, ctx.tick))
+    for r, sub in groups_at(runner.root_of, everyone(ctx.n)):
+        if r < 0:
+            continue
+        node = runner.roots[r]
+        if not t.root_ok[r]:
+            runner._step_node(node, sub)
+            continue
+        base = t.ri[r, 0]
+        if not (t.si[base + node.state[sub], 1] >= 0).any():
+            continue  # nobody in a state with a model: no features, no transition
+        nm = _pass(runner, t, r, True, _fill(runner, t, r))
+        if nm:
+            _hooks(runner, node, t, base, t.mv[: 3 * nm].reshape(-1, 3).copy())
+
+
+def _hooks(runner: Runner, node: Node, t: ControllerTables, base: int, mv: np.ndarray) -> None:
+    """The start hooks of the moves ``mv`` (controller, old state, drawn state), in the
+    interpreter's order: by old state (its state groups), drawn state (``_enter``'s groups),
+    then row."""
+    ctx = runner.ctx
+    mv = mv[np.lexsort((mv[:, 0], mv[:, 2], mv[:, 1]))]
+    keys = mv[:, 1:]
+    cut = np.flatnonzero((keys[1:] != keys[:-1]).any(axis=1)) + 1
+    for seg in np.split(np.arange(len(mv)), cut):
+        c = int(mv[seg[0], 2])
+        if t.si[base + c, 0] in (_DONE, _FAILED):
+            c = 0  # the HFA returned to Start: its start hook
+        st = node.states[c]
+        if st.kind != _ATOMIC:
+            continue
+        b = st.behavior
+        assert b is not None
+        if type(b).start is AtomicBehavior.start:
+            continue
+        sub = mv[seg, 0].copy()
+        b.start(ctx, sub, runner._targets(st.targets, sub), st.args)
+
+
+def column(runner: Runner, t: ControllerTables, r: int, col: int, rows: np.ndarray) -> np.ndarray:
+    """Column ``col`` of root ``r``'s finite feature matrix for controllers ``rows`` (which run
+    it), as ``runner.features(node, rows)[:, col]`` gives it: the root's memo slots filled
+    first where they are not yet this tick."""
+    _pass(runner, t, r, False, _fill(runner, t, r))
+    return t.X[rows, col]
+
+
+def root_groups(runner: Runner, rows: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """(root, positions in ``rows``) of the controllers ``rows`` (the interpreter's order)."""
+    return groups(runner.root_of[rows], np.arange(len(rows)))
