@@ -63,13 +63,22 @@ def measure(map_name: str, teams: int, behavior: str, warmup: int, steps: int) -
 
 
 def parts(
-    map_name: str, teams: int, behavior: str, warmup: int, steps: int, cpu: bool = False
+    map_name: str,
+    teams: int,
+    behavior: str,
+    warmup: int,
+    steps: int,
+    cpu: bool = False,
+    controller_tables: bool | None = None,
 ) -> None:
     """Where one configuration's tick goes: the world (sense, step) and the decision layer
     (robots, controllers, learned archers), each as a multiple of the bare pymunk step
-    (``cpu``: this thread's CPU time, which a loaded machine disturbs less than wall time)."""
+    (``cpu``: this thread's CPU time, which a loaded machine disturbs less than wall time;
+    ``controller_tables``: the controllers' tick path, see ``HierarchyRuntime.use_tables``)."""
     lib = load_library()
     batch = build(map_name=map_name, teams=teams, behavior=behavior, seed=1, library=lib)
+    if batch.hierarchy is not None:
+        batch.hierarchy.use_tables = controller_tables
     world = batch.world
     for _ in range(warmup):
         batch.step()
@@ -114,9 +123,10 @@ def parts(
         bare.append(clock() - t0)
     b = statistics.median(bare)
     what = "cpu" if cpu else "wall"
+    path = {None: "", True: ", controllers on tables", False: ", controllers interpreted"}
     print(
         f"parts of {map_name} / {teams} {behavior} ({what}: median us, x bare pymunk "
-        f"{b * 1e6:.0f} us):"
+        f"{b * 1e6:.0f} us{path[controller_tables]}):"
     )
     decision = 0.0
     for k, v in series.items():
@@ -131,7 +141,19 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument(
+        "--parts-only",
+        action="store_true",
+        help="only the part-by-part breakdown (CPU time), with the controllers interpreted "
+        "and on tables, --repeat times each, alternating",
+    )
+    ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
+    if args.parts_only:
+        for _ in range(args.repeat):
+            for use in (False, True):
+                parts("large", 4, "hierarchy", args.warmup, args.steps, True, use)
+        return
     rates: dict[tuple[str, int, str], float] = {}
     cpu_rates: dict[tuple[str, int, str], float] = {}
     print(f"{'map':<6} {'teams':>5} {'behavior':<10} {'tick ms':>8} {'pymunk ms':>9} "

@@ -84,8 +84,8 @@ class ControllerTables:
         fi: list[tuple[int, int, int, int, int]] = []
         fd: list[int] = []
         trees: list[TreeModel] = []
-        #: per root, its memoised features in V-row order
-        self.memo: list[list[_Feature]] = []
+        #: per root, its memoised features (in column order) and how each is filled
+        self.memo: list[list[tuple[_Feature, Any]]] = []
         self.labels: list[dict[str, int]] = []
         for r, node in enumerate(roots):
             plan = _plan(runner, node, len(fd))
@@ -95,6 +95,7 @@ class ControllerTables:
             if plan is None:
                 continue
             states, feats, deps, memo = plan
+            feats = [(op, memo[a].slot if op == F_MEMO else a, *rest) for op, a, *rest in feats]
             for kind, model in states:
                 si.append((kind, -1 if model is None else len(trees)))
                 if model is not None:
@@ -103,9 +104,11 @@ class ControllerTables:
             fd.extend(deps)
             self.ri[r, 2] = len(feats)
             self.root_ok[r] = True
-            self.memo[r] = memo
+            self.memo[r] = [(f, _how(runner, f)) for f in memo]
             for j, f in enumerate(node.features):
                 self.labels[r].setdefault(f.label, j)
+        self._members = runner.ctx._rows
+        self._views(runner)
         self.si = np.array(si, dtype=np.int64).reshape(-1, 2)
         self.fi = np.array(fi, dtype=np.int64).reshape(-1, 5)
         self.fd = np.array([*fd, 0], dtype=np.int64)
@@ -114,14 +117,31 @@ class ControllerTables:
         width = int(self.ri[:, 2].max()) if nr else 0
         self.X = np.zeros((n, max(width, 1)))
         self.mv = np.empty(3 * max(n, 1), dtype=np.int64)
-        self._v0 = np.zeros((1, n))
+
+    def _views(self, runner: Runner) -> None:
+        """One (slots, n) array ``V`` holding the per-tick memo of every feature slot the
+        roots read: each memo's values become a row of it (its current values kept), so the
+        kernel reads every memoised column from one argument. The engine only ever writes a
+        memo's values in place, so the memo and the row stay one array."""
+        memos = runner._feature_memos
+        n = runner.ctx.n
+        self.V = np.zeros((max(len(memos), 1), n))
+        for slot, m in enumerate(memos):
+            self.V[slot] = m.vals
+            m.vals = self.V[slot]
 
     def current(self, runner: Runner) -> bool:
-        """Whether these tables were built from the runner's current roots and models."""
+        """Whether these tables were built from the runner's current roots, models, memo
+        slots and group membership."""
         roots = runner.roots
         b = self.built_from
-        return len(b) == len(roots) and all(
-            x is node and m is node.models for (x, m), node in zip(b, roots)
+        memos = runner._feature_memos
+        return (
+            len(b) == len(roots)
+            and all(x is node and m is node.models for (x, m), node in zip(b, roots))
+            and self._members is runner.ctx._rows
+            and len(memos) <= len(self.V)
+            and (not memos or memos[-1].vals.base is self.V)
         )
 
 
@@ -184,22 +204,62 @@ def usable(runner: Runner) -> bool:
     )
 
 
-def _fill(runner: Runner, t: ControllerTables, r: int) -> np.ndarray:
+def _how(runner: Runner, f: _Feature) -> Any:
+    """How the tables fill memoised feature ``f``: ``(members' runner, sub-feature or
+    flag name, member rows, their controller, aggregator code)`` for a group feature over
+    agent rows of a runner whose memo covers everyone (a registry feature without columns, or
+    ``@done`` / ``@failed``), else None (the interpreter's ``_memo_feature``)."""
+    from controller_host.hierarchy_runtime import AgentRunnerSource
+
+    if f.fdef is None or f.fdef.fn is not cc._group_feature:
+        return None
+    g, agg, sub = cc._group_args(f.spec)
+    ctx = runner.ctx
+    if not 0 <= g < len(ctx.sources) or type(ctx.sources[g]) is not AgentRunnerSource:
+        return None
+    src = ctx.sources[g].runner  # type: ignore[attr-defined]
+    if src.ctx.n > _WHOLE_BATCH or agg not in cc._AGG_CODE:
+        return None
+    if sub.name in ("@done", "@failed"):
+        what: Any = sub.name
+    elif sub.name.startswith("@") or sub.name not in src.registry.feature_names():
+        return None
+    elif src.registry.get_feature(sub.name).columns is not None:
+        return None
+    else:
+        what = sub
+    rows, seg = ctx._member_rows(everyone(ctx.n), g)
+    return src, what, rows, seg, cc._AGG_CODE[agg]
+
+
+def _fill(runner: Runner, t: ControllerTables, r: int) -> None:
     """Root ``r``'s memoised features, filled where they are not yet this tick (for every
-    controller, as the interpreter's first use fills them), stacked (k, n)."""
-    memo = t.memo[r]
-    if not memo:
-        return t._v0
+    controller, as the interpreter's first use fills them). A group feature over agents: the
+    members' values from their runner (its own per-tick memo, or its flags) and the aggregate
+    straight into the memo, as ``_memo_feature`` / ``Group`` / ``AgentRunnerSource`` compute
+    them."""
     memos = runner._feature_memos
     now = runner.ctx.tick
-    ev = everyone(runner.ctx.n)
-    for f in memo:
-        if memos[f.slot].tick != now:
-            runner._memo_feature(f, ev, {})
-    return np.stack([memos[f.slot].vals for f in memo])
+    for f, how in t.memo[r]:
+        m = memos[f.slot]
+        if m.tick == now:
+            continue
+        if how is None:
+            runner._memo_feature(f, everyone(runner.ctx.n), {})
+            continue
+        src, what, rows, seg, code = how
+        m.tick = now
+        m.every = True
+        if what == "@done":
+            vals = src.done[rows].astype(np.float64)
+        elif what == "@failed":
+            vals = src.failed[rows].astype(np.float64)
+        else:
+            vals = src.feature_values(what, everyone(src.ctx.n), memo=True)[rows]
+        cc._K.aggregate(vals, seg, code, m.vals)
 
 
-def _pass(runner: Runner, t: ControllerTables, r: int, step: bool, V: np.ndarray) -> int:
+def _pass(runner: Runner, t: ControllerTables, r: int, step: bool) -> int:
     top = runner._top
     p = t.pool
     return int(
@@ -210,7 +270,7 @@ def _pass(runner: Runner, t: ControllerTables, r: int, step: bool, V: np.ndarray
             t.si,
             t.fi,
             t.fd,
-            V,
+            t.V,
             p.ti,
             p.tf,
             p.th,
@@ -246,7 +306,8 @@ def tick(runner: Runner, t: ControllerTables) -> None:
         base = t.ri[r, 0]
         if not (t.si[base + node.state[sub], 1] >= 0).any():
             continue  # nobody in a state with a model: no features, no transition
-        nm = _pass(runner, t, r, True, _fill(runner, t, r))
+        _fill(runner, t, r)
+        nm = _pass(runner, t, r, True)
         if nm:
             _hooks(runner, node, t, base, t.mv[: 3 * nm].reshape(-1, 3).copy())
 
@@ -278,7 +339,8 @@ def column(runner: Runner, t: ControllerTables, r: int, col: int, rows: np.ndarr
     """Column ``col`` of root ``r``'s finite feature matrix for controllers ``rows`` (which run
     it), as ``runner.features(node, rows)[:, col]`` gives it: the root's memo slots filled
     first where they are not yet this tick."""
-    _pass(runner, t, r, False, _fill(runner, t, r))
+    _fill(runner, t, r)
+    _pass(runner, t, r, False)
     return t.X[rows, col]
 
 
