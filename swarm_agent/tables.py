@@ -96,6 +96,8 @@ class Rows:
     features: dict[Callable[..., Any], tuple[int, tuple[str, float] | None, Any]] = field(
         default_factory=dict
     )
+    #: step function -> how a behavior's second scalar argument is read (``Tables.st_arg2``)
+    args2: dict[Callable[..., Any], tuple[str, float]] = field(default_factory=dict)
 
     def behavior(
         self,
@@ -103,9 +105,14 @@ class Rows:
         op: int,
         arg: tuple[str, float] | None = None,
         targets: int = 1,
+        *,
+        arg2: tuple[str, float] | None = None,
     ) -> None:
-        """Register the row op of the behavior whose step function is ``fn``."""
+        """Register the row op of the behavior whose step function is ``fn`` (``arg2``: a
+        second scalar argument, read into ``Tables.st_arg2``)."""
         self.behaviors[fn] = (op, arg, targets)
+        if arg2 is not None:
+            self.args2[fn] = arg2
 
     def hook(self, fn: Callable[..., Any], op: int) -> None:
         """Register the row op of a start function."""
@@ -182,6 +189,7 @@ class Tables:
         st_hook: list[int] = []
         st_t: list[tuple[int, int]] = []
         st_arg: list[float] = []
+        st_arg2: list[float] = []
         st_model: list[int] = []
         st_root: list[int] = []
         #: per global state: the interpreter's state object (registry steps)
@@ -201,7 +209,8 @@ class Tables:
                 continue
             states, feats, fslots, models = plan
             self.root_ok[r] = True
-            for st, (kind, bop, hook, t, arg, model) in zip(node.states, states):
+            for st, (kind, bop, hook, t, arg, model, arg2) in zip(node.states, states):
+                st_arg2.append(arg2)
                 st_kind.append(kind)
                 st_bop.append(bop)
                 st_hook.append(hook)
@@ -222,6 +231,7 @@ class Tables:
         self.st_hook = np.array(st_hook, dtype=np.int64)
         self.st_t = np.array(st_t, dtype=np.int64).reshape(-1, 2)
         self.st_arg = np.array(st_arg, dtype=np.float64)
+        self.st_arg2 = np.array(st_arg2, dtype=np.float64)
         self.st_model = np.array(st_model, dtype=np.int64)
         self.st_root = np.array(st_root, dtype=np.int64)
         self.f_op = np.array(f_op, dtype=np.int64)
@@ -326,7 +336,7 @@ class Tables:
             if st.kind == _CHILD:
                 return None
             if st.kind != _ATOMIC:
-                states.append((st.kind, NO_STEP, -1, (-1, -1), 0.0, mi))
+                states.append((st.kind, NO_STEP, -1, (-1, -1), 0.0, mi, 0.0))
                 continue
             b = st.behavior
             assert b is not None
@@ -342,19 +352,21 @@ class Tables:
             fn = _step_fn(b)
             got = rows.behaviors.get(fn) if fn is not None else None
             if not b.steps:
-                states.append((_ATOMIC, NO_STEP, hook, (-1, -1), 0.0, mi))
+                states.append((_ATOMIC, NO_STEP, hook, (-1, -1), 0.0, mi, 0.0))
                 continue
             if got is None:
-                states.append((_ATOMIC, PY_STEP, hook, (-1, -1), 0.0, mi))
+                states.append((_ATOMIC, PY_STEP, hook, (-1, -1), 0.0, mi, 0.0))
                 continue
             op, arg, _ = got
             names = [k for k, _, _ in st.targets]
             order = {k: s for k, _, s in st.targets}
             tslots = [order[p] for p in b.params] + [-1, -1]
             a = 0.0 if arg is None else _scalar(st.args.get(arg[0], arg[1]))
-            if a is None or len(names) > 2:
+            arg2 = rows.args2.get(fn)  # type: ignore[arg-type]
+            a2 = 0.0 if arg2 is None else _scalar(st.args.get(arg2[0], arg2[1]))
+            if a is None or a2 is None or len(names) > 2:
                 return None
-            states.append((_ATOMIC, op, hook, (tslots[0], tslots[1]), a, mi))
+            states.append((_ATOMIC, op, hook, (tslots[0], tslots[1]), a, mi, a2))
         return states, feats, tuple(fslots), models
 
 

@@ -232,3 +232,41 @@ def test_learned_mining_batch_matches_the_interpreter(map_name: str, teams: int)
         for x, y in zip(ra, rb):
             _same(x.runner, y.runner, x.ctx, y.ctx, t)
     assert all(y.runner._tables.root_ok.any() for y in rb)
+
+
+def test_wander_at_the_walls_matches_the_interpreter() -> None:
+    """Wander as a row op: due draws, the wall rule, and the per-state heading rewrite (every
+    agent of a state whose one agent turned at a wall gets its heading rewritten; the agents
+    of another state keep theirs) as the registry's function does it."""
+    roam = HFA(
+        name="Roam",
+        states=(
+            StateSpec("start"),
+            StateSpec("slow", "Wander", args=(("period", 7), ("margin", 40.0))),
+            StateSpec("fast", "Wander", args=(("period", 2.5),)),
+        ),
+        features=(FeatureSpec("t", "@time", CONT),),
+        models=(_tree1(3, 3, 1.0), _tree1(3, 4, 4.0), _tree1(3, 5, 3.0)),
+    )
+    (a, ca), (b, cb) = _pair(MINING, [roam])
+    for c in (ca, cb):  # a third of the agents at a wall (x or y), heading anywhere
+        c.frame.pos[:20, 0] = np.linspace(0.5, 30.0, 20)
+        c.frame.pos[20:30, 1] = np.linspace(270.0, 299.5, 10)
+    for r in (a, b):
+        r.command(np.arange(45), "Roam")
+        r.command(np.arange(45, 60), "Wander", {})
+    rewrites = 0
+    for t in range(40):
+        for c in (ca, cb):
+            c.tick = 5 + t
+        before = cb.wander_heading.copy()
+        a.step()
+        b.step()
+        _same(a, b, ca, cb, t)
+        due = cb.wander_next == cb.tick + 1  # (no draw this tick: a rewrite or nothing)
+        rewrites += int(((cb.wander_heading != before) & ~np.isnan(before) & ~due).sum())
+        for c in (ca, cb):  # the agents move, as the world would move them
+            c.frame.pos[:] = np.clip(c.frame.pos + c.act.vel, 0.0, 300.0)
+    assert b._tables is not None and b._tables.root_ok.all()
+    assert (b._tables.st_bop[b._tables.st_bop >= 0] == mk.B_WANDER).all()
+    assert rewrites > 0

@@ -9,9 +9,12 @@ import math
 import numpy as np
 
 from swarm_agent.accel import kernel
+from swarm_agent.rng_kernels import _mix
 
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
+_S11 = np.uint64(11)  # rng.uniform's draw: the top 53 bits of splitmix64, as a float
+_INV53 = 1.0 / 9007199254740992.0
 _FMAX = np.finfo(np.float64).max
 _ARCHER = 5  # ObjType.ARCHER (tests/swarm_agent/test_engine_kernels.py checks it)
 
@@ -348,7 +351,8 @@ def wander_walls(c, s, pos, idx, walls, margin, width, height, speed, vel):
     B_MOVE_AWAY,
     B_INCREMENT,
     B_RESET,
-) = range(13)
+    B_WANDER,
+) = range(14)
 (
     F_DISTANCE,
     F_VISIBLE,
@@ -410,13 +414,30 @@ def step_rows(
     face_rows,
     face_v,
     face_ok,
+    st_arg2,
+    wander,
+    uid,
+    wander_key,
+    w_rows,
+    w_u,
 ):
     """One tick of the row behaviors of every agent on the tables (global state
     ``root_base[root_of[r]] + state[r]`` of a root with ``root_ok``): each does what its
     registered function does for it (GoTo, Follow, Attack, ...). Targets are stacked in rows
     ``remap[slot]`` (``tp[remap[slot], r]``...). The agents that face along a vector are
     written to ``face_rows`` / ``face_v`` / ``face_ok``; the caller turns the vectors into
-    angles with numpy. Returns how many."""
+    angles with numpy.
+
+    ``Wander`` (period ``st_arg``, margin ``st_arg2``): ``wander`` = (tick, walls, width,
+    height, heading (n,), next (n,)) and ``wander_key`` the draw base of its stream this tick;
+    as ``behaviors.wander`` does for the agents of one state (the registry steps a state's
+    agents together): the due agents draw a new heading, every agent moves along it, turned
+    back at the walls, and where any agent of the state turned, every agent of that state gets
+    its heading rewritten from its (turned) vector: those rows and vectors go to ``w_rows`` /
+    ``w_u`` for the caller's ``_angle``. Returns (how many face, how many rewrite)."""
+    tick, walls, width, height, heading, wnext = wander
+    wflip = np.zeros(len(bop), np.bool_)
+    nwander = 0
     nf = 0
     for r in range(len(root_of)):
         q = root_of[r]
@@ -533,13 +554,50 @@ def step_rows(
                 counter[r] += 1.0
             else:
                 counter[r] = 0.0
+        elif op == B_WANDER:
+            if tick >= wnext[r] or heading[r] != heading[r]:  # wander_due
+                u = float(_mix(uid[r] ^ wander_key) >> _S11) * _INV53
+                heading[r] = u * _TWO_PI - math.pi
+                wnext[r] = tick + max(1, int(a))
+            hd = heading[r]
+            x, flip = _wall_turn(np.cos(hd), px, walls, st_arg2[g], width)
+            y, flip_y = _wall_turn(np.sin(hd), py, walls, st_arg2[g], height)
+            if flip or flip_y:
+                wflip[g] = True
+            w_u[r, 0] = x
+            w_u[r, 1] = y
+            nwander += 1
         if facing:
             face_rows[nf] = r
             face_v[nf, 0] = x
             face_v[nf, 1] = y
             face_ok[nf] = ok
             nf += 1
-    return nf
+    nw = 0
+    for r in range(len(root_of) if nwander else 0):  # wander_walls' velocities, then rewrites
+        q = root_of[r]
+        if q < 0 or not root_ok[q]:
+            continue
+        g = root_base[q] + state[r]
+        if bop[g] != B_WANDER:
+            continue
+        vel[r, 0] = w_u[r, 0] * speed[r]
+        vel[r, 1] = w_u[r, 1] * speed[r]
+        if wflip[g]:
+            w_rows[nw] = r
+            w_u[nw, 0] = w_u[r, 0]
+            w_u[nw, 1] = w_u[r, 1]
+            nw += 1
+    return nf, nw
+
+
+@kernel
+def _wall_turn(x, p, walls, margin, size):
+    """One component of ``wander_walls``' rule: negated where the agent is within ``margin``
+    of a wall (at 0 or ``size``) and heading into it; (component, whether negated)."""
+    if walls and ((p < margin and x < 0) or (p > size - margin and x > 0)):
+        return -x, True
+    return x, False
 
 
 @kernel

@@ -6,10 +6,13 @@ registered function does for a batch (tests/swarm_agent/test_tables.py runs both
 the results bit for bit). The ops are keyed by the registered functions themselves, so a layered
 registry that replaces one of these names runs its own function through the interpreter.
 
-Not here, so run by the registry (the open path): ``Wander`` (its headings are numpy's ``cos`` /
-``sin`` / ``arctan2``), ``Face``, ``FaceAway``, the circle behaviors, and features whose values
-are angles or need a percept lookup (``BearingTo``, ``TargetDisabled``, ...); a root using one
-of these features runs through the interpreter entirely.
+``Wander`` runs in the row kernel too (``cos`` / ``sin`` are the C library's in numpy and numba
+alike; its per-state heading rewrite at walls goes through ``_angle``, as the registry's does).
+
+Not here, so run by the registry (the open path): ``Face``, ``FaceAway``, the circle behaviors,
+and features whose values are angles or need a percept lookup (``BearingTo``,
+``TargetDisabled``, ...); a root using one of these features runs through the interpreter
+entirely.
 """
 
 from __future__ import annotations
@@ -20,10 +23,11 @@ import numpy as np
 
 from swarm_agent import accel, tables
 from swarm_agent.domains.mining import kernels as mk
-from swarm_agent.domains.mining.common import MINING, NO_TARGET_DISTANCE, _angle
+from swarm_agent.domains.mining.common import MINING, NO_TARGET_DISTANCE, WANDER_STREAM, _angle
 from swarm_agent.domains.mining.features import _MINED_ORE
 from swarm_agent.domains.robot_context import RobotContext
 from swarm_agent.registry import FunctionBehavior
+from swarm_agent.rng import draw_base
 from swarm_agent.targets import TargetRef
 
 __all__ = ["ROWS"]
@@ -44,7 +48,12 @@ def _step(
     face_rows = np.empty(k, dtype=np.int64)
     face_v = np.empty((k, 2))
     face_ok = np.empty(k, dtype=bool)
-    nf = _K.step_rows(
+    w_rows = np.empty(k, dtype=np.int64)
+    w_u = np.empty((k, 2))
+    w, h = ctx.world_size if ctx.world_size is not None else (0.0, 0.0)
+    wander = (ctx.tick, ctx.world_size is not None, w, h, ctx.wander_heading, ctx.wander_next)
+    wkey = np.uint64(draw_base(ctx.seed, ctx.tick, WANDER_STREAM))
+    nf, nw = _K.step_rows(
         *agents,
         t.st_bop,
         t.st_t,
@@ -66,7 +75,15 @@ def _step(
         face_rows,
         face_v,
         face_ok,
+        t.st_arg2,
+        wander,
+        ctx.uid,
+        wkey,
+        w_rows,
+        w_u,
     )
+    if nw:  # behaviors.wander's per-state heading rewrite where one of its agents turned
+        ctx.wander_heading[w_rows[:nw]] = _angle(w_u[:nw])
     if nf:  # common._face, for every facing agent at once (libm.arctan2)
         a.face[face_rows[:nf]] = np.where(face_ok[:nf], _angle(face_v[:nf]), np.nan)
 
@@ -121,13 +138,16 @@ def _hooks(ctx: RobotContext, agents: np.ndarray, ops: np.ndarray) -> None:
 ROWS = tables.register(tables.Rows("mining", _step, _features, _hooks))
 
 
-def _behavior(name: str, op: int, arg: str | None = None) -> None:
+def _behavior(name: str, op: int, arg: str | None = None, arg2: str | None = None) -> None:
     b = MINING.get_behavior(name)
     assert isinstance(b, FunctionBehavior)
-    spec = None
+    spec = spec2 = None
+    params = inspect.signature(b._step).parameters
     if arg is not None:
-        spec = (arg, float(inspect.signature(b._step).parameters[arg].default))
-    ROWS.behavior(b._step, op, spec)
+        spec = (arg, float(params[arg].default))
+    if arg2 is not None:
+        spec2 = (arg2, float(params[arg2].default))
+    ROWS.behavior(b._step, op, spec, arg2=spec2)
 
 
 def _feature(name: str, op: int, arg: str | None = None, implicit: str | None = None) -> None:
@@ -154,6 +174,7 @@ _behavior("KeepBetween", mk.B_KEEP_BETWEEN, "distance")
 _behavior("MoveAway", mk.B_MOVE_AWAY)
 _behavior("IncrementCounter", mk.B_INCREMENT)
 _behavior("ResetCounter", mk.B_RESET)
+_behavior("Wander", mk.B_WANDER, "period", "margin")
 _wander = MINING.get_behavior("Wander")
 assert isinstance(_wander, FunctionBehavior) and _wander._start is not None
 ROWS.hook(_wander._start, _H_WANDER)
