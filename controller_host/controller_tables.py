@@ -39,7 +39,7 @@ compares both tick by tick.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -107,7 +107,7 @@ class ControllerTables:
             self.memo[r] = [(f, _how(runner, f)) for f in memo]
             for j, f in enumerate(node.features):
                 self.labels[r].setdefault(f.label, j)
-        self._members = runner.ctx._rows
+        self._members = _cctx(runner)._rows
         self._views(runner)
         self.si = np.array(si, dtype=np.int64).reshape(-1, 2)
         self.fi = np.array(fi, dtype=np.int64).reshape(-1, 5)
@@ -139,10 +139,15 @@ class ControllerTables:
         return (
             len(b) == len(roots)
             and all(x is node and m is node.models for (x, m), node in zip(b, roots))
-            and self._members is runner.ctx._rows
+            and self._members is _cctx(runner)._rows
             and len(memos) <= len(self.V)
             and (not memos or memos[-1].vals.base is self.V)
         )
+
+
+def _cctx(runner: Runner) -> cc.ControllerContext:
+    """The controller runner's context (its type, for the checker)."""
+    return cast(cc.ControllerContext, runner.ctx)
 
 
 def _plan(runner: Runner, node: Node, d0: int) -> Any:
@@ -214,7 +219,7 @@ def _how(runner: Runner, f: _Feature) -> Any:
     if f.fdef is None or f.fdef.fn is not cc._group_feature:
         return None
     g, agg, sub = cc._group_args(f.spec)
-    ctx = runner.ctx
+    ctx = _cctx(runner)
     if not 0 <= g < len(ctx.sources) or type(ctx.sources[g]) is not AgentRunnerSource:
         return None
     src = ctx.sources[g].runner  # type: ignore[attr-defined]
