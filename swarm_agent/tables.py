@@ -251,41 +251,11 @@ class Tables:
         for g, st in enumerate(self.state_obj):
             for _, t, slot in st.targets if self.st_bop[g] >= 0 else ():
                 self.slot_ref[slot] = t
-        self._pool(trees)
-
-    def _pool(self, trees: list[TreeModel]) -> None:
-        """One store of every tree's arrays, with per-tree offsets."""
-        m = len(trees)
-        self.t_kbase = np.zeros(m, dtype=np.int64)
-        self.t_nbase = np.zeros(m, dtype=np.int64)
-        self.t_cbase = np.zeros(m, dtype=np.int64)
-        self.t_k = np.zeros(m, dtype=np.int64)
-        kinds, feature, thr, thr2, left, right, cdf = [], [], [], [], [], [], []
-        kb = nb = cb = 0
-        for i, t in enumerate(trees):
-            self.t_kbase[i], self.t_nbase[i], self.t_cbase[i] = kb, nb, cb
-            self.t_k[i] = t.cdf.shape[1]
-            kinds.append(np.asarray(t.kinds, dtype=np.int64))
-            feature.append(np.asarray(t.feature, dtype=np.int64))
-            thr.append(np.asarray(t.threshold, dtype=np.float64))
-            thr2.append(np.asarray(t.threshold2, dtype=np.float64))
-            left.append(np.asarray(t.left, dtype=np.int64))
-            right.append(np.asarray(t.right, dtype=np.int64))
-            cdf.append(np.ascontiguousarray(t.cdf, dtype=np.float64).reshape(-1))
-            kb += len(t.kinds)
-            nb += len(t.feature)
-            cb += t.cdf.size
-
-        def cat(parts: list[np.ndarray], dtype: Any) -> np.ndarray:
-            return np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype=dtype)
-
-        self.t_kinds = cat(kinds, np.int64)
-        self.t_feature = cat(feature, np.int64)
-        self.t_thr = cat(thr, np.float64)
-        self.t_thr2 = cat(thr2, np.float64)
-        self.t_left = cat(left, np.int64)
-        self.t_right = cat(right, np.int64)
-        self.t_cdf = cat(cdf, np.float64)
+        #: the transition kernel's tables packed (per root: first feature row, feature count,
+        #: first global state, stream; per state: model, kind, start hook; the trees)
+        self.rt = np.stack([self.f_base, self.f_count, self.root_base, self.root_stream], 1)
+        self.stt = np.stack([self.st_model, self.st_kind, self.st_hook], 1).reshape(-1, 3)
+        self.pool = pack_trees(trees)
 
     def _plan(self, runner: Runner, node: Node, tree0: int) -> Any:
         """Node ``node``'s rows, or None when it must run through the interpreter."""
@@ -456,26 +426,13 @@ def tick(runner: Runner, tables: Tables) -> None:
     nh = _TK.transitions(
         tables.root_ok,
         X,
-        tables.f_base,
-        tables.f_count,
+        tables.rt,
+        tables.stt,
         tables.f_op,
-        tables.st_model,
-        tables.st_kind,
-        tables.st_hook,
-        tables.root_base,
-        tables.root_stream,
         root_of,
-        tables.t_kinds,
-        tables.t_kbase,
-        tables.t_feature,
-        tables.t_thr,
-        tables.t_thr2,
-        tables.t_left,
-        tables.t_right,
-        tables.t_nbase,
-        tables.t_cdf,
-        tables.t_cbase,
-        tables.t_k,
+        tables.pool.ti,
+        tables.pool.tf,
+        tables.pool.th,
         ctx.uid,
         runner._tkey,
         ctx.tick,

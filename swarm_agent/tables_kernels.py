@@ -48,26 +48,13 @@ def plan(root_of, root_ok, root_base, state, st_bop, st_model, st_slots, root_fs
 def transitions(
     root_ok,
     X,
-    f_base,
-    f_count,
+    rt,
+    stt,
     f_op,
-    st_model,
-    st_kind,
-    st_hook,
-    root_base,
-    root_stream,
     root_of,
-    t_kinds,
-    t_kbase,
-    t_feature,
-    t_thr,
-    t_thr2,
-    t_left,
-    t_right,
-    t_nbase,
-    t_cdf,
-    t_cbase,
-    t_k,
+    ti,
+    tf,
+    th,
     uid,
     tick_key,
     tick,
@@ -82,25 +69,31 @@ def transitions(
 ):
     """Every transition of the tick for the agents on the tables whose state has a tree model
     (row ``a`` of X holds agent ``a``'s features), as :meth:`Runner._step_node` does them for
-    a top-level node without children.
+    a top-level node without children. The tables come packed: ``rt[r]`` = (first feature
+    row, feature count, first global state, stream) per root, ``stt[g]`` = (model, kind,
+    start hook) per global state, the trees as :func:`swarm_agent.tables.pack_trees` packs
+    them (numba charges per argument and call).
 
     Per agent: the built-in feature columns (``@done``, ``@failed``, ``@counter``, ``@time``;
     the domain's rows filled the others), ``finite_matrix`` on its row, the tree leaf, the
     counter-based draw (``uniform(uid, draw_base(seed, tick, stream + state))``), inverse-CDF
-    sampling, and if the agent moves: flags cleared, the new state and entry tick, ``@done`` /
-    ``@failed`` raised in the runner's flags (the HFA returns to Start), and the start hooks
-    to run (agent, global state) into ``hooks`` (2 per entry). Returns how many hooks."""
+    sampling (:func:`tree_next`), and if the agent moves: flags cleared, the new state and
+    entry tick, ``@done`` / ``@failed`` raised in the runner's flags (the HFA returns to
+    Start), and the start hooks to run (agent, global state) into ``hooks`` (2 per entry).
+    Returns how many hooks."""
     nh = 0
     for a in range(len(root_of)):
         r = root_of[a]
         if r < 0 or not root_ok[r]:
             continue
-        g = root_base[r] + state[a]
-        if st_model[g] < 0:
+        base = rt[r, 2]
+        g = base + state[a]
+        m = stt[g, 0]
+        if m < 0:
             continue
         i = a
-        fb = f_base[r]
-        for j in range(f_count[r]):
+        fb = rt[r, 0]
+        for j in range(rt[r, 1]):
             op = f_op[fb + j]
             if op == B_DONE:
                 X[i, j] = 1.0 if done[a] else 0.0
@@ -117,47 +110,15 @@ def transitions(
                 X[i, j] = 1e6
             elif v == -np.inf:
                 X[i, j] = -1e6
-        m = st_model[g]
-        base = root_base[r]
         s = g - base
-        # the leaf (as tree_leaves; helpers taking arrays would cost more than the walk)
-        kb = t_kbase[m]
-        nb = t_nbase[m]
-        nd = 0
-        while t_feature[nb + nd] >= 0:
-            f = t_feature[nb + nd]
-            x = X[i, f]
-            t = t_thr[nb + nd]
-            kd = t_kinds[kb + f]
-            if kd == _CONT:
-                passed = x <= t
-            elif kd == _CAT:
-                passed = x == t
-            else:
-                t2 = t_thr2[nb + nd]
-                if t <= t2:
-                    passed = (x >= t) and (x < t2)
-                else:
-                    passed = (x >= t) or (x < t2)
-            nd = t_left[nb + nd] if passed else t_right[nb + nd]
-        leaf = nd
-        k = t_k[m]
-        cb = t_cbase[m] + leaf * k
-        key = _mix(tick_key ^ (np.uint64(root_stream[r] + s) & _MASK32))
-        u = float(_mix(uid[a] ^ key) >> _S11) * _INV53
-        target = u * t_cdf[cb + k - 1]
-        c = 0
-        for q in range(k):
-            if t_cdf[cb + q] <= target:
-                c += 1
-        c = min(c, k - 1)
+        c = tree_next(X, i, m, ti, tf, th, draw_key(tick_key, rt[r, 3] + s), uid[a])
         if c == s:
             continue
         done[a] = False
         failed[a] = False
         state[a] = c
         entered[a] = tick
-        kind = st_kind[base + c]
+        kind = stt[base + c, 1]
         if kind == _DONE or kind == _FAILED:
             if kind == _DONE:
                 top_done[a] = True
@@ -165,7 +126,7 @@ def transitions(
                 top_failed[a] = True
             state[a] = 0
             c = 0
-        if st_hook[base + c] >= 0:
+        if stt[base + c, 2] >= 0:
             hooks[nh] = a
             hooks[nh + 1] = base + c
             nh += 2
