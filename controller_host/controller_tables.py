@@ -79,34 +79,44 @@ class ControllerTables:
         nr = len(roots)
         self.built_from: list[tuple[Node, list[Model | None]]] = [(n, n.models) for n in roots]
         self.root_ok = np.zeros(nr, dtype=bool)
-        self.ri = np.zeros((max(nr, 1), 4), dtype=np.int64)
+        #: per root, its node's unit (-1: the interpreter runs it); a unit is a root or a child
+        #: HFA below one, with its own rows of ``ri`` / ``si`` / ``fi`` and its own memo list
+        self.root_unit = np.full(nr, -1, dtype=np.int64)
+        self.unit_of: dict[int, int] = {}  # id(node) -> unit
+        self.has_child: list[bool] = []
+        ri: list[tuple[int, int, int, int]] = []
         si: list[tuple[int, int]] = []
         fi: list[tuple[int, int, int, int, int]] = []
         fd: list[int] = []
         trees: list[TreeModel] = []
-        #: per root, its memoised features (in column order) and how each is filled
+        #: per unit, its memoised features (in column order) and how each is filled
         self.memo: list[list[tuple[_Feature, Any]]] = []
         self.labels: list[dict[str, int]] = []
-        for r, node in enumerate(roots):
-            plan = _plan(runner, node, len(fd))
-            self.ri[r] = (len(si), len(fi), 0, node.stream)
+        for r, root in enumerate(roots):
             self.labels.append({})
-            self.memo.append([])
-            if plan is None:
-                continue
-            states, feats, deps, memo = plan
-            feats = [(op, memo[a].slot if op == F_MEMO else a, *rest) for op, a, *rest in feats]
-            for kind, model in states:
-                si.append((kind, -1 if model is None else len(trees)))
-                if model is not None:
-                    trees.append(model)
-            fi.extend(feats)
-            fd.extend(deps)
-            self.ri[r, 2] = len(feats)
-            self.root_ok[r] = True
-            self.memo[r] = [(f, _how(runner, f)) for f in memo]
-            for j, f in enumerate(node.features):
-                self.labels[r].setdefault(f.label, j)
+            plans: list[tuple[Node, Any]] = []
+            for node in root.walk():
+                plan = _plan(runner, node, len(fd) + sum(len(p[2]) for _, p in plans))
+                if plan is None:
+                    break
+                plans.append((node, plan))
+            else:
+                self.root_ok[r] = True
+                self.root_unit[r] = len(ri)
+                for node, (states, feats, deps, memo) in plans:
+                    self.unit_of[id(node)] = len(ri)
+                    self.has_child.append(any(st.kind == _CHILD for st in node.states))
+                    ri.append((len(si), len(fi), len(feats), node.stream))
+                    for kind, model in states:
+                        si.append((kind, -1 if model is None else len(trees)))
+                        if model is not None:
+                            trees.append(model)
+                    fi.extend((op, memo[x].slot if op == F_MEMO else x, *y) for op, x, *y in feats)
+                    fd.extend(deps)
+                    self.memo.append([(f, _how(runner, f)) for f in memo])
+                for j, f in enumerate(root.features):
+                    self.labels[r].setdefault(f.label, j)
+        self.ri = np.array(ri, dtype=np.int64).reshape(-1, 4)
         self._members = _cctx(runner)._rows
         self._views(runner)
         self.si = np.array(si, dtype=np.int64).reshape(-1, 2)
@@ -114,7 +124,7 @@ class ControllerTables:
         self.fd = np.array([*fd, 0], dtype=np.int64)
         self.pool = tables.pack_trees(trees)
         n = runner.ctx.n
-        width = int(self.ri[:, 2].max()) if nr else 0
+        width = int(self.ri[:, 2].max()) if len(ri) else 0
         self.X = np.zeros((n, max(width, 1)))
         self.mv = np.empty(3 * max(n, 1), dtype=np.int64)
 
@@ -163,8 +173,6 @@ def _plan(runner: Runner, node: Node, d0: int) -> Any:
                 return None
             if np.any(np.asarray(model.kinds) == _TOR):
                 return None
-        if st.kind == _CHILD:
-            return None
         if st.kind == _ATOMIC:
             b = st.behavior
             assert b is not None
@@ -237,15 +245,15 @@ def _how(runner: Runner, f: _Feature) -> Any:
     return src, what, rows, seg, cc._AGG_CODE[agg]
 
 
-def _fill(runner: Runner, t: ControllerTables, r: int) -> None:
-    """Root ``r``'s memoised features, filled where they are not yet this tick (for every
+def _fill(runner: Runner, t: ControllerTables, u: int) -> None:
+    """Unit ``u``'s memoised features, filled where they are not yet this tick (for every
     controller, as the interpreter's first use fills them). A group feature over agents: the
     members' values from their runner (its own per-tick memo, or its flags) and the aggregate
     straight into the memo, as ``_memo_feature`` / ``Group`` / ``AgentRunnerSource`` compute
     them."""
     memos = runner._feature_memos
     now = runner.ctx.tick
-    for f, how in t.memo[r]:
+    for f, how in t.memo[u]:
         m = memos[f.slot]
         if m.tick == now:
             continue
@@ -264,13 +272,23 @@ def _fill(runner: Runner, t: ControllerTables, r: int) -> None:
         cc._K.aggregate(vals, seg, code, m.vals)
 
 
-def _pass(runner: Runner, t: ControllerTables, r: int, step: bool) -> int:
-    top = runner._top
+def _pass(
+    runner: Runner,
+    t: ControllerTables,
+    u: int,
+    node: Node,
+    sel: np.ndarray,
+    key: int,
+    step: bool,
+) -> int:
+    """The kernel on unit ``u`` (node ``node``) for the controllers with ``sel == key``."""
+    up = node.parent
     p = t.pool
     return int(
         _K.root_pass(
             step,
-            r,
+            u,
+            key,
             t.ri,
             t.si,
             t.fi,
@@ -279,13 +297,13 @@ def _pass(runner: Runner, t: ControllerTables, r: int, step: bool) -> int:
             p.ti,
             p.tf,
             p.th,
-            runner.root_of,
-            top.state,
-            top.entered,
-            top.done,
-            top.failed,
-            runner.done,
-            runner.failed,
+            sel,
+            node.state,
+            node.entered,
+            node.done,
+            node.failed,
+            runner.done if up is None else up.done,
+            runner.failed if up is None else up.failed,
             runner.ctx.counter,
             runner.ctx.uid,
             runner.ctx.tick,
@@ -308,44 +326,70 @@ def tick(runner: Runner, t: ControllerTables) -> None:
         if not t.root_ok[r]:
             runner._step_node(node, sub)
             continue
-        base = t.ri[r, 0]
-        if not (t.si[base + node.state[sub], 1] >= 0).any():
-            continue  # nobody in a state with a model: no features, no transition
-        _fill(runner, t, r)
-        nm = _pass(runner, t, r, True)
-        if nm:
-            _hooks(runner, node, t, base, t.mv[: 3 * nm].reshape(-1, 3).copy())
+        _step_unit(runner, t, int(t.root_unit[r]), node, sub, runner.root_of, r)
+
+
+def _step_unit(
+    runner: Runner,
+    t: ControllerTables,
+    u: int,
+    node: Node,
+    sub: np.ndarray,
+    sel: np.ndarray,
+    key: int,
+) -> None:
+    """``Runner._step_node`` on the tables: the child HFAs of the controllers ``sub`` first
+    (per state, in state order), then this node's features, transitions and hooks."""
+    base = t.ri[u, 0]
+    if t.has_child[u]:
+        for s, ssub in groups_at(node.state, sub):
+            child = node.states[s].child
+            if child is not None:
+                csel = np.full(len(sel), -1, dtype=np.int64)
+                csel[ssub] = 0
+                _step_unit(runner, t, t.unit_of[id(child)], child, ssub, csel, 0)
+    if not (t.si[base + node.state[sub], 1] >= 0).any():
+        return  # nobody in a state with a model: no features, no transition
+    _fill(runner, t, u)
+    nm = _pass(runner, t, u, node, sel, key, True)
+    if nm:
+        _hooks(runner, node, t, base, t.mv[: 3 * nm].reshape(-1, 3).copy())
 
 
 def _hooks(runner: Runner, node: Node, t: ControllerTables, base: int, mv: np.ndarray) -> None:
-    """The start hooks of the moves ``mv`` (controller, old state, drawn state), in the
-    interpreter's order: by old state (its state groups), drawn state (``_enter``'s groups),
-    then row."""
+    """What entering the drawn states does beyond the kernel's state, entry tick and flags
+    (``Runner._enter``: start hooks, a child HFA entered at its Start, Start's hook after Done
+    / Failed) for the moves ``mv`` (controller, old state, drawn state), in the interpreter's
+    order: by old state (its state groups), drawn state (``_enter``'s groups), then row."""
     ctx = runner.ctx
     mv = mv[np.lexsort((mv[:, 0], mv[:, 2], mv[:, 1]))]
     keys = mv[:, 1:]
     cut = np.flatnonzero((keys[1:] != keys[:-1]).any(axis=1)) + 1
     for seg in np.split(np.arange(len(mv)), cut):
         c = int(mv[seg[0], 2])
-        if t.si[base + c, 0] in (_DONE, _FAILED):
-            c = 0  # the HFA returned to Start: its start hook
-        st = node.states[c]
-        if st.kind != _ATOMIC:
-            continue
-        b = st.behavior
-        assert b is not None
-        if type(b).start is AtomicBehavior.start:
-            continue
         sub = mv[seg, 0].copy()
-        b.start(ctx, sub, runner._targets(st.targets, sub), st.args)
+        st = node.states[c]
+        if st.kind in (_DONE, _FAILED):
+            runner._enter_start(node, sub)  # the HFA returned to Start
+        elif st.kind == _CHILD:
+            assert st.child is not None
+            st.child.done[sub] = False
+            st.child.failed[sub] = False
+            runner._enter(st.child, sub, np.zeros(len(sub), dtype=np.int64))
+        elif st.kind == _ATOMIC:
+            b = st.behavior
+            assert b is not None
+            if type(b).start is not AtomicBehavior.start:
+                b.start(ctx, sub, runner._targets(st.targets, sub), st.args)
 
 
 def column(runner: Runner, t: ControllerTables, r: int, col: int, rows: np.ndarray) -> np.ndarray:
     """Column ``col`` of root ``r``'s finite feature matrix for controllers ``rows`` (which run
     it), as ``runner.features(node, rows)[:, col]`` gives it: the root's memo slots filled
     first where they are not yet this tick."""
-    _fill(runner, t, r)
-    _pass(runner, t, r, False)
+    u = int(t.root_unit[r])
+    _fill(runner, t, u)
+    _pass(runner, t, u, runner.roots[r], runner.root_of, r, False)
     return t.X[rows, col]
 
 

@@ -54,7 +54,8 @@ def aggregate_cols(X, a, cols, d0, nd, agg):
 @kernel
 def root_pass(
     step,
-    r,
+    u,
+    key,
     ri,
     si,
     fi,
@@ -63,7 +64,7 @@ def root_pass(
     ti,
     tf,
     th,
-    root_of,
+    sel,
     state,
     entered,
     done,
@@ -77,13 +78,15 @@ def root_pass(
     X,
     mv,
 ):
-    """Root ``r`` for every controller running it.
+    """Node ``u`` of the tables for every controller running it (``sel[a] == key``: a root's
+    controllers are ``root_of == r``, a child HFA's those in its parent's state).
 
-    ``ri[r]`` = (first global state, first feature row, feature count, stream); ``si[g]`` =
+    ``ri[u]`` = (first global state, first feature row, feature count, stream); ``si[g]`` =
     (kind, model or -1); ``fi[j]`` = (op, V row, aggregator, first dependency in ``fd``,
     dependency count); ``V`` the root's memoised feature values (k, n); the trees packed
-    (``ti``, ``tf``, ``th``); ``done`` / ``failed`` the top-level nodes' flags, ``top_done`` /
-    ``top_failed`` the runner's; ``tick_key`` = ``rng.tick_key(seed, tick)`` as uint64.
+    (``ti``, ``tf``, ``th``); ``state``, ``entered``, ``done``, ``failed`` the node's arrays,
+    ``top_done`` / ``top_failed`` the flags its Done / Failed states raise (its parent node's,
+    or the runner's for a root); ``tick_key`` = ``rng.tick_key(seed, tick)`` as uint64.
 
     Each controller's feature row of X: built-ins, memoised values, composites over earlier
     columns (raw values, as the interpreter's ``cols``), then made finite. With ``step``: only
@@ -91,13 +94,13 @@ def root_pass(
     ``_step_node``: the leaf, the draw, and for a controller that moves: flags cleared, state
     and entry tick, Done/Failed raised in the runner's flags (the HFA returns to Start); the
     moves (controller, old state, drawn state) into ``mv``, 3 per move. Returns how many."""
-    base = ri[r, 0]
-    fb = ri[r, 1]
-    nf = ri[r, 2]
-    stream = ri[r, 3]
+    base = ri[u, 0]
+    fb = ri[u, 1]
+    nf = ri[u, 2]
+    stream = ri[u, 3]
     nm = 0
-    for a in range(len(root_of)):
-        if root_of[a] != r:
+    for a in range(len(sel)):
+        if sel[a] != key:
             continue
         s = state[a]
         m = si[base + s, 1]

@@ -136,6 +136,51 @@ def test_controller_tables_match_the_interpreter(with_user: bool) -> None:
     assert moved >= 5  # the draws moved the controller (hooks ran) several times
 
 
+def _outer() -> HFA:
+    """A controller HFA whose state runs the child HFA Coord (its Done raises @done here)."""
+    rng = np.random.default_rng(9)
+    feats = (FeatureSpec("d", "@done"), FeatureSpec("time", "@time"), _feats(False)[0])
+    samples = []
+    for _ in range(120):
+        s = int(rng.integers(0, 3))
+        x = (float(rng.integers(0, 2)), float(rng.uniform(0, 6)), float(rng.uniform(0, 1)))
+        samples.append(Sample(s, int(rng.integers(1, 3)) if s else 1, x, False))
+    draft = HFA(
+        name="Outer",
+        agent_type="T",
+        states=(StateSpec("start"), StateSpec("inner", "Coord"), StateSpec("home", "Home")),
+        features=feats,
+    )
+    return fit_hfa(draft.with_samples(samples))
+
+
+def test_child_hfas_on_the_tables_match_the_interpreter() -> None:
+    runs = []
+    for use in (False, True):
+        world, rt = _team(_hfa(False, seed=6), use, None)
+        rt.library.put(_outer())
+        rt.command_root("Outer")
+        runs.append((world, rt))
+    entered_child = 0
+    for t in range(120):
+        for world, rt in runs:
+            rt.step()
+            world.step_world()
+            if t % 5 == 2:
+                world.carrying[: 1 + t % 3] = ~world.carrying[: 1 + t % 3]
+        _same_controllers(runs[0][1], runs[1][1], t)
+        ra, rb = (rt.controller_runners["T"] for _, rt in runs)
+        child_a, child_b = (r.roots[0].states[1].child for r in (ra, rb))
+        assert child_a is not None and child_b is not None
+        for name in ("state", "entered", "done", "failed"):
+            assert getattr(child_a, name).tobytes() == getattr(child_b, name).tobytes(), t
+        assert runs[0][1].agents.root_of.tobytes() == runs[1][1].agents.root_of.tobytes(), t
+        entered_child += int(child_b.entered[0] == rb.ctx.tick)
+    tb = runs[1][1]._tables["T"]
+    assert tb.root_ok.all() and len(tb.ri) == 2  # the root and its child, one unit each
+    assert entered_child >= 3
+
+
 def test_a_composite_before_its_parts_runs_through_the_interpreter() -> None:
     bad = HFA(
         name="Coord",
@@ -180,7 +225,9 @@ def test_learned_mining_hierarchy_matches_the_interpreter(map_name: str, teams: 
         )
     assert moved > 0
     on = [ty for ty, t in B.hierarchy._tables.items() if t.root_ok.any()]
-    assert {"Defense", "Support", "Locating", "MultiMine"} <= set(on)
+    assert {"Defense", "Support", "Locating", "MultiMine", "Mining"} <= set(on)
+    mining = B.hierarchy._tables["Mining"]
+    assert len(mining.ri) > mining.root_ok.sum()  # Mining's roots hold a child HFA (Excavate)
     assert any(
         isinstance(s, ControllerRunnerSource)
         for ty in on
