@@ -7,8 +7,8 @@ table tick does the same tick for every agent of the runner at once:
 
 1. **Tables.** Each compiled root that qualifies (below) becomes rows of flat arrays: per state
    its kind, the domain's *row op* for its behavior and start hook, its target slots and scalar
-   argument, its model; per root its feature ops, slots and arguments; and one pooled store of
-   the fitted trees' arrays (the tree model is plain arrays already).
+   argument(s), its model; per root its feature ops, slots and arguments; and the fitted trees
+   packed into three arrays (:func:`pack_trees`; the tree model is plain arrays already).
 2. **Per-agent state as arrays**: the top-level nodes of a runner share one state / entry tick
    / flag array (an agent runs one root at a time), so the tick reads ``state[a]`` directly.
 3. **The domain's vocabulary as row functions**, registered by name in a :class:`Rows`
@@ -19,8 +19,8 @@ table tick does the same tick for every agent of the runner at once:
 
 A tick is then: the targets the current states use resolved once (the runner's memos, every
 agent at once), the domain's step kernel, the registry's own step for states whose behavior has
-no row op (the open path: a user's Python behavior, or one that needs numpy's transcendental
-functions, e.g. ``Wander``), the domain's facing pass (:func:`swarm_agent.libm.arctan2`, as the
+no row op (the open path: a user's Python behavior, or one the domain has no row for, e.g.
+mining's circle behaviors), the domain's facing pass (:func:`swarm_agent.libm.arctan2`, as the
 registry functions use it), the feature kernel,
 the transition kernel and the start hooks.
 
