@@ -7,8 +7,8 @@ table tick does the same tick for every agent of the runner at once:
 
 1. **Tables.** Each compiled root that qualifies (below) becomes rows of flat arrays: per state
    its kind, the domain's *row op* for its behavior and start hook, its target slots and scalar
-   argument, its model; per root its feature ops, slots and arguments; and one pooled store of
-   the fitted trees' arrays (the tree model is plain arrays already).
+   argument(s), its model; per root its feature ops, slots and arguments; and the fitted trees
+   packed into three arrays (:func:`pack_trees`; the tree model is plain arrays already).
 2. **Per-agent state as arrays**: the top-level nodes of a runner share one state / entry tick
    / flag array (an agent runs one root at a time), so the tick reads ``state[a]`` directly.
 3. **The domain's vocabulary as row functions**, registered by name in a :class:`Rows`
@@ -19,8 +19,8 @@ table tick does the same tick for every agent of the runner at once:
 
 A tick is then: the targets the current states use resolved once (the runner's memos, every
 agent at once), the domain's step kernel, the registry's own step for states whose behavior has
-no row op (the open path: a user's Python behavior, or one that needs numpy's transcendental
-functions, e.g. ``Wander``), the domain's facing pass (:func:`swarm_agent.libm.arctan2`, as the
+no row op (the open path: a user's Python behavior, or one the domain has no row for, e.g.
+mining's circle behaviors), the domain's facing pass (:func:`swarm_agent.libm.arctan2`, as the
 registry functions use it), the feature kernel,
 the transition kernel and the start hooks.
 
@@ -49,7 +49,7 @@ if TYPE_CHECKING:
     from swarm_agent.engine import Node, Runner
     from swarm_agent.learning.model import Model
 
-__all__ = ["Rows", "Tables", "rows_for"]
+__all__ = ["Rows", "Tables", "TreePool", "pack_trees", "rows_for"]
 
 _TK = accel.KernelSet("swarm_agent.tables_kernels")
 
@@ -96,6 +96,8 @@ class Rows:
     features: dict[Callable[..., Any], tuple[int, tuple[str, float] | None, Any]] = field(
         default_factory=dict
     )
+    #: step function -> how a behavior's second scalar argument is read (``Tables.st_arg2``)
+    args2: dict[Callable[..., Any], tuple[str, float]] = field(default_factory=dict)
 
     def behavior(
         self,
@@ -103,9 +105,14 @@ class Rows:
         op: int,
         arg: tuple[str, float] | None = None,
         targets: int = 1,
+        *,
+        arg2: tuple[str, float] | None = None,
     ) -> None:
-        """Register the row op of the behavior whose step function is ``fn``."""
+        """Register the row op of the behavior whose step function is ``fn`` (``arg2``: a
+        second scalar argument, read into ``Tables.st_arg2``)."""
         self.behaviors[fn] = (op, arg, targets)
+        if arg2 is not None:
+            self.args2[fn] = arg2
 
     def hook(self, fn: Callable[..., Any], op: int) -> None:
         """Register the row op of a start function."""
@@ -182,6 +189,7 @@ class Tables:
         st_hook: list[int] = []
         st_t: list[tuple[int, int]] = []
         st_arg: list[float] = []
+        st_arg2: list[float] = []
         st_model: list[int] = []
         st_root: list[int] = []
         #: per global state: the interpreter's state object (registry steps)
@@ -201,7 +209,8 @@ class Tables:
                 continue
             states, feats, fslots, models = plan
             self.root_ok[r] = True
-            for st, (kind, bop, hook, t, arg, model) in zip(node.states, states):
+            for st, (kind, bop, hook, t, arg, model, arg2) in zip(node.states, states):
+                st_arg2.append(arg2)
                 st_kind.append(kind)
                 st_bop.append(bop)
                 st_hook.append(hook)
@@ -222,6 +231,7 @@ class Tables:
         self.st_hook = np.array(st_hook, dtype=np.int64)
         self.st_t = np.array(st_t, dtype=np.int64).reshape(-1, 2)
         self.st_arg = np.array(st_arg, dtype=np.float64)
+        self.st_arg2 = np.array(st_arg2, dtype=np.float64)
         self.st_model = np.array(st_model, dtype=np.int64)
         self.st_root = np.array(st_root, dtype=np.int64)
         self.f_op = np.array(f_op, dtype=np.int64)
@@ -241,41 +251,11 @@ class Tables:
         for g, st in enumerate(self.state_obj):
             for _, t, slot in st.targets if self.st_bop[g] >= 0 else ():
                 self.slot_ref[slot] = t
-        self._pool(trees)
-
-    def _pool(self, trees: list[TreeModel]) -> None:
-        """One store of every tree's arrays, with per-tree offsets."""
-        m = len(trees)
-        self.t_kbase = np.zeros(m, dtype=np.int64)
-        self.t_nbase = np.zeros(m, dtype=np.int64)
-        self.t_cbase = np.zeros(m, dtype=np.int64)
-        self.t_k = np.zeros(m, dtype=np.int64)
-        kinds, feature, thr, thr2, left, right, cdf = [], [], [], [], [], [], []
-        kb = nb = cb = 0
-        for i, t in enumerate(trees):
-            self.t_kbase[i], self.t_nbase[i], self.t_cbase[i] = kb, nb, cb
-            self.t_k[i] = t.cdf.shape[1]
-            kinds.append(np.asarray(t.kinds, dtype=np.int64))
-            feature.append(np.asarray(t.feature, dtype=np.int64))
-            thr.append(np.asarray(t.threshold, dtype=np.float64))
-            thr2.append(np.asarray(t.threshold2, dtype=np.float64))
-            left.append(np.asarray(t.left, dtype=np.int64))
-            right.append(np.asarray(t.right, dtype=np.int64))
-            cdf.append(np.ascontiguousarray(t.cdf, dtype=np.float64).reshape(-1))
-            kb += len(t.kinds)
-            nb += len(t.feature)
-            cb += t.cdf.size
-
-        def cat(parts: list[np.ndarray], dtype: Any) -> np.ndarray:
-            return np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype=dtype)
-
-        self.t_kinds = cat(kinds, np.int64)
-        self.t_feature = cat(feature, np.int64)
-        self.t_thr = cat(thr, np.float64)
-        self.t_thr2 = cat(thr2, np.float64)
-        self.t_left = cat(left, np.int64)
-        self.t_right = cat(right, np.int64)
-        self.t_cdf = cat(cdf, np.float64)
+        #: the transition kernel's tables packed (per root: first feature row, feature count,
+        #: first global state, stream; per state: model, kind, start hook; the trees)
+        self.rt = np.stack([self.f_base, self.f_count, self.root_base, self.root_stream], 1)
+        self.stt = np.stack([self.st_model, self.st_kind, self.st_hook], 1).reshape(-1, 3)
+        self.pool = pack_trees(trees)
 
     def _plan(self, runner: Runner, node: Node, tree0: int) -> Any:
         """Node ``node``'s rows, or None when it must run through the interpreter."""
@@ -326,7 +306,7 @@ class Tables:
             if st.kind == _CHILD:
                 return None
             if st.kind != _ATOMIC:
-                states.append((st.kind, NO_STEP, -1, (-1, -1), 0.0, mi))
+                states.append((st.kind, NO_STEP, -1, (-1, -1), 0.0, mi, 0.0))
                 continue
             b = st.behavior
             assert b is not None
@@ -342,20 +322,60 @@ class Tables:
             fn = _step_fn(b)
             got = rows.behaviors.get(fn) if fn is not None else None
             if not b.steps:
-                states.append((_ATOMIC, NO_STEP, hook, (-1, -1), 0.0, mi))
+                states.append((_ATOMIC, NO_STEP, hook, (-1, -1), 0.0, mi, 0.0))
                 continue
             if got is None:
-                states.append((_ATOMIC, PY_STEP, hook, (-1, -1), 0.0, mi))
+                states.append((_ATOMIC, PY_STEP, hook, (-1, -1), 0.0, mi, 0.0))
                 continue
             op, arg, _ = got
             names = [k for k, _, _ in st.targets]
             order = {k: s for k, _, s in st.targets}
             tslots = [order[p] for p in b.params] + [-1, -1]
             a = 0.0 if arg is None else _scalar(st.args.get(arg[0], arg[1]))
-            if a is None or len(names) > 2:
+            arg2 = rows.args2.get(fn)  # type: ignore[arg-type]
+            a2 = 0.0 if arg2 is None else _scalar(st.args.get(arg2[0], arg2[1]))
+            if a is None or a2 is None or len(names) > 2:
                 return None
-            states.append((_ATOMIC, op, hook, (tslots[0], tslots[1]), a, mi))
+            states.append((_ATOMIC, op, hook, (tslots[0], tslots[1]), a, mi, a2))
         return states, feats, tuple(fslots), models
+
+
+@dataclass(frozen=True)
+class TreePool:
+    """Fitted trees packed into three arrays (what a kernel reads in three arguments rather
+    than eleven): ``ti`` (int64) holds each tree's kinds, feature, left and right arrays, ``tf``
+    (float64) its threshold, threshold2 and cumulative-probability rows, and ``th`` (m, 8) per
+    tree the offsets of those seven arrays and its class count (see
+    :func:`swarm_agent.tables_kernels.tree_next`)."""
+
+    ti: np.ndarray
+    tf: np.ndarray
+    th: np.ndarray
+
+
+def pack_trees(trees: list[TreeModel]) -> TreePool:
+    """The :class:`TreePool` of ``trees`` (tree ``i`` is row ``i`` of ``th``)."""
+    ti: list[np.ndarray] = []
+    tf: list[np.ndarray] = []
+    th = np.zeros((len(trees), 8), dtype=np.int64)
+    ni = nf = 0
+    for i, t in enumerate(trees):
+        for j, a in enumerate((t.kinds, t.feature, t.left, t.right)):
+            a = np.asarray(a, dtype=np.int64).reshape(-1)
+            th[i, j] = ni
+            ti.append(a)
+            ni += len(a)
+        for j, a in enumerate((t.threshold, t.threshold2, t.cdf)):
+            a = np.ascontiguousarray(a, dtype=np.float64).reshape(-1)
+            th[i, 4 + j] = nf
+            tf.append(a)
+            nf += len(a)
+        th[i, 7] = t.cdf.shape[1]
+    return TreePool(
+        np.concatenate(ti) if ti else np.zeros(1, dtype=np.int64),
+        np.concatenate(tf) if tf else np.zeros(1),
+        th,
+    )
 
 
 def _scalar(v: Any) -> float | None:
@@ -406,26 +426,13 @@ def tick(runner: Runner, tables: Tables) -> None:
     nh = _TK.transitions(
         tables.root_ok,
         X,
-        tables.f_base,
-        tables.f_count,
+        tables.rt,
+        tables.stt,
         tables.f_op,
-        tables.st_model,
-        tables.st_kind,
-        tables.st_hook,
-        tables.root_base,
-        tables.root_stream,
         root_of,
-        tables.t_kinds,
-        tables.t_kbase,
-        tables.t_feature,
-        tables.t_thr,
-        tables.t_thr2,
-        tables.t_left,
-        tables.t_right,
-        tables.t_nbase,
-        tables.t_cdf,
-        tables.t_cbase,
-        tables.t_k,
+        tables.pool.ti,
+        tables.pool.tf,
+        tables.pool.th,
         ctx.uid,
         runner._tkey,
         ctx.tick,
