@@ -100,10 +100,11 @@ def test_support_defense_aligned_is_small_formed_up_and_large_with_an_agent_away
     for r in rows:
         parts = [_label(sup, r, x) for x in ("inf_err", "sh_err", "sp_err")]
         assert _label(sup, r, "DefenseAligned") == max(parts)
-    # one support infantry walks off: its Support is no longer aligned, the others still are
+    # one support infantry walks off (straight away from its leader: a wanderer may come back
+    # within reach by chance): its Support is no longer aligned
     away = t.support_agents[0][0]
     owner = next(i for i, s in enumerate(t.support) if away in sc.members(s, 0))
-    sc.command([away], "Wander")
+    sc.command([away], "MoveAway", {"target": H.LEADER})
     t.settle(120)
     assert _label(sup, owner, "inf_err") > 3 * H.ALIGNED
     assert _label(sup, owner, "DefenseAligned") > 3 * H.ALIGNED
@@ -164,6 +165,23 @@ def test_the_learned_gate_uses_the_composite(lib: Library) -> None:
     col = [f.label for f in hfa.features].index("DefenseAligned")
     model = hfa.to_dict()["models"][hfa.state_index("surround")]
     assert model["feature"][0] == col, model  # the first question the tree asks
+
+
+def test_the_learned_gate_times_out_whatever_the_support_error(lib: Library) -> None:
+    # A formation that cannot complete (a support agent far off, a leader pinned at a wall)
+    # must not hold the team for good: after FORM_TIMEOUT ticks the gate opens, and before it
+    # it waits, however far off the support is. (A library whose tree cut the timeout on
+    # SupAligned instead kept a team surrounding its ore for the last 20,000 of 100,000 steps.)
+    from swarm_agent.learning.model import model_from_arrays
+
+    hfa = lib.get_hfa("Excavate")
+    assert hfa is not None
+    model = model_from_arrays(hfa.to_dict()["models"][hfa.state_index("surround")])
+    mine = hfa.state_index("mine")
+    for err in (12.0, 40.0, 100.0, 158.6, 400.0, 1e6):
+        early, late = (np.array([[err, 0.0, err, t]]) for t in (300.0, H.FORM_TIMEOUT + 5))
+        assert model.predict_proba(early)[0, mine] < 0.5, err
+        assert model.predict_proba(late)[0, mine] > 0.5, err
 
 
 @pytest.mark.parametrize("seed", [7])

@@ -11,6 +11,7 @@ import dataclasses
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from controller_host.controllers import controller_library
@@ -18,6 +19,7 @@ from swarm_agent.library import Library
 from swarm_cli.main import main
 from swarm_cli.mining_batch import DEFAULT_LIBRARY, run_configuration
 from swarm_cli.occupancy import LEADER_ROLE, share_of
+from swarm_cli.trainers import hierarchy as H
 from swarm_cli.trainers.check import THRESHOLD, check_lessons
 from swarm_cli.trainers.harness import replay, teach
 from swarm_cli.trainers.hierarchy import hierarchy_lessons
@@ -86,3 +88,32 @@ def test_check_cli_rejects_bad_seeds_and_a_missing_library(
     assert "--seeds" in capsys.readouterr().err
     assert main(["train", "mining", "--check", "--out", str(tmp_path / "nope")]) == 1
     assert "no library" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("seed", [3, 8])
+def test_an_excavator_that_loses_sight_of_its_ore_while_attaching_looks_again(
+    lib: Library, seed: int
+) -> None:
+    # The paper profile's large map, 1 team, run 0 stopped mining at step ~55,900 for good: the
+    # excavator, pushed past its deposit by its shields, faced away from it in Prospect's
+    # `attach` (180 degree view: the ore out of sight, Attach stands still) and the learned
+    # Prospect had no way out of `attach` but Attached. Here: the one deposit in reach lies 3
+    # behind the excavator, which is in `attach`; it must look again and attach to it.
+    sc, t = H._scene(lib, seed, map_size=1080.0)
+    sc.command(t.scouts, "SeekOre")
+    sc.step()  # the world senses afresh on the next tick: the deposits moved below are seen
+    ex = t.row(t.excavator)
+    st = sc.world.state
+    p, h = st.pos[ex].copy(), float(st.heading[ex])
+    st.dep_pos[:] = np.where(p < 540.0, 1040.0, 40.0)  # every deposit in the far corner ...
+    st.dep_pos[0] = p - 3.0 * np.array([np.cos(h), np.sin(h)])  # ... but one, behind it
+    sc.command([t.excavator], "Prospect")
+    state = sc.robots.state_of(ex)
+    assert state is not None
+    node = state[0]
+    sc.robots.transition(node, np.array([ex]), np.array([node.hfa.state_index("attach")]))
+    for _ in range(1500):
+        sc.step()
+        if sc.world.state.attached[ex] >= 0:
+            break
+    assert sc.world.state.attached[ex] >= 0, sc.robots.stack(ex)

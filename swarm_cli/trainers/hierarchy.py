@@ -331,15 +331,21 @@ class _KnockOff:
 
 class _HoldAway:
     """Once, the ``nth`` time the Mining controller starts surrounding its excavator (in any
-    episode of the lesson), the trainer keeps one of its shields away (wandering) until the
-    controller stops surrounding: the formation cannot complete, and the trainer shows that
-    mining starts anyway after FORM_TIMEOUT ticks."""
+    episode of the lesson), the trainer walks one of its shields straight away from the
+    excavator for ``walk`` ticks and keeps it standing there until the controller stops
+    surrounding: the formation cannot complete, and the trainer shows that mining starts
+    anyway after FORM_TIMEOUT ticks. The shield stands still so that the support's error is
+    the same while the trainer waits and when it gives up: only the time tells them apart.
+    (A wandering shield's error grew to its largest at the timeout, and the learner, finding
+    SupAligned and the time equally good, cut on SupAligned: a gate that never timed out.)"""
 
-    def __init__(self, nth: int = 2) -> None:
+    def __init__(self, nth: int = 2, walk: int = 120) -> None:
         self.nth = nth
+        self.walk = walk
         self.entries = 0
         self.prev = ""
         self.active = False
+        self.ticks = 0
 
     def __call__(self, scene: Scene, s: object) -> None:
         state = getattr(s, "state", "")
@@ -348,6 +354,7 @@ class _HoldAway:
         if state == "surround" and self.prev != "surround":
             self.entries += 1
             self.active = self.entries == self.nth
+            self.ticks = 0
         elif state != "surround":
             self.active = False
         self.prev = state
@@ -355,8 +362,11 @@ class _HoldAway:
             return
         shield = _Team(scene).support_agents[1][0]
         row = scene.row_of(shield)
-        if scene.robots.current_behavior(np.array([row]))[0] != "Wander":
-            scene.command([shield], "Wander")
+        want = "MoveAway" if self.ticks < self.walk else "Stop"
+        self.ticks += 1
+        if scene.robots.current_behavior(np.array([row]))[0] != want:
+            bind = {"target": EXCAVATOR_FROM_SUPPORT} if want == "MoveAway" else None
+            scene.command([shield], want, bind)
 
 
 def _open_ground(scene: Scene, margin: float = 75.0) -> None:
@@ -905,7 +915,10 @@ def hierarchy_lessons(lib: Library) -> list[Lesson]:
             2500,
             correct_ticks=1000,
             correct_rounds=2,
-            event=_events(_TakeOreAway(), _KnockOff("hold", 40, 2)),
+            # the ore lost on the way (approach) and at the moment of attaching (attach: in a
+            # crowd the excavator is pushed past its deposit and faces away from it, and out of
+            # sight the ore reads as gone): both times it looks again (seek)
+            event=_events(_TakeOreAway(), _TakeOreAway("attach", 1), _KnockOff("hold", 40, 2)),
         ),
         L(
             DIG,
