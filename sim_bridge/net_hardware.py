@@ -47,16 +47,25 @@ from swarm_agent.wire.codec import (
     as_int,
     as_list,
     as_opt_float,
+    as_str,
     packb,
     unpack_map,
 )
-from swarm_agent.wire.messages import ACTION_KINDS, MAX_COORD, MAX_TICK, Actuate, Sensors
+from swarm_agent.wire.messages import (
+    ACTION_NAME_RE,
+    MAX_COORD,
+    MAX_TICK,
+    NO_ACTION,
+    Actuate,
+    Sensors,
+)
 from swarm_agent.wire.session import QOS_LOCKSTEP, QOS_TELEMETRY, FifoInbox
 
 __all__ = [
     "ACTION_CODES",
     "ACTION_NAMES",
     "INFO_LIMIT",
+    "TARGETED_ACTIONS",
     "RobotInfo",
     "SimInfoError",
     "SimNetHardware",
@@ -74,11 +83,14 @@ __all__ = [
 log = logging.getLogger(__name__)
 M = TypeVar("M", bound=Message)
 
-#: ActuatorFrame action code -> wire action kind (the mining domain's actions, in code order).
+#: The mining world's actions by its action code (the mining domain's, in code order): what
+#: ``swarm sim serve`` carries out and advertises in its info reply.
 ACTION_NAMES = ("none", "attack", "shield", "attach", "mine", "detach")
-#: wire action kind -> code ("follow" has no world action: it is sent as none).
+#: wire action name -> the mining world's action code.
 ACTION_CODES = {name: i for i, name in enumerate(ACTION_NAMES)}
-_TARGETED = {"attack", "shield", "attach"}
+#: The mining world's actions that act on a target (an agent or object id).
+TARGETED_ACTIONS = frozenset({"attack", "shield", "attach"})
+INFO_MAX_ACTIONS = 256
 _TYPE_CODES = {t.name.lower(): int(t) for t in ObjType}
 INFO_LIMIT = 4 << 20
 INFO_MAX_ROBOTS = 1 << 16
@@ -203,15 +215,16 @@ def encode_actuate(
 ) -> bytes:
     """One Actuate payload (valid by construction: non-finite values are sanitized).
 
-    ``actions``: wire action kind by ActuatorFrame code (the domain's ``actions``; each one of
-    the wire's ``ACTION_KINDS``); an unknown code is sent as ``none``."""
+    ``actions``: wire action name by ActuatorFrame code (the domain's ``actions``, each a wire
+    action name); an unknown code is sent as ``none``. The target goes with the mining world's
+    targeted actions (``TARGETED_ACTIONS``) only."""
     vx = vx if math.isfinite(vx) else 0.0
     vy = vy if math.isfinite(vy) else 0.0
-    kind = actions[code] if 0 <= code < len(actions) else "none"
+    kind = actions[code] if 0 <= code < len(actions) else NO_ACTION
     action: dict[str, Any] = {"kind": kind}
-    if kind in _TARGETED:
+    if kind in TARGETED_ACTIONS:
         if target < 0:
-            action = {"kind": "none"}  # a targeted action without a target does nothing
+            action = {"kind": NO_ACTION}  # a targeted action without a target does nothing
         else:
             action["target"] = str(target)
     return packb(
@@ -265,7 +278,9 @@ INFO_MAX_ATTRIBUTES = 16
 
 
 def decode_info(payload: Any) -> dict[str, Any]:
-    """Validate an info reply: ``{v, world, tick, map_size, robots: [RobotInfo...]}``."""
+    """Validate an info reply: ``{v, world, tick, map_size, robots: [RobotInfo...]}``, and
+    ``actions`` (the action names the sim carries out) when the sim advertises them (else
+    ``None``)."""
     data = payload.to_bytes() if hasattr(payload, "to_bytes") else bytes(payload)
     if len(data) > INFO_LIMIT:
         raise SimInfoError(f"info reply of {len(data)} bytes is too large")
@@ -286,6 +301,14 @@ def decode_info(payload: Any) -> dict[str, Any]:
             "tick": as_int(obj.get("tick"), "info.tick", 0, MAX_TICK),
             "map_size": as_float(obj.get("map_size"), "info.map_size", 0.0, MAX_COORD),
             "robots": [RobotInfo(r) for r in robots if isinstance(r, dict)],
+            "actions": None
+            if obj.get("actions") is None
+            else as_list(
+                obj["actions"],
+                "info.actions",
+                INFO_MAX_ACTIONS,
+                lambda v, p: as_str(v, p, 32, pattern=ACTION_NAME_RE),
+            ),
         }
     except (DecodeError, keys.KeyFormatError) as exc:
         raise SimInfoError(f"bad info reply: {exc}") from None
@@ -361,13 +384,14 @@ class SimNetHardware:
         self.domain: Domain = options.domain or load_domain()
         self.columns = self.domain.columns
         self._type_codes = {name: i for i, name in enumerate(self.domain.percepts)}
-        stray = [a for a in self.domain.actions if a not in ACTION_KINDS]
-        if stray:
-            kinds = ", ".join(ACTION_KINDS)
-            raise ValueError(f"domain {self.domain.name!r}: actions {stray} are not wire "
-                             f"action kinds ({kinds}); the sim cannot carry them")  # fmt: skip
-        self.actions = self.domain.actions
+        self.actions = self.domain.actions  # wire action names by code (checked by Domain)
         info = fetch_info(self.session, self.world, float(options.args.get("info_timeout", 30)))
+        world_actions = info["actions"]
+        stray = [a for a in self.actions if world_actions is not None and a not in world_actions]
+        if stray:
+            raise ValueError(f"domain {self.domain.name!r}: actions {stray} are not actions of "
+                             f"sim world {self.world!r} (it carries out: "
+                             f"{', '.join(world_actions)})")  # fmt: skip
         self.map_size = float(info["map_size"])
         self.catalogue: list[RobotInfo] = info["robots"]
         self.mine = select_robots(
@@ -563,5 +587,3 @@ def _int_id(text: str) -> int:
     """A percept id as a world id (decimal); anything else is -1 (no world object)."""
     return int(text) if text.isdigit() and len(text) <= 12 else -1
 
-
-assert set(ACTION_NAMES) <= set(ACTION_KINDS)

@@ -43,7 +43,13 @@ import zenoh
 from sim_bridge.mining.constants import MiningConfig
 from sim_bridge.mining.policies import AttackMined
 from sim_bridge.mining.world import MiningWorld, slice_actuators, slice_frame
-from sim_bridge.net_hardware import ACTION_CODES, decode_actuate, info_key
+from sim_bridge.net_hardware import (
+    ACTION_CODES,
+    ACTION_NAMES,
+    TARGETED_ACTIONS,
+    decode_actuate,
+    info_key,
+)
 from swarm_agent.domains.mining_types import ObjType, type_name
 from swarm_agent.hardware import ActuatorFrame, SensorFrame
 from swarm_agent.rng import run_seeds
@@ -273,9 +279,27 @@ class SimServer:
         if got is None:
             return
         msg, face = got
-        code = ACTION_CODES.get(msg.action.kind, 0)
-        target = self._target(msg.action.target)
+        code, target = self._action(key, msg.action.kind, msg.action.target)
         self.inbox.put((row, msg.tick, np.array([msg.vel[0], msg.vel[1], face, code, target])))
+
+    def _action(self, key: str, kind: str, target_id: str | None) -> tuple[int, int]:
+        """The world's action code and target for a wire action. An action this world does not
+        carry out (not one of ``ACTION_NAMES``; a targeted one without a target, another with
+        one) is refused: counted as an ``actuate`` reject naming it, done as none; the
+        actuation's velocity still applies, so the robot keeps moving and lockstep keeps its
+        answer for this tick."""
+        code = ACTION_CODES.get(kind)
+        if code is None:
+            known = ", ".join(ACTION_NAMES)
+            self._reject(key, "unknown_action",
+                         f"{key}: action {kind!r} is not an action of world {self.name} "
+                         f"(known: {known})")  # fmt: skip
+            return 0, -1
+        if (kind in TARGETED_ACTIONS) != (target_id is not None):
+            need = "needs a target" if target_id is None else "takes no target"
+            self._reject(key, "bad_target", f"{key}: action {kind!r} {need}")
+            return 0, -1
+        return code, self._target(target_id)
 
     def _reject(self, key: str, reason: str, error: str) -> None:
         self.counter.count("actuate", reason, error)
@@ -328,6 +352,7 @@ class SimServer:
                 "world": self.name,
                 "tick": self.world.tick,
                 "map_size": float(self.world.config.map_size),
+                "actions": list(ACTION_NAMES),
                 "robots": self._robots_info,
                 "rejects": self.counter.total,
                 "ore": float(self.world.state.ore_team.sum()),

@@ -26,6 +26,7 @@ from typing import Any
 
 from swarm_agent.hardware import FrameColumn
 from swarm_agent.registry import Registry
+from swarm_agent.wire.messages import ACTION_NAME_RE, NO_ACTION
 
 __all__ = [
     "DEFAULT_DOMAIN",
@@ -61,7 +62,9 @@ class Domain:
         registry: atomic behaviors, features and ground targets.
         percepts: object type names by type code: what ``SensorFrame.type`` and ``p_type``
             codes mean (robot types and everything else a robot can perceive).
-        actions: action names by ``ActuatorFrame.action`` code; code 0 is "do nothing".
+        actions: action names by ``ActuatorFrame.action`` code; code 0 is ``"none"`` (do
+            nothing). Each is a wire action name (``ACTION_NAME_RE``: lower-case letters,
+            digits, ``_``, at most 32): what ``Actuate.action.kind`` carries.
         agent_types: the robot types (each one of ``percepts``); the first is the default of
             drivers that create robots.
         context: ``"robot"`` when the behaviors run on a
@@ -95,11 +98,16 @@ class Domain:
             raise PluginError(f"domain {self.name!r}: registry is not a swarm_agent Registry")
         if self.context not in CONTEXTS:
             raise PluginError(f"domain {self.name!r}: context must be one of {CONTEXTS}")
-        if not self.actions:
-            raise PluginError(f"domain {self.name!r}: actions must start with 'do nothing'")
+        if not self.actions or self.actions[0] != NO_ACTION:
+            raise PluginError(f"domain {self.name!r}: actions must start with {NO_ACTION!r} "
+                              "(code 0, do nothing)")  # fmt: skip
         for what, names in (("percept", self.percepts), ("action", self.actions)):
             if len(set(names)) != len(names) or not all(isinstance(n, str) and n for n in names):
                 raise PluginError(f"domain {self.name!r}: {what} names must be unique strings")
+        bad = [a for a in self.actions if not ACTION_NAME_RE.fullmatch(a)]
+        if bad:
+            raise PluginError(f"domain {self.name!r}: action names {bad} are not wire action "
+                              f"names ({ACTION_NAME_RE.pattern})")  # fmt: skip
         if not self.registry.has_behavior(self.safe_behavior):
             raise PluginError(f"domain {self.name!r}: no safe behavior {self.safe_behavior!r} "
                               "(the watchdog's stand-still) in its registry")  # fmt: skip

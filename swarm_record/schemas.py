@@ -18,7 +18,13 @@ import typing
 from collections.abc import Mapping
 from typing import Any
 
-from swarm_agent.wire.messages import ACTION_KINDS, MESSAGE_TYPES, STATUS_BASES, TRAIN_OPS, Message
+from swarm_agent.wire.messages import (
+    ACTION_NAME_RE,
+    MESSAGE_TYPES,
+    STATUS_BASES,
+    TRAIN_OPS,
+    Message,
+)
 
 __all__ = [
     "LIVELINESS_SCHEMA",
@@ -166,7 +172,8 @@ _REFINED: dict[str, dict[str, Any]] = {
         "action": {
             "type": "object",
             "properties": {
-                "kind": {"enum": list(ACTION_KINDS)},
+                # a domain's action name: the wire checks its shape, the domain its meaning
+                "kind": {"type": "string", "pattern": f"^{ACTION_NAME_RE.pattern}$"},
                 "target": _ID,
             },
             "required": ["kind"],

@@ -35,7 +35,7 @@ from swarm_agent.wire.codec import (
 from swarm_agent.wire.keys import CONTROLLER_ID_RE, ID_RE, TYPE_RE, key_kind
 
 __all__ = [
-    "ACTION_KINDS",
+    "ACTION_NAME_RE",
     "HOST_OPS",
     "MAX_COORD",
     "MAX_COUNT",
@@ -48,8 +48,8 @@ __all__ = [
     "MAX_TTL",
     "MAX_VERSION",
     "MESSAGE_TYPES",
+    "NO_ACTION",
     "STATUS_BASES",
-    "TARGETED_ACTIONS",
     "TRAIN_OPS",
     "Action",
     "Actuate",
@@ -76,8 +76,12 @@ log = logging.getLogger(__name__)
 STATUS_BASES = ("ok", "idle", "safe", "training", "failed")
 """Agent status words; a status is ``<base>`` or ``<base>:<detail>`` (``safe:watchdog``)."""
 _STATUS_RE = re.compile(r"(ok|idle|safe|training|failed)(:[A-Za-z0-9_.-]{1,64})?")
-ACTION_KINDS = ("none", "attack", "shield", "attach", "follow", "mine", "detach")
-TARGETED_ACTIONS = ("attack", "shield", "attach", "follow")
+ACTION_NAME_RE = re.compile(r"[a-z][a-z0-9_]{0,31}")
+"""An action name (``Actuate.action.kind``): a domain's action, as it declares it in
+``Domain.actions``. The wire checks only this shape; which names a robot can carry out is its
+domain's, checked where the actuation is interpreted (the driver, the simulator)."""
+NO_ACTION = "none"
+"""The action name every domain has (its action code 0): nothing besides moving."""
 TRAIN_OPS = (
     "start", "switch", "keep", "undo", "fit", "save", "stop", "release", "take_over", "status",
 )  # fmt: skip
@@ -556,10 +560,15 @@ class Sensors(Message):
 
 @dataclass(frozen=True, slots=True)
 class Action:
-    """The discrete part of an actuation: ``kind`` in ACTION_KINDS, ``target`` for targeted."""
+    """The discrete part of an actuation: ``kind`` a domain's action name (``ACTION_NAME_RE``;
+    ``"none"`` is nothing), ``target`` the agent / object it acts on, if it acts on one.
 
-    kind: str = "none"
-    target: str | None = None  # agent / object id, required iff kind in TARGETED_ACTIONS
+    Which names exist and which of them need a target is the domain's: the wire carries any
+    well-formed name, with or without a target (except ``"none"``, which takes none), and the
+    receiver that carries the action out refuses what its domain does not declare."""
+
+    kind: str = NO_ACTION
+    target: str | None = None  # agent / object id the action acts on
 
     def to_map(self) -> dict[str, Any]:
         """``{"kind": k}`` or ``{"kind": k, "target": id}``."""
@@ -574,11 +583,10 @@ class Action:
         """Validate an action map."""
         if not isinstance(v, Mapping):
             raise DecodeError(p, f"not a map ({type(v).__name__})")
-        kind = as_str(v.get("kind"), f"{p}.kind", 16, choices=ACTION_KINDS)
-        names = ("kind", "target") if kind in TARGETED_ACTIONS else ("kind",)
-        check_fields(v, p, names)
-        target = _id(v["target"], f"{p}.target") if kind in TARGETED_ACTIONS else None
-        return cls(kind, target)
+        kind = as_str(v.get("kind"), f"{p}.kind", 32, pattern=ACTION_NAME_RE)
+        targeted = kind != NO_ACTION and "target" in v
+        check_fields(v, p, ("kind", "target") if targeted else ("kind",))
+        return cls(kind, _id(v["target"], f"{p}.target") if targeted else None)
 
 
 @dataclass(frozen=True, slots=True)

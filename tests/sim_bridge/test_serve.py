@@ -132,8 +132,9 @@ def test_wire_ids_count_per_type_and_attributes_follow_the_types() -> None:
     assert np.all(attrs["reach"] == w.config.attach_reach)
 
 
-def _info(robots: list[dict]) -> bytes:
-    return packb({"v": 1, "world": "w", "tick": 0, "map_size": 580.0, "robots": robots})
+def _info(robots: list[dict], **more: object) -> bytes:
+    m = {"v": 1, "world": "w", "tick": 0, "map_size": 580.0, "robots": robots}
+    return packb({**m, **more})
 
 
 ROBOT = {"id": "infantry-0", "wid": 0, "type": "infantry", "team": 0, "speed": 1.0,
@@ -143,11 +144,17 @@ ROBOT = {"id": "infantry-0", "wid": 0, "type": "infantry", "team": 0, "speed": 1
 def test_info_is_validated() -> None:
     info = decode_info(_info([ROBOT, {**ROBOT, "id": "spotter-0", "wid": 1, "type": "spotter"}]))
     assert [r.id for r in info["robots"]] == ["infantry-0", "spotter-0"]
+    assert info["actions"] is None  # a sim that does not say which actions it carries out
+    named = decode_info(_info([ROBOT], actions=["none", "pick_up"]))
+    assert named["actions"] == ("none", "pick_up")
     for bad in (
         b"\xc1",
         packb([1]),
         _info([{**ROBOT, "id": "a/b"}]),
         _info([{**ROBOT, "wid": -1}]),
+        _info([ROBOT], actions=["none", "Pick Up"]),
+        _info([ROBOT], actions="none"),
+        _info([ROBOT], actions=["none"] * 257),
     ):
         with pytest.raises(SimInfoError):
             decode_info(bad)
@@ -201,3 +208,74 @@ def test_actuations_on_malformed_keys_or_for_unknown_robots_are_counted() -> Non
     assert srv.inbox.drain() == []
     assert srv.counter.by_kind() == {"actuate": 3}, srv.counter.counts()
     assert {r for _, r in srv.counter.counts()} == {"bad_key", "unknown_robot"}
+
+
+def test_actions_the_world_does_not_carry_out_are_refused_and_counted() -> None:
+    from sim_bridge.serve import SimServer
+
+    world = build_world("small", 1, "hierarchy", 3)
+    srv = SimServer(_Null(), "w1", world, lockstep=False, rate=10.0, seed=0)  # type: ignore[arg-type]
+    rid, other = srv.ids[0], srv.ids[1]
+    key = f"sim/w1/robot/{rid}/actuate"
+
+    def send(robot: str, tick: int, action: dict[str, str]) -> None:
+        m = {"v": 1, "t": "actuate", "id": robot, "tick": tick, "vel": [0.5, 0.25],
+             "action": action}  # fmt: skip
+        srv._on_actuate(_Sample(f"sim/w1/robot/{robot}/actuate", packb(m)))  # type: ignore[arg-type]
+
+    send(rid, 0, {"kind": "teleport"})  # another domain's name: valid on the wire
+    error = srv.counter.last_error
+    assert f"{key}: action 'teleport' is not an action of world w1" in error
+    assert "known: none, attack, shield, attach, mine, detach" in error
+    send(rid, 0, {"kind": "attack"})  # the world's targeted action without a target
+    send(rid, 0, {"kind": "mine", "target": "3"})  # and an untargeted one with one
+    send(other, 0, {"kind": "attack", "target": "1"})
+    assert srv.counter.by_kind() == {"actuate": 3}, srv.counter.counts()
+    assert {r for _, r in srv.counter.counts()} == {"unknown_action", "bad_target"}
+    got = srv.inbox.drain()
+    assert len(got) == 4  # refused actions still bring the robot's velocity and tick
+    for row, tick, v in got[:3]:
+        assert (row, tick, v[3], v[4]) == (0, 0, 0, -1) and tuple(v[:2]) == (0.5, 0.25)
+    assert got[3][0] == 1 and tuple(got[3][2][3:]) == (int(Action.ATTACK), 1)
+    for item in got:
+        srv._handle(item)
+    assert srv.act_code[:2].tolist() == [0, int(Action.ATTACK)]
+    assert srv.act_vel[0].tolist() == [0.5, 0.25] and srv.act_tick[0] == 0
+    out = srv._actuators(world.sense())  # the refused robot moves, doing nothing else
+    assert out.action[0] == 0 and out.vel[0].tolist() == [0.5, 0.25]
+    assert out.action[1] == int(Action.ATTACK) and out.target[1] == 1
+    assert decode_info(srv.info_payload())["actions"] == (
+        "none", "attack", "shield", "attach", "mine", "detach")  # fmt: skip
+
+
+class _InfoSession:
+    """A session whose only use is answering the driver's info query (no network)."""
+
+    def __init__(self, payload: bytes) -> None:
+        self.payload = payload
+
+    def get(self, key: str, timeout: float) -> list[object]:
+        class _Reply:
+            ok = type("Ok", (), {"payload": self.payload})()
+
+        return [_Reply()]
+
+
+def test_the_sim_driver_refuses_a_domain_whose_actions_the_world_lacks() -> None:
+    from sim_bridge.net_hardware import SimNetHardware
+    from swarm_agent.drivers import DriverOptions
+    from swarm_agent.plugins import Domain
+    from swarm_agent.registry import Registry
+
+    reg = Registry("kicker")
+
+    @reg.behavior("Stop")
+    def _stop(ctx: object, idx: np.ndarray, targets: object) -> None:
+        pass
+
+    domain = Domain("kicker", reg, percepts=("infantry",), actions=("none", "kick", "mine"))
+    info = _info([ROBOT], actions=["none", "attack", "shield", "attach", "mine", "detach"])
+    opts = DriverOptions(target="w", session=_InfoSession(info), domain=domain)
+    with pytest.raises(ValueError, match=r"domain 'kicker': actions \['kick'\] are not actions "
+                       r"of sim world 'w' \(it carries out: none, attack, "):  # fmt: skip
+        SimNetHardware(opts)

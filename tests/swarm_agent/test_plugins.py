@@ -97,6 +97,10 @@ def test_a_domain_checks_what_it_declares() -> None:
         Domain("t", reg, percepts=("bot", "bot"))
     with pytest.raises(PluginError, match="context"):
         Domain("t", reg, percepts=("bot",), context="cloud")
+    with pytest.raises(PluginError, match="actions must start with 'none'"):
+        Domain("t", reg, percepts=("bot",), actions=("kick", "none"))
+    with pytest.raises(PluginError, match=r"action names \['Kick!'\] are not wire action names"):
+        Domain("t", reg, percepts=("bot",), actions=("none", "Kick!"))
     d = Domain("t", reg, percepts=("bot", "rock"), actions=("none", "kick"), agent_types=("bot",))
     assert d.type_code("rock") == 1 and d.action_code("kick") == 1
     with pytest.raises(ValueError, match=r"unknown t object type 'tree' \(known: bot, rock\)"):

@@ -144,9 +144,12 @@ def _unique_members(node: dict[str, Any]) -> dict[str, Any]:
     return walk(node)
 
 
+action_names = st.from_regex(r"\A[a-z][a-z0-9_]{0,31}\Z")
 actions = st.one_of(
     st.builds(Action, st.sampled_from(["none", "mine"])),
     st.builds(Action, st.sampled_from(["attack", "shield", "attach", "follow"]), ids),
+    st.builds(Action, action_names.filter(lambda k: k != "none")),  # any domain's names
+    st.builds(Action, action_names.filter(lambda k: k != "none"), ids),
 )
 percepts = st.tuples(types, ids, coord, coord, nonneg)
 deposits = st.tuples(ids, coord, coord, nonneg)
@@ -410,14 +413,50 @@ def test_library_hash_mismatch_is_rejected() -> None:
         LibraryEntry("forage", 2, "hfa", {"a": 1}, "0" * 64).to_wire()
 
 
-def test_actions_need_a_target_exactly_when_targeted() -> None:
+def test_action_names_are_the_domains_and_checked_only_for_shape() -> None:
     base = {"v": 1, "t": "actuate", "id": "r", "tick": 0, "vel": [0.0, 0.0]}
-    with pytest.raises(DecodeError, match=r"actuate\.action\.target: missing"):
-        Actuate.from_wire(msgpack.packb({**base, "action": {"kind": "attack"}}))
+
+    def decode(action: object) -> Actuate:
+        return Actuate.from_wire(msgpack.packb({**base, "action": action}))
+
+    # any domain's names travel, with or without a target: which need one is the domain's
+    for action in ({"kind": "teleport"}, {"kind": "pick_up", "target": "7"},
+                   {"kind": "attack"}, {"kind": "mine", "target": "o1"}):  # fmt: skip
+        got = decode(action).action
+        assert (got.kind, got.target) == (action["kind"], action.get("target"))
+    # "none" is every domain's do-nothing: it acts on nothing
     with pytest.raises(DecodeError, match=r"actuate\.action\.target: unknown"):
-        Actuate.from_wire(msgpack.packb({**base, "action": {"kind": "mine", "target": "o1"}}))
-    with pytest.raises(DecodeError, match=r"actuate\.action\.kind"):
-        Actuate.from_wire(msgpack.packb({**base, "action": {"kind": "teleport"}}))
+        decode({"kind": "none", "target": "o1"})
+    with pytest.raises(EncodeError, match=r"actuate\.action\.target"):
+        Actuate("r", 0, action=Action("none", "o1")).to_wire()
+    hostile = [
+        ("x" * 33, "length 33"),  # too long
+        ("Pick_Up", "does not match"),  # not a name
+        ("pick up", "does not match"),
+        ("", "does not match"),
+        ("9lives", "does not match"),
+        (7, "not a string"),
+        (None, "not a string"),
+        (["attack"], "not a string"),
+    ]
+    for kind, why in hostile:
+        with pytest.raises(DecodeError, match=r"actuate\.action\.kind") as info:
+            decode({"kind": kind})
+        assert info.value.field == "actuate.action.kind" and why in str(info.value), kind
+        with pytest.raises(EncodeError, match=r"actuate\.action\.kind"):
+            Actuate("r", 0, action=Action(kind)).to_wire()  # type: ignore[arg-type]
+    with pytest.raises(DecodeError, match=r"actuate\.action\.target"):
+        decode({"kind": "attack", "target": "a/b"})
+
+
+def test_a_domains_own_actions_round_trip() -> None:
+    from swarm_agent.plugins import load_domain
+
+    for name in ("mining", "forage"):
+        for kind in load_domain(name).actions:
+            for target in ((None,) if kind == "none" else (None, "17")):
+                msg = Actuate("r-1", 3, (0.5, -0.25), Action(kind, target))
+                assert Actuate.from_wire(msg.to_wire()) == msg
 
 
 def test_snapshot_columns_must_have_equal_length() -> None:
