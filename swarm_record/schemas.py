@@ -45,6 +45,8 @@ _ID = {"type": "string", "pattern": "^[A-Za-z0-9_.-]{1,64}$"}
 _TYPE = {"type": "string", "pattern": "^[a-z][a-z0-9_]{0,31}$"}
 _CTRL = {"type": "string", "pattern": "^[A-Za-z][A-Za-z0-9_@/-]{0,127}$"}
 _NODE_TYPE = {"type": "string", "pattern": "^[A-Za-z][A-Za-z0-9_]{0,63}$"}
+_ACTION = {"type": "string", "pattern": f"^{ACTION_NAME_RE.pattern}$"}
+"""A domain's action name: the wire checks its shape, the domain (the driver) its meaning."""
 _INT = {"type": "integer"}
 _NAT = {"type": "integer", "minimum": 0}
 _NUM = {"type": "number"}
@@ -172,8 +174,7 @@ _REFINED: dict[str, dict[str, Any]] = {
         "action": {
             "type": "object",
             "properties": {
-                # a domain's action name: the wire checks its shape, the domain its meaning
-                "kind": {"type": "string", "pattern": f"^{ACTION_NAME_RE.pattern}$"},
+                "kind": _ACTION,
                 "target": _ID,
             },
             "required": ["kind"],
@@ -229,6 +230,7 @@ _SIM_INFO: dict[str, Any] = {
         "tick": _NAT,
         "map_size": {"type": "number", "minimum": 0},
         "robots": {"type": "array", "items": {"type": "object"}},
+        "actions": {"type": "array", "items": _ACTION, "maxItems": 256},
         "rejects": _NAT,
         "ore": _NUM,
         "ore_per_team": {"type": "array", "items": _NUM},

@@ -136,6 +136,15 @@ def test_schemas_refuse_what_the_decoders_refuse() -> None:
         assert not jsonschema.Draft202012Validator(SCHEMAS["state"]).is_valid(bad)
 
 
+def test_the_actuate_schema_takes_any_domains_action_names_and_only_names() -> None:
+    v = jsonschema.Draft202012Validator(SCHEMAS["actuate"])
+    base = {"v": 1, "t": "actuate", "id": "r", "tick": 0, "vel": [0.0, 0.0]}
+    for kind in ("none", "attack", "pick_up", "x" * 32):
+        assert v.is_valid({**base, "action": {"kind": kind}}), kind
+    for kind in ("Kick!", "pick up", "", "x" * 33, 7):
+        assert not v.is_valid({**base, "action": {"kind": kind}}), kind
+
+
 def test_decode_payload_names_what_is_wrong() -> None:
     good = EXAMPLES["swarm/f/agent/a1/state"].to_wire()
     with pytest.raises(DecodeError) as e:
