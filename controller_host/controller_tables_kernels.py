@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 
 from swarm_agent.accel import kernel
-from swarm_agent.tables_kernels import draw_key, tree_next
+from swarm_agent.engine.features_kernels import finite_value
+from swarm_agent.tables_kernels import draw_key, enter_state, tree_next
 
 # state kinds, built-in feature ops (as swarm_agent.tables_kernels), feature ops of the tables
 _ATOMIC, _CHILD, _IDLE, _DONE, _FAILED = 0, 1, 2, 3, 4
@@ -122,13 +123,7 @@ def root_pass(
                 v = aggregate_cols(X, a, fd, fi[fb + j, 3], fi[fb + j, 4], fi[fb + j, 2])
             X[a, j] = v
         for j in range(nf):  # finite_features
-            v = X[a, j]
-            if v != v:
-                X[a, j] = 0.0
-            elif v == np.inf:
-                X[a, j] = 1e6
-            elif v == -np.inf:
-                X[a, j] = -1e6
+            X[a, j] = finite_value(X[a, j])
         if not step:
             continue
         c = tree_next(X, a, m, ti, tf, th, draw_key(tick_key, stream + s), uid[a])
@@ -138,15 +133,6 @@ def root_pass(
         mv[3 * nm + 1] = s
         mv[3 * nm + 2] = c
         nm += 1
-        done[a] = False
-        failed[a] = False
-        state[a] = c
-        entered[a] = tick
-        kind = si[base + c, 0]
-        if kind == _DONE or kind == _FAILED:
-            if kind == _DONE:
-                top_done[a] = True
-            else:
-                top_failed[a] = True
-            state[a] = 0
+        enter_state(a, c, si[base + c, 0], tick, done, failed, state, entered, top_done,
+                    top_failed)  # fmt: skip
     return nm

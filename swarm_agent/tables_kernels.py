@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from swarm_agent.accel import kernel
+from swarm_agent.engine.features_kernels import finite_value
 from swarm_agent.rng_kernels import _MASK32, _mix
 
 # FeatureKind codes and state kinds (plain ints: numba freezes module globals at compile time).
@@ -103,34 +104,37 @@ def transitions(
                 X[i, j] = counter[a]
             elif op == B_TIME:
                 X[i, j] = float(tick - entered[a])
-            v = X[i, j]
-            if v != v:
-                X[i, j] = 0.0
-            elif v == np.inf:
-                X[i, j] = 1e6
-            elif v == -np.inf:
-                X[i, j] = -1e6
+            X[i, j] = finite_value(X[i, j])
         s = g - base
         c = tree_next(X, i, m, ti, tf, th, draw_key(tick_key, rt[r, 3] + s), uid[a])
         if c == s:
             continue
-        done[a] = False
-        failed[a] = False
-        state[a] = c
-        entered[a] = tick
-        kind = stt[base + c, 1]
-        if kind == _DONE or kind == _FAILED:
-            if kind == _DONE:
-                top_done[a] = True
-            else:
-                top_failed[a] = True
-            state[a] = 0
-            c = 0
+        c = enter_state(a, c, stt[base + c, 1], tick, done, failed, state, entered, top_done,
+                        top_failed)  # fmt: skip
         if stt[base + c, 2] >= 0:
             hooks[nh] = a
             hooks[nh + 1] = base + c
             nh += 2
     return nh
+
+
+@kernel
+def enter_state(a, c, kind, tick, done, failed, state, entered, top_done, top_failed):
+    """Row ``a`` enters state ``c`` (of ``kind``) at ``tick``: its flags cleared, its entry tick
+    set; a Done or Failed state raises the top-level flag and goes back to Start (0). Returns
+    the state the row is in afterwards."""
+    done[a] = False
+    failed[a] = False
+    state[a] = c
+    entered[a] = tick
+    if kind == _DONE or kind == _FAILED:
+        if kind == _DONE:
+            top_done[a] = True
+        else:
+            top_failed[a] = True
+        state[a] = 0
+        return 0
+    return c
 
 
 @kernel

@@ -13,10 +13,16 @@ def finite_matrix(x):
     """In place, ``np.nan_to_num(x, nan=0.0, posinf=1e6, neginf=-1e6)`` of a 2-D array."""
     for i in range(x.shape[0]):
         for j in range(x.shape[1]):
-            v = x[i, j]
-            if v != v:
-                x[i, j] = 0.0
-            elif v == np.inf:
-                x[i, j] = 1e6
-            elif v == -np.inf:
-                x[i, j] = -1e6
+            x[i, j] = finite_value(x[i, j])
+
+
+@kernel
+def finite_value(v):
+    """``v`` made finite as :func:`finite_matrix` does: NaN 0, +-inf +-1e6."""
+    if v != v:
+        return 0.0
+    if v == np.inf:
+        return 1e6
+    if v == -np.inf:
+        return -1e6
+    return v
