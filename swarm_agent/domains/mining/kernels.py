@@ -363,7 +363,7 @@ def wander_walls(c, s, pos, idx, walls, margin, width, height, speed, vel):
     F_MINING,
     F_CARRYING,
 ) = range(8)
-# Action codes (swarm_agent.hardware.Action; tests/swarm_agent/test_tables.py checks them)
+# Action codes (domains.mining_types.Action; tests/swarm_agent/test_tables.py checks them)
 _A_ATTACK, _A_SHIELD, _A_ATTACH, _A_MINE, _A_DETACH = 1, 2, 3, 4, 5
 
 
